@@ -1,0 +1,75 @@
+# plausible: physics-informed scene estimation and sketch-based object capture.
+# `make help` lists the targets.
+SHELL := bash
+.SHELLFLAGS := -euo pipefail -c
+.DEFAULT_GOAL := help
+MAKEFLAGS += --no-builtin-rules
+
+PYTHON_SYS ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+SAMPLE := data/sample
+
+DATASET ?=
+OUT ?= out/run
+SPLIT ?= test
+METHOD ?= pipf
+WORKERS ?=
+SEED ?= 0
+SCENES ?= 5
+ARGS ?=
+
+export PYTHONPATH := $(CURDIR)
+export PYOPENGL_PLATFORM := egl
+export RAY_USAGE_STATS_ENABLED := 0
+export RERUN_ANALYTICS := false
+
+SYSTEM_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libopengl0 libgomp1 libusb-1.0-0
+
+.PHONY: help system-deps venv sample-data dataset run-job test bench clean
+
+help: ## list the targets
+	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | awk -F':.*?## ' '{printf "  %-18s %s\n", $$1, $$2}'
+	@echo "variables: DATASET=dir OUT=dir SPLIT=$(SPLIT) METHOD=$(METHOD) WORKERS=n SEED=$(SEED) SCENES=$(SCENES) ARGS='extra options'"
+
+system-deps: ## install the system libraries (EGL/Mesa for headless pyrender, libusb for open3d) when missing
+	@missing=""; for p in $(SYSTEM_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing system packages:$$missing"; \
+	  SUDO=""; [ "$$(id -u)" = 0 ] || SUDO=sudo; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
+	fi
+
+venv: $(STAMP) ## create .venv with the pinned Python packages
+
+$(STAMP): requirements.txt requirements-nodeps.txt | system-deps
+	$(PYTHON_SYS) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r requirements.txt
+	$(PY) -m pip install -q --no-deps -r requirements-nodeps.txt
+	touch $@
+
+sample-data: $(SAMPLE)/dataset_info.json ## build the small embedded sample dataset (one scene per category)
+
+$(SAMPLE)/dataset_info.json: $(STAMP) datasets/synth_cuboids.py
+	$(PY) -m datasets.synth_cuboids --out $(SAMPLE) --scenes-per-category 1 --seed $(SEED)
+
+dataset: $(STAMP) ## generate cuboid scenes: DATASET=dir (default data/cuboids) SCENES per category
+	$(PY) -m datasets.synth_cuboids --out $(or $(DATASET),data/cuboids) --scenes-per-category $(SCENES) --seed $(SEED)
+
+run-job: $(STAMP) ## estimate poses: DATASET=dir (default: the sample dataset) OUT=dir METHOD WORKERS
+	@if [ -z "$(DATASET)" ]; then $(MAKE) --no-print-directory sample-data; fi
+	$(PY) -m jobs.estimate_poses --dataset $(or $(DATASET),$(SAMPLE)) --out $(OUT) --split $(SPLIT) \
+	  --method $(METHOD) --seed $(SEED) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS)
+
+test: $(STAMP) ## run the test suite (real pybullet, pyrender/EGL, 2-worker Ray)
+	$(PY) -m pytest -q $(ARGS)
+
+bench: $(STAMP) ## benchmark particle evaluations/s and the time split, 1 and 2 workers
+	$(PY) -m bench.bench_evaluations $(ARGS)
+
+clean: ## remove outputs and generated data (keeps .venv)
+	rm -rf out data .pytest_cache
+
+# --- catalogue

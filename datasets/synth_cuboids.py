@@ -1,0 +1,323 @@
+"""Synthetic BOP datasets of cuboid scenes in the paper's Table I categories, physically settled.
+
+Categories: ``touching`` (boxes side by side, in contact), ``stacked`` (a box on another),
+``slant`` (a box leaning on another), ``occluded`` (a small box completely hidden beneath a
+large box resting on it) and ``clutter`` (4 to 6 boxes dropped together). Ground truth is
+what pybullet settles the scene to; the depth is rendered with pyrender at 640x480 and
+degraded with :mod:`pipeline.depth_noise`.
+
+Run ``python -m datasets.synth_cuboids --out DIR`` (``--help`` for options).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from datasets import atomic, bop_io
+from datasets.bop_io import CameraRecord, GtInstance
+from pipeline import camera, depth_noise, symmetry
+from pipeline.config import PhysicsConfig
+from pipeline.poses import (invert_transform, make_transform, matrix_to_quat, pose7_to_matrix, quat_to_matrix,
+                            rpy_to_matrix)
+from workers.physics import BodySpec, PhysicsWorld
+from workers.rendering import Renderer
+
+CATEGORIES = ("touching", "stacked", "slant", "occluded", "clutter")
+
+# The box models (mm): obj_id -> (name, size_x, size_y, size_z). Distinct sizes, so that
+# every instance of a scene has its own obj_id.
+BOXES_MM = {
+    1: ("box_medium", 120.0, 80.0, 60.0),
+    2: ("box_square", 100.0, 100.0, 50.0),
+    3: ("box_small", 80.0, 60.0, 40.0),
+    4: ("box_large", 160.0, 120.0, 80.0),
+    5: ("box_tiny", 60.0, 45.0, 30.0),
+    6: ("box_lid", 220.0, 180.0, 50.0),
+    7: ("box_support", 55.0, 50.0, 35.0),
+    8: ("box_slab", 180.0, 70.0, 30.0),
+}
+DENSITY_KG_M3 = 400.0
+FRICTION = 0.6
+WIDTH, HEIGHT = 640, 480
+K_DEFAULT = np.array([[572.4, 0.0, 319.5], [0.0, 573.6, 239.5], [0.0, 0.0, 1.0]])
+DEPTH_SCALE = 0.1  # stored value = depth_mm / 0.1
+
+
+@dataclass(frozen=True)
+class GeneratorConfig:
+    """Options of the generator."""
+
+    scenes_per_category: int = 5
+    categories: tuple = CATEGORIES
+    seed: int = 0
+    settle_time_s: float = 3.0  # settling simulation of the generated scenes
+    camera_distance_m: tuple = (0.75, 1.0)  # range of camera-to-scene distances
+    camera_elevation_deg: tuple = (50.0, 65.0)  # range of camera elevations above the table
+
+
+def box_size_m(obj_id: int) -> np.ndarray:
+    """(3,) size of a box model in metres."""
+    return np.array(BOXES_MM[obj_id][1:]) / 1000.0
+
+
+def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """``T_world_cam`` (4, 4) of an OpenCV camera at ``eye`` looking at ``target``, world z up."""
+    f = target - eye
+    f /= np.linalg.norm(f)
+    r = np.cross(f, [0.0, 0.0, 1.0])
+    r /= np.linalg.norm(r)
+    d = np.cross(f, r)
+    return make_transform(np.stack([r, d, f], axis=1), eye)
+
+
+def _yaw(yaw: float) -> np.ndarray:
+    return rpy_to_matrix(np.array([0.0, 0.0, yaw]))
+
+
+def _pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    return np.concatenate([t, matrix_to_quat(R)])
+
+
+def _spec(obj_id: int) -> BodySpec:
+    size = box_size_m(obj_id)
+    return BodySpec(size / 2, None, np.zeros(3), float(np.prod(size) * DENSITY_KG_M3), FRICTION, 0.0)
+
+
+def _layout(category: str, rng: np.random.Generator) -> tuple[list[int], np.ndarray, list[str]]:
+    """Object ids, initial world poses (m, 7) before settling, and each instance's role."""
+    yaw0 = rng.uniform(0, 2 * np.pi)
+    R0 = _yaw(yaw0)
+    ex, ey = R0[:, 0], R0[:, 1]
+    if category == "touching":
+        a, b = rng.choice([1, 2, 3, 4], size=2, replace=False)
+        sa, sb = box_size_m(a), box_size_m(b)
+        off = rng.uniform(-0.3, 0.3) * min(sa[1], sb[1])
+        pa = np.array([0.0, 0.0, sa[2] / 2])
+        pb = pa + ex * (sa[0] / 2 + sb[0] / 2 + 0.001) + ey * off
+        pb[2] = sb[2] / 2
+        ids, poses = [a, b], [_pose(R0, pa), _pose(R0 @ _yaw(rng.uniform(-0.1, 0.1)), pb)]
+        roles = ["touching", "touching"]
+        if rng.random() < 0.5:  # a third box against the other side
+            c = int(rng.choice([x for x in (1, 2, 3, 5) if x not in (a, b)]))
+            sc = box_size_m(c)
+            pc = pa - ex * (sa[0] / 2 + sc[0] / 2 + 0.001)
+            pc[2] = sc[2] / 2
+            ids.append(c), poses.append(_pose(R0, pc)), roles.append("touching")
+    elif category == "stacked":
+        a, b = (4, int(rng.choice([1, 3, 5]))) if rng.random() < 0.5 else (1, int(rng.choice([3, 5])))
+        sa, sb = box_size_m(a), box_size_m(b)
+        pa = np.array([0.0, 0.0, sa[2] / 2])
+        slack = (sa[:2] - sb[:2]) / 2
+        pb = pa + ex * rng.uniform(-0.6, 0.6) * max(slack[0], 0.0) + ey * rng.uniform(-0.6, 0.6) * max(slack[1], 0.0)
+        pb[2] = sa[2] + sb[2] / 2 + 0.001
+        ids, poses, roles = [a, b], [_pose(R0, pa), _pose(R0 @ _yaw(rng.uniform(-0.4, 0.4)), pb)], ["bottom", "top"]
+    elif category == "slant":
+        a, b = int(rng.choice([1, 4])), 8
+        sa, sb = box_size_m(a), box_size_m(b)
+        H = sa[2]
+        phi = np.deg2rad(rng.uniform(25.0, 40.0))  # lean of the slab's long axis from vertical
+        ez = np.array([0.0, 0.0, 1.0])
+        u = -np.sin(phi) * ex + np.cos(phi) * ez  # slab long axis (body x): up, toward box a
+        nrm = np.cos(phi) * ex + np.sin(phi) * ez  # slab thickness axis (body z): away from a
+        R_b = np.stack([u, np.cross(nrm, u), nrm], axis=1)
+        # The slab's inner face passes through a's top edge; its inner bottom edge (the foot)
+        # is on the table, H tan(phi) out from a's face.
+        foot = ex * (sa[0] / 2 + H * np.tan(phi)) + ey * rng.uniform(-0.3, 0.3) * sa[1] / 2
+        centre = foot + u * sb[0] / 2 + nrm * sb[2] / 2 + ez * 0.002
+        ids = [a, b]
+        poses = [_pose(R0, np.array([0.0, 0.0, H / 2])), _pose(R_b, centre)]
+        roles = ["support", "leaning"]
+    elif category == "occluded":
+        small, big = 7, 6
+        ss, sbg = box_size_m(small), box_size_m(big)
+        ps = np.array([0.0, 0.0, ss[2] / 2])
+        pbg = np.array([0.0, 0.0, ss[2] + sbg[2] / 2 + 0.001]) + ex * rng.uniform(-0.01, 0.01)
+        ids = [small, big]
+        poses = [_pose(R0 @ _yaw(rng.uniform(-0.5, 0.5)), ps), _pose(R0, pbg)]
+        roles = ["hidden support", "occluder"]
+    elif category == "clutter":
+        k = int(rng.integers(4, 7))
+        ids = [int(i) for i in rng.choice([1, 2, 3, 4, 5, 7, 8], size=k, replace=False)]
+        poses, roles = [], []
+        for j, i in enumerate(ids):
+            s = box_size_m(i)
+            xy = rng.uniform(-0.12, 0.12, size=2)
+            R = _yaw(rng.uniform(0, 2 * np.pi))
+            poses.append(_pose(R, np.array([xy[0], xy[1], s[2] / 2 + 0.001 + 0.09 * j])))
+            roles.append("clutter")
+    else:
+        raise ValueError(f"unknown category {category!r}; choose from {CATEGORIES}")
+    return [int(i) for i in ids], np.array(poses), roles
+
+
+def _tilt_deg(q: np.ndarray) -> float:
+    """Angle (deg) between the body's nearest-to-vertical axis and world z."""
+    R = quat_to_matrix(q)
+    return float(np.degrees(np.arccos(np.clip(np.max(np.abs(R[2, :])), -1, 1))))
+
+
+def _valid(category: str, ids: list[int], settled: np.ndarray, moved: float, visib: list[float]) -> bool:
+    if np.any(settled[:, 2] < -0.005) or np.any(np.linalg.norm(settled[:, :2], axis=1) > 0.4):
+        return False
+    if category == "touching":
+        return all(_tilt_deg(q) < 2.0 for q in settled[:, 3:]) and moved < 0.03
+    if category == "stacked":
+        return settled[1, 2] > box_size_m(ids[0])[2] and moved < 0.03
+    if category == "slant":
+        t = _tilt_deg(settled[1, 3:])
+        return 12.0 < t < 75.0
+    if category == "occluded":
+        return settled[1, 2] > box_size_m(ids[0])[2] and visib[0] == 0.0 and _tilt_deg(settled[1, 3:]) < 2.0
+    return min(visib) > 0.05
+
+
+def _visibility(renderer: Renderer, meshes, intr, T_world_cam, T_world_obj, full_depth) -> tuple[list, list]:
+    fracs, counts = [], []
+    for mesh, T in zip(meshes, T_world_obj):
+        scene = renderer.make_scene([mesh], intr, T_world_cam, with_table=False)
+        alone = renderer.render_depth(scene, T[None])
+        mask = alone > 0
+        vis = mask & (np.abs(full_depth - alone) < 1e-3)
+        n_all, n_vis = int(mask.sum()), int(vis.sum())
+        fracs.append(n_vis / n_all if n_all else 0.0)
+        counts.append((n_all, n_vis))
+    return fracs, counts
+
+
+def write_models(root: Path) -> None:
+    """``models/``: box PLYs (mm, centred), models_info.json with symmetries, models_physics.json."""
+    import trimesh
+
+    info, phys = {}, {}
+    for obj_id, (name, *size_mm) in BOXES_MM.items():
+        size = np.array(size_mm)
+        bop_io.save_mesh(bop_io.model_path(root, obj_id), trimesh.creation.box(size / 1000.0))
+        syms = []
+        for R in symmetry.box_symmetries(size / 1000.0)[1:]:
+            T = np.eye(4)
+            T[:3, :3] = R
+            syms.append(T.reshape(-1).tolist())
+        info[obj_id] = {
+            "diameter": float(np.linalg.norm(size)),
+            "min_x": -size[0] / 2, "min_y": -size[1] / 2, "min_z": -size[2] / 2,
+            "size_x": size[0], "size_y": size[1], "size_z": size[2],
+            "symmetries_discrete": syms,
+        }
+        phys[obj_id] = {"name": name, "mass_kg": float(np.prod(size / 1000.0) * DENSITY_KG_M3),
+                        "friction": FRICTION, "restitution": 0.0}
+    bop_io.save_models_info(root / "models" / "models_info.json", info)
+    bop_io.save_models_physics(root / "models" / "models_physics.json", phys)
+
+
+def generate(out: str | Path, config: GeneratorConfig = GeneratorConfig(), progress: bool = True) -> Path:
+    """Write a dataset to ``out`` (replaced if it exists) and return its path.
+
+    The dataset is built in a temporary folder beside ``out`` and renamed into place, so an
+    interrupted run leaves no half-written dataset.
+    """
+    import trimesh
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        write_models(tmp)
+        meshes_by_id = {i: trimesh.creation.box(box_size_m(i)) for i in BOXES_MM}
+        phys_cfg = PhysicsConfig(max_time_s=config.settle_time_s, rest_linear_m_s=0.002, rest_angular_rad_s=0.01)
+        world = PhysicsWorld(phys_cfg)
+        renderer = Renderer(WIDTH, HEIGHT)
+        intr = camera.Intrinsics.from_K(K_DEFAULT, WIDTH, HEIGHT)
+        targets, scene_meta = [], {}
+        scene_id = 0
+        for category in config.categories:
+            for k in range(config.scenes_per_category):
+                scene_id += 1
+                rng = np.random.default_rng([config.seed, scene_id])
+                for attempt in range(200):
+                    ids, poses, roles = _layout(category, rng)
+                    world.set_bodies([_spec(i) for i in ids])
+                    settled_states, ok, _ = world.project(poses)
+                    moved = float(np.max(np.linalg.norm(settled_states[:, :3] - poses[:, :3], axis=1)))
+                    centre = np.mean(settled_states[:, :3], axis=0)
+                    centre[2] = 0.03
+                    az = rng.uniform(0, 2 * np.pi)
+                    el = np.deg2rad(rng.uniform(*config.camera_elevation_deg))
+                    dist = rng.uniform(*config.camera_distance_m)
+                    eye = centre + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+                    T_world_cam = look_at(eye, centre)
+                    T_world_obj = pose7_to_matrix(settled_states)
+                    meshes = [meshes_by_id[i] for i in ids]
+                    scene = renderer.make_scene(meshes, intr, T_world_cam)
+                    clean = renderer.render_depth(scene, T_world_obj)
+                    visib, counts = _visibility(renderer, meshes, intr, T_world_cam, T_world_obj, clean)
+                    if ok and _valid(category, ids, settled_states, moved, visib):
+                        break
+                else:
+                    raise RuntimeError(f"could not generate a valid '{category}' scene (scene {scene_id})")
+                colors = [tuple(rng.uniform(0.2, 0.9, 3)) for _ in ids]
+                rgb, _ = renderer.render_rgbd(renderer.make_scene(meshes, intr, T_world_cam, colors=colors), T_world_obj)
+                noisy = depth_noise.apply_depth_noise(clean, rng)
+                sdir = tmp / "test" / f"{scene_id:06d}"
+                bop_io.save_depth(sdir / "depth" / "000000.png", noisy, DEPTH_SCALE)
+                bop_io.save_rgb(sdir / "rgb" / "000000.png", rgb)
+                T_cam_world = invert_transform(T_world_cam)
+                bop_io.save_scene_camera(sdir / "scene_camera.json",
+                                         {0: CameraRecord(K_DEFAULT, DEPTH_SCALE, T_cam_world[:3, :3], T_cam_world[:3, 3])})
+                gts = []
+                for i, T in zip(ids, T_world_obj):
+                    T_co = T_cam_world @ T
+                    gts.append(GtInstance(i, T_co[:3, :3], T_co[:3, 3]))
+                bop_io.save_scene_gt(sdir / "scene_gt.json", {0: gts})
+                bop_io.save_scene_gt_info(sdir / "scene_gt_info.json", {0: [
+                    {"visib_fract": float(v), "px_count_all": c[0], "px_count_visib": c[1]} for v, c in zip(visib, counts)]})
+                for i in ids:
+                    targets.append({"scene_id": scene_id, "im_id": 0, "obj_id": i, "inst_count": 1})
+                scene_meta[str(scene_id)] = {"category": category, "roles": roles, "obj_ids": ids}
+                if progress:
+                    print(f"scene {scene_id:6d} {category:9s} objects {ids} (attempts {attempt + 1})", file=sys.stderr)
+        world.close()
+        renderer.close()
+        bop_io.save_targets(tmp / "test_targets_bop19.json", targets)
+        atomic.write_json(tmp / "dataset_info.json", {
+            "name": out.name,
+            "description": "plausible synthetic cuboid scenes (Table I categories), physically settled, "
+                           "Kinect-like depth noise",
+            "generator": {"seed": config.seed, "scenes_per_category": config.scenes_per_category,
+                          "categories": list(config.categories)},
+            "scenes": scene_meta,
+        })
+        if out.exists():
+            shutil.rmtree(out)
+        tmp.rename(out)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: ``python -m datasets.synth_cuboids --out DIR [--scenes-per-category N] ...``."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap.add_argument("--out", required=True, help="dataset directory to write (replaced if present)")
+    ap.add_argument("--scenes-per-category", type=int, default=GeneratorConfig.scenes_per_category)
+    ap.add_argument("--categories", default=",".join(CATEGORIES), help="comma-separated subset of " + ",".join(CATEGORIES))
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    cats = tuple(c.strip() for c in args.categories.split(",") if c.strip())
+    bad = [c for c in cats if c not in CATEGORIES]
+    if bad:
+        ap.error(f"unknown categories {bad}; choose from {list(CATEGORIES)}")
+    path = generate(args.out, GeneratorConfig(scenes_per_category=args.scenes_per_category, categories=cats, seed=args.seed))
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

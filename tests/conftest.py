@@ -1,0 +1,34 @@
+"""Shared fixtures: one 2-worker local Ray for the session, small synthetic datasets."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def ray_local():
+    """A local Ray with 2 CPUs, shared by every test that needs Ray."""
+    import ray
+
+    if not ray.is_initialized():
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
+                 runtime_env={"env_vars": {"PYTHONPATH": str(REPO_ROOT), "PYOPENGL_PLATFORM": "egl"}})
+    yield ray
+    ray.shutdown()
+
+
+@pytest.fixture(scope="session")
+def cuboid_dataset(tmp_path_factory) -> Path:
+    """A generated dataset: one touching and one stacked scene (seed 0)."""
+    from datasets.synth_cuboids import GeneratorConfig, generate
+
+    out = tmp_path_factory.mktemp("data") / "cuboids"
+    return generate(out, GeneratorConfig(scenes_per_category=1, categories=("touching", "stacked"), seed=0),
+                    progress=False)

@@ -1,0 +1,44 @@
+"""The filter's logic on a pure toy problem: the 'evaluator' is a quadratic score, no physics."""
+
+import numpy as np
+
+from pipeline import seeding
+from pipeline.config import FilterConfig
+from pipeline.particle_filter import ParticleFilter
+
+
+def _run(cfg, target, seed=0):
+    pts = target[None, :3] + np.random.default_rng(9).normal(0, 0.05, (200, 3))
+    pf = ParticleFilter(cfg, pts, np.array([[0.02, 0.02, 0.02]]), seeding.image_seed(seed, 1, 0))
+    while not pf.done:
+        p = pf.proposals()
+        ll = -np.sum((p[:, 0, :3] - target[:3]) ** 2, axis=1) / (2 * 0.002 ** 2)
+        pf.update(p, ll)
+    return pf
+
+
+def test_filter_converges_toward_the_best_scoring_state():
+    target = np.array([0.05, -0.02, 0.03])
+    pf = _run(FilterConfig(n_particles=32, max_iterations=25), target)
+    est, ll = pf.estimate()
+    assert np.linalg.norm(est[0, :3] - target) < 0.005
+    assert pf.history[-1].best_loglik >= pf.history[0].best_loglik
+    assert pf.n_evaluations == 32 * len(pf.history)
+
+
+def test_filter_is_deterministic_given_the_seed():
+    target = np.array([0.0, 0.0, 0.02])
+    cfg = FilterConfig(n_particles=16, max_iterations=5)
+    a, b, c = _run(cfg, target, 0), _run(cfg, target, 0), _run(cfg, target, 1)
+    assert np.array_equal(a.estimate()[0], b.estimate()[0])
+    assert not np.array_equal(a.estimate()[0], c.estimate()[0])
+
+
+def test_convergence_test_stops_early_on_a_plateau():
+    cfg = FilterConfig(n_particles=8, max_iterations=50, min_iterations=3, patience=3, tol_loglik=0.5)
+    pts = np.zeros((10, 3)) + [0, 0, 0.05]
+    pf = ParticleFilter(cfg, pts, np.array([[0.02, 0.02, 0.02]]), seeding.image_seed(0, 1, 0))
+    while not pf.done:
+        p = pf.proposals()
+        pf.update(p, np.zeros(len(p)))  # flat likelihood: nothing to gain
+    assert pf.converged and pf.iteration < 10

@@ -1,0 +1,19 @@
+import numpy as np
+
+from pipeline import symmetry
+from pipeline.poses import rpy_to_matrix
+
+
+def test_box_symmetry_group_sizes():
+    assert len(symmetry.box_symmetries(np.array([0.1, 0.2, 0.3]))) == 4
+    assert len(symmetry.box_symmetries(np.array([0.1, 0.1, 0.3]))) == 8
+    assert len(symmetry.box_symmetries(np.array([0.1, 0.1, 0.1]))) == 24
+
+
+def test_symmetric_error_ignores_symmetric_flips_only():
+    syms = symmetry.box_symmetries(np.array([0.1, 0.2, 0.3]))
+    R = rpy_to_matrix(np.array([0.2, -0.1, 1.0]))
+    flipped = R @ rpy_to_matrix(np.array([0.0, 0.0, np.pi]))
+    assert symmetry.symmetric_rotation_error(flipped, R, syms) < 1e-9
+    turned = R @ rpy_to_matrix(np.array([0.0, 0.0, np.pi / 2]))  # not a symmetry of this box
+    assert np.isclose(symmetry.symmetric_rotation_error(turned, R, syms), np.pi / 2)

@@ -1,0 +1,38 @@
+import numpy as np
+
+from workers.physics import BodySpec, PhysicsWorld
+
+
+def _box(h):
+    return BodySpec(np.array(h, float), None, np.zeros(3), 0.2, 0.6, 0.0)
+
+
+def test_floating_box_falls_to_rest_on_table():
+    w = PhysicsWorld()
+    w.set_bodies([_box([0.05, 0.04, 0.03])])
+    out, settled, t = w.project(np.array([[0.0, 0.0, 0.2, 1, 0, 0, 0]]))
+    assert settled and 0.1 < t < 1.0
+    assert abs(out[0, 2] - 0.03) < 0.002
+    w.close()
+
+
+def test_stack_rests_on_hidden_support_and_projection_is_history_free():
+    w = PhysicsWorld()
+    w.set_bodies([_box([0.03, 0.03, 0.02]), _box([0.1, 0.1, 0.02])])
+    state = np.array([[0.0, 0.0, 0.021, 1, 0, 0, 0], [0.0, 0.0, 0.062, 1, 0, 0, 0]])
+    a, _, _ = w.project(state)
+    assert abs(a[1, 2] - 0.06) < 0.003  # the lid stays up on the small box
+    w.project(state + [0.05, 0, 0.1, 0, 0, 0, 0])  # something else in between
+    b, _, _ = w.project(state)
+    assert np.array_equal(a, b)
+    w.close()
+
+
+def test_penetration_depths():
+    w = PhysicsWorld()
+    w.set_bodies([_box([0.05, 0.05, 0.05]), _box([0.05, 0.05, 0.05])])
+    pen = w.penetration_depths(np.array([[0, 0, 0.05, 1, 0, 0, 0], [0.08, 0, 0.05, 1, 0, 0, 0]]))
+    assert np.all(np.abs(pen - 0.02) < 0.002)
+    ok = w.penetration_depths(np.array([[0, 0, 0.051, 1, 0, 0, 0], [0.2, 0, 0.051, 1, 0, 0, 0]]))
+    assert np.all(ok < 1e-3)
+    w.close()
