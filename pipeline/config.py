@@ -50,7 +50,8 @@ class FilterConfig:
     #                          this share of the particles' effective sample size
     move_fraction: float = 0.5  # each object of a particle moves with this probability (at least one does)
     jump_prob: float = 0.15  # a moving object is re-placed at observed points its neighbours leave unexplained
-    flip_prob: float = 0.1  # ... or turned onto a random face, else diffused
+    flip_prob: float = 0.1  # ... or turned onto a random face ...
+    turn_prob: float = 0.1  # ... or turned 90 degrees about the vertical, else diffused
     hidden_prob: float = 0.2  # a placement puts the object beneath the observed surface (a hidden support)
     explain_tol_m: float = 0.01  # an observed point within this of an object is explained by it
     above_plane_m: float = 0.01  # observed points this far above the support plane seed initial particles

@@ -110,7 +110,7 @@ class ParticleFilter:
             proposals.perturb_scene(pool[j], self.points, self.half_extents,
                                     seeding.stream(self.seed, _MOVE_STREAM, self.iteration, i), s_pos, s_rot,
                                     cfg.move_fraction, cfg.jump_prob, cfg.flip_prob, cfg.hidden_prob,
-                                    cfg.explain_tol_m)
+                                    cfg.explain_tol_m, cfg.turn_prob)
             for i, j in enumerate(idx)])
 
     def update(self, particles: np.ndarray, loglik: np.ndarray, settled: np.ndarray | None = None) -> IterationRecord:

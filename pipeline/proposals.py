@@ -7,6 +7,8 @@ generator):
   yet explain, resting on a random face with a random yaw; or, with ``hidden_prob`` or when
   every point is explained, on the table *beneath* an observed point, as a hidden support;
 - *flip*: keep the position, draw a new resting face and yaw;
+- *quarter turn*: keep the position, turn by +-90 degrees about the vertical (a box whose
+  sides are swapped is a deep local optimum that small rotations do not leave);
 - *diffusion*: the annealed Gaussian of :mod:`pipeline.diffusion`.
 """
 
@@ -115,9 +117,11 @@ def propose_scene(points: np.ndarray, half_extents: np.ndarray, rng: np.random.G
 
 def perturb_scene(state: np.ndarray, points: np.ndarray, half_extents: np.ndarray, rng: np.random.Generator,
                   sigma_pos_m: float, sigma_rot_rad: float, move_fraction: float, jump_prob: float,
-                  flip_prob: float, hidden_prob: float, explain_tol_m: float = 0.01) -> np.ndarray:
+                  flip_prob: float, hidden_prob: float, explain_tol_m: float = 0.01,
+                  turn_prob: float = 0.0) -> np.ndarray:
     """Move a scene hypothesis (m, 7): each object moves with ``move_fraction`` (at least one
-    does); a moving object is re-placed (``jump_prob``), flipped (``flip_prob``) or diffused."""
+    does); a moving object is re-placed (``jump_prob``), flipped (``flip_prob``), turned a
+    quarter about the vertical (``turn_prob``) or diffused."""
     state = np.asarray(state, dtype=np.float64)
     m = len(state)
     out = state.copy()
@@ -134,6 +138,10 @@ def perturb_scene(state: np.ndarray, points: np.ndarray, half_extents: np.ndarra
             out[j, 3:7] = random_resting_rotation(rng)
             aabb = world_aabb_half_extents(half_extents[j], quat_to_matrix(out[j, 3:7]))
             out[j, 2] = max(out[j, 2], aabb[2] + 0.002)
+        elif u < jump_prob + flip_prob + turn_prob:
+            sign = 1.0 if rng.random() < 0.5 else -1.0
+            dq = np.array([np.cos(np.pi / 4), 0.0, 0.0, sign * np.sin(np.pi / 4)])
+            out[j, 3:7] = quat_normalize(quat_multiply(dq, out[j, 3:7]))
         else:
             out[j, :3] += rng.normal(0.0, sigma_pos_m, 3)
             dq = rotvec_to_quat(rng.normal(0.0, sigma_rot_rad, 3))

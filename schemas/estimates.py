@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pyarrow as pa
+import pyarrow.compute  # noqa: F401  (pa.compute)
 
 STATUS_OK = "ok"
 STATUS_ERROR = "error"
@@ -25,15 +26,17 @@ ESTIMATES_SCHEMA = pa.schema([
     pa.field(METHOD, pa.string(), nullable=False),  # "pipf", ...
     pa.field(OBJ_ID, pa.int32()),  # null on error rows
     pa.field(INSTANCE, pa.int32()),  # index among the image's instances of obj_id
-    pa.field(R_M2C, pa.list_(pa.float64(), 9)),
-    pa.field(T_M2C_MM, pa.list_(pa.float64(), 3)),
+    # Variable-size lists, their lengths checked by validate(): pyarrow 20 cannot read back a
+    # null fixed-size list from Parquet (error rows have none).
+    pa.field(R_M2C, pa.list_(pa.float64())),  # 9 numbers
+    pa.field(T_M2C_MM, pa.list_(pa.float64())),  # 3 numbers
     pa.field(X_M, pa.float64()),
     pa.field(Y_M, pa.float64()),
     pa.field(Z_M, pa.float64()),
     pa.field(ROLL, pa.float64()),  # R_world_obj = Rz(yaw) Ry(pitch) Rx(roll)
     pa.field(PITCH, pa.float64()),
     pa.field(YAW, pa.float64()),
-    pa.field(QUAT_WXYZ, pa.list_(pa.float64(), 4)),
+    pa.field(QUAT_WXYZ, pa.list_(pa.float64())),  # 4 numbers
     pa.field(SCORE, pa.float64()),  # exp(loglik / pixels): 1 = perfect depth agreement
     pa.field(LOGLIK, pa.float64()),  # the estimate's log-likelihood
     pa.field(SETTLED, pa.bool_()),  # the estimate came to rest within the physics time limit
@@ -46,12 +49,15 @@ ESTIMATES_SCHEMA = pa.schema([
 ])
 
 
+LIST_LENGTHS = {R_M2C: 9, T_M2C_MM: 3, QUAT_WXYZ: 4}
+
+
 class SchemaError(ValueError):
     """A table does not match its schema."""
 
 
 def validate(table: pa.Table, schema: pa.Schema = ESTIMATES_SCHEMA) -> pa.Table:
-    """Check ``table`` against ``schema`` (names, types, non-null fields); return it cast to it exactly."""
+    """Check ``table`` against ``schema`` (names, types, non-null fields); return it unchanged."""
     if table.schema.names != schema.names:
         raise SchemaError(f"fields {table.schema.names} != {schema.names}")
     for f in schema:
@@ -60,8 +66,14 @@ def validate(table: pa.Table, schema: pa.Schema = ESTIMATES_SCHEMA) -> pa.Table:
             raise SchemaError(f"field {f.name}: type {col.type} != {f.type}")
         if not f.nullable and col.null_count:
             raise SchemaError(f"field {f.name}: {col.null_count} nulls in a non-nullable field")
+    for name, n in LIST_LENGTHS.items():
+        if name in schema.names:
+            lengths = pa.compute.list_value_length(table.column(name)).to_pylist()
+            bad_len = [x for x in lengths if x is not None and x != n]
+            if bad_len:
+                raise SchemaError(f"field {name}: lists must hold {n} numbers, found {bad_len[0]}")
     status = table.column(STATUS).to_pylist()
     bad = set(status) - {STATUS_OK, STATUS_ERROR}
     if bad:
         raise SchemaError(f"field {STATUS}: unknown values {sorted(bad)}")
-    return table.cast(schema)
+    return table

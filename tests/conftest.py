@@ -26,9 +26,9 @@ def ray_local():
 
 @pytest.fixture(scope="session")
 def cuboid_dataset(tmp_path_factory) -> Path:
-    """A generated dataset: one touching and one stacked scene (seed 0)."""
+    """A generated dataset (seed 0): scenes 1-2 touching, 3-4 stacked."""
     from datasets.synth_cuboids import GeneratorConfig, generate
 
     out = tmp_path_factory.mktemp("data") / "cuboids"
-    return generate(out, GeneratorConfig(scenes_per_category=1, categories=("touching", "stacked"), seed=0),
+    return generate(out, GeneratorConfig(scenes_per_category=2, categories=("touching", "stacked"), seed=0),
                     progress=False)

@@ -1,0 +1,149 @@
+"""The estimation job end to end on real pybullet, pyrender (EGL), 2-worker Ray, Parquet and .rrd."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from datasets import bop_io, results_io
+from jobs import estimate_poses
+from pipeline.symmetry import box_symmetries, symmetric_rotation_error
+from schemas import estimates as S
+
+RERUN = Path(sys.executable).parent / "rerun"
+
+
+def _errors(dataset: Path, out: Path, method="pipf"):
+    """(scene_id, position error m, rotation error rad) per estimated instance, matched by obj_id."""
+    rows = results_io.load_bop_csv(results_io.bop_csv_path(out, method, dataset.name, "test"))
+    info = bop_io.load_models_info(dataset / "models" / "models_info.json")
+    errs = []
+    for r in rows:
+        gt = bop_io.load_scene_gt(dataset / "test" / f"{r['scene_id']:06d}" / "scene_gt.json")[r["im_id"]]
+        g = next(g for g in gt if g.obj_id == r["obj_id"])
+        size = np.array([info[r["obj_id"]][k] for k in ("size_x", "size_y", "size_z")]) / 1000
+        errs.append((r["scene_id"], np.linalg.norm(r["t_m"] - g.t_m2c_m),
+                     symmetric_rotation_error(r["R"], g.R_m2c, box_symmetries(size))))
+    return np.array(errs)
+
+
+@pytest.fixture(scope="module")
+def job_out(ray_local, cuboid_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("est")
+    cfg = estimate_poses.build_config("pipf", seed=0, particles=64, iterations=24)
+    summary = estimate_poses.run(str(cuboid_dataset), str(out), cfg, workers=2, progress=False)
+    return out, summary
+
+
+def test_touching_and_stacked_within_2cm(job_out, cuboid_dataset):
+    out, summary = job_out
+    assert summary["counts"] == {"ok": 4, "error": 0, "skipped": 0}
+    errs = _errors(cuboid_dataset, out)
+    n_targets = len(bop_io.load_targets(cuboid_dataset / "test_targets_bop19.json"))
+    assert len(errs) == n_targets
+    # A touching (1) and a stacked (3) scene within 2 cm on this small budget; the filter
+    # can still lock onto a side-swapped optimum elsewhere, so the others are held to a share.
+    for scene in (1, 3):
+        assert errs[errs[:, 0] == scene, 1].max() < 0.02, errs
+    assert np.mean(errs[:, 1] < 0.02) >= 0.75, errs
+
+
+def test_outputs_follow_the_formats(job_out, cuboid_dataset):
+    out, summary = job_out
+    files = sorted((out / "estimates").glob("*.parquet"))
+    assert [f.name for f in files] == [f"00000{s}_000000.parquet" for s in (1, 2, 3, 4)]
+    for f in files:
+        table = pq.read_table(f)
+        assert table.schema.equals(S.ESTIMATES_SCHEMA)
+        S.validate(table)
+        rows = table.to_pylist()
+        assert all(r[S.STATUS] == "ok" and r[S.SETTLED] for r in rows)
+        R = np.array(rows[0][S.R_M2C]).reshape(3, 3)
+        assert np.allclose(R @ R.T, np.eye(3), atol=1e-6)
+    csv_path = out / "bop" / f"pipf_{cuboid_dataset.name}-test.csv"
+    lines = csv_path.read_text().splitlines()
+    assert lines[0] == "scene_id,im_id,obj_id,score,R,t,time"
+    first = lines[1].split(",")
+    assert len(first[4].split()) == 9 and len(first[5].split()) == 3
+    run = json.loads((out / "run.json").read_text())
+    assert run["counts"]["ok"] == 4 and run["config"]["filter"]["n_particles"] == 64
+    assert run["versions"]["ray"] and run["timings"]["evaluations"] > 0
+    assert not list(out.rglob("*.tmp"))
+
+
+def test_recordings_verify(job_out):
+    out, _ = job_out
+    rrds = sorted((out / "recordings").glob("*.rrd"))
+    assert len(rrds) == 4
+    proc = subprocess.run([str(RERUN), "rrd", "verify", *map(str, rrds)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_rerun_skips_done_images(job_out, cuboid_dataset, ray_local):
+    out, _ = job_out
+    before = {p: p.stat().st_mtime_ns for p in (out / "estimates").glob("*.parquet")}
+    cfg = estimate_poses.build_config("pipf", seed=0, particles=64, iterations=24)
+    summary = estimate_poses.run(str(cuboid_dataset), str(out), cfg, workers=2, progress=False)
+    assert summary["counts"] == {"ok": 0, "error": 0, "skipped": 4}
+    assert {p: p.stat().st_mtime_ns for p in (out / "estimates").glob("*.parquet")} == before
+    assert len(_errors(cuboid_dataset, out)) > 0  # the CSV still holds the earlier rows
+
+
+def _estimates(out: Path) -> dict:
+    return {(r[S.SCENE_ID], r[S.OBJ_ID]): (r[S.T_M2C_MM], r[S.R_M2C], r[S.LOGLIK])
+            for r in results_io.load_all_estimates(out)}
+
+
+def test_serial_and_ray_paths_agree(ray_local, cuboid_dataset, tmp_path):
+    cfg = estimate_poses.build_config("pipf", seed=3, particles=6, iterations=2)
+    estimate_poses.run(str(cuboid_dataset), str(tmp_path / "serial"), cfg, serial=True, limit=2, progress=False)
+    estimate_poses.run(str(cuboid_dataset), str(tmp_path / "ray1"), cfg, workers=1, limit=2, progress=False)
+    estimate_poses.run(str(cuboid_dataset), str(tmp_path / "ray2"), cfg, workers=2, in_flight=2, limit=2,
+                       progress=False)
+    serial = _estimates(tmp_path / "serial")
+    assert len(serial) >= 4
+    assert _estimates(tmp_path / "ray1") == serial
+    assert _estimates(tmp_path / "ray2") == serial
+    other = estimate_poses.build_config("pipf", seed=4, particles=6, iterations=2)
+    estimate_poses.run(str(cuboid_dataset), str(tmp_path / "seed4"), other, serial=True, limit=2, progress=False)
+    assert _estimates(tmp_path / "seed4") != serial
+
+
+def test_bad_inputs_get_error_rows_and_the_rest_finish(ray_local, cuboid_dataset, tmp_path):
+    ds = tmp_path / "bad"
+    shutil.copytree(cuboid_dataset, ds)
+    test = ds / "test"
+    (test / "000001" / "depth" / "000000.png").write_bytes(b"not a png")  # corrupt PNG
+    (test / "000003" / "scene_camera.json").write_text("{}")  # missing camera
+    targets = json.loads((ds / "test_targets_bop19.json").read_text())
+    targets = [t for t in targets if t["scene_id"] != 4] + [
+        {"scene_id": 4, "im_id": 0, "obj_id": 99, "inst_count": 1}]  # unknown obj_id
+    (ds / "test_targets_bop19.json").write_text(json.dumps(targets))
+    out = tmp_path / "out"
+    cfg = estimate_poses.build_config("pipf", seed=0, particles=6, iterations=1)
+    summary = estimate_poses.run(str(ds), str(out), cfg, workers=2, progress=False)
+    assert summary["counts"] == {"ok": 1, "error": 3, "skipped": 0}
+    reasons = {}
+    for f in (out / "estimates").glob("*.parquet"):
+        rows = results_io.load_estimates(f)
+        reasons[f.stem] = rows[0][S.REASON] if rows[0][S.STATUS] == "error" else "ok"
+    assert reasons["000002_000000"] == "ok"
+    assert "000001/depth/000000.png" in reasons["000001_000000"] and "PNG" in reasons["000001_000000"]
+    assert "scene_camera.json" in reasons["000003_000000"] and "no camera" in reasons["000003_000000"]
+    assert "unknown obj_id 99" in reasons["000004_000000"]
+    assert sorted(p.name for p in (out / "recordings").glob("*.rrd")) == ["000002_000000.rrd"]
+    csv_rows = (out / "bop" / f"pipf_{ds.name}-test.csv").read_text().splitlines()[1:]
+    assert csv_rows and all(r.startswith("2,") for r in csv_rows)
+
+
+def test_cli_reports_a_missing_dataset(tmp_path, capsys):
+    rc = estimate_poses.main(["--dataset", str(tmp_path / "nope"), "--out", str(tmp_path / "o"), "--serial"])
+    assert rc == 2
+    assert "dataset directory not found" in capsys.readouterr().err
