@@ -27,7 +27,7 @@ export RERUN_ANALYTICS := false
 
 SYSTEM_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libopengl0 libgomp1 libusb-1.0-0
 
-.PHONY: help system-deps venv sample-data dataset run-job test bench clean
+.PHONY: help system-deps venv sample-data dataset run-job eval test bench clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | awk -F':.*?## ' '{printf "  %-18s %s\n", $$1, $$2}'
@@ -62,6 +62,9 @@ run-job: $(STAMP) ## estimate poses: DATASET=dir (default: the sample dataset) O
 	@if [ -z "$(DATASET)" ]; then $(MAKE) --no-print-directory sample-data; fi
 	$(PY) -m jobs.estimate_poses --dataset $(or $(DATASET),$(SAMPLE)) --out $(OUT) --split $(SPLIT) \
 	  --method $(METHOD) --seed $(SEED) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS)
+
+eval: $(STAMP) ## pose accuracy per category from OUT's BOP CSV: DATASET=dir OUT=dir METHOD
+	$(PY) -m jobs.evaluate_poses --dataset $(or $(DATASET),$(SAMPLE)) --out $(OUT) --method $(METHOD) --split $(SPLIT)
 
 test: $(STAMP) ## run the test suite (real pybullet, pyrender/EGL, 2-worker Ray)
 	$(PY) -m pytest -q $(ARGS)

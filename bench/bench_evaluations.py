@@ -1,0 +1,58 @@
+"""Benchmark: particle evaluations per second and the time split (physics, rendering,
+likelihood, driver) of the pose-estimation job, for 1 and 2 workers.
+
+    python -m bench.bench_evaluations [--particles 64] [--iterations 10] [--scenes 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+from datasets.synth_cuboids import GeneratorConfig, generate
+from jobs import estimate_poses
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the job on a generated dataset with 1 and 2 workers and print the figures."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--particles", type=int, default=64)
+    ap.add_argument("--iterations", type=int, default=10)
+    ap.add_argument("--scenes", type=int, default=1, help="scenes per category")
+    ap.add_argument("--workers", default="1,2")
+    args = ap.parse_args(argv)
+    import ray
+
+    tmp = Path(tempfile.mkdtemp(prefix="plausible-bench-"))
+    ds = generate(tmp / "cuboids", GeneratorConfig(scenes_per_category=args.scenes), progress=False)
+    cfg = estimate_poses.build_config("pipf", 0, args.particles, args.iterations)
+    # a fixed number of evaluations: no early stop
+    from dataclasses import replace
+    cfg = replace(cfg, filter=replace(cfg.filter, min_iterations=args.iterations))
+    rows = []
+    for w in (int(x) for x in args.workers.split(",")):
+        if ray.is_initialized():
+            ray.shutdown()
+        s = estimate_poses.run(str(ds), str(tmp / f"out{w}"), cfg, workers=w, progress=False)
+        t = s["timings"]
+        split = t["worker_split_s"]
+        total = sum(split.values())
+        rows.append({"workers": w, "images": s["counts"]["ok"], "evaluations": t["evaluations"],
+                     "wall_s": round(t["wall_s"], 2), "evaluations_per_s": round(t["evaluations_per_s"], 1),
+                     "image_wall_s_mean": round(t["image_wall_s_mean"], 2),
+                     **{f"share_{k[:-2]}": round(v / total, 3) for k, v in split.items()},
+                     **{f"ms_per_eval_{k[:-2]}": round(1000 * v / t["evaluations"], 2) for k, v in split.items()}})
+    ray.shutdown()
+    print(json.dumps(rows, indent=2))
+    print(f"{'workers':>8} {'evals/s':>9} {'wall s':>8} {'physics':>8} {'render':>8} {'likelih.':>8} {'driver':>8}")
+    for r in rows:
+        print(f"{r['workers']:>8} {r['evaluations_per_s']:>9} {r['wall_s']:>8} {r['share_physics']:>8.1%} "
+              f"{r['share_render']:>8.1%} {r['share_likelihood']:>8.1%} {r['share_driver']:>8.1%}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
