@@ -27,7 +27,7 @@ export RERUN_ANALYTICS := false
 
 SYSTEM_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri libopengl0 libgomp1 libusb-1.0-0
 
-.PHONY: help system-deps venv sample-data dataset run-job eval test bench clean
+.PHONY: help system-deps venv sample-data dataset run-job eval compare report test bench clean
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | awk -F':.*?## ' '{printf "  %-18s %s\n", $$1, $$2}'
@@ -63,8 +63,20 @@ run-job: $(STAMP) ## estimate poses: DATASET=dir (default: the sample dataset) O
 	$(PY) -m jobs.estimate_poses --dataset $(or $(DATASET),$(SAMPLE)) --out $(OUT) --split $(SPLIT) \
 	  --method $(METHOD) --seed $(SEED) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS)
 
-eval: $(STAMP) ## pose accuracy per category from OUT's BOP CSV: DATASET=dir OUT=dir METHOD
+eval: $(STAMP) ## evaluate a run's BOP CSV per category/role (errors, plausibility): DATASET OUT METHOD
 	$(PY) -m jobs.evaluate_poses --dataset $(or $(DATASET),$(SAMPLE)) --out $(OUT) --method $(METHOD) --split $(SPLIT)
+
+METHODS ?= pipf pimcpf pimcmc pf icp
+compare: $(STAMP) ## run every method of METHODS on DATASET into OUT/<method>/, then the report
+	@if [ -z "$(DATASET)" ]; then $(MAKE) --no-print-directory sample-data; fi
+	for m in $(METHODS); do \
+	  $(PY) -m jobs.estimate_poses --dataset $(or $(DATASET),$(SAMPLE)) --out $(OUT)/$$m --split $(SPLIT) \
+	    --method $$m --seed $(SEED) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS); \
+	done
+	$(MAKE) --no-print-directory report DATASET=$(or $(DATASET),$(SAMPLE)) OUT=$(OUT)
+
+report: $(STAMP) ## Table I for every method in OUT/<method>/ beside the paper, with plots: DATASET OUT
+	$(PY) -m jobs.report --dataset $(or $(DATASET),$(SAMPLE)) --out $(OUT)
 
 test: $(STAMP) ## run the test suite (real pybullet, pyrender/EGL, 2-worker Ray)
 	$(PY) -m pytest -q $(ARGS)

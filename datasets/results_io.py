@@ -47,6 +47,31 @@ def load_all_estimates(out_dir: str | os.PathLike) -> list[dict]:
     return rows
 
 
+def traces_path(out_dir: str | os.PathLike, scene_id: int, im_id: int) -> Path:
+    """``OUT/traces/<scene_id:06d>_<im_id:06d>.parquet``."""
+    return Path(out_dir) / "traces" / f"{scene_id:06d}_{im_id:06d}.parquet"
+
+
+def save_traces(path: str | os.PathLike, rows: list[dict]) -> None:
+    """Write one image's per-iteration rows (schemas.traces), atomically."""
+    from schemas.traces import TRACES_SCHEMA
+
+    table = pa.table({f.name: pa.array([r[f.name] for r in rows], type=f.type) for f in TRACES_SCHEMA},
+                     schema=TRACES_SCHEMA)
+    with atomic.atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
+
+
+def load_traces(path: str | os.PathLike) -> list[dict]:
+    """Read one image's per-iteration rows."""
+    from schemas.traces import TRACES_SCHEMA
+
+    table = pq.read_table(path)
+    if not table.schema.equals(TRACES_SCHEMA, check_metadata=False):
+        raise ValueError(f"{path}: schema {table.schema} is not the traces schema")
+    return table.to_pylist()
+
+
 BOP_HEADER = ["scene_id", "im_id", "obj_id", "score", "R", "t", "time"]
 
 

@@ -32,22 +32,40 @@ from schemas import estimates as S
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
-# Method name -> how it changes the filter. (More methods: issue "Variants, baselines".)
 METHODS = {
-    "pipf": {"project": True},  # physics-informed particle filter (the paper's PI-PF)
-    "pf": {"project": False},  # the same filter without physical projection (ablation)
+    "pipf": "physics-informed particle filter (the paper's PI-PF)",
+    "pimcpf": "PI-PF with projected Metropolis-Hastings moves on each particle (PI-MCPF)",
+    "pimcmc": "single-site Metropolis-Hastings chains with physical projection (PI-MCMC)",
+    "pf": "the same particle filter without physical projection (ablation)",
+    "icp": "greedy ICP registration of the box models to the observed points (baseline)",
 }
+MCPF_STEPS = 2  # PI-MCPF: MH moves per particle per iteration
+MCMC_CHAINS = 4  # PI-MCMC: independent chains
 
 
 def build_config(method: str, seed: int, particles: int | None, iterations: int | None) -> EstimatorConfig:
-    """The run's configuration: defaults, then the method, then the budget options."""
+    """The run's configuration: defaults, then the budget, then the method.
+
+    Every method but ``icp`` spends the same budget, ``particles x (iterations + 1)``
+    particle evaluations (when it does not converge earlier): PI-MCPF runs
+    ``particles / (1 + MCPF_STEPS)`` particles, PI-MCMC ``MCMC_CHAINS`` chains of
+    ``particles / MCMC_CHAINS`` evaluations per iteration.
+    """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose from {sorted(METHODS)}")
-    f = replace(FilterConfig(), **METHODS[method])
-    if particles is not None:
-        f = replace(f, n_particles=particles)
-    if iterations is not None:
-        f = replace(f, max_iterations=iterations, min_iterations=min(f.min_iterations, iterations))
+    f = FilterConfig()
+    n = particles if particles is not None else f.n_particles
+    T = iterations if iterations is not None else f.max_iterations
+    f = replace(f, n_particles=n, max_iterations=T, min_iterations=min(f.min_iterations, T))
+    if method == "pf":
+        f = replace(f, project=False)
+    elif method == "pimcpf":
+        f = replace(f, n_particles=max(2, round(n / (1 + MCPF_STEPS))), mcmc_steps=MCPF_STEPS)
+    elif method == "pimcmc":
+        chains = min(MCMC_CHAINS, n)
+        f = replace(f, n_particles=chains, mcmc_steps=max(1, n // chains - 1), resample=False)
+    elif method == "icp":
+        f = replace(f, n_particles=1, max_iterations=0, min_iterations=0, project=False)
     return EstimatorConfig(method=method, seed=seed, filter=f)
 
 
@@ -73,6 +91,21 @@ def result_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list
                      S.SETTLED: bool(job.filter.best_settled), S.ITERATIONS: int(job.filter.iteration),
                      S.EVALUATIONS: int(job.filter.n_evaluations), S.CONVERGED: bool(job.filter.converged),
                      S.PLANE_ESTIMATED: bool(job.record.plane_estimated)})
+    return rows
+
+
+def trace_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list[dict]:
+    """Per-iteration convergence rows of a finished image (schemas.traces)."""
+    from schemas import traces as TR
+
+    rows = []
+    for it in result.job.filter.history:
+        rows.append({TR.SCENE_ID: result.key.scene_id, TR.IM_ID: result.key.im_id, TR.METHOD: config.method,
+                     TR.ITERATION: it.iteration, TR.EVALUATIONS: int(it.evaluations),
+                     TR.BEST_LOGLIK: float(it.best_loglik), TR.ITER_BEST_LOGLIK: float(np.max(it.loglik)),
+                     TR.ITER_MEAN_LOGLIK: float(np.mean(it.loglik)), TR.BEST_STATE: it.best_state.reshape(-1).tolist(),
+                     TR.BETA: float(it.beta), TR.ESS: float(it.ess), TR.SIGMA_POS: float(it.sigma_pos_m),
+                     TR.SIGMA_ROT: float(it.sigma_rot_rad)})
     return rows
 
 
@@ -161,6 +194,8 @@ def run(dataset_dir: str, out_dir: str, config: EstimatorConfig, split: str = "t
         if result.status == S.STATUS_OK:
             rows_by_key[result.key] = rows
             job = result.job
+            results_io.save_traces(results_io.traces_path(out, result.key.scene_id, result.key.im_id),
+                                   trace_rows(result, config))
             recording.write_image_recording(
                 recording.recording_path(out, result.key.scene_id, result.key.im_id),
                 f"{dataset.name}-{split}-{result.key.name}-{config.method}-seed{config.seed}", job, result)
@@ -193,7 +228,8 @@ def run(dataset_dir: str, out_dir: str, config: EstimatorConfig, split: str = "t
                     "evaluations": evaluations,
                     "evaluations_per_s": evaluations / wall if wall > 0 and evaluations else None,
                     "worker_split_s": timing},
-        "outputs": {"estimates": "estimates/", "bop_csv": str(csv_path.relative_to(out)), "recordings": "recordings/"},
+        "outputs": {"estimates": "estimates/", "bop_csv": str(csv_path.relative_to(out)), "recordings": "recordings/",
+                    "traces": "traces/"},
     }
     atomic.write_json(out / "run.json", summary)
     return summary
@@ -206,7 +242,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dataset", required=True, help="BOP-format dataset directory (FORMATS.md)")
     ap.add_argument("--out", required=True, help="output directory")
     ap.add_argument("--split", default="test")
-    ap.add_argument("--method", default="pipf", choices=sorted(METHODS))
+    ap.add_argument("--method", default="pipf", choices=sorted(METHODS),
+                    help="; ".join(f"{k}: {v}" for k, v in METHODS.items()))
     ap.add_argument("--seed", type=int, default=0, help="the run's seed (per-image streams derive from it)")
     ap.add_argument("--workers", type=int, default=None, help="Ray actors (default: the CPUs Ray sees)")
     ap.add_argument("--in-flight", type=int, default=None, help="images under way at once (default: 2 x workers)")

@@ -18,6 +18,7 @@ from datasets.bop_io import DatasetError
 from datasets.dataset import Dataset, ImageKey, ImageRecord, ObjectModel
 from pipeline import camera, seeding
 from pipeline.config import EstimatorConfig
+from pipeline.icp import RegistrationEstimator
 from pipeline.particle_filter import ParticleFilter
 from pipeline.poses import pose7_to_matrix, transform_points
 from workers.evaluator import SceneContext
@@ -111,7 +112,11 @@ def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, mode
     pts = points_world[above]
     if len(pts) > MAX_PROPOSAL_POINTS:
         pts = pts[seeding.stream(seed, _SUBSAMPLE_STREAM).choice(len(pts), MAX_PROPOSAL_POINTS, replace=False)]
-    job = ImageJob(key, record, instance_models, ctx, ParticleFilter(config.filter, pts, half, seed), pts, t0)
+    if config.method == "icp":
+        estimator = RegistrationEstimator(config.filter, pts, half, seed, record.T_world_cam[:3, 3])
+    else:
+        estimator = ParticleFilter(config.filter, pts, half, seed)
+    job = ImageJob(key, record, instance_models, ctx, estimator, pts, t0)
     job.timings["driver_s"] += time.perf_counter() - t0
     return job
 
@@ -124,11 +129,17 @@ def shard_bounds(n: int, n_shards: int) -> list[tuple[int, int]]:
 
 
 def merge_shards(results: list[dict]) -> dict:
-    """Concatenate shard results (in shard order) and add up their timings."""
-    out = {k: np.concatenate([r[k] for r in results]) for k in ("states", "loglik", "settled")}
-    for k in ("physics_s", "render_s", "likelihood_s"):
-        out[k] = float(sum(r[k] for r in results))
+    """Concatenate shard results (in shard order) and add up their counts and timings."""
+    keys = ("states", "loglik", "settled", "best_states", "best_loglik", "best_settled")
+    out = {k: np.concatenate([r[k] for r in results]) for k in keys}
+    for k in ("physics_s", "render_s", "likelihood_s", "evaluations", "accepted"):
+        out[k] = sum(r[k] for r in results)
     return out
+
+
+def shard_moves(moves: dict | None, a: int, b: int) -> dict | None:
+    """The MH-move request of particles ``a:b`` (their seeds travel with them)."""
+    return None if moves is None else {**moves, "seeds": moves["seeds"][a:b]}
 
 
 def apply_results(job: ImageJob, merged: dict) -> None:
@@ -136,7 +147,9 @@ def apply_results(job: ImageJob, merged: dict) -> None:
     t0 = time.perf_counter()
     for k in ("physics_s", "render_s", "likelihood_s"):
         job.timings[k] += merged[k]
-    job.filter.update(merged["states"], merged["loglik"], merged["settled"])
+    job.filter.update(merged["states"], merged["loglik"], merged["settled"], merged["evaluations"],
+                      merged["best_states"], merged["best_loglik"], merged["best_settled"])
+    job.timings["accepted"] = job.timings.get("accepted", 0) + merged["accepted"]
     job.timings["driver_s"] += time.perf_counter() - t0
 
 
@@ -154,11 +167,12 @@ def error_result(key: ImageKey, err: Exception, t_start: float) -> ImageResult:
     return ImageResult(key, "error", reason=reason, wall_s=time.perf_counter() - t_start)
 
 
-def _proposals(job: ImageJob) -> np.ndarray:
+def _proposals(job: ImageJob) -> tuple[np.ndarray, dict | None]:
     t0 = time.perf_counter()
     p = job.filter.proposals()
+    moves = job.filter.move_request()
     job.timings["driver_s"] += time.perf_counter() - t0
-    return p
+    return p, moves
 
 
 def run_serial(dataset: Dataset, keys: Iterable[ImageKey], config: EstimatorConfig, evaluator,
@@ -171,8 +185,8 @@ def run_serial(dataset: Dataset, keys: Iterable[ImageKey], config: EstimatorConf
         try:
             job = prepare_image(dataset, key, config, models)
             while not job.filter.done:
-                particles = _proposals(job)
-                apply_results(job, merge_shards([evaluator.evaluate(job.context, particles, project)]))
+                particles, moves = _proposals(job)
+                apply_results(job, merge_shards([evaluator.evaluate(job.context, particles, project, moves)]))
                 if on_iteration:
                     on_iteration(job)
             yield finish_image(job)
@@ -200,12 +214,13 @@ def run_ray(dataset: Dataset, keys: Iterable[ImageKey], config: EstimatorConfig,
 
     def submit(slot: int) -> None:
         st = active[slot]
-        particles = _proposals(st["job"])
+        particles, moves = _proposals(st["job"])
         bounds = shard_bounds(len(particles), len(actors))
         st["results"], st["missing"] = [None] * len(bounds), len(bounds)
         for i, (a, b) in enumerate(bounds):
             actor = actors[(slot + i) % len(actors)]
-            pending[actor.evaluate.remote(st["ctx_ref"], particles[a:b], project)] = (slot, i)
+            ref = actor.evaluate.remote(st["ctx_ref"], particles[a:b], project, shard_moves(moves, a, b))
+            pending[ref] = (slot, i)
 
     while True:
         while not exhausted and len(active) < in_flight:

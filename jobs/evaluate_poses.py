@@ -1,10 +1,14 @@
-"""Pose-estimation accuracy per scene category from a BOP results CSV and the dataset's ground truth.
+"""Evaluation of pose estimates read from a BOP results CSV, so it works on any method's output.
 
     python -m jobs.evaluate_poses --dataset DATASET --out OUT [--method pipf]
 
-Position error (cm) and rotation error (deg, modulo each model's discrete symmetries) per
-category and per object role (from ``dataset_info.json`` when the generator wrote it),
-written to ``OUT/eval/<method>.json`` and printed as a table.
+Per category and per object role (from ``dataset_info.json`` when the generator wrote it):
+position error (cm) and roll / pitch / yaw error (deg) as mean and variance, as in the
+paper's Table I, against the ground-truth rotation closest to the estimate among the
+model's symmetries; the symmetric geodesic rotation error; ADD-S; the share within 1 cm and
+5 degrees; physical plausibility of each estimated scene (largest penetration, displacement
+after 1 s of simulation, unsupported objects); wall time and particle evaluations per image.
+Writes ``OUT/eval/<method>.json`` and prints the table.
 """
 
 from __future__ import annotations
@@ -15,71 +19,177 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.spatial import cKDTree
 
 from datasets import atomic, bop_io, results_io
-from datasets.dataset import Dataset
-from pipeline.symmetry import symmetric_rotation_error
+from datasets.dataset import Dataset, ImageKey
+from pipeline.config import PhysicsConfig
+from pipeline.icp import box_surface_points
+from pipeline.poses import geodesic_angle, make_transform, matrix_to_pose7, matrix_to_rpy
+from pipeline.symmetry import closest_symmetric_rotation
+
+UNSUPPORTED_GAP_M = 0.005  # an object farther than this from everything else floats
 
 
-def evaluate(dataset_dir: str, out_dir: str, method: str = "pipf", split: str = "test") -> dict:
-    """Per-instance errors and per-category / per-role means."""
+def add_s(points_model: np.ndarray, T_est: np.ndarray, T_gt: np.ndarray) -> float:
+    """ADD-S (m): mean distance from each ground-truth model point to the nearest estimated one."""
+    est = points_model @ T_est[:3, :3].T + T_est[:3, 3]
+    gt = points_model @ T_gt[:3, :3].T + T_gt[:3, 3]
+    return float(np.mean(cKDTree(est).query(gt)[0]))
+
+
+def _model_points(model) -> np.ndarray:
+    if model.is_box:
+        return box_surface_points(model.half_extents, 0.01)[0]
+    return model.vertices
+
+
+def match_instances(est: list[dict], gt: list) -> list[tuple[int, int]]:
+    """(estimate index, ground-truth index) pairs: same obj_id, nearest translations (Hungarian)."""
+    pairs = []
+    for obj_id in {g.obj_id for g in gt}:
+        gi = [i for i, g in enumerate(gt) if g.obj_id == obj_id]
+        ei = [i for i, e in enumerate(est) if e["obj_id"] == obj_id]
+        if not ei:
+            continue
+        cost = np.array([[np.linalg.norm(est[e]["t_m"] - gt[g].t_m2c_m) for g in gi] for e in ei])
+        rows, cols = linear_sum_assignment(cost)
+        pairs += [(ei[r], gi[c]) for r, c in zip(rows, cols)]
+    return pairs
+
+
+def _summary(group: list[dict]) -> dict:
+    if not group:
+        return {"n": 0}
+    a = {k: np.array([x[k] for x in group]) for k in group[0] if isinstance(group[0][k], (float, int, bool))}
+    p, r = a["position_error_cm"], a["rotation_error_deg"]
+    return {
+        "n": len(group),
+        "position_cm_mean": float(p.mean()), "position_cm_var": float(p.var()), "position_cm_median": float(np.median(p)),
+        **{f"{k}_deg_{s}": float(f(a[f"{k}_error_deg"])) for k in ("roll", "pitch", "yaw")
+           for s, f in (("mean", np.mean), ("var", np.var))},
+        "rotation_deg_mean": float(r.mean()), "rotation_deg_median": float(np.median(r)),
+        "add_s_mm_mean": float(a["add_s_mm"].mean()),
+        "within_1cm_5deg": float(np.mean((p < 1.0) & (r < 5.0))),
+    }
+
+
+def evaluate(dataset_dir: str, out_dir: str, method: str = "pipf", split: str = "test",
+             plausibility: bool = True) -> dict:
+    """Evaluate ``OUT/bop/<method>_<dataset>-<split>.csv`` against the dataset's ground truth."""
     ds = Dataset(dataset_dir, split)
-    info = json.loads((ds.root / "dataset_info.json").read_text()) if (ds.root / "dataset_info.json").exists() else {}
-    scenes = info.get("scenes", {})
-    rows = results_io.load_bop_csv(results_io.bop_csv_path(out_dir, method, ds.name, split))
+    info_path = ds.root / "dataset_info.json"
+    scenes = json.loads(info_path.read_text()).get("scenes", {}) if info_path.exists() else {}
+    csv_path = results_io.bop_csv_path(out_dir, method, ds.name, split)
+    rows = results_io.load_bop_csv(csv_path)
     by_image: dict = {}
     for r in rows:
         by_image.setdefault((r["scene_id"], r["im_id"]), []).append(r)
-    instances = []
+    world = None
+    if plausibility:
+        from workers.physics import PhysicsWorld, body_spec_from_model
+
+        world = PhysicsWorld(PhysicsConfig(max_time_s=1.0, min_time_s=1.0))
+    instances, images = [], []
+    models: dict = {}
     for (scene_id, im_id), est in sorted(by_image.items()):
-        gt = bop_io.load_scene_gt(ds.scene_dir(scene_id) / "scene_gt.json").get(im_id, [])
+        rec = ds.load_image(ImageKey(scene_id, im_id))
         meta = scenes.get(str(scene_id), {})
-        used = set()
-        for gi, g in enumerate(gt):
-            cands = [i for i, e in enumerate(est) if e["obj_id"] == g.obj_id and i not in used]
-            if not cands:
-                continue
-            i = min(cands, key=lambda i: np.linalg.norm(est[i]["t_m"] - g.t_m2c_m))
-            used.add(i)
-            model = ds.load_model(g.obj_id)
+        roles = meta.get("roles", ["object"] * len(rec.gt))
+        for e in est:
+            if e["obj_id"] not in models:
+                models[e["obj_id"]] = ds.load_model(e["obj_id"])
+        for ei, gi in match_instances(est, rec.gt):
+            e, g, model = est[ei], rec.gt[gi], models[est[ei]["obj_id"]]
             syms = np.array([np.eye(3)] + [s[:3, :3] for s in model.symmetries])
+            R_gt_sym = closest_symmetric_rotation(e["R"], g.R_m2c, syms)
+            Rw = rec.T_world_cam[:3, :3]
+            # roll/pitch/yaw of the world-frame rotation taking the truth to the estimate
+            d_rpy = np.degrees(np.abs(matrix_to_rpy((Rw @ e["R"]) @ (Rw @ R_gt_sym).T)))
+            T_est, T_gt = make_transform(e["R"], e["t_m"]), g.T_cam_obj
             instances.append({
                 "scene_id": scene_id, "im_id": im_id, "obj_id": g.obj_id,
-                "category": meta.get("category", "all"),
-                "role": meta.get("roles", ["object"] * len(gt))[gi],
-                "position_error_cm": float(np.linalg.norm(est[i]["t_m"] - g.t_m2c_m) * 100),
-                "rotation_error_deg": float(np.degrees(symmetric_rotation_error(est[i]["R"], g.R_m2c, syms))),
-                "time_s": est[i]["time"]})
-    def summarize(group):
-        p = np.array([x["position_error_cm"] for x in group])
-        r = np.array([x["rotation_error_deg"] for x in group])
-        return {"n": len(group), "position_cm_mean": float(p.mean()), "position_cm_var": float(p.var()),
-                "position_cm_median": float(np.median(p)), "rotation_deg_mean": float(r.mean()),
-                "rotation_deg_median": float(np.median(r)),
-                "within_1cm_5deg": float(np.mean((p < 1) & (r < 5)))}
+                "category": meta.get("category", "all"), "role": roles[gi],
+                "position_error_cm": float(np.linalg.norm(e["t_m"] - g.t_m2c_m) * 100),
+                "roll_error_deg": float(d_rpy[0]), "pitch_error_deg": float(d_rpy[1]), "yaw_error_deg": float(d_rpy[2]),
+                "rotation_error_deg": float(np.degrees(geodesic_angle(e["R"], R_gt_sym))),
+                "add_s_mm": add_s(_model_points(model), T_est, T_gt) * 1000})
+        image = {"scene_id": scene_id, "im_id": im_id, "category": meta.get("category", "all"),
+                 "time_s": est[0]["time"]}
+        est_path = results_io.estimates_path(out_dir, scene_id, im_id)
+        if est_path.exists():
+            er = results_io.load_estimates(est_path)
+            image["evaluations"] = int(er[0]["evaluations"] or 0)
+            image["iterations"] = int(er[0]["iterations"] or 0)
+        if world is not None:
+            states = np.stack([matrix_to_pose7(rec.T_world_cam @ make_transform(e["R"], e["t_m"])) for e in est])
+            world.set_bodies([body_spec_from_model(models[e["obj_id"]]) for e in est])
+            pen = world.penetration_depths(states)
+            gaps = world.support_gaps(states)
+            after, _, _ = world.project(states)
+            disp = np.linalg.norm(after[:, :3] - states[:, :3], axis=1)
+            image.update({"max_penetration_mm": float(pen.max() * 1000), "max_displacement_mm": float(disp.max() * 1000),
+                          "unsupported": int(np.count_nonzero(gaps > UNSUPPORTED_GAP_M))})
+        images.append(image)
+    if world is not None:
+        world.close()
+
+    def image_summary(group):
+        out = {"images": len(group), "time_s_mean": float(np.mean([x["time_s"] for x in group]))}
+        if group and "evaluations" in group[0]:
+            out["evaluations_mean"] = float(np.mean([x["evaluations"] for x in group]))
+        if group and "max_penetration_mm" in group[0]:
+            out.update({
+                "max_penetration_mm_mean": float(np.mean([x["max_penetration_mm"] for x in group])),
+                "displacement_1s_mm_mean": float(np.mean([x["max_displacement_mm"] for x in group])),
+                "unsupported_objects": int(sum(x["unsupported"] for x in group)),
+                "implausible_images": int(sum(x["max_penetration_mm"] > 5 or x["max_displacement_mm"] > 10
+                                              or x["unsupported"] > 0 for x in group))})
+        return out
+
     cats = sorted({x["category"] for x in instances})
-    report = {"method": method, "instances": instances,
-              "by_category": {c: summarize([x for x in instances if x["category"] == c]) for c in cats},
-              "by_role": {k: summarize([x for x in instances if x["role"] == k])
-                          for k in sorted({x["role"] for x in instances})},
-              "all": summarize(instances) if instances else {}}
+    report = {
+        "method": method, "dataset": ds.name, "split": split, "csv": str(csv_path),
+        "by_category": {c: {**_summary([x for x in instances if x["category"] == c]),
+                            **image_summary([x for x in images if x["category"] == c])} for c in cats},
+        "by_role": {k: _summary([x for x in instances if x["role"] == k]) for k in sorted({x["role"] for x in instances})},
+        "all": {**_summary(instances), **image_summary(images)},
+        "instances": instances, "images": images,
+    }
     atomic.write_json(Path(out_dir) / "eval" / f"{method}.json", report)
     return report
+
+
+def format_table(report: dict) -> str:
+    """The report as a plain-text table."""
+    head = f"{'group':<16} {'n':>3} {'pos cm':>7} {'var':>6} {'roll':>6} {'pitch':>6} {'yaw':>6} {'geo deg':>7} " \
+           f"{'ADD-S mm':>8} {'<1cm5d':>6} {'pen mm':>6} {'disp mm':>7} {'float':>5}"
+    lines = [head]
+    groups = [(f"[{k}]", v) for k, v in report["by_category"].items()] + list(report["by_role"].items()) + \
+        [("ALL", report["all"])]
+    for name, s in groups:
+        if not s.get("n"):
+            continue
+        plaus = (f"{s['max_penetration_mm_mean']:>6.1f} {s['displacement_1s_mm_mean']:>7.1f} {s['unsupported_objects']:>5}"
+                 if "max_penetration_mm_mean" in s else "")
+        lines.append(f"{name:<16} {s['n']:>3} {s['position_cm_mean']:>7.2f} {s['position_cm_var']:>6.1f} "
+                     f"{s['roll_deg_mean']:>6.1f} {s['pitch_deg_mean']:>6.1f} {s['yaw_deg_mean']:>6.1f} "
+                     f"{s['rotation_deg_mean']:>7.1f} {s['add_s_mm_mean']:>8.1f} {s['within_1cm_5deg']:>6.0%} {plaus}")
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Command line."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--dataset", required=True)
-    ap.add_argument("--out", required=True)
+    ap.add_argument("--out", required=True, help="the estimation job's output directory")
     ap.add_argument("--method", default="pipf")
     ap.add_argument("--split", default="test")
+    ap.add_argument("--no-plausibility", action="store_true", help="skip the physics checks")
     a = ap.parse_args(argv)
-    rep = evaluate(a.dataset, a.out, a.method, a.split)
-    print(f"{'group':<16} {'n':>3} {'pos cm mean':>11} {'median':>7} {'rot deg mean':>12} {'median':>7} {'<1cm&5deg':>9}")
-    for name, s in list(rep["by_category"].items()) + list(rep["by_role"].items()) + [("ALL", rep["all"])]:
-        print(f"{name:<16} {s['n']:>3} {s['position_cm_mean']:>11.2f} {s['position_cm_median']:>7.2f} "
-              f"{s['rotation_deg_mean']:>12.1f} {s['rotation_deg_median']:>7.1f} {s['within_1cm_5deg']:>9.0%}")
+    rep = evaluate(a.dataset, a.out, a.method, a.split, plausibility=not a.no_plausibility)
+    print(format_table(rep))
     return 0
 
 

@@ -37,6 +37,7 @@ class FilterConfig:
     """Physics-informed particle filter (PI-PF) and its variants."""
 
     n_particles: int = 64  # particles (scene hypotheses) per iteration
+    initial_factor: int = 4  # the initial iteration draws this many times more (the search starts wide)
     max_iterations: int = 30  # iterations after the initial one
     min_iterations: int = 8  # never stop before this many
     patience: int = 6  # converged: best log-likelihood improved by < tol over this many iterations
@@ -50,13 +51,21 @@ class FilterConfig:
     #                          this share of the particles' effective sample size
     move_fraction: float = 0.5  # each object of a particle moves with this probability (at least one does)
     jump_prob: float = 0.15  # a moving object is re-placed at observed points its neighbours leave unexplained
-    flip_prob: float = 0.1  # ... or turned onto a random face ...
+    flip_prob: float = 0.1  # ... or turned onto a random face (sometimes tilted, to lean on a neighbour) ...
     turn_prob: float = 0.1  # ... or turned 90 degrees about the vertical, else diffused
+    swap_prob: float = 0.1  # a particle's move swaps the places of two of its objects instead
     hidden_prob: float = 0.2  # a placement puts the object beneath the observed surface (a hidden support)
+    tilt_prob: float = 0.25  # a placement or flip tilts the object 15-60 degrees (it may lean on a neighbour)
     explain_tol_m: float = 0.01  # an observed point within this of an object is explained by it
     above_plane_m: float = 0.01  # observed points this far above the support plane seed initial particles
+    refine_iterations: int = 12  # after the filter: pattern-search iterations on the best scene (0 = off) ...
+    refine_step_m: float = 0.008  # ... starting with these steps, halved whenever no move improves ...
+    refine_step_rad: float = 0.08
+    refine_min_step_m: float = 0.0005  # ... until below these
     project: bool = True  # physical projection on (PI-PF) or off (plain PF, the ablation)
-    mcmc_steps: int = 0  # PI-MCPF: Metropolis-Hastings moves with projection per particle per iteration
+    resample: bool = True  # False: particles are independent MH chains (PI-MCMC), never resampled
+    mcmc_steps: int = 0  # Metropolis-Hastings moves (each projected) per particle per iteration:
+    #                      PI-MCPF inside the filter, PI-MCMC's chain length per iteration
 
 
 @dataclass(frozen=True)

@@ -53,3 +53,37 @@ def log_likelihood(rendered_m: np.ndarray, observed_m: np.ndarray, sigma_m: floa
     (...,) float64
     """
     return -pixel_weight * depth_ssd(rendered_m, observed_m, clip_m) / (2.0 * sigma_m * sigma_m)
+
+
+def out_of_view_log_penalty(centres_cam: np.ndarray, radii_m: np.ndarray, intr, sigma_m: float, clip_m: float,
+                            pixel_weight: float = 1.0) -> float:
+    """Log-likelihood charge for objects outside the compared window.
+
+    An object rendered outside the window would otherwise cost nothing; it is charged as if
+    the part of its image outside the window disagreed by ``clip_m`` everywhere: its image is
+    approximated by the square of side ``2 f r / z`` around its projected centre.
+
+    Parameters
+    ----------
+    centres_cam : (m, 3) float64
+        Object centres in the camera frame (m).
+    radii_m : (m,) float64
+        Object radii (half diagonals, m).
+    intr : pipeline.camera.Intrinsics
+        The window's intrinsics.
+
+    Returns
+    -------
+    float (<= 0)
+    """
+    c = np.asarray(centres_cam, dtype=np.float64)
+    z = np.maximum(c[:, 2], 1e-3)
+    u = intr.fx * c[:, 0] / z + intr.cx
+    v = intr.fy * c[:, 1] / z + intr.cy
+    half = intr.fx * np.asarray(radii_m) / z
+    side = 2.0 * half
+    inside_u = np.clip(np.minimum(u + half, intr.width) - np.maximum(u - half, 0.0), 0.0, None)
+    inside_v = np.clip(np.minimum(v + half, intr.height) - np.maximum(v - half, 0.0), 0.0, None)
+    outside_px = side * side - inside_u * inside_v
+    outside_px = np.where(c[:, 2] > 1e-3, outside_px, side * side)
+    return float(-pixel_weight * np.sum(outside_px) * clip_m * clip_m / (2.0 * sigma_m * sigma_m))

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline import diffusion, proposals, resampling, seeding
+from pipeline import diffusion, proposals, refinement, resampling, seeding
 from pipeline.config import FilterConfig
 
 _MOVE_STREAM = 0  # sub-stream tags of an image's seed sequence
@@ -34,6 +34,15 @@ class IterationRecord:
     ess: float  # effective sample size of the tempered weights
     sigma_pos_m: float  # diffusion that produced these particles (0 for the initial set)
     sigma_rot_rad: float
+    best_state: np.ndarray | None = None  # (m, 7) most likely scene so far
+    evaluations: int = 0  # particle evaluations so far
+
+
+def _subset(rec: IterationRecord, keep: np.ndarray) -> IterationRecord:
+    """The record restricted to particles ``keep``."""
+    from dataclasses import replace
+
+    return replace(rec, particles=rec.particles[keep], loglik=rec.loglik[keep], settled=rec.settled[keep])
 
 
 class ParticleFilter:
@@ -63,8 +72,8 @@ class ParticleFilter:
         cfg = config
         self._initial = np.stack([
             proposals.propose_scene(self.points, self.half_extents, seeding.stream(seed, _INIT_STREAM, i),
-                                    cfg.hidden_prob, cfg.explain_tol_m)
-            for i in range(cfg.n_particles)])
+                                    cfg.hidden_prob, cfg.explain_tol_m, cfg.tilt_prob)
+            for i in range(cfg.n_particles * cfg.initial_factor)])
         self.history: list[IterationRecord] = []
         self.best_state: np.ndarray | None = None
         self.best_loglik = -np.inf
@@ -72,16 +81,25 @@ class ParticleFilter:
         self.n_evaluations = 0
         self.converged = False
         self._pending_sigmas = (0.0, 0.0)
+        self.refining = False  # in the local-refinement phase after the filter
+        self.refine_done = config.refine_iterations <= 0
+        self._refine_steps = (config.refine_step_m, config.refine_step_rad)
+        self._refine_count = 0
 
     @property
     def n_particles(self) -> int:
-        """Particles per iteration."""
-        return self._initial.shape[0]
+        """Particles per iteration (the initial iteration has ``initial_factor`` times more)."""
+        return self.config.n_particles
+
+    @property
+    def filter_done(self) -> bool:
+        """True once the filter converged or ran out of iterations."""
+        return self.converged or self.iteration > self.config.max_iterations
 
     @property
     def done(self) -> bool:
-        """True once converged or out of iterations."""
-        return self.converged or self.iteration > self.config.max_iterations
+        """True once the filter and the refinement after it are over."""
+        return self.filter_done and self.refine_done
 
     def proposals(self) -> np.ndarray:
         """Particles (n, m, 7) to project and score in this iteration.
@@ -91,10 +109,23 @@ class ParticleFilter:
         mostly the annealed Gaussian diffusion, sometimes a data-driven re-placement or flip
         of one object (:func:`pipeline.proposals.perturb_scene`).
         """
-        if self.iteration == 0:
+        cfg = self.config
+        if self.filter_done:  # local refinement of the best scene
+            self.refining = True
             self._pending_sigmas = (0.0, 0.0)
+            return refinement.local_moves(self.best_state, *self._refine_steps)
+        if self.iteration == 0:
+            self._pending_sigmas = (cfg.sigma_pos_m, cfg.sigma_rot_rad) if cfg.mcmc_steps else (0.0, 0.0)
             return self._initial.copy()
+        if not cfg.resample and len(self.history) == 1 and len(self._initial) > self.n_particles:
+            # chains start from the best of the initial draws
+            keep = np.argsort(-self.history[0].loglik)[: self.n_particles]
+            self.history[0] = _subset(self.history[0], keep)
         prev = self.history[-1]
+        if not cfg.resample:  # PI-MCMC: each chain continues from where it stopped
+            self._pending_sigmas = diffusion.annealed_sigmas(self.iteration, cfg.sigma_pos_m, cfg.sigma_rot_rad,
+                                                             cfg.anneal, cfg.min_sigma_pos_m, cfg.min_sigma_rot_rad)
+            return prev.particles.copy()
         # Elitism: the best scene seen so far joins the pool it resamples from.
         pool = np.concatenate([prev.particles, self.best_state[None]])
         pool_ll = np.append(prev.loglik, self.best_loglik)
@@ -102,7 +133,6 @@ class ParticleFilter:
         w = resampling.normalized_weights(pool_ll, beta)
         idx = resampling.systematic_resample(w, seeding.stream(self.seed, _RESAMPLE_STREAM, self.iteration),
                                             self.n_particles)
-        cfg = self.config
         s_pos, s_rot = diffusion.annealed_sigmas(self.iteration, cfg.sigma_pos_m, cfg.sigma_rot_rad, cfg.anneal,
                                                  cfg.min_sigma_pos_m, cfg.min_sigma_rot_rad)
         self._pending_sigmas = (s_pos, s_rot)
@@ -110,10 +140,21 @@ class ParticleFilter:
             proposals.perturb_scene(pool[j], self.points, self.half_extents,
                                     seeding.stream(self.seed, _MOVE_STREAM, self.iteration, i), s_pos, s_rot,
                                     cfg.move_fraction, cfg.jump_prob, cfg.flip_prob, cfg.hidden_prob,
-                                    cfg.explain_tol_m, cfg.turn_prob)
+                                    cfg.explain_tol_m, cfg.turn_prob, cfg.tilt_prob, cfg.swap_prob)
             for i, j in enumerate(idx)])
 
-    def update(self, particles: np.ndarray, loglik: np.ndarray, settled: np.ndarray | None = None) -> IterationRecord:
+    def move_request(self) -> dict | None:
+        """The per-particle MH moves the evaluator must run after projecting this iteration's
+        proposals (PI-MCPF, PI-MCMC), with one seed per particle; None for the plain filter."""
+        if not self.config.mcmc_steps or self.iteration == 0 or self.refining:  # those are only scored
+            return None
+        return {"steps": int(self.config.mcmc_steps), "sigma_pos_m": self._pending_sigmas[0],
+                "sigma_rot_rad": self._pending_sigmas[1],
+                "seeds": seeding.particle_seeds(self.seed, self.iteration, self.n_particles)}
+
+    def update(self, particles: np.ndarray, loglik: np.ndarray, settled: np.ndarray | None = None,
+               n_evaluations: int | None = None, best_states: np.ndarray | None = None,
+               best_loglik: np.ndarray | None = None, best_settled: np.ndarray | None = None) -> IterationRecord:
         """Take this iteration's scored particles.
 
         Parameters
@@ -123,21 +164,36 @@ class ParticleFilter:
         loglik : (n,) float64
         settled : (n,) bool, optional
             Whether each projection came to rest.
+        n_evaluations : int, optional
+            Evaluations spent (default ``n``; more when MH moves ran).
+        best_states, best_loglik, best_settled : optional
+            The most likely state each particle's MH chain visited, (n, m, 7), (n,), (n,).
         """
         particles = np.asarray(particles, dtype=np.float64)
         loglik = np.asarray(loglik, dtype=np.float64)
         settled = np.ones(len(loglik), bool) if settled is None else np.asarray(settled, bool)
-        self.n_evaluations += len(loglik)
-        k = int(np.argmax(loglik))
+        self.n_evaluations += len(loglik) if n_evaluations is None else int(n_evaluations)
+        if best_states is None:
+            best_states, best_loglik, best_settled = particles, loglik, settled
+        k = int(np.argmax(best_loglik))
         previous_best = self.best_loglik
-        if loglik[k] > self.best_loglik:
-            self.best_loglik, self.best_state, self.best_settled = float(loglik[k]), particles[k].copy(), bool(settled[k])
+        if best_loglik[k] > self.best_loglik:
+            self.best_loglik, self.best_state = float(best_loglik[k]), np.array(best_states[k], dtype=np.float64)
+            self.best_settled = bool(best_settled[k])
+        if self.refining:
+            self._refine_count += 1
+            if not self.best_loglik > previous_best:
+                self._refine_steps = (self._refine_steps[0] / 2, self._refine_steps[1] / 2)
+            self.refine_done = (self._refine_count >= self.config.refine_iterations
+                                or self._refine_steps[0] < self.config.refine_min_step_m)
         beta = resampling.tempering_exponent(loglik, self.config.target_ess)
         ess = resampling.effective_sample_size(resampling.normalized_weights(loglik, beta))
         rec = IterationRecord(self.iteration, particles, loglik, settled, self.best_loglik, beta, ess,
-                              *self._pending_sigmas)
+                              *self._pending_sigmas, best_state=self.best_state.copy(),
+                              evaluations=self.n_evaluations)
         self.history.append(rec)
-        self._check_convergence(previous_best)
+        if not self.refining:
+            self._check_convergence(previous_best)
         self.iteration += 1
         return rec
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline import camera, likelihood
+from pipeline import camera, likelihood, mcmc
 from pipeline.config import LikelihoodConfig, PhysicsConfig
 from pipeline.poses import pose7_to_matrix
 from workers.physics import PhysicsWorld, body_spec_from_model
@@ -72,8 +72,9 @@ class ParticleEvaluator:
         prep = self._prepare(ctx)
         return self.renderer.render_depth(prep.scene, pose7_to_matrix(state))
 
-    def evaluate(self, ctx: SceneContext, particles: np.ndarray, project: bool = True) -> dict:
-        """Project, render and score a shard of particles.
+    def evaluate(self, ctx: SceneContext, particles: np.ndarray, project: bool = True,
+                 moves: dict | None = None) -> dict:
+        """Project, render and score a shard of particles, then run their MH moves if asked.
 
         Parameters
         ----------
@@ -81,38 +82,67 @@ class ParticleEvaluator:
         particles : (k, m, 7) float64
         project : bool
             Physical projection on (PI-PF) or off (plain PF).
+        moves : dict, optional
+            ``steps``, ``sigma_pos_m``, ``sigma_rot_rad`` and ``seeds`` ((k,) uint64, one per
+            particle of the shard): single-site Metropolis-Hastings moves, each projected
+            before its acceptance test (PI-MCPF, PI-MCMC).
 
         Returns
         -------
         dict
-            ``states`` (k, m, 7) projected poses, ``loglik`` (k,), ``settled`` (k,) bool, and
-            seconds spent in ``physics_s``, ``render_s``, ``likelihood_s``.
+            ``states`` (k, m, 7) projected poses (the chains' last states after moves),
+            ``loglik`` (k,), ``settled`` (k,) bool; ``best_states``, ``best_loglik``,
+            ``best_settled``: the most likely state each particle visited; ``evaluations``;
+            ``accepted`` (MH acceptances); and seconds in ``physics_s``, ``render_s``,
+            ``likelihood_s``.
         """
         prep = self._prepare(ctx)
         if self.physics.config != ctx.physics:
             self.physics.config = ctx.physics
         particles = np.asarray(particles, dtype=np.float64)
         k = len(particles)
-        states = np.empty_like(particles)
-        settled = np.ones(k, bool)
-        loglik = np.empty(k)
-        t_phys = t_render = t_lik = 0.0
         lk = ctx.likelihood
         self.physics.set_bodies(prep.specs)
-        for i in range(k):
+        clock = {"physics_s": 0.0, "render_s": 0.0, "likelihood_s": 0.0}
+        T_cam_world = np.linalg.inv(ctx.T_world_cam)
+        radii = np.array([0.5 * np.linalg.norm(m.size) for m in ctx.models])
+
+        def score(state: np.ndarray):
             t0 = time.perf_counter()
             if project:
-                states[i], settled[i], _ = self.physics.project(particles[i])
+                state, ok, _ = self.physics.project(state)
             else:
-                states[i] = particles[i]
+                ok = True
             t1 = time.perf_counter()
-            depth = self.renderer.render_depth(prep.scene, pose7_to_matrix(states[i]))
+            depth = self.renderer.render_depth(prep.scene, pose7_to_matrix(state))
             t2 = time.perf_counter()
-            loglik[i] = likelihood.log_likelihood(depth, ctx.observed_depth_m, lk.sigma_m, lk.clip_m, lk.pixel_weight)
-            t3 = time.perf_counter()
-            t_phys, t_render, t_lik = t_phys + t1 - t0, t_render + t2 - t1, t_lik + t3 - t2
-        return {"states": states, "loglik": loglik, "settled": settled,
-                "physics_s": t_phys, "render_s": t_render, "likelihood_s": t_lik}
+            ll = float(likelihood.log_likelihood(depth, ctx.observed_depth_m, lk.sigma_m, lk.clip_m, lk.pixel_weight))
+            centres_cam = state[:, :3] @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+            ll += likelihood.out_of_view_log_penalty(centres_cam, radii, ctx.intrinsics, lk.sigma_m, lk.clip_m,
+                                                     lk.pixel_weight)
+            clock["physics_s"] += t1 - t0
+            clock["render_s"] += t2 - t1
+            clock["likelihood_s"] += time.perf_counter() - t2
+            return state, ll, bool(ok)
+
+        out = {"states": np.empty_like(particles), "loglik": np.empty(k), "settled": np.ones(k, bool)}
+        best = {"best_states": np.empty_like(particles), "best_loglik": np.empty(k), "best_settled": np.ones(k, bool)}
+        evaluations, accepted = 0, 0
+        for i in range(k):
+            state, ll, ok = score(particles[i])
+            evaluations += 1
+            b_state, b_ll, b_ok = state, ll, ok
+            if moves and moves["steps"] > 0:
+                chain = mcmc.metropolis_hastings(state, ll, ok, score, int(moves["steps"]),
+                                                 np.random.default_rng(int(moves["seeds"][i])),
+                                                 moves["sigma_pos_m"], moves["sigma_rot_rad"])
+                evaluations += int(moves["steps"])
+                accepted += chain["accepted"]
+                state, ll, ok = chain["state"], chain["loglik"], chain["settled"]
+                b_state, b_ll, b_ok = chain["best_state"], chain["best_loglik"], chain["best_settled"]
+            out["states"][i], out["loglik"][i], out["settled"][i] = state, ll, ok
+            best["best_states"][i], best["best_loglik"][i], best["best_settled"][i] = b_state, b_ll, b_ok
+        return {**out, **best, "evaluations": evaluations, "accepted": accepted, **clock}
 
     def settle_check(self, ctx: SceneContext, state: np.ndarray) -> dict:
         """Plausibility of one state (m, 7): penetration (m) per object and displacement (m)

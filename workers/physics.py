@@ -151,6 +151,26 @@ class PhysicsWorld:
                     depth[index[b]] = max(depth[index[b]], d)
         return depth
 
+    def support_gaps(self, states: np.ndarray, search_m: float = 0.05) -> np.ndarray:
+        """Distance (m) from each body to the nearest other body or the table at ``states``
+        (``search_m`` when nothing is that close): an object resting on something has ~0.
+
+        Returns
+        -------
+        (m,) float64
+        """
+        self._build()
+        self._set_states(states)
+        pb.performCollisionDetection(physicsClientId=self.client)
+        gaps = np.full(len(self.bodies), search_m)
+        for i, body in enumerate(self.bodies):
+            for other in range(pb.getNumBodies(physicsClientId=self.client)):
+                if other == body:
+                    continue
+                for cp in pb.getClosestPoints(body, other, search_m, physicsClientId=self.client):
+                    gaps[i] = min(gaps[i], max(cp[8], 0.0))
+        return gaps
+
     def close(self) -> None:
         """Disconnect the client."""
         if self.client is not None and pb.isConnected(self.client):

@@ -25,3 +25,15 @@ def test_log_likelihood_orders_hypotheses_and_batches():
     ll = likelihood.log_likelihood(np.stack([near, far]), obs, sigma_m=0.01, clip_m=0.05)
     assert ll.shape == (2,) and ll[0] > ll[1]
     assert np.isclose(ll[0], -64 * 0.002 ** 2 / (2 * 0.01 ** 2))
+
+
+def test_out_of_view_penalty_charges_only_objects_outside_the_window():
+    from pipeline.camera import Intrinsics
+
+    intr = Intrinsics(100.0, 100.0, 50.0, 50.0, 100, 100)
+    inside = likelihood.out_of_view_log_penalty(np.array([[0.0, 0.0, 1.0]]), np.array([0.05]), intr, 0.01, 0.05)
+    assert inside == 0.0
+    half = likelihood.out_of_view_log_penalty(np.array([[0.5, 0.0, 1.0]]), np.array([0.05]), intr, 0.01, 0.05)
+    out = likelihood.out_of_view_log_penalty(np.array([[2.0, 0.0, 1.0]]), np.array([0.05]), intr, 0.01, 0.05)
+    assert out < half < 0.0
+    assert np.isclose(out, -(10 * 10) * 0.05 ** 2 / (2 * 0.01 ** 2))

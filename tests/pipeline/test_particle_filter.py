@@ -23,7 +23,8 @@ def test_filter_converges_toward_the_best_scoring_state():
     est, ll = pf.estimate()
     assert np.linalg.norm(est[0, :3] - target) < 0.005
     assert pf.history[-1].best_loglik >= pf.history[0].best_loglik
-    assert pf.n_evaluations == 32 * len(pf.history)
+    assert pf.n_evaluations == sum(len(h.loglik) for h in pf.history)
+    assert len(pf.history[0].loglik) == 32 * cfg_initial_factor(pf)
 
 
 def test_filter_is_deterministic_given_the_seed():
@@ -42,3 +43,29 @@ def test_convergence_test_stops_early_on_a_plateau():
         p = pf.proposals()
         pf.update(p, np.zeros(len(p)))  # flat likelihood: nothing to gain
     assert pf.converged and pf.iteration < 10
+
+
+def cfg_initial_factor(pf) -> int:
+    return pf.config.initial_factor
+
+
+def test_initial_iteration_draws_more_then_keeps_n():
+    cfg = FilterConfig(n_particles=8, initial_factor=3, max_iterations=2)
+    pts = np.zeros((10, 3)) + [0, 0, 0.05]
+    pf = ParticleFilter(cfg, pts, np.array([[0.02, 0.02, 0.02]]), seeding.image_seed(0, 1, 0))
+    first = pf.proposals()
+    assert first.shape == (24, 1, 7)
+    pf.update(first, -np.arange(24.0))
+    assert pf.proposals().shape == (8, 1, 7)
+
+
+def test_refinement_polishes_the_estimate_and_halves_its_steps():
+    target = np.array([0.05, -0.02, 0.03])
+    coarse = FilterConfig(n_particles=16, max_iterations=3, refine_iterations=0)
+    fine = FilterConfig(n_particles=16, max_iterations=3, refine_iterations=20, refine_min_step_m=0.0002)
+    a, b = _run(coarse, target), _run(fine, target)
+    assert b.refining and b.done
+    err_a = np.linalg.norm(a.estimate()[0][0, :3] - target)
+    err_b = np.linalg.norm(b.estimate()[0][0, :3] - target)
+    assert err_b < 0.002 and err_b < err_a
+    assert len(b.history[-1].loglik) == 12  # 12 local moves of the single object

@@ -1,0 +1,61 @@
+"""Every method on a small scene, on the 2-worker Ray, with the shared outputs, then the report."""
+
+import numpy as np
+import pytest
+
+from datasets import results_io
+from jobs import estimate_poses, evaluate_poses, report
+from schemas import estimates as S
+
+
+@pytest.fixture(scope="module")
+def method_runs(ray_local, cuboid_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("methods")
+    summaries = {}
+    for m in estimate_poses.METHODS:
+        cfg = estimate_poses.build_config(m, seed=0, particles=24, iterations=4)
+        summaries[m] = estimate_poses.run(str(cuboid_dataset), str(out / m), cfg, workers=2, limit=2, progress=False)
+    return out, summaries
+
+
+def test_every_method_estimates_every_object(method_runs, cuboid_dataset):
+    out, summaries = method_runs
+    for m, s in summaries.items():
+        assert s["counts"] == {"ok": 2, "error": 0, "skipped": 0}, m
+        rows = results_io.load_bop_csv(results_io.bop_csv_path(out / m, m, cuboid_dataset.name, "test"))
+        assert len(rows) == 5, m  # 3 + 2 targets in the first two scenes
+        for r in rows:
+            assert np.allclose(r["R"] @ r["R"].T, np.eye(3), atol=1e-5)
+            assert 0.3 < np.linalg.norm(r["t_m"]) < 3.0  # in front of the camera, near the table
+
+
+def test_methods_spend_comparable_budgets(method_runs):
+    out, _ = method_runs
+    evals = {}
+    for m in estimate_poses.METHODS:
+        rows = results_io.load_all_estimates(out / m)
+        evals[m] = max(r[S.EVALUATIONS] for r in rows)
+    budget = 24 * 4 + 24 * estimate_poses.FilterConfig().initial_factor  # the filter's: 4 iterations + a wide start
+    for m in ("pipf", "pf"):
+        assert evals[m] <= budget
+    for m in ("pimcpf", "pimcmc"):
+        assert 0.5 * budget <= evals[m] <= 1.3 * budget, (m, evals[m], budget)
+    assert evals["icp"] == 1
+
+
+def test_physics_projection_makes_estimates_rest(method_runs, cuboid_dataset):
+    out, _ = method_runs
+    pipf = evaluate_poses.evaluate(str(cuboid_dataset), str(out / "pipf"), "pipf")["all"]
+    assert pipf["unsupported_objects"] == 0 and pipf["max_penetration_mm_mean"] < 5
+
+
+def test_report_has_every_method_and_plots(method_runs, cuboid_dataset):
+    out, _ = method_runs
+    index = report.build_report(str(cuboid_dataset), str(out))
+    text = index.read_text()
+    for m in estimate_poses.METHODS:
+        assert f"| {m} |" in text
+    assert "paper PI-PF" in text and "| touching |" in text
+    for png in ("errors_by_category.png", "convergence.png", "depth_comparison.png"):
+        p = index.parent / png
+        assert p.exists() and p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 5000
