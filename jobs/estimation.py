@@ -115,7 +115,7 @@ def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, mode
     if config.method == "icp":
         estimator = RegistrationEstimator(config.filter, pts, half, seed, record.T_world_cam[:3, 3])
     else:
-        estimator = ParticleFilter(config.filter, pts, half, seed)
+        estimator = ParticleFilter(config.filter, pts, half, seed, record.T_world_cam[:3, 3])
     job = ImageJob(key, record, instance_models, ctx, estimator, pts, t0)
     job.timings["driver_s"] += time.perf_counter() - t0
     return job

@@ -56,12 +56,15 @@ class FilterConfig:
     swap_prob: float = 0.1  # a particle's move swaps the places of two of its objects instead
     hidden_prob: float = 0.2  # a placement puts the object beneath the observed surface (a hidden support)
     tilt_prob: float = 0.25  # a placement or flip tilts the object 15-60 degrees (it may lean on a neighbour)
+    surface_prob: float = 0.5  # a placement lays a face on the plane of the observed points around it
     explain_tol_m: float = 0.01  # an observed point within this of an object is explained by it
     above_plane_m: float = 0.01  # observed points this far above the support plane seed initial particles
     refine_iterations: int = 12  # after the filter: pattern-search iterations on the best scene (0 = off) ...
     refine_step_m: float = 0.008  # ... starting with these steps, halved whenever no move improves ...
     refine_step_rad: float = 0.08
     refine_min_step_m: float = 0.0005  # ... until below these
+    refine_global_every: int = 3  # every this many refinement rounds (from the first) ...
+    refine_placements: int = 8  # ... also re-place each object this many ways, turn it, swap pairs
     project: bool = True  # physical projection on (PI-PF) or off (plain PF, the ablation)
     resample: bool = True  # False: particles are independent MH chains (PI-MCMC), never resampled
     mcmc_steps: int = 0  # Metropolis-Hastings moves (each projected) per particle per iteration:

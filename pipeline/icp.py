@@ -134,7 +134,7 @@ class RegistrationEstimator(ParticleFilter):
 
         # no particles are sampled: the registration is the single hypothesis
         cfg = FilterConfig(n_particles=1, max_iterations=0, min_iterations=0, project=False)
-        super().__init__(cfg, points_world, half_extents, seed)
+        super().__init__(cfg, points_world, half_extents, seed, camera_world)
         self._initial = register_boxes(self.points, self.half_extents, np.asarray(camera_world, float),
                                        seeding.stream(seed, 5))[None]
 

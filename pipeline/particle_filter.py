@@ -19,6 +19,7 @@ from pipeline.config import FilterConfig
 _MOVE_STREAM = 0  # sub-stream tags of an image's seed sequence
 _RESAMPLE_STREAM = 1
 _INIT_STREAM = 2
+_REFINE_STREAM = 6
 
 
 @dataclass
@@ -55,24 +56,28 @@ class ParticleFilter:
         Observed points above the support plane (world, m): where proposals put objects.
     half_extents : (m, 3) float64
         Half sizes of each object instance's bounding box (m).
+    camera_world : (3,) float64, optional
+        Camera centre in the world frame (for proposals aligned with visible surfaces).
     seed : numpy.random.SeedSequence
         The image's seed (see :func:`pipeline.seeding.image_seed`); particle ``i`` of
         iteration ``t`` draws from its own stream ``(t, i)``.
     """
 
     def __init__(self, config: FilterConfig, points_world: np.ndarray, half_extents: np.ndarray,
-                 seed: np.random.SeedSequence):
+                 seed: np.random.SeedSequence, camera_world: np.ndarray | None = None):
         self.config = config
         self.seed = seed
         self.iteration = 0
         self.points = np.asarray(points_world, dtype=np.float64)
         self.half_extents = np.asarray(half_extents, dtype=np.float64)
+        self.camera_world = None if camera_world is None else np.asarray(camera_world, dtype=np.float64)
         if len(self.points) == 0:
             raise ValueError("no observed points above the support plane")
         cfg = config
         self._initial = np.stack([
             proposals.propose_scene(self.points, self.half_extents, seeding.stream(seed, _INIT_STREAM, i),
-                                    cfg.hidden_prob, cfg.explain_tol_m, cfg.tilt_prob)
+                                    cfg.hidden_prob, cfg.explain_tol_m, cfg.tilt_prob, cfg.surface_prob,
+                                    self.camera_world)
             for i in range(cfg.n_particles * cfg.initial_factor)])
         self.history: list[IterationRecord] = []
         self.best_state: np.ndarray | None = None
@@ -110,10 +115,16 @@ class ParticleFilter:
         of one object (:func:`pipeline.proposals.perturb_scene`).
         """
         cfg = self.config
-        if self.filter_done:  # local refinement of the best scene
+        if self.filter_done:  # refinement of the best scene
             self.refining = True
             self._pending_sigmas = (0.0, 0.0)
-            return refinement.local_moves(self.best_state, *self._refine_steps)
+            cands = refinement.local_moves(self.best_state, *self._refine_steps)
+            if cfg.refine_global_every > 0 and self._refine_count % cfg.refine_global_every == 0:
+                rng = seeding.stream(self.seed, _REFINE_STREAM, self.iteration)
+                cands = np.concatenate([cands, refinement.global_moves(
+                    self.best_state, self.points, self.half_extents, rng, cfg.refine_placements, cfg.hidden_prob,
+                    cfg.explain_tol_m, cfg.tilt_prob, cfg.surface_prob, self.camera_world)])
+            return cands
         if self.iteration == 0:
             self._pending_sigmas = (cfg.sigma_pos_m, cfg.sigma_rot_rad) if cfg.mcmc_steps else (0.0, 0.0)
             return self._initial.copy()
@@ -140,7 +151,8 @@ class ParticleFilter:
             proposals.perturb_scene(pool[j], self.points, self.half_extents,
                                     seeding.stream(self.seed, _MOVE_STREAM, self.iteration, i), s_pos, s_rot,
                                     cfg.move_fraction, cfg.jump_prob, cfg.flip_prob, cfg.hidden_prob,
-                                    cfg.explain_tol_m, cfg.turn_prob, cfg.tilt_prob, cfg.swap_prob)
+                                    cfg.explain_tol_m, cfg.turn_prob, cfg.tilt_prob, cfg.swap_prob,
+                                    cfg.surface_prob, self.camera_world)
             for i, j in enumerate(idx)])
 
     def move_request(self) -> dict | None:

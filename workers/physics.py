@@ -152,8 +152,10 @@ class PhysicsWorld:
         return depth
 
     def support_gaps(self, states: np.ndarray, search_m: float = 0.05) -> np.ndarray:
-        """Distance (m) from each body to the nearest other body or the table at ``states``
-        (``search_m`` when nothing is that close): an object resting on something has ~0.
+        """Distance (m) from each body down to whatever could hold it up at ``states``: the
+        table or a body beneath it (a closest-point pair whose normal is mostly vertical);
+        ``search_m`` when nothing is that close. An object resting on something has ~0, one
+        merely touching a neighbour's side does not.
 
         Returns
         -------
@@ -168,7 +170,8 @@ class PhysicsWorld:
                 if other == body:
                     continue
                 for cp in pb.getClosestPoints(body, other, search_m, physicsClientId=self.client):
-                    gaps[i] = min(gaps[i], max(cp[8], 0.0))
+                    if cp[7][2] > 0.5:  # contactNormalOnB points from the other body up to this one
+                        gaps[i] = min(gaps[i], max(cp[8], 0.0))
         return gaps
 
     def close(self) -> None:

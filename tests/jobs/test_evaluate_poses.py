@@ -13,9 +13,10 @@ def _write_results(dataset, out, method, transform):
     rows = []
     for sdir in sorted((dataset / "test").iterdir()):
         gt = bop_io.load_scene_gt(sdir / "scene_gt.json")
+        cams = bop_io.load_scene_camera(sdir / "scene_camera.json")
         for im_id, insts in gt.items():
             for g in insts:
-                R, t = transform(g.R_m2c, g.t_m2c_m)
+                R, t = transform(g.R_m2c, g.t_m2c_m, cams[im_id])
                 rows.append({S.SCENE_ID: int(sdir.name), S.IM_ID: im_id, S.OBJ_ID: g.obj_id, S.STATUS: "ok",
                              S.SCORE: 1.0, S.R_M2C: R.reshape(-1).tolist(), S.T_M2C_MM: (t * 1000).tolist(),
                              S.TIME_S: 0.5})
@@ -23,7 +24,7 @@ def _write_results(dataset, out, method, transform):
 
 
 def test_ground_truth_scores_zero_and_is_plausible(cuboid_dataset, tmp_path):
-    _write_results(cuboid_dataset, tmp_path, "gt", lambda R, t: (R, t))
+    _write_results(cuboid_dataset, tmp_path, "gt", lambda R, t, cam: (R, t))
     rep = evaluate_poses.evaluate(str(cuboid_dataset), str(tmp_path), "gt")
     a = rep["all"]
     assert a["n"] == len(bop_io.load_targets(cuboid_dataset / "test_targets_bop19.json"))
@@ -37,7 +38,7 @@ def test_ground_truth_scores_zero_and_is_plausible(cuboid_dataset, tmp_path):
 
 def test_known_offsets_score_those_offsets(cuboid_dataset, tmp_path):
     dR = rpy_to_matrix(np.array([0.0, 0.0, np.deg2rad(10.0)]))
-    _write_results(cuboid_dataset, tmp_path, "off", lambda R, t: (R @ dR, t + np.array([0.01, 0.0, 0.0])))
+    _write_results(cuboid_dataset, tmp_path, "off", lambda R, t, cam: (R @ dR, t + np.array([0.01, 0.0, 0.0])))
     rep = evaluate_poses.evaluate(str(cuboid_dataset), str(tmp_path), "off", plausibility=False)
     errs = np.array([[x["position_error_cm"], x["rotation_error_deg"]] for x in rep["instances"]])
     assert np.allclose(errs[:, 0], 1.0, atol=1e-3)
@@ -46,8 +47,8 @@ def test_known_offsets_score_those_offsets(cuboid_dataset, tmp_path):
 
 
 def test_floating_estimate_is_flagged(cuboid_dataset, tmp_path):
-    # lift everything 5 cm along the camera's -y (roughly up): objects float and fall
-    _write_results(cuboid_dataset, tmp_path, "up", lambda R, t: (R, t + np.array([0.0, -0.05, 0.0])))
+    # lift everything 3 cm up (world z): the lowest objects float and fall
+    _write_results(cuboid_dataset, tmp_path, "up", lambda R, t, cam: (R, t + cam.R_w2c @ np.array([0.0, 0.0, 0.03])))
     rep = evaluate_poses.evaluate(str(cuboid_dataset), str(tmp_path), "up")
     assert rep["all"]["unsupported_objects"] > 0
     assert rep["all"]["displacement_1s_mm_mean"] > 10

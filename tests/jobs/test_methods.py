@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from datasets import results_io
+from datasets import bop_io, results_io
 from jobs import estimate_poses, evaluate_poses, report
 from schemas import estimates as S
 
@@ -23,7 +23,8 @@ def test_every_method_estimates_every_object(method_runs, cuboid_dataset):
     for m, s in summaries.items():
         assert s["counts"] == {"ok": 2, "error": 0, "skipped": 0}, m
         rows = results_io.load_bop_csv(results_io.bop_csv_path(out / m, m, cuboid_dataset.name, "test"))
-        assert len(rows) == 5, m  # 3 + 2 targets in the first two scenes
+        targets = bop_io.load_targets(cuboid_dataset / "test_targets_bop19.json")
+        assert len(rows) == sum(t["inst_count"] for t in targets if t["scene_id"] <= 2), m
         for r in rows:
             assert np.allclose(r["R"] @ r["R"].T, np.eye(3), atol=1e-5)
             assert 0.3 < np.linalg.norm(r["t_m"]) < 3.0  # in front of the camera, near the table
@@ -35,11 +36,10 @@ def test_methods_spend_comparable_budgets(method_runs):
     for m in estimate_poses.METHODS:
         rows = results_io.load_all_estimates(out / m)
         evals[m] = max(r[S.EVALUATIONS] for r in rows)
-    budget = 24 * 4 + 24 * estimate_poses.FilterConfig().initial_factor  # the filter's: 4 iterations + a wide start
-    for m in ("pipf", "pf"):
-        assert evals[m] <= budget
-    for m in ("pimcpf", "pimcmc"):
-        assert 0.5 * budget <= evals[m] <= 1.3 * budget, (m, evals[m], budget)
+    # the filters' budget: a wide start and 4 iterations of 24, plus the same refinement for all
+    refine = [r[S.EVALUATIONS] for r in results_io.load_all_estimates(out / "pipf")]
+    for m in ("pimcpf", "pimcmc", "pf"):
+        assert 0.5 * max(refine) <= evals[m] <= 1.5 * max(refine), (m, evals[m], max(refine))
     assert evals["icp"] == 1
 
 

@@ -68,4 +68,14 @@ def test_refinement_polishes_the_estimate_and_halves_its_steps():
     err_a = np.linalg.norm(a.estimate()[0][0, :3] - target)
     err_b = np.linalg.norm(b.estimate()[0][0, :3] - target)
     assert err_b < 0.002 and err_b < err_a
-    assert len(b.history[-1].loglik) == 12  # 12 local moves of the single object
+    refine = b.history[4:]  # after the initial draw and 3 filter iterations
+    assert len(refine) >= 2 and {len(h.loglik) for h in refine} <= {12, 12 + 8 + 2}  # local (+ global) moves (m = 1)
+
+
+def test_rest_flat_makes_the_nearest_axis_vertical():
+    from pipeline.poses import quat_to_matrix, rpy_to_matrix, matrix_to_quat
+    from pipeline.refinement import rest_flat
+
+    q = matrix_to_quat(rpy_to_matrix(np.array([0.2, -0.1, 0.7])))
+    R = quat_to_matrix(rest_flat(q))
+    assert np.isclose(abs(R[2, 2]), 1.0) and np.isclose(np.arctan2(R[1, 0], R[0, 0]), 0.7, atol=0.05)

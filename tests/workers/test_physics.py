@@ -36,3 +36,12 @@ def test_penetration_depths():
     ok = w.penetration_depths(np.array([[0, 0, 0.051, 1, 0, 0, 0], [0.2, 0, 0.051, 1, 0, 0, 0]]))
     assert np.all(ok < 1e-3)
     w.close()
+
+
+def test_support_gaps_see_floating_and_side_touching_objects():
+    w = PhysicsWorld()
+    w.set_bodies([_box([0.05, 0.05, 0.05]), _box([0.05, 0.05, 0.05]), _box([0.02, 0.02, 0.02])])
+    # two boxes side by side floating 2 cm, a small one resting on the first
+    gaps = w.support_gaps(np.array([[0, 0, 0.07, 1, 0, 0, 0], [0.1, 0, 0.07, 1, 0, 0, 0], [0, 0, 0.14, 1, 0, 0, 0]]))
+    assert np.allclose(gaps[:2], 0.02, atol=1e-3) and gaps[2] < 1e-3
+    w.close()
