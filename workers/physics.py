@@ -132,6 +132,12 @@ class PhysicsWorld:
                 break
         return self.get_states(), settled, step * cfg.time_step_s
 
+    def _pose_static(self, states: np.ndarray) -> None:
+        """A fresh world with the bodies at ``states`` and its contacts computed, not stepped."""
+        self._build()
+        self._set_states(states)
+        pb.performCollisionDetection(physicsClientId=self.client)
+
     def penetration_depths(self, states: np.ndarray) -> np.ndarray:
         """Deepest penetration (m, >= 0) of each body with the table or another body, at ``states``.
 
@@ -139,9 +145,7 @@ class PhysicsWorld:
         -------
         (m,) float64
         """
-        self._build()
-        self._set_states(states)
-        pb.performCollisionDetection(physicsClientId=self.client)
+        self._pose_static(states)
         depth = np.zeros(len(self.bodies))
         index = {b: i for i, b in enumerate(self.bodies)}
         for cp in pb.getContactPoints(physicsClientId=self.client):
@@ -161,9 +165,7 @@ class PhysicsWorld:
         -------
         (m,) float64
         """
-        self._build()
-        self._set_states(states)
-        pb.performCollisionDetection(physicsClientId=self.client)
+        self._pose_static(states)
         gaps = np.full(len(self.bodies), search_m)
         for i, body in enumerate(self.bodies):
             for other in range(pb.getNumBodies(physicsClientId=self.client)):
