@@ -88,3 +88,24 @@ clean: ## remove outputs and generated data (keeps .venv)
 	rm -rf out data .pytest_cache
 
 # --- catalogue
+# Stroke-annotated objects -> completed clouds, closed meshes and their properties
+# (OUT/catalogue/). Jobs: jobs/build_catalogue.py, jobs/eval_catalogue.py; generator:
+# datasets/synth_strokes.py.
+CAT_DATA := data/strokes
+ANNOTATIONS ?= 50
+
+.PHONY: catalogue-dataset run-catalogue eval-catalogue bench-catalogue
+
+catalogue-dataset: $(STAMP) ## generate stroke-annotated scenes: DATASET=dir (default data/strokes) ANNOTATIONS=50
+	$(PY) -m datasets.synth_strokes --out $(or $(DATASET),$(CAT_DATA)) --annotations $(ANNOTATIONS) --seed $(SEED)
+
+run-catalogue: $(STAMP) ## build the object catalogue: DATASET=dir (default: generated data/strokes) OUT=dir WORKERS
+	@if [ -z "$(DATASET)" ] && [ ! -f $(CAT_DATA)/dataset_info.json ]; then $(MAKE) --no-print-directory catalogue-dataset; fi
+	$(PY) -m jobs.build_catalogue --dataset $(or $(DATASET),$(CAT_DATA)) --out $(OUT) --split $(SPLIT) \
+	  --seed $(SEED) --workers $(or $(WORKERS),2) $(ARGS)
+
+eval-catalogue: $(STAMP) ## score a catalogue against ground truth: DATASET=dir OUT=dir -> OUT/catalogue/eval.md
+	$(PY) -m jobs.eval_catalogue --dataset $(or $(DATASET),$(CAT_DATA)) --out $(OUT) --split $(SPLIT)
+
+bench-catalogue: $(STAMP) ## generate ANNOTATIONS annotations, build and evaluate the catalogue, print the table
+	$(PY) -m bench.bench_catalogue --annotations $(ANNOTATIONS) --seed $(SEED) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS)

@@ -1,0 +1,108 @@
+"""A stroke-annotated BOP dataset: the :class:`datasets.dataset.Dataset` plus its ``strokes/`` and the
+colour images, camera and support plane that the catalogue job needs per annotated image.
+
+Unlike pose estimation, an annotated image needs no targets (``test_targets_bop19.json`` or
+``scene_gt.json``): the strokes say which objects to extract.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from datasets import bop_io, strokes_io
+from datasets.bop_io import DatasetError
+from datasets.dataset import MIN_VALID_DEPTH_FRACTION, Dataset, ImageKey
+from pipeline import camera, support_plane
+from pipeline.poses import invert_transform
+
+
+@dataclass
+class StrokeImage:
+    """One annotated image, in metres and the camera frame.
+
+    Attributes
+    ----------
+    key : ImageKey
+    rgb : (h, w, 3) uint8
+    depth_m : (h, w) float32, 0 = no reading
+    intrinsics : Intrinsics
+    T_world_cam : (4, 4) float64
+    plane_estimated : bool
+        True when the world frame (hence the support plane) came from the depth's dominant plane.
+    """
+
+    key: ImageKey
+    rgb: np.ndarray
+    depth_m: np.ndarray
+    intrinsics: camera.Intrinsics
+    T_world_cam: np.ndarray
+    plane_estimated: bool
+
+    @property
+    def support_plane_cam(self) -> tuple[np.ndarray, float]:
+        """The table (world z = 0) in the camera frame: ``n . x + d = 0``, ``n`` = world +z."""
+        T = self.T_world_cam
+        # z_world = R_wc[2] . x_cam + t_wc[2]
+        return T[2, :3].copy(), float(T[2, 3])
+
+    def organized_cloud(self) -> np.ndarray:
+        """(h, w, 3) float64 camera-frame points, NaN where there is no reading."""
+        return camera.organized_cloud(self.depth_m, self.intrinsics)
+
+
+class StrokeDataset(Dataset):
+    """A dataset directory with a ``strokes/`` folder (FORMATS.md)."""
+
+    def stroke_files(self) -> list[Path]:
+        """Every stroke file, sorted by scene and image."""
+        return strokes_io.list_stroke_files(self.root)
+
+    def load_stroke_image(self, key: ImageKey, rng: np.random.Generator | None = None) -> StrokeImage:
+        """Colour, depth, camera and world frame of an annotated image.
+
+        ``rng`` drives the RANSAC support-plane estimate of scenes without ``cam_R_w2c``.
+
+        Raises
+        ------
+        DatasetError
+        """
+        sdir = self.scene_dir(key.scene_id)
+        cams = bop_io.load_scene_camera(sdir / "scene_camera.json")
+        if key.im_id not in cams:
+            raise DatasetError(f"{sdir / 'scene_camera.json'}: no camera for image {key.im_id}")
+        cam = cams[key.im_id]
+        depth_path = sdir / "depth" / f"{key.im_id:06d}.png"
+        depth_m = bop_io.load_depth(depth_path, cam.depth_scale)
+        rgb_path = sdir / "rgb" / f"{key.im_id:06d}.png"
+        if not rgb_path.is_file() and (sdir / "rgb" / f"{key.im_id:06d}.jpg").is_file():
+            rgb_path = sdir / "rgb" / f"{key.im_id:06d}.jpg"
+        rgb = bop_io.load_rgb(rgb_path)
+        if rgb.shape[:2] != depth_m.shape:
+            raise DatasetError(f"{rgb_path}: size {rgb.shape[1]}x{rgb.shape[0]} differs from the depth's "
+                               f"{depth_m.shape[1]}x{depth_m.shape[0]}")
+        if np.count_nonzero(depth_m) < MIN_VALID_DEPTH_FRACTION * depth_m.size:
+            raise DatasetError(f"{depth_path}: fewer than {MIN_VALID_DEPTH_FRACTION:.0%} of pixels have depth")
+        h, w = depth_m.shape
+        intr = camera.Intrinsics.from_K(cam.K, w, h)
+        if cam.T_cam_world is not None:
+            T_world_cam, estimated = invert_transform(cam.T_cam_world), False
+        else:
+            rng = rng if rng is not None else np.random.default_rng(0)
+            pts = camera.valid_points(depth_m, intr)
+            sample = pts[rng.choice(len(pts), min(len(pts), 20000), replace=False)]
+            n, d, _ = support_plane.ransac_plane(sample, rng)
+            T_world_cam, estimated = invert_transform(support_plane.world_from_plane(n, d)), True
+        return StrokeImage(key, rgb, depth_m, intr, T_world_cam, estimated)
+
+    def kind_of(self, obj_id: int | None) -> str:
+        """An object's kind for reports: its ``models_physics.json`` name, else ``obj_<id>``."""
+        if obj_id is None:
+            return "unknown"
+        try:
+            name = self.models_physics.get(obj_id, {}).get("name")
+        except DatasetError:
+            name = None
+        return str(name) if name else f"obj_{obj_id:06d}"

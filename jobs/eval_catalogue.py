@@ -1,0 +1,176 @@
+"""Evaluation of a catalogue against ground truth: Hausdorff similarity, Chamfer distance, F-score.
+
+For every catalogue row whose annotation names its ``obj_id`` and whose image has ground truth
+(``scene_gt.json``), the extracted, completed cloud (``points/<annotation_id>.ply``) is compared
+with the object's true surface: its model sampled densely, placed at the ground-truth pose in
+the camera frame. Metrics (mm): the paper's similarity ``100 * max(0, 1 - H / diameter)``
+with ``H`` the symmetric Hausdorff distance, the Chamfer distance (mean of the two directed
+mean distances), F-score, precision and recall at ``tau`` (5 mm). The same metrics are also
+given for the observed and reflected points alone (what the paper's Algorithm 1 produces),
+and the mesh volume is compared with the model's. Failed annotations count as similarity 0
+in ``similarity_mean_all``. Writes ``OUT/catalogue/eval.json`` and ``eval.md`` (per kind of
+object); ``python -m jobs.eval_catalogue --dataset DIR --out DIR``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from datasets import atomic, bop_io, catalogue_io
+from datasets.bop_io import MM_PER_M, DatasetError
+from datasets.stroke_dataset import StrokeDataset
+from pipeline import shape_similarity
+from pipeline.meshing import signed_volume
+from pipeline.sketch_extraction import SOURCE_OBSERVED, SOURCE_REFLECTED
+from schemas import catalogue as S
+
+METRICS = ("similarity", "fscore", "precision", "recall", "chamfer", "hausdorff")
+
+
+def evaluate_row(dataset: StrokeDataset, out_cat: Path, row: dict, gt_cache: dict, n_samples: int, tau_mm: float,
+                 seed: int) -> dict:
+    """Metrics of one ok row (raises DatasetError when its ground truth is missing)."""
+    scene_id, im_id, obj_id = row[S.SCENE_ID], row[S.IM_ID], row[S.OBJ_ID]
+    if scene_id not in gt_cache:
+        path = dataset.scene_dir(scene_id) / "scene_gt.json"
+        gt_cache[scene_id] = bop_io.load_scene_gt(path) if path.exists() else {}
+    insts = [g for g in gt_cache[scene_id].get(im_id, []) if g.obj_id == obj_id]
+    if not insts:
+        raise DatasetError(f"{dataset.scene_dir(scene_id) / 'scene_gt.json'}: no instance of obj {obj_id} in image {im_id}")
+    centroid = np.asarray(row[S.CENTROID_MM]) / MM_PER_M
+    g = min(insts, key=lambda g: float(np.linalg.norm(g.t_m2c_m - centroid)))
+    model = dataset.load_model(obj_id)
+    rng = np.random.default_rng([seed, scene_id, im_id, zlib.crc32(row[S.ANNOTATION_ID].encode())])
+    true = shape_similarity.sample_surface(model.vertices, model.faces, n_samples, rng) @ g.R_m2c.T + g.t_m2c_m
+    cloud = catalogue_io.load_points(out_cat / row[S.POINTS_PATH])
+    diam_mm = model.diameter * MM_PER_M
+    m = shape_similarity.compare(cloud.points_m * MM_PER_M, true * MM_PER_M, diam_mm, tau_mm)
+    out = {"annotation_id": row[S.ANNOTATION_ID], "obj_id": obj_id, "kind": dataset.kind_of(obj_id),
+           "diameter_mm": diam_mm, "n_points": len(cloud.points_m), **m}
+    if cloud.source is not None:
+        sub = np.isin(cloud.source, (SOURCE_OBSERVED, SOURCE_REFLECTED))
+        if sub.sum() > 0:
+            ms = shape_similarity.compare(cloud.points_m[sub] * MM_PER_M, true * MM_PER_M, diam_mm, tau_mm)
+            out["observed_reflected"] = {k: ms[k] for k in METRICS}
+    true_vol = abs(signed_volume(model.vertices, model.faces)) * MM_PER_M**3
+    out["volume_ratio"] = row[S.VOLUME_MM3] / true_vol if true_vol > 0 else None
+    out["wall_time_s"] = row[S.WALL_TIME_S]
+    return out
+
+
+def _mean(xs):
+    xs = [x for x in xs if x is not None]
+    return float(np.mean(xs)) if xs else None
+
+
+def _aggregate(results: list[dict], failed: list[dict]) -> dict:
+    n_all = len(results) + len(failed)
+    agg = {"annotations": n_all, "evaluated": len(results), "failed": len(failed)}
+    for k in METRICS:
+        agg[f"{k}_mean"] = _mean([r[k] for r in results])
+    agg["similarity_mean_all"] = float(sum(r["similarity"] for r in results) / n_all) if n_all else None
+    agg["similarity_median"] = float(np.median([r["similarity"] for r in results])) if results else None
+    agg["share_similarity_ge_90"] = float(np.mean([r["similarity"] >= 90 for r in results])) if results else None
+    sub = [r["observed_reflected"] for r in results if "observed_reflected" in r]
+    agg["observed_reflected"] = {f"{k}_mean": _mean([s[k] for s in sub]) for k in METRICS} if sub else None
+    agg["volume_ratio_median"] = float(np.median([r["volume_ratio"] for r in results if r["volume_ratio"]])) if results else None
+    agg["wall_time_s_mean"] = _mean([r["wall_time_s"] for r in results] + [f["wall_time_s"] for f in failed])
+    return agg
+
+
+def _fmt(x, nd=1):
+    return "-" if x is None else f"{x:.{nd}f}"
+
+
+def markdown(summary: dict) -> str:
+    """The report table (one row per kind of object, then all)."""
+    lines = [
+        f"# Catalogue evaluation: {summary['dataset_name']} ({summary['split']})", "",
+        f"F-score, precision and recall at {summary['tau_mm']:g} mm; distances in mm; similarity = "
+        "100 max(0, 1 - H / diameter). `obs+refl` = the observed and reflected points alone (Algorithm 1).", "",
+        "| kind | n | failed | similarity | obs+refl sim. | F@5mm | precision | recall | Chamfer | Hausdorff | "
+        "volume ratio | s / annotation |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for kind, a in list(summary["per_kind"].items()) + [("**all**", summary["all"])]:
+        orr = a["observed_reflected"]["similarity_mean"] if a.get("observed_reflected") else None
+        lines.append(
+            f"| {kind} | {a['annotations']} | {a['failed']} | {_fmt(a['similarity_mean'])} | {_fmt(orr)} | "
+            f"{_fmt(a['fscore_mean'], 3)} | {_fmt(a['precision_mean'], 3)} | {_fmt(a['recall_mean'], 3)} | "
+            f"{_fmt(a['chamfer_mean'], 2)} | {_fmt(a['hausdorff_mean'])} | {_fmt(a['volume_ratio_median'], 2)} | "
+            f"{_fmt(a['wall_time_s_mean'], 2)} |")
+    a = summary["all"]
+    lines += ["", f"Mean similarity counting failures as 0: {_fmt(a['similarity_mean_all'])}; median "
+              f"{_fmt(a['similarity_median'])}; share >= 90: {_fmt(100 * a['share_similarity_ge_90'] if a['share_similarity_ge_90'] is not None else None)} %."]
+    if summary.get("job_wall_s_per_annotation") is not None:
+        lines.append(f"Job wall time per annotation: {summary['job_wall_s_per_annotation']:.2f} s "
+                     f"({summary.get('job_workers')} workers, {summary.get('job_wall_s'):.1f} s for "
+                     f"{summary.get('job_processed')} annotations).")
+    return "\n".join(lines) + "\n"
+
+
+def run(dataset_dir: str, out_dir: str, split: str = "test", tau_mm: float = 5.0, n_samples: int = 30000,
+        seed: int = 0) -> dict:
+    """Evaluate; returns the summary also written to ``OUT/catalogue/eval.json``."""
+    dataset = StrokeDataset(dataset_dir, split)
+    out_cat = catalogue_io.catalogue_dir(out_dir)
+    rows = catalogue_io.load_catalogue(catalogue_io.catalogue_path(out_dir))
+    results, failed, skipped, gt_cache = [], [], [], {}
+    for row in rows:
+        if row[S.OBJ_ID] is None:
+            skipped.append({"annotation_id": row[S.ANNOTATION_ID], "why": "no obj_id"})
+            continue
+        kind = dataset.kind_of(row[S.OBJ_ID])
+        if row[S.STATUS] != S.STATUS_OK:
+            failed.append({"annotation_id": row[S.ANNOTATION_ID], "kind": kind, "failure": row[S.FAILURE],
+                           "reason": row[S.REASON], "wall_time_s": row[S.WALL_TIME_S]})
+            continue
+        try:
+            results.append(evaluate_row(dataset, out_cat, row, gt_cache, n_samples, tau_mm, seed))
+        except DatasetError as e:
+            skipped.append({"annotation_id": row[S.ANNOTATION_ID], "why": str(e)})
+    kinds = sorted({r["kind"] for r in results} | {f["kind"] for f in failed})
+    per_kind = {k: _aggregate([r for r in results if r["kind"] == k], [f for f in failed if f["kind"] == k])
+                for k in kinds}
+    summary = {"dataset_name": dataset.name, "split": split, "tau_mm": tau_mm, "true_samples": n_samples,
+               "all": _aggregate(results, failed), "per_kind": per_kind, "annotations": results,
+               "failed": failed, "skipped": skipped}
+    run_json = out_cat / "run.json"
+    if run_json.exists():
+        job = json.loads(run_json.read_text())
+        summary.update({"job_wall_s": job["timings"]["wall_s"], "job_processed": job["counts"]["processed"],
+                        "job_workers": job["workers"],
+                        "job_wall_s_per_annotation": job["timings"]["wall_s_per_processed_annotation"]})
+    atomic.write_json(out_cat / "eval.json", summary)
+    atomic.write_text(out_cat / "eval.md", markdown(summary))
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line of the evaluation."""
+    ap = argparse.ArgumentParser(prog="python -m jobs.eval_catalogue", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    ap.add_argument("--dataset", required=True, help="the dataset the catalogue was built from (with ground truth)")
+    ap.add_argument("--out", required=True, help="the catalogue job's output directory")
+    ap.add_argument("--split", default="test")
+    ap.add_argument("--tau-mm", type=float, default=5.0, help="F-score threshold (mm)")
+    ap.add_argument("--samples", type=int, default=30000, help="samples of each true surface")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    try:
+        summary = run(args.dataset, args.out, args.split, args.tau_mm, args.samples, args.seed)
+    except DatasetError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(markdown(summary), end="")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,86 @@
+"""Comparing an extracted cloud with a true surface: Hausdorff similarity, Chamfer distance, F-score.
+
+Similarity (Desingh et al.): ``100 * max(0, 1 - H / diameter)`` with ``H`` the symmetric
+Hausdorff distance between the extracted cloud and the true surface (densely sampled) and
+``diameter`` the object's diameter. Chamfer distance here is the mean of the two directed mean
+nearest-neighbour distances. F-score at ``tau``: harmonic mean of precision (share of extracted
+points within ``tau`` of the true surface) and recall (share of true-surface samples within
+``tau`` of the extracted cloud).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Points uniformly distributed over a triangle mesh's area.
+
+    Parameters
+    ----------
+    vertices : (v, 3) float64, m
+    faces : (f, 3) int64
+    n : int
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    (n, 3) float64, m
+    """
+    tri = np.asarray(vertices, np.float64)[np.asarray(faces, np.int64)]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    f = rng.choice(len(tri), size=n, p=area / area.sum())
+    r1, r2 = rng.random(n), rng.random(n)
+    s = np.sqrt(r1)
+    a, b, c = 1 - s, s * (1 - r2), s * r2
+    t = tri[f]
+    return a[:, None] * t[:, 0] + b[:, None] * t[:, 1] + c[:, None] * t[:, 2]
+
+
+def directed_distances(source: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """(k,) float64: distance from each source point (k, 3) to its nearest target point (m, 3)."""
+    d, _ = cKDTree(np.asarray(target, np.float64)).query(np.asarray(source, np.float64))
+    return d
+
+
+def similarity(hausdorff: float, diameter: float) -> float:
+    """``100 * max(0, 1 - hausdorff / diameter)`` (same units for both)."""
+    return 100.0 * max(0.0, 1.0 - float(hausdorff) / float(diameter))
+
+
+def fscore(d_pred_to_true: np.ndarray, d_true_to_pred: np.ndarray, tau: float) -> tuple[float, float, float]:
+    """(F, precision, recall) at threshold ``tau`` from the two sets of directed distances."""
+    p = float(np.mean(d_pred_to_true <= tau)) if len(d_pred_to_true) else 0.0
+    r = float(np.mean(d_true_to_pred <= tau)) if len(d_true_to_pred) else 0.0
+    f = 2 * p * r / (p + r) if p + r > 0 else 0.0
+    return f, p, r
+
+
+def compare(extracted: np.ndarray, true_surface: np.ndarray, diameter: float, tau: float) -> dict:
+    """All metrics of an extracted cloud against true-surface samples (one unit throughout).
+
+    Parameters
+    ----------
+    extracted : (k, 3) float64
+    true_surface : (m, 3) float64
+        Dense samples of the true surface, same frame.
+    diameter : float
+    tau : float
+        F-score threshold.
+
+    Returns
+    -------
+    dict with ``hausdorff``, ``hausdorff_pred_to_true``, ``hausdorff_true_to_pred``, ``chamfer``,
+    ``similarity`` (percent), ``fscore``, ``precision``, ``recall``.
+    """
+    a = directed_distances(extracted, true_surface)
+    b = directed_distances(true_surface, extracted)
+    h_ab, h_ba = float(a.max()), float(b.max())
+    h = max(h_ab, h_ba)
+    f, p, r = fscore(a, b, tau)
+    return {
+        "hausdorff": h, "hausdorff_pred_to_true": h_ab, "hausdorff_true_to_pred": h_ba,
+        "chamfer": 0.5 * (float(a.mean()) + float(b.mean())), "similarity": similarity(h, diameter),
+        "fscore": f, "precision": p, "recall": r,
+    }

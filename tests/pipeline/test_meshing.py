@@ -1,0 +1,73 @@
+"""Closed meshes from clouds (marching tetrahedra), and their physical properties."""
+
+import numpy as np
+import pytest
+import trimesh
+from scipy import ndimage
+
+from pipeline import meshing
+from pipeline.catalogue_config import MeshConfig
+
+
+def _sphere_points(n=20000, r=0.05, seed=0):
+    x = np.random.default_rng(seed).normal(size=(n, 3))
+    return r * x / np.linalg.norm(x, axis=1, keepdims=True)
+
+
+def test_marching_tetrahedra_is_closed_and_outward():
+    g = np.indices((30, 30, 30)).astype(float) - 14.5
+    field = ndimage.gaussian_filter((np.sqrt((g**2).sum(0)) < 9).astype(float), 0.8)
+    v, f = meshing.marching_tetrahedra(field, 0.5, np.zeros(3), 0.01)
+    assert meshing.is_watertight(f)
+    tm = trimesh.Trimesh(v, f, process=False)
+    assert tm.is_watertight and tm.is_winding_consistent
+    assert tm.volume == pytest.approx(4 / 3 * np.pi * 0.09**3, rel=0.05)
+    assert meshing.signed_volume(v, f) > 0
+
+
+def test_is_watertight_rejects_open_and_inconsistent_meshes():
+    box = trimesh.creation.box((1, 1, 1))
+    f = np.asarray(box.faces)
+    assert meshing.is_watertight(f)
+    assert not meshing.is_watertight(f[1:])
+    flipped = f.copy()
+    flipped[0] = flipped[0, ::-1]
+    assert not meshing.is_watertight(flipped)
+
+
+def test_closed_shell_of_a_sphere_has_its_volume():
+    v, f, method = meshing.closed_mesh(_sphere_points(), MeshConfig())
+    assert method == "shell" and meshing.is_watertight(f)
+    assert meshing.signed_volume(v, f) == pytest.approx(4 / 3 * np.pi * 0.05**3, rel=0.04)
+
+
+def test_an_open_shell_falls_back_to_the_carved_hull():
+    pts = _sphere_points()
+    cap = pts[pts[:, 2] < 0.0] + [0, 0, 0.5]  # the half a camera at the origin sees
+    v, f, method = meshing.closed_mesh(cap, MeshConfig())
+    assert method == "carved_hull" and meshing.is_watertight(f)
+    assert meshing.signed_volume(v, f) == pytest.approx(2 / 3 * np.pi * 0.05**3, rel=0.12)
+
+
+def test_properties_of_a_box():
+    box = trimesh.creation.box((0.2, 0.1, 0.05))
+    box.apply_translation((0.3, 0.0, 1.0))
+    p = meshing.mesh_properties(np.asarray(box.vertices), np.asarray(box.faces), 500.0)
+    assert p.volume_m3 == pytest.approx(0.001)
+    assert p.mass_kg == pytest.approx(0.5)
+    assert np.allclose(p.centroid_m, [0.3, 0, 1.0])
+    assert np.allclose(np.abs(p.principal_axes), np.eye(3), atol=1e-9)  # long axis first
+    assert np.allclose(p.obb_size_m, [0.2, 0.1, 0.05]) and np.allclose(p.bbox_size_m, [0.2, 0.1, 0.05])
+    Ixx = 0.5 * (0.1**2 + 0.05**2) / 12
+    assert p.principal_moments_kg_m2[0] == pytest.approx(Ixx)
+    assert np.all(np.diff(p.principal_moments_kg_m2) > 0)
+
+
+def test_remeshing_a_soup_of_overlapping_parts_gives_one_closed_surface():
+    a = trimesh.creation.box((0.06, 0.06, 0.06))
+    b = trimesh.creation.box((0.06, 0.06, 0.06))
+    b.apply_translation((0.03, 0, 0))  # overlaps a: internal faces
+    soup = trimesh.util.concatenate([a, b])
+    v, f = meshing.remesh_closed(soup.vertices, soup.faces, 0.002, np.random.default_rng(0))
+    assert meshing.is_watertight(f)
+    assert meshing.signed_volume(v, f) == pytest.approx(0.09 * 0.06 * 0.06, rel=0.08)
