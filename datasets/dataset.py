@@ -146,10 +146,13 @@ class Dataset:
         return sorted(counts.items())
 
     # ------------------------------------------------------------------ one image
-    def load_image(self, key: ImageKey, rng: np.random.Generator | None = None) -> ImageRecord:
+    def load_image(self, key: ImageKey, rng: np.random.Generator | None = None,
+                   require_targets: bool = True) -> ImageRecord:
         """Load an image's depth, camera, world frame, targets and ground truth.
 
         ``rng`` drives the RANSAC support-plane estimate of scenes without ``cam_R_w2c``.
+        With ``require_targets=False`` an image without targets has an empty target list
+        instead of being an error (stroke annotations say which objects to take).
         """
         sdir = self.scene_dir(key.scene_id)
         cams = bop_io.load_scene_camera(sdir / "scene_camera.json")
@@ -162,7 +165,12 @@ class Dataset:
         if np.count_nonzero(depth_m) < MIN_VALID_DEPTH_FRACTION * depth_m.size:
             raise DatasetError(f"{depth_path}: fewer than {MIN_VALID_DEPTH_FRACTION:.0%} of pixels have depth")
         intr = camera.Intrinsics.from_K(cam.K, w, h)
-        targets = self.targets(key)
+        try:
+            targets = self.targets(key)
+        except DatasetError:
+            if require_targets:
+                raise
+            targets = []
         gt = self._scene_gt(key.scene_id).get(key.im_id, [])
         if cam.T_cam_world is not None:
             T_world_cam, estimated = invert_transform(cam.T_cam_world), False

@@ -14,9 +14,8 @@ import numpy as np
 
 from datasets import bop_io, strokes_io
 from datasets.bop_io import DatasetError
-from datasets.dataset import MIN_VALID_DEPTH_FRACTION, Dataset, ImageKey
-from pipeline import camera, support_plane
-from pipeline.poses import invert_transform
+from datasets.dataset import Dataset, ImageKey
+from pipeline import camera
 
 
 @dataclass
@@ -69,33 +68,16 @@ class StrokeDataset(Dataset):
         ------
         DatasetError
         """
+        record = self.load_image(key, rng=rng, require_targets=False)
         sdir = self.scene_dir(key.scene_id)
-        cams = bop_io.load_scene_camera(sdir / "scene_camera.json")
-        if key.im_id not in cams:
-            raise DatasetError(f"{sdir / 'scene_camera.json'}: no camera for image {key.im_id}")
-        cam = cams[key.im_id]
-        depth_path = sdir / "depth" / f"{key.im_id:06d}.png"
-        depth_m = bop_io.load_depth(depth_path, cam.depth_scale)
         rgb_path = sdir / "rgb" / f"{key.im_id:06d}.png"
         if not rgb_path.is_file() and (sdir / "rgb" / f"{key.im_id:06d}.jpg").is_file():
             rgb_path = sdir / "rgb" / f"{key.im_id:06d}.jpg"
         rgb = bop_io.load_rgb(rgb_path)
-        if rgb.shape[:2] != depth_m.shape:
+        if rgb.shape[:2] != record.depth_m.shape:
             raise DatasetError(f"{rgb_path}: size {rgb.shape[1]}x{rgb.shape[0]} differs from the depth's "
-                               f"{depth_m.shape[1]}x{depth_m.shape[0]}")
-        if np.count_nonzero(depth_m) < MIN_VALID_DEPTH_FRACTION * depth_m.size:
-            raise DatasetError(f"{depth_path}: fewer than {MIN_VALID_DEPTH_FRACTION:.0%} of pixels have depth")
-        h, w = depth_m.shape
-        intr = camera.Intrinsics.from_K(cam.K, w, h)
-        if cam.T_cam_world is not None:
-            T_world_cam, estimated = invert_transform(cam.T_cam_world), False
-        else:
-            rng = rng if rng is not None else np.random.default_rng(0)
-            pts = camera.valid_points(depth_m, intr)
-            sample = pts[rng.choice(len(pts), min(len(pts), 20000), replace=False)]
-            n, d, _ = support_plane.ransac_plane(sample, rng)
-            T_world_cam, estimated = invert_transform(support_plane.world_from_plane(n, d)), True
-        return StrokeImage(key, rgb, depth_m, intr, T_world_cam, estimated)
+                               f"{record.depth_m.shape[1]}x{record.depth_m.shape[0]}")
+        return StrokeImage(key, rgb, record.depth_m, record.intrinsics, record.T_world_cam, record.plane_estimated)
 
     def kind_of(self, obj_id: int | None) -> str:
         """An object's kind for reports: its ``models_physics.json`` name, else ``obj_<id>``."""
