@@ -248,7 +248,7 @@ def build_report(dataset_dir: str, out_dir: str, methods: list[str] | None = Non
           "(the upper end of its range).", "", table_one(reports, info), "",
           "## All images", "", summary_table(reports), "",
           "Plausibility: largest penetration between objects or with the table, largest displacement after 1 s of "
-          "simulation from the estimate, objects more than 5 mm from anything (floating). An image is implausible "
+          "simulation from the estimate, objects more than 5 mm above anything that could hold them up (floating). An image is implausible "
           "with penetration > 5 mm, displacement > 10 mm or a floating object.", "",
           "## Plots", "", "![errors](errors_by_category.png)", "", "![convergence](convergence.png)", "",
           "![depth](depth_comparison.png)", ""]
