@@ -8,7 +8,8 @@ kilograms, inertia kilogram square metres. A failed row has ``status = "failed"`
 from __future__ import annotations
 
 import pyarrow as pa
-import pyarrow.compute  # noqa: F401  (pa.compute)
+
+from schemas.validation import SchemaError, check_table  # noqa: F401  (SchemaError is part of this API)
 
 STATUS_OK = "ok"
 STATUS_FAILED = "failed"
@@ -89,26 +90,9 @@ LIST_LENGTHS = {
 OK_REQUIRED = (N_SEGMENT, N_POINTS, POINTS_PATH, MESH_PATH, MESH_METHOD, WATERTIGHT, VOLUME_MM3, CENTROID_MM, MASS_KG)
 
 
-class SchemaError(ValueError):
-    """A table does not match the catalogue schema."""
-
-
 def validate(table: pa.Table) -> pa.Table:
     """Check names, types, nulls, list lengths and the ok/failed invariants; return the table."""
-    schema = CATALOGUE_SCHEMA
-    if table.schema.names != schema.names:
-        raise SchemaError(f"fields {table.schema.names} != {schema.names}")
-    for f in schema:
-        col = table.column(f.name)
-        if col.type != f.type:
-            raise SchemaError(f"field {f.name}: type {col.type} != {f.type}")
-        if not f.nullable and col.null_count:
-            raise SchemaError(f"field {f.name}: {col.null_count} nulls in a non-nullable field")
-    for name, n in LIST_LENGTHS.items():
-        lengths = pa.compute.list_value_length(table.column(name)).to_pylist()
-        bad_len = [x for x in lengths if x is not None and x != n]
-        if bad_len:
-            raise SchemaError(f"field {name}: lists must hold {n} numbers, found {bad_len[0]}")
+    check_table(table, CATALOGUE_SCHEMA, LIST_LENGTHS)
     ids = table.column(ANNOTATION_ID).to_pylist()
     if len(set(ids)) != len(ids):
         dup = sorted({i for i in ids if ids.count(i) > 1})

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import pyarrow as pa
-import pyarrow.compute  # noqa: F401  (pa.compute)
+
+from schemas.validation import SchemaError, check_table  # noqa: F401  (SchemaError is part of this API)
 
 STATUS_OK = "ok"
 STATUS_ERROR = "error"
@@ -52,26 +53,10 @@ ESTIMATES_SCHEMA = pa.schema([
 LIST_LENGTHS = {R_M2C: 9, T_M2C_MM: 3, QUAT_WXYZ: 4}
 
 
-class SchemaError(ValueError):
-    """A table does not match its schema."""
-
-
 def validate(table: pa.Table, schema: pa.Schema = ESTIMATES_SCHEMA) -> pa.Table:
-    """Check ``table`` against ``schema`` (names, types, non-null fields); return it unchanged."""
-    if table.schema.names != schema.names:
-        raise SchemaError(f"fields {table.schema.names} != {schema.names}")
-    for f in schema:
-        col = table.column(f.name)
-        if col.type != f.type:
-            raise SchemaError(f"field {f.name}: type {col.type} != {f.type}")
-        if not f.nullable and col.null_count:
-            raise SchemaError(f"field {f.name}: {col.null_count} nulls in a non-nullable field")
-    for name, n in LIST_LENGTHS.items():
-        if name in schema.names:
-            lengths = pa.compute.list_value_length(table.column(name)).to_pylist()
-            bad_len = [x for x in lengths if x is not None and x != n]
-            if bad_len:
-                raise SchemaError(f"field {name}: lists must hold {n} numbers, found {bad_len[0]}")
+    """Check ``table`` against ``schema`` (names, types, non-null fields, list lengths, status
+    values); return it unchanged."""
+    check_table(table, schema, LIST_LENGTHS)
     status = table.column(STATUS).to_pylist()
     bad = set(status) - {STATUS_OK, STATUS_ERROR}
     if bad:
