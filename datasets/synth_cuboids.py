@@ -12,9 +12,7 @@ Run ``python -m datasets.synth_cuboids --out DIR`` (``--help`` for options).
 from __future__ import annotations
 
 import argparse
-import shutil
 import sys
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -225,9 +223,7 @@ def generate(out: str | Path, config: GeneratorConfig = GeneratorConfig(), progr
     import trimesh
 
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
-    try:
+    with atomic.atomic_dir(out) as tmp:
         write_models(tmp)
         meshes_by_id = {i: trimesh.creation.box(box_size_m(i)) for i in BOXES_MM}
         phys_cfg = PhysicsConfig(max_time_s=config.settle_time_s, rest_linear_m_s=0.002, rest_angular_rad_s=0.01)
@@ -293,12 +289,6 @@ def generate(out: str | Path, config: GeneratorConfig = GeneratorConfig(), progr
                           "categories": list(config.categories)},
             "scenes": scene_meta,
         })
-        if out.exists():
-            shutil.rmtree(out)
-        tmp.rename(out)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp)
     return out
 
 

@@ -17,9 +17,7 @@ Run ``python -m datasets.synth_strokes --out DIR --annotations 50`` (``--help`` 
 from __future__ import annotations
 
 import argparse
-import shutil
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -253,10 +251,8 @@ def generate(out: str | Path, cfg: StrokeGeneratorConfig = StrokeGeneratorConfig
     from workers.rendering import Renderer
 
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     t_start = time.perf_counter()
-    try:
+    with atomic.atomic_dir(out) as tmp:
         models = {}
         for obj_id, kind in enumerate(cfg.kinds, start=1):
             mesh, sym = build_model(kind, cfg, np.random.default_rng([cfg.seed, 1000 + obj_id]))
@@ -362,12 +358,6 @@ def generate(out: str | Path, cfg: StrokeGeneratorConfig = StrokeGeneratorConfig
             "models": {str(i): models[i][0] for i in obj_ids},
             "scenes": meta,
         })
-        if out.exists():
-            shutil.rmtree(out)
-        tmp.rename(out)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp)
     return out
 
 

@@ -110,6 +110,12 @@ def surface_aligned_pose(neighbours: np.ndarray, half_extent: np.ndarray, camera
     return np.concatenate([centre, matrix_to_quat(R)])
 
 
+def quarter_turn(q: np.ndarray, sign: float) -> np.ndarray:
+    """``q`` (w, x, y, z) turned by ``sign`` x 90 degrees about the world vertical."""
+    dq = np.array([np.cos(np.pi / 4), 0.0, 0.0, sign * np.sin(np.pi / 4)])
+    return quat_normalize(quat_multiply(dq, q))
+
+
 def place_object(points: np.ndarray, free: np.ndarray, half_extent: np.ndarray, others: np.ndarray,
                  others_half: np.ndarray, rng: np.random.Generator, hidden_prob: float,
                  xy_jitter_m: float = 0.01, clearance_m: float = 0.002, tilt_prob: float = 0.0,
@@ -251,9 +257,7 @@ def perturb_scene(state: np.ndarray, points: np.ndarray, half_extents: np.ndarra
             aabb = world_aabb_half_extents(half_extents[j], quat_to_matrix(out[j, 3:7]))
             out[j, 2] = max(out[j, 2], aabb[2] + 0.002)
         elif u < jump_prob + flip_prob + turn_prob:
-            sign = 1.0 if rng.random() < 0.5 else -1.0
-            dq = np.array([np.cos(np.pi / 4), 0.0, 0.0, sign * np.sin(np.pi / 4)])
-            out[j, 3:7] = quat_normalize(quat_multiply(dq, out[j, 3:7]))
+            out[j, 3:7] = quarter_turn(out[j, 3:7], 1.0 if rng.random() < 0.5 else -1.0)
         else:
             out[j, :3] += rng.normal(0.0, sigma_pos_m, 3)
             dq = rotvec_to_quat(rng.normal(0.0, sigma_rot_rad, 3))

@@ -57,8 +57,7 @@ def global_moves(state: np.ndarray, points: np.ndarray, half_extents: np.ndarray
             out.append(proposals.lift_onto(cand, half_extents, j) if hidden else cand)
         for sign in (1.0, -1.0):
             cand = state.copy()
-            dq = np.array([np.cos(np.pi / 4), 0.0, 0.0, sign * np.sin(np.pi / 4)])
-            cand[j, 3:7] = quat_normalize(quat_multiply(dq, state[j, 3:7]))
+            cand[j, 3:7] = proposals.quarter_turn(state[j, 3:7], sign)
             out.append(cand)
     for a in range(m):
         for b in range(a + 1, m):
