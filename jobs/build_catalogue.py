@@ -37,12 +37,13 @@ SAVE_EVERY_S = 10.0  # catalogue.parquet is rewritten at most this often while r
 
 
 def paper_config() -> CatalogueConfig:
-    """The paper's Algorithm 1 only: the strokes' plain hull, no footprint, no closure."""
+    """The paper's Algorithm 1 only: the strokes' plain hull, stroke-fitted planes, no footprint, no closure."""
     import dataclasses
 
     c = CatalogueConfig()
     return dataclasses.replace(
-        c, selection=dataclasses.replace(c.selection, hull_view_extension=0.0),
+        c, selection=dataclasses.replace(c.selection, hull_view_extension=0.0, hull_back_extension_m=0.0),
+        reflection=dataclasses.replace(c.reflection, refine=False),
         support=SupportConfig(enabled=False), closure=ClosureConfig(enabled=False),
     )
 
@@ -226,7 +227,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="the run's seed (per-annotation streams derive from it)")
     ap.add_argument("--config", default=None, help="JSON file of CatalogueConfig overrides (nested as to_dict())")
     ap.add_argument("--paper", action="store_true",
-                    help="the paper's Algorithm 1 only (plain stroke hull, no support footprint, no closure)")
+                    help="the paper's Algorithm 1 only (plain stroke hull, planes as the strokes fit them, no "
+                         "support footprint, no closure)")
     ap.add_argument("--no-recordings", action="store_true", help="no Rerun recordings")
     ap.add_argument("--limit", type=int, default=None, help="only the first N annotations")
     ap.add_argument("--no-progress", action="store_true")
@@ -242,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
                 else:
                     base[k] = v
             config = CatalogueConfig.from_dict(base)
-        except (OSError, json.JSONDecodeError, TypeError) as e:
+        except (OSError, json.JSONDecodeError, TypeError, ValueError) as e:
             print(f"error: {args.config}: bad configuration ({e})", file=sys.stderr)
             return 2
     try:

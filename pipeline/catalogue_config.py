@@ -34,6 +34,8 @@ class SelectionConfig:
     hull_tolerance_m: float = 0.003  # points this far outside the strokes' hull still count as on it
     hull_view_extension: float = 1.0  # the hull also spans the strokes moved toward the camera by this many
     #                                   times their extent (0 = the paper's hull; see pipeline/selection.py)
+    hull_back_extension_m: float = 0.04  # ... and moved this far away from it (0 = not): the visible flank
+    #                                      curves away behind an outline traced just inside the silhouette
     min_hull_thickness_m: float = 0.002  # a hull thinner than this (RMS across its flattest axis) is degenerate
     plane_clearance_m: float = 0.006  # points lower than this above the support plane are removed
     plane_refine_band_m: float = 0.015  # points this close to the support plane refine it locally
@@ -55,6 +57,12 @@ class ReflectionConfig:
     free_space_margin_m: float = 0.008  # a reflected point this far in front of the observed depth is impossible
     max_free_space_fraction: float = 0.55  # a plane with more impossible reflections than this is rejected
     voxel_m: float = 0.002  # voxel size of the downsampling after each reflection
+    refine: bool = True  # move each stroke's plane to where its mirror image agrees best with the depth ...
+    refine_max_tilt_deg: float = 8.0  # ... within this tilt ...
+    refine_max_shift_m: float = 0.012  # ... and this shift of the stroke's fit
+    refine_tau_m: float = 0.008  # a visible reflection this far from the observed surface costs the most
+    refine_hidden_cost: float = 0.25  # cost of a reflection that cannot be checked (hidden), same units
+    refine_stroke_weight: float = 0.1  # weight of the stroke points' misfit (in (2 point_sigma)^2)
 
 
 @dataclass(frozen=True)
@@ -66,6 +74,8 @@ class SupportConfig:
     wall_max_cos: float = 0.35  # ... when their surface is a wall: |normal . up| below this (not a curved bottom)
     min_contact_points: int = 20  # fewer contact points than this: no footprint
     spacing_m: float = 0.003  # grid step of the added footprint points
+    resting_point: bool = False  # a cloud that stops short of the plane touches it below its centroid:
+    #                              for mesh.solid = "hull" (the inflated solid reaches the table itself)
 
 
 @dataclass(frozen=True)
@@ -76,7 +86,7 @@ class ClosureConfig:
     rim_reflection: bool = True  # the mesh also spans the cloud mirrored through its silhouette rim's plane
     #                              where nothing else reached (a front-back symmetry prior, see
     #                              pipeline/rim_prior.py) ...
-    rim_max_planes: int = 1  # ... when at most this many mirror planes were accepted (more complete better)
+    rim_max_planes: int = 0  # ... when at most this many mirror planes were accepted (more complete better)
     gap_m: float = 0.004  # mesh samples farther than this from the cloud are added
     spacing_m: float = 0.002  # sampling step on the mesh surface
 
@@ -103,8 +113,14 @@ class MeshConfig:
     max_cells: int = 96  # the solid's grid has at most this many voxels along its longest side
     closing_voxels: int = 2  # morphological closing radius of the surface voxels
     smooth_sigma_voxels: float = 0.8  # Gaussian smoothing of the occupancy before iso-surfacing
-    free_space_margin_m: float = 0.008  # hull voxels this far in front of the observed depth are carved
+    free_space_margin_m: float = 0.008  # voxels this far in front of the observed depth are carved
+    solid: str = "inflated"  # what closes an open shell: "inflated" (front to inflated back, pixel by pixel)
+    #                          or "hull" (the convex hull); both minus free space (pipeline/meshing.py)
     density_kg_m3: float = 500.0  # mass estimate = volume * density (FORMATS.md default)
+
+    def __post_init__(self):
+        if self.solid not in ("inflated", "hull"):
+            raise ValueError(f"mesh.solid must be 'inflated' or 'hull', not {self.solid!r}")
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,12 @@ through its line that contains ``up`` (objects on a table mostly have vertical m
 or, if the line is itself vertical, the plane through it and the camera centre. A stroke
 shorter than ``min_length_m`` (RMS extent) gives no plane (:class:`DegenerateStrokeError`).
 
+Refinement (``refine``). A stroke fixes its plane only as well as its 3D points are placed,
+and they lie where depth is poorest (across silhouettes). When the stroke's plane is plausible
+(few reflections into free space), :func:`refine_symmetry_plane` moves it, within a few degrees
+and millimetres, to where the mirror image of the observed points agrees best with the depth
+(:func:`symmetry_cost`) while the stroke still lies on it.
+
 Reflection. Each accepted plane reflects the current cloud (observed points and earlier
 reflections), so two or three planes complete a box or a cylinder on all sides. A reflected
 point that would lie in observed free space (in front of the depth the camera measured at its
@@ -222,3 +228,135 @@ def complete_by_symmetry(
         cur, src = voxel_downsample(cur, cfg.voxel_m, src)
         stats.append(ReflectionStats(frac, int(max(0, len(cur) - n_before)), True))
     return cur, src, stats
+
+
+def symmetry_cost(
+    points: np.ndarray,
+    normal: np.ndarray,
+    d: float,
+    tree,
+    depth_m: np.ndarray,
+    intr: camera.Intrinsics,
+    tau_m: float,
+    band_m: float,
+    hidden_cost: float,
+) -> float:
+    """Mean disagreement (0..1) of a cloud's mirror image with what the camera saw.
+
+    Each reflected point that the camera would see (in front of, or within ``band_m`` behind,
+    the depth measured at its pixel) should land on the observed surface: it costs its
+    distance to the nearest observed point, squared and truncated at ``tau_m`` (a reflection
+    into free space costs the most). A reflection hidden behind the observed surface, or over a
+    pixel without a reading, cannot be checked and costs ``hidden_cost``.
+
+    Parameters
+    ----------
+    points : (k, 3) float64, m
+        Observed points to reflect.
+    normal, d : (3,) float64, float (m)
+        The plane ``normal . x + d = 0``.
+    tree : scipy.spatial.cKDTree
+        Over the observed points.
+    depth_m : (h, w) float, m, 0 = no reading
+    intr : Intrinsics
+    tau_m, band_m : float, m
+    hidden_cost : float
+        In units of the truncated cost (1 = a reflection into free space).
+    """
+    r = reflect(points, normal, d)
+    cost = np.full(len(r), float(hidden_cost))
+    ok = r[:, 2] > 1e-6
+    uv = np.round(camera.project(r[ok], intr)).astype(np.int64)
+    h, w = depth_m.shape
+    inb = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+    idx = np.flatnonzero(ok)[inb]
+    z_obs = depth_m[uv[inb, 1], uv[inb, 0]]
+    seen = (z_obs > 0) & (r[idx, 2] <= z_obs + band_m)
+    j = idx[seen]
+    if len(j):
+        dist = tree.query(r[j], distance_upper_bound=tau_m)[0]
+        cost[j] = np.minimum(dist / tau_m, 1.0) ** 2
+    return float(cost.mean())
+
+
+def refine_symmetry_plane(
+    plane: SymmetryPlane,
+    points: np.ndarray,
+    stroke_points: np.ndarray,
+    depth_m: np.ndarray,
+    intr: camera.Intrinsics,
+    cfg: ReflectionConfig,
+    max_points: int = 1500,
+) -> SymmetryPlane:
+    """The plane near a stroke's fit whose mirror image of the observed points agrees best with the depth.
+
+    A stroke fixes its plane only as well as the stroke's 3D points are placed, and these lie
+    on the surface where depth is poorest (across silhouettes, where the visible surface turns
+    away and lies in front of the true contour). The observed cloud itself says more: through
+    the true plane, what the camera sees of the object maps onto what it sees (a box's top onto
+    itself, a cylinder's cap onto its far half) or behind it, never into free space. The plane
+    is turned by at most ``refine_max_tilt_deg`` about the stroke's centre and shifted by at
+    most ``refine_max_shift_m`` along its normal, from the stroke's fit, to
+    minimise :func:`symmetry_cost` plus the stroke's own misfit (stroke points should lie on the
+    plane, to within ``2 point_sigma``), by Nelder-Mead from the stroke's fit; the stroke's fit
+    is kept when nothing does better.
+
+    Parameters
+    ----------
+    plane : SymmetryPlane
+        The stroke's fit.
+    points : (k, 3) float64, m
+        The observed segment.
+    stroke_points : (s, 3) float64, m
+    depth_m : (h, w) float, m
+    intr : Intrinsics
+    cfg : ReflectionConfig
+    max_points : int
+        The cost is evaluated on at most this many of ``points`` (every j-th).
+    """
+    from scipy.optimize import minimize
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    if len(pts) < 10:
+        return plane
+    sub = pts[:: -(-len(pts) // max_points)]
+    tree = cKDTree(pts)
+    sp = np.asarray(stroke_points, np.float64).reshape(-1, 3)
+    n0 = np.asarray(plane.normal, np.float64)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(n0[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(n0, helper)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n0, e1)
+    sigma = 2.0 * cfg.point_sigma_m
+    t_max = np.tan(np.radians(cfg.refine_max_tilt_deg))
+
+    # The plane turns about the stroke's centre (on the plane), and shifts along its normal.
+    centre = sp.mean(axis=0) if len(sp) else pts.mean(axis=0)
+    pivot = centre - (centre @ n0 + plane.d) * n0
+
+    def unpack(x):
+        n = n0 + x[0] * e1 + x[1] * e2
+        n = n / np.linalg.norm(n)
+        return n, float(-(n @ (pivot + x[2] * n0)))
+
+    def objective(x):
+        if np.hypot(x[0], x[1]) > t_max:  # the tilt is bounded by its size, in any direction
+            return 1e3
+        n, d = unpack(x)
+        stroke = float(np.mean(((sp @ n + d) / sigma) ** 2)) if len(sp) else 0.0
+        return symmetry_cost(sub, n, d, tree, depth_m, intr, cfg.refine_tau_m, cfg.free_space_margin_m,
+                             cfg.refine_hidden_cost) + cfg.refine_stroke_weight * min(stroke, 25.0)
+
+    x0 = np.zeros(3)
+    f0 = objective(x0)
+    bounds = [(-t_max, t_max), (-t_max, t_max), (-cfg.refine_max_shift_m, cfg.refine_max_shift_m)]
+    simplex = np.array([x0, [0.3 * t_max, 0, 0], [0, 0.3 * t_max, 0], [0, 0, 0.3 * cfg.refine_max_shift_m]])
+    res = minimize(objective, x0, method="Nelder-Mead", bounds=bounds,
+                   options={"initial_simplex": simplex, "xatol": 1e-4, "fatol": 1e-5, "maxfev": 150})
+    if res.fun >= f0:
+        return plane
+    n, d = unpack(res.x)
+    r = np.abs(sp @ n + d) if len(sp) else np.zeros(0)
+    rms = float(np.sqrt(np.mean(r**2))) if len(r) else plane.rms_m
+    return SymmetryPlane(n, d, plane.straight, plane.singular_ratio, rms, plane.n_points)

@@ -1,15 +1,22 @@
-"""A front-back symmetry prior for what no mirror plane completed: reflection through the silhouette rim.
+"""Priors on an object's hidden back from its silhouette: reflection through the rim, and inflation.
 
-The camera sees an object up to its silhouette; the 3D points along the silhouette (the rim)
-lie, for a round or boxy object, near the section that separates the visible front from the
-hidden back. Mirroring the object's points through the plane fitted to its rim gives a guess
-of the back that is exact for a ball and close for most compact objects. It is only a guess:
-these points never enter the cloud directly; they shape the closed mesh where the cloud has
-holes (farther than ``gap`` from every point), and the mesh in turn closes the cloud
-(``closure``). Mirrored points in observed free space or below the support plane are dropped.
+Rim reflection. The camera sees an object up to its silhouette; the 3D points along the
+silhouette (the rim) lie, for a round or boxy object, near the section that separates the
+visible front from the hidden back. Mirroring the object's points through the plane fitted to
+its rim gives a guess of the back that is exact for a ball and close for most compact objects.
+
+Inflation. Pixel by pixel over the silhouette, the object is as thick along the viewing ray as
+a round section of the silhouette's local width would be (:func:`inflation_maps`), as
+sketch-based modelling inflates a drawn outline. It keeps apart what the silhouette keeps apart.
+
+Both are only guesses: they never enter the cloud directly; they shape the closed mesh where
+the cloud has holes (farther than ``gap`` from every point), and the mesh in turn closes the
+cloud (``closure``). Mirrored points in observed free space or below the support plane are dropped.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
@@ -106,3 +113,82 @@ def back_guess(
         return mirrored
     far = cKDTree(pts).query(mirrored)[0] > gap_m
     return mirrored[far]
+
+
+@dataclass(frozen=True)
+class InflationMaps:
+    """Per-pixel front depth and inflated thickness over an object's image region.
+
+    Pixel ``(row, col)`` of the maps is image pixel ``(u, v) = (col + u0, row + v0)``.
+
+    Attributes
+    ----------
+    u0, v0 : int
+    region : (h, w) bool
+        The object's image region (its projected segment, closed and filled).
+    front_m : (h, w) float64
+        Depth of the observed surface (nearest point's, filled inside the region).
+    thickness_m : (h, w) float64
+        ``2 sqrt(t (2 R - t))`` along the ray (see :func:`inflation_maps`).
+    """
+
+    u0: int
+    v0: int
+    region: np.ndarray
+    front_m: np.ndarray
+    thickness_m: np.ndarray
+
+
+def inflation_maps(segment_cam: np.ndarray, intr: camera.Intrinsics, spacing_m: float = 0.0) -> InflationMaps | None:
+    """Inflate an object's silhouette into a thickness along each viewing ray (as sketch-based modelling does).
+
+    Pixel by pixel over the object's image region, the object is taken to be as thick along the
+    viewing ray as a round section through that pixel would be: ``2 sqrt(t (2 R - t))`` with
+    ``t`` the pixel's distance to the silhouette and ``R`` that of the nearest ridge pixel (a
+    local maximum of the distance: the local half-width, so an arm is as thick as it is wide,
+    not as the body it joins), both in metres at the section's depth. That is exact for a ball
+    seen from anywhere and for a lying cylinder's round section, and it keeps apart what the
+    silhouette keeps apart (a teddy's limbs, a mug's handle), unlike a convex hull.
+
+    Parameters
+    ----------
+    segment_cam : (s, 3) float64, m
+        The observed segment (its front surface).
+    intr : Intrinsics
+    spacing_m : float
+        Spacing of the segment's points (its voxel size when downsampled): the region is
+        closed over gaps that wide in the image, wherever the object is.
+
+    Returns
+    -------
+    InflationMaps, or None when the segment has fewer than 10 points
+    """
+    p = np.asarray(segment_cam, np.float64).reshape(-1, 3)
+    p = p[p[:, 2] > 1e-6]
+    if len(p) < 10:
+        return None
+    uv = np.round(camera.project(p, intr)).astype(np.int64)
+    lo = uv.min(axis=0) - 3
+    idx = uv - lo
+    h, w = (idx.max(axis=0) + 4)[::-1]
+    front = np.full((h, w), np.inf)
+    np.minimum.at(front, (idx[:, 1], idx[:, 0]), p[:, 2])
+    have = np.isfinite(front)
+    gap_px = intr.fx * spacing_m / float(p[:, 2].min())  # the widest gap between neighbours, in pixels
+    closing = max(2, int(np.ceil(gap_px)))
+    region = ndimage.binary_fill_holes(ndimage.binary_closing(np.pad(have, closing), iterations=closing))
+    region = region[closing:-closing, closing:-closing] | have
+    _, (iy, ix) = ndimage.distance_transform_edt(~have, return_indices=True)
+    front = front[iy, ix]
+    t_px = ndimage.distance_transform_edt(region)
+    ridge = region & (t_px >= ndimage.grey_dilation(t_px, size=(3, 3)))
+    _, (ry, rx) = ndimage.distance_transform_edt(~ridge, return_indices=True)
+    R_px = np.maximum(t_px[ry, rx], t_px)
+    # Pixels are measured in metres at the section's depth, half the thickness behind the front
+    # (a fixed point, reached in a few steps: a ball 10 cm wide at 0.5 m is 10 % wider there).
+    thick = np.zeros_like(front)
+    for _ in range(3):
+        px_m = (front + 0.5 * thick) / intr.fx
+        t_m, R_m = t_px * px_m, R_px * px_m
+        thick = np.where(region, 2.0 * np.sqrt(np.maximum(t_m * (2.0 * R_m - t_m), 0.0)), 0.0)
+    return InflationMaps(int(lo[0]), int(lo[1]), region, front, thick)

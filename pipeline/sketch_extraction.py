@@ -1,14 +1,16 @@
 """Sketch-based geometry extraction (Algorithm 1 of Desingh et al.) of one annotated object, end to end.
 
 strokes (2D) -> lifted 3D strokes -> hull + AABB-tree selection -> support-plane removal ->
-cluster cleaning -> symmetry planes and reflection -> support footprint -> MLS -> closed mesh
-and its properties -> closure (mesh samples where the cloud still has holes). Failures raise
+cluster cleaning -> symmetry planes (refined) and reflection -> support footprint -> MLS ->
+closed mesh (inflated silhouette, rim prior, resting point) and its properties -> closure
+(mesh samples where the cloud still has holes). Failures raise
 :class:`ExtractionError` with a short code (``FAILURES``).
 
 The completed cloud keeps, per point, where it came from (``SOURCE_*``): observed, reflected
 through a symmetry plane, added on the support footprint, or closure. The paper's algorithm
-is observed + reflected (with ``support.enabled = closure.enabled = False`` and
-``selection.hull_view_extension = 0``).
+is observed + reflected (with ``support.enabled = closure.enabled = False``,
+``selection.hull_view_extension = selection.hull_back_extension_m = 0`` and
+``reflection.refine = False``: ``jobs.build_catalogue.paper_config``).
 """
 
 from __future__ import annotations
@@ -208,9 +210,9 @@ def extract_object(
     # The hull of the strokes, stretched toward the camera (0 = the paper's plain hull): strokes
     # all on one flat face span a volume once stretched; collinear strokes never do.
     hull_pts = geo_pts
-    if sc.hull_view_extension > 0:
+    if sc.hull_view_extension > 0 or sc.hull_back_extension_m > 0:
         extent = float(np.linalg.norm(geo_pts.max(axis=0) - geo_pts.min(axis=0)))
-        hull_pts = selection.extend_toward_camera(geo_pts, sc.hull_view_extension * extent)
+        hull_pts = selection.extend_along_rays(geo_pts, sc.hull_view_extension * extent, sc.hull_back_extension_m)
     try:
         hull = selection.convex_hull(hull_pts, sc.min_hull_thickness_m)
     except selection.DegenerateHullError as e:
@@ -224,7 +226,12 @@ def extract_object(
     seg = seg[selection.above_plane(seg, n_plane, d_plane, sc.plane_clearance_m)]
     seg, _ = voxel_downsample(seg, cfg.reflection.voxel_m)
     if len(seg):
-        seg = seg[selection.keep_large_components(seg, sc.component_radius_m, sc.min_component_fraction)]
+        outlines = [s.uv for s in geo if selection.closed_outline(s.uv)]
+        protected = None
+        if outlines:
+            seg_uv = camera.project(seg, intr)
+            protected = np.any([selection.inside_polygon(seg_uv, o) for o in outlines], axis=0)
+        seg = seg[selection.keep_large_components(seg, sc.component_radius_m, sc.min_component_fraction, protected)]
     if len(seg) < sc.min_segment_points:
         raise ExtractionError(
             "empty_segment", f"{len(seg)} points selected (need {sc.min_segment_points}); hull volume "
@@ -253,7 +260,14 @@ def extract_object(
                 view = sp / np.linalg.norm(sp, axis=1, keepdims=True)
                 wts = np.clip(np.abs(np.einsum("ij,ij->i", nrm, view)), 0.05, 1.0)
         try:
-            planes.append(reflection.fit_symmetry_plane(sp, cfg.reflection, nrm, up=n_plane, weights=wts))
+            pl = reflection.fit_symmetry_plane(sp, cfg.reflection, nrm, up=n_plane, weights=wts)
+            # Only a plane the stroke already makes plausible is refined (refinement must not
+            # rescue a wrong plane into acceptance).
+            if cfg.reflection.refine and float(np.mean(free_space.in_free_space(
+                    reflection.reflect(seg, pl.normal, pl.d), depth_m, intr, cfg.reflection.free_space_margin_m
+            ))) <= cfg.reflection.max_free_space_fraction:
+                pl = reflection.refine_symmetry_plane(pl, seg, sp, depth_m, intr, cfg.reflection)
+            planes.append(pl)
             fitted_idx.append(i)
         except reflection.DegenerateStrokeError as e:
             warnings.append(f"stroke {i} (symmetry): {e}; not used")
@@ -298,15 +312,24 @@ def extract_object(
     out_nrm = normals[j]
     timings["mls"] = time.perf_counter() - t
 
-    # ---- closed mesh and properties (shaped by the rim prior where the cloud has holes)
+    # ---- closed mesh and properties (where the cloud has holes: the inflated silhouette, the rim
+    # prior, the resting point)
     t = time.perf_counter()
     guess = np.zeros((0, 3))
     if cfg.closure.enabled and cfg.closure.rim_reflection and len(accepted) <= cfg.closure.rim_max_planes:
         guess = rim_prior.back_guess(out_pts, seg, depth_m, intr, (n_plane, d_plane), cfg.closure.gap_m,
                                      cfg.mesh.free_space_margin_m)
+    if spc.enabled and spc.resting_point:
+        rest = support_completion.resting_point(out_pts, n_plane, d_plane, spc.contact_height_m)
+        rest = rest[~free_space.in_free_space(rest, depth_m, intr, cfg.reflection.free_space_margin_m)]
+        guess = np.concatenate([guess, rest])
+    inflation = None
+    if cfg.mesh.solid == "inflated":
+        maps = rim_prior.inflation_maps(seg, intr, cfg.reflection.voxel_m)
+        inflation = (maps, (n_plane, d_plane)) if maps is not None else None
     try:
         verts, faces, method = meshing.closed_mesh(
-            np.concatenate([out_pts, guess]), cfg.mesh, depth_m, intr, [(p.normal, p.d) for p in accepted]
+            np.concatenate([out_pts, guess]), cfg.mesh, depth_m, intr, [(p.normal, p.d) for p in accepted], inflation
         )
         props = meshing.mesh_properties(verts, faces, cfg.mesh.density_kg_m3)
     except meshing.MeshingError as e:

@@ -4,7 +4,9 @@ The camera never sees the underside of an object on a table, yet where the objec
 down to the table (points within ``contact_height`` of the plane whose surface is near vertical,
 after symmetry completion) it rests on it: the convex hull of those points' projections is
 filled with a grid of points on the plane. An object that touches the table at a point or along
-a line (a sphere, a lying cylinder) has no such walls and gets none.
+a line (a sphere, a lying cylinder) has no such walls and gets none; when the cloud stops short
+of the plane altogether (the camera, looking down, saw nothing of a ball below its widest
+section) the object still rests on it: :func:`resting_point` puts the contact below the cloud.
 """
 
 from __future__ import annotations
@@ -85,3 +87,32 @@ def contact_footprint(
     inside = np.all(g @ hull.equations[:, :2].T + hull.equations[:, 2] <= 1e-9, axis=1)
     g = g[inside]
     return origin + g[:, :1] * e1 + g[:, 1:] * e2
+
+
+def resting_point(points: np.ndarray, normal: np.ndarray, d: float, clearance_m: float) -> np.ndarray:
+    """The point where an object that the cloud leaves hanging above the support plane touches it.
+
+    An object on a table rests on it, yet the camera, looking down, may see nothing of it
+    below its widest section (a ball's lower half). When the cloud's lowest point is more than
+    ``clearance_m`` above the plane, the object is taken to touch the plane below the cloud's
+    centroid (where a ball and most convex objects touch it).
+
+    Parameters
+    ----------
+    points : (k, 3) float64, m
+    normal, d : (3,) float64, float (m)
+        Support plane ``normal . x + d = 0``, ``normal`` toward the object.
+
+    Returns
+    -------
+    (1, 3) float64, or (0, 3) when the cloud comes down to the plane
+    """
+    p = np.asarray(points, np.float64).reshape(-1, 3)
+    n = np.asarray(normal, np.float64)
+    if len(p) == 0:
+        return np.zeros((0, 3))
+    h = p @ n + d
+    if h.min() <= clearance_m:
+        return np.zeros((0, 3))
+    c = p.mean(axis=0)
+    return (c - (c @ n + d) * n)[None]

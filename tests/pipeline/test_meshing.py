@@ -71,3 +71,40 @@ def test_remeshing_a_soup_of_overlapping_parts_gives_one_closed_surface():
     v, f = meshing.remesh_closed(soup.vertices, soup.faces, 0.002, np.random.default_rng(0))
     assert meshing.is_watertight(f)
     assert meshing.signed_volume(v, f) == pytest.approx(0.09 * 0.06 * 0.06, rel=0.08)
+
+
+def _front_half(pts, z=0.5):
+    return pts[pts[:, 2] < 0.0] + [0, 0, z]  # the half a camera at the origin sees
+
+
+def test_an_open_shell_with_inflation_closes_to_the_whole_ball():
+    from pipeline import camera, rim_prior
+
+    intr = camera.Intrinsics(600.0, 600.0, 99.5, 99.5, 200, 200)
+    cap = _front_half(_sphere_points())
+    maps = rim_prior.inflation_maps(cap, intr)
+    table = (np.array([0.0, -1.0, 0.0]), 0.2)  # far below the ball: no clipping
+    v, f, method = meshing.closed_mesh(cap, MeshConfig(), None, intr, None, (maps, table))
+    assert method == "inflated" and meshing.is_watertight(f)
+    assert meshing.signed_volume(v, f) == pytest.approx(4 / 3 * np.pi * 0.05**3, rel=0.15)
+    # The support plane through the ball's centre cuts the solid in half.
+    v2, f2, _ = meshing.closed_mesh(cap, MeshConfig(), None, intr, None, (maps, (np.array([0.0, -1.0, 0.0]), 0.0)))
+    assert meshing.signed_volume(v2, f2) == pytest.approx(0.5 * meshing.signed_volume(v, f), rel=0.15)
+
+
+def test_inflation_leaves_the_gap_between_two_balls_that_the_hull_fills():
+    from pipeline import camera, rim_prior
+
+    intr = camera.Intrinsics(600.0, 600.0, 99.5, 99.5, 200, 200)
+    cap = _front_half(0.6 * _sphere_points())
+    pts = np.vstack([cap - [0.05, 0, 0], cap + [0.05, 0, 0]])
+    ball = 4 / 3 * np.pi * 0.03**3
+    maps = rim_prior.inflation_maps(pts, intr)
+    v, f, method = meshing.closed_mesh(pts, MeshConfig(), None, intr, None, (maps, (np.array([0.0, -1.0, 0.0]), 0.2)))
+    assert method == "inflated" and meshing.is_watertight(f)
+    # Two separate solids; the mesh is the larger closed shell, one ball.
+    assert meshing.signed_volume(v, f) == pytest.approx(ball, rel=0.2)
+    assert np.all(np.abs(np.abs(v[:, 0]) - 0.05) < 0.035)  # nothing in the gap between them
+    vh, fh, mh = meshing.closed_mesh(pts, MeshConfig())
+    # The hull of the two visible halves (one ball's worth of points) bridges the gap.
+    assert mh == "carved_hull" and meshing.signed_volume(vh, fh) > 1.4 * ball and np.any(np.abs(vh[:, 0]) < 0.01)

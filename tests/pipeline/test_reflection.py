@@ -80,3 +80,48 @@ def test_free_space_and_plane_rejection():
     assert stats[0].accepted and stats[0].added == len(patch)
     assert not stats[1].accepted and stats[1].free_space_fraction > 0.9
     assert np.allclose(np.sort(pts[src == 1][:, 2]), 1.1)
+
+
+def _ball_scene(r=0.04, centre=(0.0, 0.0, 0.5), background=0.7):
+    """Depth (ray-cast) of a ball before a wall, and the ball's observed points."""
+    intr = camera.Intrinsics(600.0, 600.0, 99.5, 99.5, 200, 200)
+    c = np.asarray(centre, np.float64)
+    vv, uu = np.mgrid[0:200, 0:200]
+    rays = np.stack([(uu - intr.cx) / intr.fx, (vv - intr.cy) / intr.fy, np.ones_like(uu, float)], axis=-1)
+    a = (rays**2).sum(-1)
+    b = -2 * rays @ c
+    disc = b**2 - 4 * a * (c @ c - r**2)
+    t = np.where(disc > 0, (-b - np.sqrt(np.maximum(disc, 0))) / (2 * a), np.inf)
+    depth = np.where(np.isfinite(t), t, background)  # z = t, as the rays have unit z
+    seg = (rays * depth[..., None])[np.isfinite(t)]
+    return depth, seg, intr, c
+
+
+def test_the_true_plane_costs_least():
+    from scipy.spatial import cKDTree
+
+    depth, seg, intr, c = _ball_scene()
+    tree = cKDTree(seg)
+    cost = [reflection.symmetry_cost(seg, np.array([1.0, 0, 0]), -(c[0] + dx), tree, depth, intr, 0.008, 0.008, 0.25)
+            for dx in (0.0, 0.004, 0.008, -0.008)]
+    assert cost[0] < 0.02 and cost[0] < min(cost[1:])
+    assert cost[1] < cost[2]
+
+
+def test_refinement_brings_a_shifted_and_tilted_plane_back():
+    depth, seg, intr, c = _ball_scene()
+    cfg = ReflectionConfig()
+    # The stroke: the great circle in the plane x = 0, across the visible half, with noise.
+    rng = np.random.default_rng(3)
+    t = np.linspace(-1.3, 1.3, 60)
+    stroke = c + 0.04 * np.stack([np.zeros_like(t), np.sin(t), -np.cos(t)], axis=1) + rng.normal(0, 0.001, (60, 3))
+    tilt = np.radians(4.0)
+    n0 = np.array([np.cos(tilt), np.sin(tilt), 0.0])
+    start = reflection.SymmetryPlane(n0, float(-(n0 @ (c + [0.006, 0, 0]))), False, 0.5, 0.003, 60)
+    pl = reflection.refine_symmetry_plane(start, seg, stroke, depth, intr, cfg)
+    assert _angle(pl.normal, np.array([1.0, 0, 0])) < 2.0
+    assert abs(pl.normal @ c + pl.d) < 0.002  # the plane goes through the centre again
+    # A plane that is already right stays put.
+    right = reflection.SymmetryPlane(np.array([1.0, 0, 0]), float(-c[0]), False, 0.5, 0.001, 60)
+    pr = reflection.refine_symmetry_plane(right, seg, stroke, depth, intr, cfg)
+    assert _angle(pr.normal, right.normal) < 1.0 and abs(pr.d - right.d) < 0.0015

@@ -1,6 +1,8 @@
 """The silhouette-rim prior: the rim of a ball seen by a camera, and the back it guesses."""
 
 import numpy as np
+import pytest
+from scipy import ndimage
 
 from pipeline import camera, rim_prior
 
@@ -30,3 +32,50 @@ def test_the_back_guess_fills_the_hidden_half_of_a_ball():
     assert len(guess) > 0.5 * len(front)
     assert np.all(guess[:, 2] > 0.49)  # behind the visible half
     assert np.median(np.abs(np.linalg.norm(guess - c, axis=1) - 0.04)) < 0.005
+
+
+def test_inflating_a_balls_silhouette_gives_its_thickness():
+    r, z = 0.04, 0.5
+    front, c = _visible_ball(r, z)
+    maps = rim_prior.inflation_maps(front, INTR)
+    assert maps.region.sum() > 0.9 * np.pi * (INTR.fx * r / z) ** 2
+    centre = np.round(camera.project(c[None], INTR)[0]).astype(int) - [maps.u0, maps.v0]
+    assert maps.thickness_m[centre[1], centre[0]] == pytest.approx(2 * r, rel=0.1)
+    # Front plus thickness lies on the hidden half of the ball, pixel by pixel.
+    vv, uu = np.nonzero(maps.region)
+    inner = ndimage.binary_erosion(maps.region, iterations=4)[vv, uu]
+    zb = (maps.front_m + maps.thickness_m)[vv, uu][inner]
+    rays = np.c_[(uu[inner] + maps.u0 - INTR.cx) / INTR.fx, (vv[inner] + maps.v0 - INTR.cy) / INTR.fy, np.ones(inner.sum())]
+    back = rays * zb[:, None]
+    assert np.median(np.abs(np.linalg.norm(back - c, axis=1) - r)) < 0.004
+
+
+def test_inflation_keeps_apart_what_the_silhouette_keeps_apart():
+    a, ca = _visible_ball(0.03, 0.5)
+    b = a + [0.1, 0, 0]
+    maps = rim_prior.inflation_maps(np.vstack([a, b]), INTR)
+    mid = np.round(camera.project(np.array([[0.05, 0.0, 0.5]]), INTR)[0]).astype(int) - [maps.u0, maps.v0]
+    assert not maps.region[mid[1], mid[0]]
+    centre = np.round(camera.project(ca[None], INTR)[0]).astype(int) - [maps.u0, maps.v0]
+    assert maps.thickness_m[centre[1], centre[0]] == pytest.approx(0.06, rel=0.1)  # each ball its own width
+
+
+def test_an_arm_is_as_thick_as_it_is_wide_not_as_the_body_it_joins():
+    body, c = _visible_ball(0.04, 0.5)
+    rng = np.random.default_rng(1)
+    arm = np.c_[rng.uniform(0.035, 0.09, 3000), rng.uniform(-0.006, 0.006, 3000), np.full(3000, 0.49)]
+    maps = rim_prior.inflation_maps(np.vstack([body, arm]), INTR)
+    tip = np.round(camera.project(np.array([[0.07, 0.0, 0.49]]), INTR)[0]).astype(int) - [maps.u0, maps.v0]
+    assert maps.thickness_m[tip[1], tip[0]] < 0.02  # about its width (12 mm), far below the body's 8 cm
+
+
+def test_a_sparse_segment_still_fills_its_region():
+    from pipeline.voxel_grid import voxel_downsample
+
+    close = camera.Intrinsics(900.0, 900.0, 99.5, 99.5, 200, 200)
+    front, c = _visible_ball(0.04, 0.3)
+    sparse, _ = voxel_downsample(front, 0.002)  # 6 px apart at 0.3 m
+    maps = rim_prior.inflation_maps(sparse, close, 0.002)
+    assert maps.region.sum() > 0.85 * np.pi * (close.fx * 0.04 / 0.3) ** 2
+    centre = np.round(camera.project(c[None], close)[0]).astype(int) - [maps.u0, maps.v0]
+    assert maps.thickness_m[centre[1], centre[0]] == pytest.approx(0.08, rel=0.1)

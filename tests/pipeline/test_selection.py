@@ -37,7 +37,7 @@ def test_select_points_takes_the_hull_and_the_stroke_neighbourhood():
 
 def test_extension_toward_the_camera_moves_copies_along_the_rays():
     p = np.array([[0.0, 0.0, 1.0], [0.3, 0.4, 0.0]])
-    e = selection.extend_toward_camera(p, 0.2)
+    e = selection.extend_along_rays(p, 0.2)
     assert e.shape == (4, 3)
     assert np.allclose(e[2], [0, 0, 0.8])
     assert np.allclose(np.cross(e[3], p[1]), 0) and np.linalg.norm(e[3]) == pytest.approx(0.3)
@@ -61,3 +61,43 @@ def test_small_clusters_are_dropped():
     stray = rng.uniform(0, 0.004, (10, 3)) + 0.2
     keep = selection.keep_large_components(np.vstack([big, stray]), 0.007, 0.15)
     assert keep[:4000].all() and not keep[4000:].any()
+
+
+def test_extension_away_from_the_camera_adds_a_third_copy():
+    p = np.array([[0.0, 0.0, 1.0], [0.3, 0.4, 0.0]])
+    e = selection.extend_along_rays(p, 0.2, 0.1)
+    assert e.shape == (6, 3)
+    assert np.allclose(e[4], [0, 0, 1.1])
+    assert np.linalg.norm(e[5]) == pytest.approx(0.6) and np.allclose(np.cross(e[5], p[1]), 0)
+
+
+def _circle(turns, r=50.0, n=200, c=(100.0, 80.0)):
+    t = np.linspace(0, 2 * np.pi * turns, n)
+    return np.c_[c[0] + r * np.cos(t), c[1] + r * np.sin(t)]
+
+
+def test_an_outline_closes_on_itself_and_a_scribble_does_not():
+    assert selection.closed_outline(_circle(1.0))
+    assert selection.closed_outline(_circle(1.1))  # traced a little past its start
+    assert selection.closed_outline(_circle(0.92))  # stopped a little short of it
+    assert not selection.closed_outline(_circle(0.5))  # an arc
+    assert not selection.closed_outline(np.c_[np.linspace(0, 100, 50), np.linspace(0, 30, 50)])
+
+
+def test_inside_polygon_counts_an_overlapping_outline_once():
+    q = np.array([[100.0, 80.0], [140.0, 80.0], [100.0, 135.0], [160.0, 80.0], [0.0, 0.0]])
+    for turns in (1.0, 1.1):
+        assert selection.inside_polygon(q, _circle(turns)).tolist() == [True, True, False, False, False]
+
+
+def test_a_small_cluster_inside_the_outline_is_kept():
+    rng = np.random.default_rng(0)
+    body = rng.uniform(0, 0.05, (4000, 3))
+    handle = rng.uniform(0, 0.01, (60, 3)) + [0.07, 0, 0]  # cut off from the body by a depth step
+    pts = np.vstack([body, handle])
+    assert not selection.keep_large_components(pts, 0.007, 0.15)[4000:].any()
+    protected = np.r_[np.ones(4000, bool), np.ones(60, bool)]
+    assert selection.keep_large_components(pts, 0.007, 0.15, protected).all()
+    # A piece mostly outside the outline (a neighbour seen past its edge) is still dropped.
+    protected[4000:4045] = False
+    assert not selection.keep_large_components(pts, 0.007, 0.15, protected)[4000:].any()

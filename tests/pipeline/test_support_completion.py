@@ -38,3 +38,15 @@ def test_a_ball_touching_at_a_point_gets_no_footprint():
     assert len(foot) == 0
     # Without the wall test the low ring of the ball would spread a wrong disc on the table.
     assert len(support_completion.contact_footprint(ball, np.array([0, 0, 1.0]), 0.0, 0.012, 0.003, 20)) > 50
+
+
+def test_a_ball_seen_only_above_its_equator_rests_on_the_table_below_it():
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(20000, 3))
+    ball = 0.04 * x / np.linalg.norm(x, axis=1, keepdims=True) + [0.1, -0.2, 0.04]
+    upper = ball[ball[:, 2] > 0.03]  # what a camera looking down sees (plus reflections)
+    rest = support_completion.resting_point(upper, np.array([0, 0, 1.0]), 0.0, 0.012)
+    assert rest.shape == (1, 3)
+    assert np.allclose(rest[0], [0.1, -0.2, 0.0], atol=0.003)
+    # A cloud that comes down to the table needs no resting point.
+    assert len(support_completion.resting_point(ball, np.array([0, 0, 1.0]), 0.0, 0.012)) == 0
