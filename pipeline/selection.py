@@ -195,7 +195,7 @@ def keep_large_components(
     radius_m: float,
     min_fraction: float,
     protected: np.ndarray | None = None,
-    min_protected: int = 5,
+    min_protected: int = 8,
 ) -> np.ndarray:
     """(k,) bool: points of the connected clusters (links shorter than ``radius_m``) whose size
     is at least ``min_fraction`` of the largest cluster's, or most of whose points are ``protected``.
@@ -205,8 +205,8 @@ def keep_large_components(
     points : (k, 3) float64, m
     protected : (k,) bool, optional
         Points known to be the object's (inside its drawn outline): a cluster that is mostly
-        protected is kept when it has at least ``min_protected`` points and 1 % of the
-        largest's (a stray reading at a depth edge is still dropped). A self-occluded part (a mug's handle seen beside its
+        protected is kept when it has at least ``min_protected`` points (a few stray readings
+        at a depth edge are still dropped). A self-occluded part (a mug's handle seen beside its
         body, a teddy's leg behind its belly) is cut off from the rest by a depth step, while
         a neighbour's piece caught by the strokes' hull lies outside the outline.
     """
@@ -221,7 +221,7 @@ def keep_large_components(
     keep = sizes >= min_fraction * sizes.max()
     if protected is not None:
         share = np.bincount(labels, weights=np.asarray(protected, np.float64), minlength=len(sizes)) / sizes
-        keep |= (share >= 0.5) & (sizes >= max(min_protected, 0.01 * sizes.max()))
+        keep |= (share >= 0.5) & (sizes >= min_protected)
     return keep[labels]
 
 

@@ -98,6 +98,9 @@ def test_a_small_cluster_inside_the_outline_is_kept():
     assert not selection.keep_large_components(pts, 0.007, 0.15)[4000:].any()
     protected = np.r_[np.ones(4000, bool), np.ones(60, bool)]
     assert selection.keep_large_components(pts, 0.007, 0.15, protected).all()
+    # A few stray readings inside the outline are still dropped.
+    stray = np.vstack([pts, rng.uniform(0, 0.002, (4, 3)) + [0, 0.09, 0]])
+    assert not selection.keep_large_components(stray, 0.007, 0.15, np.ones(len(stray), bool))[-4:].any()
     # A piece mostly outside the outline (a neighbour seen past its edge) is still dropped.
     protected[4000:4045] = False
     assert not selection.keep_large_components(pts, 0.007, 0.15, protected)[4000:].any()
