@@ -7,7 +7,10 @@ the camera frame. Metrics (mm): the paper's similarity ``100 * max(0, 1 - H / di
 with ``H`` the symmetric Hausdorff distance, the Chamfer distance (mean of the two directed
 mean distances), F-score, precision and recall at ``tau`` (5 mm). The same metrics are also
 given for the observed and reflected points alone (what the paper's Algorithm 1 produces),
-and the mesh volume is compared with the model's. Failed annotations count as similarity 0
+and the mesh volume is compared with the model's. Where the Hausdorff distance comes from is
+broken down: the farthest extracted point of each source (observed, reflected, support,
+closure) from the true surface, and the farthest true point from the cloud among those the
+camera saw and those it did not (``hausdorff_breakdown``). Failed annotations count as similarity 0
 in ``similarity_mean_all``. Writes ``OUT/catalogue/eval.json`` and ``eval.md`` (per kind of
 object); ``python -m jobs.eval_catalogue --dataset DIR --out DIR``.
 """
@@ -25,16 +28,50 @@ import numpy as np
 from datasets import atomic, bop_io, catalogue_io
 from datasets.bop_io import MM_PER_M, DatasetError
 from datasets.stroke_dataset import StrokeDataset
+from datasets.dataset import ImageKey
 from pipeline import shape_similarity
+from pipeline.free_space import on_observed_surface
 from pipeline.meshing import signed_volume
-from pipeline.sketch_extraction import SOURCE_OBSERVED, SOURCE_REFLECTED
+from pipeline.sketch_extraction import SOURCE_NAMES, SOURCE_OBSERVED, SOURCE_REFLECTED
 from schemas import catalogue as S
 
 METRICS = ("similarity", "fscore", "precision", "recall", "chamfer", "hausdorff")
+# Where the Hausdorff distance comes from: the farthest extracted point of each source from the
+# true surface, and the farthest true point from the cloud among those the camera saw / did not.
+BREAKDOWN = tuple(f"from_{n}" for n in SOURCE_NAMES) + ("to_visible", "to_hidden")
+VISIBLE_TOLERANCE_MM = 6.0  # a true point within this of the measured depth at its pixel was seen
+
+
+def hausdorff_breakdown(cloud_mm: np.ndarray, source: np.ndarray | None, true_mm: np.ndarray, seen: np.ndarray) -> dict:
+    """Where the symmetric Hausdorff distance comes from (mm; None where a part is empty).
+
+    Parameters
+    ----------
+    cloud_mm : (k, 3) float64, mm
+        The extracted cloud.
+    source : (k,) uint8 or None
+        ``SOURCE_*`` of each point (None: all observed).
+    true_mm : (m, 3) float64, mm
+        True-surface samples.
+    seen : (m,) bool
+        True samples the camera saw.
+
+    Returns
+    -------
+    dict with ``from_<source>`` (largest distance of that source's points to the true surface)
+    and ``to_visible`` / ``to_hidden`` (largest distance of seen / unseen true samples to the cloud)
+    """
+    d_pred = shape_similarity.directed_distances(cloud_mm, true_mm)
+    d_true = shape_similarity.directed_distances(true_mm, cloud_mm)
+    src = np.zeros(len(cloud_mm), np.int64) if source is None else np.asarray(source, np.int64)
+    out = {f"from_{n}": (float(d_pred[src == k].max()) if np.any(src == k) else None) for k, n in enumerate(SOURCE_NAMES)}
+    out["to_visible"] = float(d_true[seen].max()) if seen.any() else None
+    out["to_hidden"] = float(d_true[~seen].max()) if (~seen).any() else None
+    return out
 
 
 def evaluate_row(dataset: StrokeDataset, out_cat: Path, row: dict, gt_cache: dict, n_samples: int, tau_mm: float,
-                 seed: int) -> dict:
+                 seed: int, image_cache: dict | None = None) -> dict:
     """Metrics of one ok row (raises DatasetError when its ground truth is missing)."""
     scene_id, im_id, obj_id = row[S.SCENE_ID], row[S.IM_ID], row[S.OBJ_ID]
     if scene_id not in gt_cache:
@@ -58,6 +95,15 @@ def evaluate_row(dataset: StrokeDataset, out_cat: Path, row: dict, gt_cache: dic
         if sub.sum() > 0:
             ms = shape_similarity.compare(cloud.points_m[sub] * MM_PER_M, true * MM_PER_M, diam_mm, tau_mm)
             out["observed_reflected"] = {k: ms[k] for k in METRICS}
+    image_cache = {} if image_cache is None else image_cache
+    key = (scene_id, im_id)
+    if key not in image_cache:
+        image_cache.clear()  # rows come image by image
+        im = dataset.load_stroke_image(ImageKey(scene_id, im_id))
+        image_cache[key] = (im.depth_m, im.intrinsics)
+    depth_m, intr = image_cache[key]
+    seen = on_observed_surface(true, depth_m, intr, VISIBLE_TOLERANCE_MM / MM_PER_M)
+    out["hausdorff_breakdown"] = hausdorff_breakdown(cloud.points_m * MM_PER_M, cloud.source, true * MM_PER_M, seen)
     true_vol = abs(signed_volume(model.vertices, model.faces)) * MM_PER_M**3
     out["volume_ratio"] = row[S.VOLUME_MM3] / true_vol if true_vol > 0 else None
     out["wall_time_s"] = row[S.WALL_TIME_S]
@@ -79,6 +125,8 @@ def _aggregate(results: list[dict], failed: list[dict]) -> dict:
     agg["share_similarity_ge_90"] = float(np.mean([r["similarity"] >= 90 for r in results])) if results else None
     sub = [r["observed_reflected"] for r in results if "observed_reflected" in r]
     agg["observed_reflected"] = {f"{k}_mean": _mean([s[k] for s in sub]) for k in METRICS} if sub else None
+    agg["hausdorff_breakdown_mean"] = {
+        k: _mean([r["hausdorff_breakdown"][k] for r in results if "hausdorff_breakdown" in r]) for k in BREAKDOWN}
     agg["volume_ratio_median"] = float(np.median([r["volume_ratio"] for r in results if r["volume_ratio"]])) if results else None
     agg["wall_time_s_mean"] = _mean([r["wall_time_s"] for r in results] + [f["wall_time_s"] for f in failed])
     return agg
@@ -105,6 +153,14 @@ def markdown(summary: dict) -> str:
             f"{_fmt(a['fscore_mean'], 3)} | {_fmt(a['precision_mean'], 3)} | {_fmt(a['recall_mean'], 3)} | "
             f"{_fmt(a['chamfer_mean'], 2)} | {_fmt(a['hausdorff_mean'])} | {_fmt(a['volume_ratio_median'], 2)} | "
             f"{_fmt(a['wall_time_s_mean'], 2)} |")
+    lines += ["", "Where the Hausdorff distance comes from (mm, mean over annotations): the farthest extracted point "
+              "of each source from the true surface, and the farthest true point from the cloud among those the "
+              f"camera saw (within {VISIBLE_TOLERANCE_MM:g} mm of the measured depth) and those it did not.", "",
+              "| kind | " + " | ".join(f"from {n}" for n in SOURCE_NAMES) + " | to visible | to hidden |",
+              "|---" * (len(BREAKDOWN) + 1) + "|"]
+    for kind, a in list(summary["per_kind"].items()) + [("**all**", summary["all"])]:
+        b = a.get("hausdorff_breakdown_mean") or {}
+        lines.append(f"| {kind} | " + " | ".join(_fmt(b.get(k)) for k in BREAKDOWN) + " |")
     a = summary["all"]
     lines += ["", f"Mean similarity counting failures as 0: {_fmt(a['similarity_mean_all'])}; median "
               f"{_fmt(a['similarity_median'])}; share >= 90: {_fmt(100 * a['share_similarity_ge_90'] if a['share_similarity_ge_90'] is not None else None)} %."]
@@ -120,8 +176,9 @@ def run(dataset_dir: str, out_dir: str, split: str = "test", tau_mm: float = 5.0
     """Evaluate; returns the summary also written to ``OUT/catalogue/eval.json``."""
     dataset = StrokeDataset(dataset_dir, split)
     out_cat = catalogue_io.catalogue_dir(out_dir)
-    rows = catalogue_io.load_catalogue(catalogue_io.catalogue_path(out_dir))
-    results, failed, skipped, gt_cache = [], [], [], {}
+    rows = sorted(catalogue_io.load_catalogue(catalogue_io.catalogue_path(out_dir)),
+                  key=lambda r: (r[S.SCENE_ID], r[S.IM_ID], r[S.ANNOTATION_ID]))
+    results, failed, skipped, gt_cache, image_cache = [], [], [], {}, {}
     for row in rows:
         if row[S.OBJ_ID] is None:
             skipped.append({"annotation_id": row[S.ANNOTATION_ID], "why": "no obj_id"})
@@ -132,7 +189,7 @@ def run(dataset_dir: str, out_dir: str, split: str = "test", tau_mm: float = 5.0
                            "reason": row[S.REASON], "wall_time_s": row[S.WALL_TIME_S]})
             continue
         try:
-            results.append(evaluate_row(dataset, out_cat, row, gt_cache, n_samples, tau_mm, seed))
+            results.append(evaluate_row(dataset, out_cat, row, gt_cache, n_samples, tau_mm, seed, image_cache))
         except DatasetError as e:
             skipped.append({"annotation_id": row[S.ANNOTATION_ID], "why": str(e)})
     kinds = sorted({r["kind"] for r in results} | {f["kind"] for f in failed})

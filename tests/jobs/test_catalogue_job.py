@@ -186,6 +186,11 @@ def test_evaluation_reports_similarity_per_kind(first_run, dataset):
     assert set(summary["per_kind"]) <= {"box", "cylinder", "sphere", "duck"}
     for r in summary["annotations"]:
         assert 0.0 <= r["similarity"] <= 100.0 and r["hausdorff"] >= r["chamfer"] > 0
+        # The breakdown accounts for the whole Hausdorff distance, and the camera saw part of each object.
+        b = r["hausdorff_breakdown"]
+        assert max(v for v in b.values() if v is not None) == pytest.approx(r["hausdorff"])
+        assert b["from_observed"] is not None and b["to_visible"] is not None
+    assert "Where the Hausdorff distance comes from" in (cat / "eval.md").read_text()
 
 
 def test_the_command_line_runs_and_a_missing_dataset_is_an_error(tmp_path, capsys):
