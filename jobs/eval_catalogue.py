@@ -42,17 +42,17 @@ BREAKDOWN = tuple(f"from_{n}" for n in SOURCE_NAMES) + ("to_visible", "to_hidden
 VISIBLE_TOLERANCE_MM = 6.0  # a true point within this of the measured depth at its pixel was seen
 
 
-def hausdorff_breakdown(cloud_mm: np.ndarray, source: np.ndarray | None, true_mm: np.ndarray, seen: np.ndarray) -> dict:
+def hausdorff_breakdown(d_pred: np.ndarray, source: np.ndarray | None, d_true: np.ndarray, seen: np.ndarray) -> dict:
     """Where the symmetric Hausdorff distance comes from (mm; None where a part is empty).
 
     Parameters
     ----------
-    cloud_mm : (k, 3) float64, mm
-        The extracted cloud.
+    d_pred : (k,) float64, mm
+        Distance of each extracted point to the true surface.
     source : (k,) uint8 or None
         ``SOURCE_*`` of each point (None: all observed).
-    true_mm : (m, 3) float64, mm
-        True-surface samples.
+    d_true : (m,) float64, mm
+        Distance of each true-surface sample to the extracted cloud.
     seen : (m,) bool
         True samples the camera saw.
 
@@ -61,9 +61,7 @@ def hausdorff_breakdown(cloud_mm: np.ndarray, source: np.ndarray | None, true_mm
     dict with ``from_<source>`` (largest distance of that source's points to the true surface)
     and ``to_visible`` / ``to_hidden`` (largest distance of seen / unseen true samples to the cloud)
     """
-    d_pred = shape_similarity.directed_distances(cloud_mm, true_mm)
-    d_true = shape_similarity.directed_distances(true_mm, cloud_mm)
-    src = np.zeros(len(cloud_mm), np.int64) if source is None else np.asarray(source, np.int64)
+    src = np.zeros(len(d_pred), np.int64) if source is None else np.asarray(source, np.int64)
     out = {f"from_{n}": (float(d_pred[src == k].max()) if np.any(src == k) else None) for k, n in enumerate(SOURCE_NAMES)}
     out["to_visible"] = float(d_true[seen].max()) if seen.any() else None
     out["to_hidden"] = float(d_true[~seen].max()) if (~seen).any() else None
@@ -87,23 +85,26 @@ def evaluate_row(dataset: StrokeDataset, out_cat: Path, row: dict, gt_cache: dic
     true = shape_similarity.sample_surface(model.vertices, model.faces, n_samples, rng) @ g.R_m2c.T + g.t_m2c_m
     cloud = catalogue_io.load_points(out_cat / row[S.POINTS_PATH])
     diam_mm = model.diameter * MM_PER_M
-    m = shape_similarity.compare(cloud.points_m * MM_PER_M, true * MM_PER_M, diam_mm, tau_mm)
+    cloud_mm, true_mm = cloud.points_m * MM_PER_M, true * MM_PER_M
+    d_pred = shape_similarity.directed_distances(cloud_mm, true_mm)
+    d_true = shape_similarity.directed_distances(true_mm, cloud_mm)
+    m = shape_similarity.metrics(d_pred, d_true, diam_mm, tau_mm)
     out = {"annotation_id": row[S.ANNOTATION_ID], "obj_id": obj_id, "kind": dataset.kind_of(obj_id),
            "diameter_mm": diam_mm, "n_points": len(cloud.points_m), **m}
     if cloud.source is not None:
         sub = np.isin(cloud.source, (SOURCE_OBSERVED, SOURCE_REFLECTED))
         if sub.sum() > 0:
-            ms = shape_similarity.compare(cloud.points_m[sub] * MM_PER_M, true * MM_PER_M, diam_mm, tau_mm)
+            ms = shape_similarity.compare(cloud_mm[sub], true_mm, diam_mm, tau_mm)
             out["observed_reflected"] = {k: ms[k] for k in METRICS}
     image_cache = {} if image_cache is None else image_cache
     key = (scene_id, im_id)
     if key not in image_cache:
         image_cache.clear()  # rows come image by image
-        im = dataset.load_stroke_image(ImageKey(scene_id, im_id))
-        image_cache[key] = (im.depth_m, im.intrinsics)
+        record = dataset.load_image(ImageKey(scene_id, im_id), require_targets=False)
+        image_cache[key] = (record.depth_m, record.intrinsics)
     depth_m, intr = image_cache[key]
     seen = on_observed_surface(true, depth_m, intr, VISIBLE_TOLERANCE_MM / MM_PER_M)
-    out["hausdorff_breakdown"] = hausdorff_breakdown(cloud.points_m * MM_PER_M, cloud.source, true * MM_PER_M, seen)
+    out["hausdorff_breakdown"] = hausdorff_breakdown(d_pred, cloud.source, d_true, seen)
     true_vol = abs(signed_volume(model.vertices, model.faces)) * MM_PER_M**3
     out["volume_ratio"] = row[S.VOLUME_MM3] / true_vol if true_vol > 0 else None
     out["wall_time_s"] = row[S.WALL_TIME_S]

@@ -28,6 +28,7 @@ from scipy.spatial import ConvexHull, QhullError
 from pipeline import camera
 from pipeline.catalogue_config import MeshConfig
 from pipeline.free_space import in_free_space
+from pipeline.reflection import reflect
 from pipeline.voxel_grid import voxel_downsample
 
 
@@ -273,8 +274,7 @@ def carve_free_space(
     c = grid.origin + grid.voxel * np.stack(np.unravel_index(idx, grid.shape), axis=1)
     free = in_free_space(c, depth_m, intr, margin_m)
     for n, d in planes or ():
-        n = np.asarray(n, np.float64)
-        free |= in_free_space(c - 2.0 * (c @ n + d)[:, None] * n, depth_m, intr, margin_m)
+        free |= in_free_space(reflect(c, np.asarray(n, np.float64), d), depth_m, intr, margin_m)
     flat[idx[free]] = False
 
 
@@ -287,8 +287,7 @@ def inflated_back_points(maps, intr: camera.Intrinsics) -> np.ndarray:
     intr : Intrinsics
     """
     vv, uu = np.nonzero(maps.region)
-    z = (maps.front_m + maps.thickness_m)[vv, uu]
-    return np.stack([(uu + maps.u0 - intr.cx) / intr.fx * z, (vv + maps.v0 - intr.cy) / intr.fy * z, z], axis=1)
+    return camera.backproject(np.c_[uu + maps.u0, vv + maps.v0], (maps.front_m + maps.thickness_m)[vv, uu], intr)
 
 
 def interval_solid(
@@ -332,10 +331,12 @@ def interval_solid(
     np.maximum.at(deepest, (uv[inb, 1], uv[inb, 0]), pts[inb, 2])
     far = np.maximum(far, ndimage.grey_dilation(deepest, size=(3, 3)))
     c = grid.centres()
-    z = np.maximum(c[:, 2], 1e-6)
-    cu = np.round(intr.fx * c[:, 0] / z + intr.cx).astype(np.int64) - maps.u0
-    cv = np.round(intr.fy * c[:, 1] / z + intr.cy).astype(np.int64) - maps.v0
-    ok = (c[:, 2] > 1e-6) & (cu >= 0) & (cu < w) & (cv >= 0) & (cv < h)
+    front = np.flatnonzero(c[:, 2] > 1e-6)
+    cu = np.full(len(c), -1, np.int64)
+    cv = np.full(len(c), -1, np.int64)
+    cuv = np.round(camera.project(c[front], intr)).astype(np.int64)
+    cu[front], cv[front] = cuv[:, 0] - maps.u0, cuv[:, 1] - maps.v0
+    ok = (cu >= 0) & (cu < w) & (cv >= 0) & (cv < h)
     n, d = support
     ok &= c @ np.asarray(n, np.float64) + d > -0.5 * grid.voxel
     j = np.flatnonzero(ok)

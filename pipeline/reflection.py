@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline import camera
-from pipeline.free_space import in_free_space
+from pipeline.free_space import in_free_space, observed_depth
 from pipeline.catalogue_config import ReflectionConfig
 from pipeline.voxel_grid import voxel_downsample
 
@@ -185,6 +185,15 @@ class ReflectionStats:
     accepted: bool
 
 
+def reflect_into_free_space(
+    points: np.ndarray, plane: SymmetryPlane, depth_m: np.ndarray, intr: camera.Intrinsics, cfg: ReflectionConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """The points' mirror images through ``plane`` (k, 3) and which of them (k,) bool lie in
+    observed free space (more than ``cfg.free_space_margin_m`` in front of the depth)."""
+    refl = reflect(points, plane.normal, plane.d)
+    return refl, in_free_space(refl, depth_m, intr, cfg.free_space_margin_m)
+
+
 def complete_by_symmetry(
     points: np.ndarray,
     planes: list[SymmetryPlane],
@@ -216,8 +225,7 @@ def complete_by_symmetry(
     cur, src = voxel_downsample(cur, cfg.voxel_m, np.zeros(len(cur), np.int64))
     stats = []
     for i, pl in enumerate(planes):
-        refl = reflect(cur, pl.normal, pl.d)
-        bad = in_free_space(refl, depth_m, intr, cfg.free_space_margin_m)
+        refl, bad = reflect_into_free_space(cur, pl, depth_m, intr, cfg)
         frac = float(bad.mean()) if len(bad) else 1.0
         if frac > cfg.max_free_space_fraction:
             stats.append(ReflectionStats(frac, 0, False))
@@ -265,14 +273,8 @@ def symmetry_cost(
     """
     r = reflect(points, normal, d)
     cost = np.full(len(r), float(hidden_cost))
-    ok = r[:, 2] > 1e-6
-    uv = np.round(camera.project(r[ok], intr)).astype(np.int64)
-    h, w = depth_m.shape
-    inb = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
-    idx = np.flatnonzero(ok)[inb]
-    z_obs = depth_m[uv[inb, 1], uv[inb, 0]]
-    seen = (z_obs > 0) & (r[idx, 2] <= z_obs + band_m)
-    j = idx[seen]
+    z_obs = observed_depth(r, depth_m, intr)
+    j = np.flatnonzero((z_obs > 0) & (r[:, 2] <= z_obs + band_m))
     if len(j):
         dist = tree.query(r[j], distance_upper_bound=tau_m)[0]
         cost[j] = np.minimum(dist / tau_m, 1.0) ** 2

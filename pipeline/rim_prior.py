@@ -24,6 +24,7 @@ from scipy.spatial import cKDTree
 
 from pipeline import camera
 from pipeline.free_space import in_free_space
+from pipeline.reflection import reflect
 
 
 def rim_points(points_cam: np.ndarray, intr: camera.Intrinsics) -> np.ndarray:
@@ -105,7 +106,7 @@ def back_guess(
     n, d = plane
     pts = np.asarray(cloud_cam, np.float64)
     front = pts[pts @ n + d > 0]  # the side facing the camera is mirrored to the back
-    mirrored = front - 2.0 * (front @ n + d)[:, None] * n
+    mirrored = reflect(front, n, d)
     sn, sd = support
     keep = (mirrored @ sn + sd > -0.002) & ~in_free_space(mirrored, depth_m, intr, margin_m)
     mirrored = mirrored[keep]

@@ -74,8 +74,12 @@ def compare(extracted: np.ndarray, true_surface: np.ndarray, diameter: float, ta
     dict with ``hausdorff``, ``hausdorff_pred_to_true``, ``hausdorff_true_to_pred``, ``chamfer``,
     ``similarity`` (percent), ``fscore``, ``precision``, ``recall``.
     """
-    a = directed_distances(extracted, true_surface)
-    b = directed_distances(true_surface, extracted)
+    return metrics(directed_distances(extracted, true_surface), directed_distances(true_surface, extracted), diameter, tau)
+
+
+def metrics(d_pred_to_true: np.ndarray, d_true_to_pred: np.ndarray, diameter: float, tau: float) -> dict:
+    """The metrics of :func:`compare` from the two sets of directed distances (k,), (m,) (one unit)."""
+    a, b = np.asarray(d_pred_to_true, np.float64), np.asarray(d_true_to_pred, np.float64)
     h_ab, h_ba = float(a.max()), float(b.max())
     h = max(h_ab, h_ba)
     f, p, r = fscore(a, b, tau)

@@ -263,9 +263,8 @@ def extract_object(
             pl = reflection.fit_symmetry_plane(sp, cfg.reflection, nrm, up=n_plane, weights=wts)
             # Only a plane the stroke already makes plausible is refined (refinement must not
             # rescue a wrong plane into acceptance).
-            if cfg.reflection.refine and float(np.mean(free_space.in_free_space(
-                    reflection.reflect(seg, pl.normal, pl.d), depth_m, intr, cfg.reflection.free_space_margin_m
-            ))) <= cfg.reflection.max_free_space_fraction:
+            if cfg.reflection.refine and float(np.mean(reflection.reflect_into_free_space(
+                    seg, pl, depth_m, intr, cfg.reflection)[1])) <= cfg.reflection.max_free_space_fraction:
                 pl = reflection.refine_symmetry_plane(pl, seg, sp, depth_m, intr, cfg.reflection)
             planes.append(pl)
             fitted_idx.append(i)
