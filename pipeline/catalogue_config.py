@@ -74,6 +74,8 @@ class SupportConfig:
     wall_max_cos: float = 0.35  # ... when their surface is a wall: |normal . up| below this (not a curved bottom)
     min_contact_points: int = 20  # fewer contact points than this: no footprint
     spacing_m: float = 0.003  # grid step of the added footprint points
+    seen_tolerance_m: float = 0.004  # a footprint point whose pixel shows the table this close to it is
+    wall_gap_m: float = 0.006  # ... not under the object, unless this close to the cloud (a wall's foot)
     resting_point: bool = False  # a cloud that stops short of the plane touches it below its centroid:
     #                              for mesh.solid = "hull" (the inflated solid reaches the table itself)
 
@@ -116,11 +118,15 @@ class MeshConfig:
     free_space_margin_m: float = 0.008  # voxels this far in front of the observed depth are carved
     solid: str = "inflated"  # what closes an open shell: "inflated" (front to inflated back, pixel by pixel)
     #                          or "hull" (the convex hull); both minus free space (pipeline/meshing.py)
+    cavity_depth_m: float | None = 0.003  # a pit in the observed depth deeper than this is a cavity seen into
+    #                                       (a cup's inside): inflated from its opening (pipeline/rim_prior.py); None: off
     density_kg_m3: float = 500.0  # mass estimate = volume * density (FORMATS.md default)
 
     def __post_init__(self):
         if self.solid not in ("inflated", "hull"):
             raise ValueError(f"mesh.solid must be 'inflated' or 'hull', not {self.solid!r}")
+        if self.cavity_depth_m is not None and not self.cavity_depth_m > 0:
+            raise ValueError(f"mesh.cavity_depth_m must be positive or null, not {self.cavity_depth_m!r}")
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,9 @@ its rim gives a guess of the back that is exact for a ball and close for most co
 Inflation. Pixel by pixel over the silhouette, the object is as thick along the viewing ray as
 a round section of the silhouette's local width would be (:func:`inflation_maps`), as
 sketch-based modelling inflates a drawn outline. It keeps apart what the silhouette keeps apart.
+Where the camera looks into a cavity (a cup's inside: a pit in the observed depth, enclosed by
+nearer surface all round), the ray enters the object at the cavity's opening, not at its floor,
+so there the thickness is counted from the opening (:func:`depth_pits`, :func:`hull_entry_depth`).
 
 Both are only guesses: they never enter the cloud directly; they shape the closed mesh where
 the cloud has holes (farther than ``gap`` from every point), and the mesh in turn closes the
@@ -20,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
-from scipy.spatial import cKDTree
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from pipeline import camera
 from pipeline.free_space import in_free_space
@@ -130,7 +133,9 @@ class InflationMaps:
     front_m : (h, w) float64
         Depth of the observed surface (nearest point's, filled inside the region).
     thickness_m : (h, w) float64
-        ``2 sqrt(t (2 R - t))`` along the ray (see :func:`inflation_maps`).
+        How far behind the front the inflated back lies (see :func:`inflation_maps`).
+    cavity : (h, w) bool
+        Pixels that look into a cavity; their thickness is counted from its opening.
     """
 
     u0: int
@@ -138,9 +143,72 @@ class InflationMaps:
     region: np.ndarray
     front_m: np.ndarray
     thickness_m: np.ndarray
+    cavity: np.ndarray
 
 
-def inflation_maps(segment_cam: np.ndarray, intr: camera.Intrinsics, spacing_m: float = 0.0) -> InflationMaps | None:
+def depth_pits(depth_m: np.ndarray, region: np.ndarray, min_depth_m: float) -> np.ndarray:
+    """Pixels of a depth map that lie in a pit: deeper than every path out of the region passes.
+
+    A pit (a basin of the depth seen as a landscape, nearer being higher) is filled up to its
+    spill level, the nearest depth at which it could drain out of ``region`` (grey-level
+    reconstruction by erosion); the pixels it fills deeper than ``min_depth_m`` are returned.
+    Looking into a cup, its inside is such a pit; a belly between two arms is not (it reaches
+    the silhouette).
+
+    Parameters
+    ----------
+    depth_m : (h, w) float64, m
+    region : (h, w) bool
+    min_depth_m : float
+
+    Returns
+    -------
+    (h, w) bool
+    """
+    height = np.where(region, -np.asarray(depth_m, np.float64), -np.inf)
+    if not region.any():
+        return np.zeros(region.shape, bool)
+    level = np.where(region, height[region].max(), -np.inf)
+    for _ in range(4 * sum(region.shape)):
+        nxt = np.maximum(height, ndimage.grey_erosion(level, size=(3, 3), mode="constant", cval=-np.inf))
+        if np.array_equal(nxt, level):
+            break
+        level = nxt
+    pit = np.zeros(region.shape, bool)
+    pit[region] = level[region] - height[region] > min_depth_m
+    return pit
+
+
+def hull_entry_depth(points_cam: np.ndarray, uv: np.ndarray, intr: camera.Intrinsics) -> np.ndarray:
+    """Depth at which each pixel's viewing ray enters the convex hull of the points.
+
+    Parameters
+    ----------
+    points_cam : (k, 3) float64, m
+    uv : (q, 2) float64, px
+    intr : Intrinsics
+
+    Returns
+    -------
+    (q,) float64, m; NaN where the ray misses the hull (or the points span no volume).
+    """
+    uv = np.asarray(uv, np.float64).reshape(-1, 2)
+    try:
+        eq = ConvexHull(np.asarray(points_cam, np.float64).reshape(-1, 3)).equations  # n . x + b <= 0 inside
+    except (QhullError, ValueError):
+        return np.full(len(uv), np.nan)
+    ray = np.stack([(uv[:, 0] - intr.cx) / intr.fx, (uv[:, 1] - intr.cy) / intr.fy, np.ones(len(uv))], axis=1)
+    nr = ray @ eq[:, :3].T  # x = z * ray meets facet i at z = -b_i / (n_i . ray)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = -eq[:, 3][None, :] / nr
+    z_in = np.where(nr < 0, z, -np.inf).max(axis=1)
+    z_out = np.where(nr > 0, z, np.inf).min(axis=1)
+    return np.where((z_in <= z_out) & np.isfinite(z_in), z_in, np.nan)
+
+
+def inflation_maps(
+    segment_cam: np.ndarray, intr: camera.Intrinsics, spacing_m: float = 0.0, cavity_depth_m: float | None = None
+) -> InflationMaps | None:
     """Inflate an object's silhouette into a thickness along each viewing ray (as sketch-based modelling does).
 
     Pixel by pixel over the object's image region, the object is taken to be as thick along the
@@ -151,6 +219,11 @@ def inflation_maps(segment_cam: np.ndarray, intr: camera.Intrinsics, spacing_m: 
     seen from anywhere and for a lying cylinder's round section, and it keeps apart what the
     silhouette keeps apart (a teddy's limbs, a mug's handle), unlike a convex hull.
 
+    A pixel that looks into a cavity (:func:`depth_pits`) sees the cavity's floor or far wall,
+    behind the opening its ray came through; there the thickness is counted from where the ray
+    enters the segment's convex hull (the opening), so the back is not pushed a cavity's depth
+    too far (``thickness = max(entry + 2 sqrt(t (2 R - t)) - front, 0)``).
+
     Parameters
     ----------
     segment_cam : (s, 3) float64, m
@@ -159,6 +232,8 @@ def inflation_maps(segment_cam: np.ndarray, intr: camera.Intrinsics, spacing_m: 
     spacing_m : float
         Spacing of the segment's points (its voxel size when downsampled): the region is
         closed over gaps that wide in the image, wherever the object is.
+    cavity_depth_m : float or None
+        A pit in the observed depth deeper than this is a cavity; None: none is.
 
     Returns
     -------
@@ -192,4 +267,11 @@ def inflation_maps(segment_cam: np.ndarray, intr: camera.Intrinsics, spacing_m: 
         px_m = (front + 0.5 * thick) / intr.fx
         t_m, R_m = t_px * px_m, R_px * px_m
         thick = np.where(region, 2.0 * np.sqrt(np.maximum(t_m * (2.0 * R_m - t_m), 0.0)), 0.0)
-    return InflationMaps(int(lo[0]), int(lo[1]), region, front, thick)
+    cavity = np.zeros_like(region)
+    if cavity_depth_m is not None:
+        cavity = depth_pits(front, region, cavity_depth_m)
+        vv, uu = np.nonzero(cavity)
+        entry = hull_entry_depth(p, np.c_[uu + lo[0], vv + lo[1]], intr)
+        entry = np.where(np.isfinite(entry), np.minimum(entry, front[vv, uu]), front[vv, uu])
+        thick[vv, uu] = np.maximum(entry + thick[vv, uu] - front[vv, uu], 0.0)
+    return InflationMaps(int(lo[0]), int(lo[1]), region, front, thick, cavity)

@@ -295,6 +295,9 @@ def extract_object(
             normals=nrm, wall_max_cos=spc.wall_max_cos,
         )
         support_pts = support_pts[~free_space.in_free_space(support_pts, depth_m, intr, cfg.reflection.free_space_margin_m)]
+        support_pts = support_completion.drop_seen_table(
+            support_pts, completed, depth_m, intr, spc.seen_tolerance_m, spc.wall_gap_m
+        )
     cloud = np.concatenate([completed, support_pts])
     labels = np.concatenate([np.minimum(source, SOURCE_REFLECTED), np.full(len(support_pts), SOURCE_SUPPORT)])
     timings["support"] = time.perf_counter() - t
@@ -324,7 +327,7 @@ def extract_object(
         guess = np.concatenate([guess, rest])
     inflation = None
     if cfg.mesh.solid == "inflated":
-        maps = rim_prior.inflation_maps(seg, intr, cfg.reflection.voxel_m)
+        maps = rim_prior.inflation_maps(seg, intr, cfg.reflection.voxel_m, cfg.mesh.cavity_depth_m)
         inflation = (maps, (n_plane, d_plane)) if maps is not None else None
     try:
         verts, faces, method = meshing.closed_mesh(

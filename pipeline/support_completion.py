@@ -12,7 +12,10 @@ section) the object still rests on it: :func:`resting_point` puts the contact be
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial import ConvexHull, QhullError, cKDTree
+
+from pipeline import camera
+from pipeline.free_space import on_observed_surface
 
 
 def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -116,3 +119,41 @@ def resting_point(points: np.ndarray, normal: np.ndarray, d: float, clearance_m:
         return np.zeros((0, 3))
     c = p.mean(axis=0)
     return (c - (c @ n + d) * n)[None]
+
+
+def drop_seen_table(
+    footprint: np.ndarray,
+    cloud: np.ndarray,
+    depth_m: np.ndarray,
+    intr: camera.Intrinsics,
+    tolerance_m: float,
+    wall_gap_m: float,
+) -> np.ndarray:
+    """The footprint points the object hides: those where the camera sees the table itself are dropped.
+
+    Under an object the camera sees the object, not the table; a footprint point whose pixel
+    shows the table at that very point (within ``tolerance_m`` of the measured depth) is table
+    the object does not cover, unless it lies within ``wall_gap_m`` of the cloud (the foot of a
+    wall, seen from the side).
+
+    Parameters
+    ----------
+    footprint : (q, 3) float64, m
+        Footprint points on the support plane (camera frame).
+    cloud : (k, 3) float64, m
+        The object's points.
+    depth_m : (h, w) float, m, 0 = no reading
+    intr : Intrinsics
+    tolerance_m, wall_gap_m : float
+
+    Returns
+    -------
+    (r, 3) float64, m, r <= q
+    """
+    fp = np.asarray(footprint, np.float64).reshape(-1, 3)
+    if len(fp) == 0 or len(cloud) == 0:
+        return fp
+    seen = on_observed_surface(fp, depth_m, intr, tolerance_m)
+    if seen.any():
+        seen[seen] = cKDTree(np.asarray(cloud, np.float64).reshape(-1, 3)).query(fp[seen])[0] > wall_gap_m
+    return fp[~seen]

@@ -79,3 +79,56 @@ def test_a_sparse_segment_still_fills_its_region():
     assert maps.region.sum() > 0.85 * np.pi * (close.fx * 0.04 / 0.3) ** 2
     centre = np.round(camera.project(c[None], close)[0]).astype(int) - [maps.u0, maps.v0]
     assert maps.thickness_m[centre[1], centre[0]] == pytest.approx(0.08, rel=0.1)
+
+
+def test_a_basin_enclosed_by_a_rim_is_a_pit_and_a_valley_to_the_edge_is_not():
+    region = np.ones((40, 60), bool)
+    depth = np.full((40, 60), 0.50)
+    depth[10:30, 5:25] = 0.54  # a basin, nearer surface all round
+    depth[15:25, 35:60] = 0.54  # a valley that runs out of the region
+    depth[12:28, 30:34] = 0.60  # ... and the slot beside it, open at neither end: a pit
+    pits = rim_prior.depth_pits(depth, region, 0.003)
+    assert pits[10:30, 5:25].all() and pits[12:28, 30:34].all()
+    assert not pits[15:25, 35:60].any()
+    assert pits.sum() == 20 * 20 + 16 * 4
+    assert not rim_prior.depth_pits(depth, region, 0.05)[10:30, 5:25].any()  # shallower than asked
+
+
+def test_a_ray_enters_a_cubes_hull_at_its_near_face_and_misses_beside_it():
+    g = np.stack(np.meshgrid(*[[-0.02, 0.02]] * 3, indexing="ij"), -1).reshape(-1, 3) + [0, 0, 0.5]
+    uv = camera.project(np.array([[0, 0, 0.5], [0.01, -0.01, 0.5], [0.05, 0, 0.5]]), INTR)
+    z = rim_prior.hull_entry_depth(g, uv, INTR)
+    assert z[:2] == pytest.approx([0.48, 0.48], abs=1e-9)
+    assert np.isnan(z[2])
+    assert np.isnan(rim_prior.hull_entry_depth(g[:3], uv, INTR)).all()  # three points span no volume
+
+
+def _cup_seen_from_above(r=0.03, top=0.45, floor=0.5, n=40000, seed=0):
+    """Front surface of an open cup, axis along the optical axis: its rim (a thin ring) and its floor."""
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(0, 2 * np.pi, n)
+    ring = np.sqrt(rng.uniform((r - 0.003) ** 2, r**2, n // 4))
+    inner = (r - 0.003) * np.sqrt(rng.uniform(0, 1, n))
+    rim = np.c_[ring * np.cos(a[: n // 4]), ring * np.sin(a[: n // 4]), np.full(n // 4, top)]
+    bottom = np.c_[inner * np.cos(a), inner * np.sin(a), np.full(n, floor)]
+    return np.vstack([rim, bottom])
+
+
+def test_a_cups_inside_is_inflated_from_its_opening_not_its_floor():
+    cup = _cup_seen_from_above()
+    on = rim_prior.inflation_maps(cup, INTR, 0.0, 0.003)
+    off = rim_prior.inflation_maps(cup, INTR)
+    centre = np.round(camera.project(np.array([[0, 0, 0.5]]), INTR)[0]).astype(int) - [on.u0, on.v0]
+    assert on.cavity[centre[1], centre[0]] and not off.cavity.any()
+    back_on = (on.front_m + on.thickness_m)[centre[1], centre[0]]
+    back_off = (off.front_m + off.thickness_m)[centre[1], centre[0]]
+    # Without: the floor pushed back by the cup's width (6 cm, more in pixels at that depth);
+    # with: the opening is, so the back is the cavity's depth (5 cm) nearer.
+    assert back_off > 0.55
+    assert back_off - back_on == pytest.approx(0.05, abs=0.01)
+    assert (on.thickness_m >= 0).all()
+
+
+def test_a_ball_has_no_cavity():
+    front, _ = _visible_ball()
+    assert not rim_prior.inflation_maps(front, INTR, 0.0, 0.003).cavity.any()

@@ -50,3 +50,28 @@ def test_a_ball_seen_only_above_its_equator_rests_on_the_table_below_it():
     assert np.allclose(rest[0], [0.1, -0.2, 0.0], atol=0.003)
     # A cloud that comes down to the table needs no resting point.
     assert len(support_completion.resting_point(ball, np.array([0, 0, 1.0]), 0.0, 0.012)) == 0
+
+
+def _in_l(x, y):
+    """An L-shaped block's outline: a bar along x and one along y, meeting at (-0.04, -0.04)."""
+    return ((np.abs(x) <= 0.04) & (y >= -0.04) & (y <= -0.02)) | ((x >= -0.04) & (x <= -0.02) & (np.abs(y) <= 0.04))
+
+
+def test_the_table_seen_between_an_objects_parts_is_not_under_it():
+    from pipeline import camera
+
+    intr = camera.Intrinsics(600.0, 600.0, 99.5, 99.5, 200, 200)
+    # Camera looking straight down at a table 0.5 m away; an L-shaped block 5 cm tall on it.
+    vv, uu = np.mgrid[0:200, 0:200]
+    rx, ry = (uu - intr.cx) / intr.fx, (vv - intr.cy) / intr.fy
+    depth = np.where(_in_l(rx * 0.45, ry * 0.45), 0.45, 0.5)
+    g = np.stack(np.meshgrid(np.arange(-0.04, 0.0401, 0.002), np.arange(-0.04, 0.0401, 0.002)), -1).reshape(-1, 2)
+    top = np.c_[g[_in_l(g[:, 0], g[:, 1])], np.full(_in_l(g[:, 0], g[:, 1]).sum(), 0.45)]
+    foot = np.c_[g, np.full(len(g), 0.5)]  # the hull of the L's footprint: the whole square
+    wall_foot = np.array([[-0.02, 0.02, 0.497]])  # the inner wall's foot, seen from above its edge
+    kept = support_completion.drop_seen_table(foot, np.vstack([top, wall_foot]), depth, intr, 0.004, 0.006)
+    hidden = _in_l(kept[:, 0] * 0.9, kept[:, 1] * 0.9)  # the block is in the way: the ray meets its top first
+    assert hidden.sum() == _in_l(g[:, 0] * 0.9, g[:, 1] * 0.9).sum() > 600  # everything the block hides stays
+    off = kept[~hidden]
+    assert 0 < len(off) < 20 and np.all(np.linalg.norm(off - wall_foot, axis=1) <= 0.006)  # and the wall's foot
+    assert len(support_completion.drop_seen_table(foot, top, np.zeros((200, 200)), intr, 0.004, 0.006)) == len(foot)
