@@ -115,7 +115,9 @@ class MeshConfig:
     max_cells: int = 96  # the solid's grid has at most this many voxels along its longest side
     closing_voxels: int = 2  # morphological closing radius of the surface voxels
     smooth_sigma_voxels: float = 0.8  # Gaussian smoothing of the occupancy before iso-surfacing
-    free_space_margin_m: float = 0.008  # voxels this far in front of the observed depth are carved
+    free_space_margin_m: float = 0.008  # voxels this far in front of the observed depth are carved ...
+    table_tolerance_m: float = 0.003  # ... and, over a reading this close to the support plane (the table),
+    #                                   every voxel above the table in front of it (directly or mirrored)
     solid: str = "inflated"  # what closes an open shell: "inflated" (front to inflated back, pixel by pixel)
     #                          or "hull" (the convex hull); both minus free space (pipeline/meshing.py)
     cavity_depth_m: float | None = 0.003  # a pit in the observed depth deeper than this is a cavity seen into

@@ -27,7 +27,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from pipeline import camera
 from pipeline.catalogue_config import MeshConfig
-from pipeline.free_space import in_free_space
+from pipeline.free_space import above_seen_table, in_free_space
 from pipeline.reflection import reflect
 from pipeline.voxel_grid import voxel_downsample
 
@@ -254,6 +254,7 @@ def carve_free_space(
     intr: camera.Intrinsics,
     margin_m: float,
     planes: list | None = None,
+    table: tuple | None = None,
 ) -> None:
     """Empty, in place, the solid voxels the camera saw through, or whose mirror image it saw through.
 
@@ -268,13 +269,23 @@ def carve_free_space(
         A voxel must lie this far in front of the observed depth to be free.
     planes : list of ((3,) float64, float), optional
         Mirror planes ``n . x + d = 0``: a symmetric object is empty wherever its mirror image is.
+    table : (((3,) float64, float), float), optional
+        The support plane and its tolerance: over a pixel that sees the table, everything above
+        the table in front of it is free, with no margin (:func:`pipeline.free_space.above_seen_table`).
     """
     flat = solid.reshape(-1)
     idx = np.flatnonzero(flat)
     c = grid.origin + grid.voxel * np.stack(np.unravel_index(idx, grid.shape), axis=1)
-    free = in_free_space(c, depth_m, intr, margin_m)
+
+    def free_at(q: np.ndarray) -> np.ndarray:
+        free = in_free_space(q, depth_m, intr, margin_m)
+        if table is not None:
+            free |= above_seen_table(q, depth_m, intr, table[0], table[1])
+        return free
+
+    free = free_at(c)
     for n, d in planes or ():
-        free |= in_free_space(reflect(c, np.asarray(n, np.float64), d), depth_m, intr, margin_m)
+        free |= free_at(reflect(c, np.asarray(n, np.float64), d))
     flat[idx[free]] = False
 
 
@@ -404,7 +415,8 @@ def closed_mesh(
             maps, support = inflation
             inflated = interval_solid(pts, grid, intr, maps, support, grid.voxel)
             if depth_m is not None:
-                carve_free_space(inflated, grid, depth_m, intr, cfg.free_space_margin_m, planes)
+                carve_free_space(inflated, grid, depth_m, intr, cfg.free_space_margin_m, planes,
+                                 (support, cfg.table_tolerance_m))
             solid = inflated | solid
             method = "inflated"
         else:
