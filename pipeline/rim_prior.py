@@ -197,7 +197,7 @@ def hull_entry_depth(points_cam: np.ndarray, uv: np.ndarray, intr: camera.Intrin
         eq = ConvexHull(np.asarray(points_cam, np.float64).reshape(-1, 3)).equations  # n . x + b <= 0 inside
     except (QhullError, ValueError):
         return np.full(len(uv), np.nan)
-    ray = np.stack([(uv[:, 0] - intr.cx) / intr.fx, (uv[:, 1] - intr.cy) / intr.fy, np.ones(len(uv))], axis=1)
+    ray = camera.backproject(uv, np.ones(len(uv)), intr)  # each pixel's ray, at unit depth
     nr = ray @ eq[:, :3].T  # x = z * ray meets facet i at z = -b_i / (n_i . ray)
     with np.errstate(divide="ignore", invalid="ignore"):
         z = -eq[:, 3][None, :] / nr
