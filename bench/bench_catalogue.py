@@ -13,8 +13,8 @@ import sys
 import time
 from pathlib import Path
 
-from datasets.synth_strokes import StrokeGeneratorConfig, generate
-from jobs import build_catalogue, eval_catalogue
+from plausible.jobs import build_catalogue, eval_catalogue
+from plausible.jobs.synth_strokes import StrokeGeneratorConfig, generate
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -39,8 +39,10 @@ def main(argv: list[str] | None = None) -> int:
     for name, o, cfg in runs:
         s = build_catalogue.run(str(ds), str(o), cfg, workers=args.workers, seed=args.seed, progress=True)
         ev = eval_catalogue.run(str(ds), str(o))
-        print(f"\n## {name}: {s['counts']['processed']} annotations processed in {s['timings']['wall_s']:.1f} s "
-              f"with {args.workers} workers\n")
+        print(
+            f"\n## {name}: {s['counts']['processed']} annotations processed in {s['timings']['wall_s']:.1f} s "
+            f"with {args.workers} workers\n"
+        )
         print(eval_catalogue.markdown(ev))
     return 0
 

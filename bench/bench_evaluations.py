@@ -12,8 +12,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from datasets.synth_cuboids import GeneratorConfig, generate
-from jobs import estimate_poses
+from plausible.jobs import estimate_poses
+from plausible.jobs.synth_cuboids import GeneratorConfig, generate
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -31,6 +31,7 @@ def main(argv: list[str] | None = None) -> int:
     cfg = estimate_poses.build_config("pipf", 0, args.particles, args.iterations)
     # a fixed number of evaluations: no early stop
     from dataclasses import replace
+
     cfg = replace(cfg, filter=replace(cfg.filter, min_iterations=args.iterations))
     rows = []
     for w in (int(x) for x in args.workers.split(",")):
@@ -40,17 +41,26 @@ def main(argv: list[str] | None = None) -> int:
         t = s["timings"]
         split = t["worker_split_s"]
         total = sum(split.values())
-        rows.append({"workers": w, "images": s["counts"]["ok"], "evaluations": t["evaluations"],
-                     "wall_s": round(t["wall_s"], 2), "evaluations_per_s": round(t["evaluations_per_s"], 1),
-                     "image_wall_s_mean": round(t["image_wall_s_mean"], 2),
-                     **{f"share_{k[:-2]}": round(v / total, 3) for k, v in split.items()},
-                     **{f"ms_per_eval_{k[:-2]}": round(1000 * v / t["evaluations"], 2) for k, v in split.items()}})
+        rows.append(
+            {
+                "workers": w,
+                "images": s["counts"]["ok"],
+                "evaluations": t["evaluations"],
+                "wall_s": round(t["wall_s"], 2),
+                "evaluations_per_s": round(t["evaluations_per_s"], 1),
+                "image_wall_s_mean": round(t["image_wall_s_mean"], 2),
+                **{f"share_{k[:-2]}": round(v / total, 3) for k, v in split.items()},
+                **{f"ms_per_eval_{k[:-2]}": round(1000 * v / t["evaluations"], 2) for k, v in split.items()},
+            }
+        )
     ray.shutdown()
     print(json.dumps(rows, indent=2))
     print(f"{'workers':>8} {'evals/s':>9} {'wall s':>8} {'physics':>8} {'render':>8} {'likelih.':>8} {'driver':>8}")
     for r in rows:
-        print(f"{r['workers']:>8} {r['evaluations_per_s']:>9} {r['wall_s']:>8} {r['share_physics']:>8.1%} "
-              f"{r['share_render']:>8.1%} {r['share_likelihood']:>8.1%} {r['share_driver']:>8.1%}")
+        print(
+            f"{r['workers']:>8} {r['evaluations_per_s']:>9} {r['wall_s']:>8} {r['share_physics']:>8.1%} "
+            f"{r['share_render']:>8.1%} {r['share_likelihood']:>8.1%} {r['share_driver']:>8.1%}"
+        )
     return 0
 
 

@@ -9,7 +9,6 @@ import pytest
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="session")
@@ -17,9 +16,9 @@ def ray_local():
     """A local Ray with 2 CPUs, shared by every test that needs Ray."""
     import ray
 
-    if not ray.is_initialized():
-        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
-                 runtime_env={"env_vars": {"PYTHONPATH": str(REPO_ROOT), "PYOPENGL_PLATFORM": "egl"}})
+    from plausible.jobs.session import start_ray
+
+    start_ray(None, 2)
     yield ray
     ray.shutdown()
 
@@ -27,8 +26,9 @@ def ray_local():
 @pytest.fixture(scope="session")
 def cuboid_dataset(tmp_path_factory) -> Path:
     """A generated dataset (seed 0): scenes 1-2 touching, 3-4 stacked."""
-    from datasets.synth_cuboids import GeneratorConfig, generate
+    from plausible.jobs.synth_cuboids import GeneratorConfig, generate
 
     out = tmp_path_factory.mktemp("data") / "cuboids"
-    return generate(out, GeneratorConfig(scenes_per_category=2, categories=("touching", "stacked"), seed=0),
-                    progress=False)
+    return generate(
+        out, GeneratorConfig(scenes_per_category=2, categories=("touching", "stacked"), seed=0), progress=False
+    )

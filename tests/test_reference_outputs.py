@@ -21,47 +21,77 @@ def _digest(arr) -> str:
 
 def compute_outputs(tmp: Path) -> dict:
     """Every output the reference pins, computed in ``tmp``."""
-    from datasets import bop_io, strokes_io
-    from datasets.synth_cuboids import GeneratorConfig, generate
-    from datasets.synth_strokes import StrokeGeneratorConfig
-    from datasets.synth_strokes import generate as generate_strokes
-    from jobs import estimate_poses
-    from jobs.build_catalogue import collect_items
-    from datasets.stroke_dataset import StrokeDataset
-    from pipeline.catalogue_config import CatalogueConfig
-    from workers.catalogue_worker import CatalogueWorker
+    from plausible.datasets import bop_io, strokes_io
+    from plausible.datasets.stroke_dataset import StrokeDataset
+    from plausible.jobs import estimate_poses
+    from plausible.jobs.build_catalogue import collect_items
+    from plausible.jobs.catalogue_worker import CatalogueWorker
+    from plausible.jobs.synth_cuboids import GeneratorConfig, generate
+    from plausible.jobs.synth_strokes import StrokeGeneratorConfig
+    from plausible.jobs.synth_strokes import generate as generate_strokes
+    from plausible.pipeline.catalogue.config import CatalogueConfig
 
     out: dict = {"cuboids": {}, "estimates": {}, "strokes": {}, "catalogue": {}}
-    root = generate(tmp / "cuboids", GeneratorConfig(scenes_per_category=1, categories=("touching", "clutter"),
-                                                      seed=0), progress=False)
+    root = generate(
+        tmp / "cuboids",
+        GeneratorConfig(scenes_per_category=1, categories=("touching", "clutter"), seed=0),
+        progress=False,
+    )
     for sdir in sorted((root / "test").iterdir()):
         cams = bop_io.load_scene_camera(sdir / "scene_camera.json")
         for im_id, gts in sorted(bop_io.load_scene_gt(sdir / "scene_gt.json").items()):
             depth = bop_io.load_depth(sdir / "depth" / f"{im_id:06d}.png", cams[im_id].depth_scale)
             out["cuboids"][f"{sdir.name}_{im_id}"] = {
-                "depth": _digest(depth), "gt": [[g.obj_id, *g.R_m2c.reshape(-1).tolist(), *g.t_m2c_m.tolist()] for g in gts]}
+                "depth": _digest(depth),
+                "gt": [[g.obj_id, *g.R_m2c.reshape(-1).tolist(), *g.t_m2c_m.tolist()] for g in gts],
+            }
     for method in ("pipf", "icp"):
         config = estimate_poses.build_config(method, 0, 8, 2)
         estimate_poses.run(str(root), str(tmp / method), config, serial=True, progress=False)
-        from datasets import results_io
+        from plausible.datasets import results_io
+
         rows = []
         for p in sorted((tmp / method / "estimates").glob("*.parquet")):
             for r in results_io.load_estimates(p):
                 rows.append([r["scene_id"], r["im_id"], r["obj_id"], *r["R_m2c"], *r["t_m2c_mm"], r["loglik"]])
         out["estimates"][method] = rows
-    sroot = generate_strokes(tmp / "strokes", StrokeGeneratorConfig(
-        annotations=3, kinds=("box", "cylinder", "duck"), objects_per_scene=(1, 2), width=320, height=240,
-        min_pixels=150, seed=5), progress=False)
+    sroot = generate_strokes(
+        tmp / "strokes",
+        StrokeGeneratorConfig(
+            annotations=3,
+            kinds=("box", "cylinder", "duck"),
+            objects_per_scene=(1, 2),
+            width=320,
+            height=240,
+            min_pixels=150,
+            seed=5,
+        ),
+        progress=False,
+    )
     for path in strokes_io.list_stroke_files(sroot):
         out["strokes"][path.parent.name + "_" + path.stem] = hashlib.sha256(path.read_bytes()).hexdigest()[:16]
     items, _ = collect_items(StrokeDataset(str(sroot), "test"))
-    worker = CatalogueWorker(str(sroot), "test", str(tmp / "cat"), CatalogueConfig().to_dict(), 0,
-                             keep_for_recording=False)
+    worker = CatalogueWorker(
+        str(sroot), "test", str(tmp / "cat"), CatalogueConfig().to_dict(), 0, keep_for_recording=False
+    )
     for it in items:
         row = worker.process(it)
         out["catalogue"][row["annotation_id"]] = {
-            k: row.get(k) for k in ("status", "failure", "n_points", "mesh_vertices", "mesh_faces", "volume_mm3",
-                                    "mass_kg", "centroid_mm", "obb_size_mm", "mesh_method", "n_segment_points")}
+            k: row.get(k)
+            for k in (
+                "status",
+                "failure",
+                "n_points",
+                "mesh_vertices",
+                "mesh_faces",
+                "volume_mm3",
+                "mass_kg",
+                "centroid_mm",
+                "obb_size_mm",
+                "mesh_method",
+                "n_segment_points",
+            )
+        }
     return out
 
 

@@ -1,6 +1,6 @@
 import pytest
 
-from datasets import atomic
+from plausible.datasets import atomic
 
 
 def test_atomic_dir_replaces_on_success_and_keeps_old_on_failure(tmp_path):

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from datasets import bop_io
-from datasets.bop_io import CameraRecord, DatasetError, GtInstance
+from plausible.datasets import bop_io
+from plausible.datasets.bop_io import CameraRecord, DatasetError, GtInstance
 
 
 def test_camera_gt_targets_roundtrip_in_mm(tmp_path):

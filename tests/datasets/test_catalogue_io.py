@@ -5,25 +5,53 @@ import pyarrow.parquet as pq
 import pytest
 import trimesh
 
-from datasets import catalogue_io
-from datasets.bop_io import DatasetError
-from schemas import catalogue as S
+from plausible.datasets import catalogue_io
+from plausible.datasets.bop_io import DatasetError
+from plausible.schemas import catalogue as S
 
 
 def _ok_row(aid="000001_000000_00"):
-    return {S.ANNOTATION_ID: aid, S.SCENE_ID: 1, S.IM_ID: 0, S.OBJ_ID: 2, S.STATUS: S.STATUS_OK,
-            S.N_GEOMETRIC: 2, S.N_SYMMETRY: 1, S.N_SEGMENT: 100, S.N_POINTS: 500, S.POINTS_PATH: "points/x.ply",
-            S.MESH_PATH: "meshes/x.ply", S.MESH_METHOD: "shell", S.WATERTIGHT: True, S.VOLUME_MM3: 1000.0,
-            S.CENTROID_MM: [1.0, 2.0, 3.0], S.MASS_KG: 0.1, S.BBOX_SIZE_MM: [1.0, 2.0, 3.0],
-            S.PRINCIPAL_AXES: list(np.eye(3).reshape(-1)),
-            S.SYMMETRY_PLANES: [{"normal": [0.0, 0.0, 1.0], "offset_mm": -5.0, "straight": True}],
-            S.WARNINGS: ["w"], S.WALL_TIME_S: 1.5, S.CONFIG_DIGEST: "abc", S.SEED: 0}
+    return {
+        S.ANNOTATION_ID: aid,
+        S.SCENE_ID: 1,
+        S.IM_ID: 0,
+        S.OBJ_ID: 2,
+        S.STATUS: S.STATUS_OK,
+        S.N_GEOMETRIC: 2,
+        S.N_SYMMETRY: 1,
+        S.N_SEGMENT: 100,
+        S.N_POINTS: 500,
+        S.POINTS_PATH: "points/x.ply",
+        S.MESH_PATH: "meshes/x.ply",
+        S.MESH_METHOD: "shell",
+        S.WATERTIGHT: True,
+        S.VOLUME_MM3: 1000.0,
+        S.CENTROID_MM: [1.0, 2.0, 3.0],
+        S.MASS_KG: 0.1,
+        S.BBOX_SIZE_MM: [1.0, 2.0, 3.0],
+        S.PRINCIPAL_AXES: list(np.eye(3).reshape(-1)),
+        S.SYMMETRY_PLANES: [{"normal": [0.0, 0.0, 1.0], "offset_mm": -5.0, "straight": True}],
+        S.WARNINGS: ["w"],
+        S.WALL_TIME_S: 1.5,
+        S.CONFIG_DIGEST: "abc",
+        S.SEED: 0,
+    }
 
 
 def _failed_row(aid="000001_000000_01"):
-    return {S.ANNOTATION_ID: aid, S.SCENE_ID: 1, S.IM_ID: 0, S.STATUS: S.STATUS_FAILED,
-            S.FAILURE: "degenerate_hull", S.REASON: "flat", S.N_GEOMETRIC: 1, S.N_SYMMETRY: 0,
-            S.WALL_TIME_S: 0.1, S.CONFIG_DIGEST: "abc", S.SEED: 0}
+    return {
+        S.ANNOTATION_ID: aid,
+        S.SCENE_ID: 1,
+        S.IM_ID: 0,
+        S.STATUS: S.STATUS_FAILED,
+        S.FAILURE: "degenerate_hull",
+        S.REASON: "flat",
+        S.N_GEOMETRIC: 1,
+        S.N_SYMMETRY: 0,
+        S.WALL_TIME_S: 0.1,
+        S.CONFIG_DIGEST: "abc",
+        S.SEED: 0,
+    }
 
 
 def test_catalogue_round_trip_with_failed_rows(tmp_path):
@@ -36,12 +64,15 @@ def test_catalogue_round_trip_with_failed_rows(tmp_path):
     assert pq.read_table(path).schema.equals(S.CATALOGUE_SCHEMA)
 
 
-@pytest.mark.parametrize("change, message", [
-    ({S.CENTROID_MM: [1.0, 2.0]}, "must hold 3"),
-    ({S.STATUS: "meh"}, "unknown status"),
-    ({S.MESH_PATH: None}, "lacks"),
-    ({S.FAILURE: "degenerate_hull"}, "ok rows have no failure"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({S.CENTROID_MM: [1.0, 2.0]}, "must hold 3"),
+        ({S.STATUS: "meh"}, "unknown status"),
+        ({S.MESH_PATH: None}, "lacks"),
+        ({S.FAILURE: "degenerate_hull"}, "ok rows have no failure"),
+    ],
+)
 def test_invalid_rows_are_refused_and_nothing_is_written(tmp_path, change, message):
     path = tmp_path / "catalogue.parquet"
     with pytest.raises(S.SchemaError, match=message):

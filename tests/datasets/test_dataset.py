@@ -4,9 +4,11 @@ import shutil
 import numpy as np
 import pytest
 
-from datasets.dataset import Dataset, ImageKey
-from datasets.bop_io import DatasetError
-from pipeline.poses import transform_points
+from plausible.datasets.bop_io import DatasetError
+from plausible.datasets.dataset import Dataset
+from plausible.pipeline import support_plane
+from plausible.pipeline.poses import transform_points
+from plausible.pipeline.types import ImageKey
 
 
 def test_targets_models_and_world_frame(cuboid_dataset):
@@ -32,7 +34,9 @@ def test_support_plane_estimated_without_w2c(cuboid_dataset, tmp_path):
         c.pop("cam_R_w2c"), c.pop("cam_t_w2c")
     cam_path.write_text(json.dumps(cams))
     true = Dataset(cuboid_dataset).load_image(ImageKey(1, 0))
-    est = Dataset(ds_dir).load_image(ImageKey(1, 0), rng=np.random.default_rng(0))
+    raw = Dataset(ds_dir).load_image(ImageKey(1, 0))
+    assert raw.T_world_cam is None and not raw.plane_estimated  # the reader only reads
+    est = support_plane.resolve_world_frame(raw, np.random.default_rng(0))
     assert est.plane_estimated
     # same table normal in the camera frame, and objects at the same heights above it
     n_true = true.T_cam_world[:3, 2]

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from datasets import strokes_io
-from datasets.bop_io import DatasetError
+from plausible.datasets import strokes_io
+from plausible.datasets.bop_io import DatasetError
 
 
 def _file(tmp_path, obj, scene=1, im=0):
@@ -17,9 +17,14 @@ def _file(tmp_path, obj, scene=1, im=0):
 
 
 def test_round_trip(tmp_path):
-    a = strokes_io.Annotation("000001_000000_00", (
-        strokes_io.Stroke("geometric", np.array([[1.5, 2.25], [3.0, 4.0]])),
-        strokes_io.Stroke("symmetry", np.array([[5.0, 6.0], [7.0, 8.0], [9.0, 9.5]]))), obj_id=3)
+    a = strokes_io.Annotation(
+        "000001_000000_00",
+        (
+            strokes_io.Stroke("geometric", np.array([[1.5, 2.25], [3.0, 4.0]])),
+            strokes_io.Stroke("symmetry", np.array([[5.0, 6.0], [7.0, 8.0], [9.0, 9.5]])),
+        ),
+        obj_id=3,
+    )
     b = strokes_io.Annotation("000001_000000_01", (strokes_io.Stroke("geometric", np.array([[0.0, 0.0]])),))
     path = strokes_io.strokes_path(tmp_path, 1, 0)
     strokes_io.save_strokes(path, strokes_io.StrokeFile(1, 0, (a, b)))
@@ -32,13 +37,16 @@ def test_round_trip(tmp_path):
     assert strokes_io.list_stroke_files(tmp_path) == [path]
 
 
-@pytest.mark.parametrize("content, message", [
-    ("{not json", "not valid JSON"),
-    ([], "expected an object"),
-    ({"scene_id": 1, "annotations": []}, "missing 'im_id'"),
-    ({"scene_id": 2, "im_id": 0, "annotations": []}, "path says scene 1"),
-    ({"scene_id": 1, "im_id": 0, "annotations": {}}, "'annotations' must be a list"),
-])
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("{not json", "not valid JSON"),
+        ([], "expected an object"),
+        ({"scene_id": 1, "annotations": []}, "missing 'im_id'"),
+        ({"scene_id": 2, "im_id": 0, "annotations": []}, "path says scene 1"),
+        ({"scene_id": 1, "im_id": 0, "annotations": {}}, "'annotations' must be a list"),
+    ],
+)
 def test_bad_files_name_the_file_and_the_problem(tmp_path, content, message):
     path = _file(tmp_path, content)
     with pytest.raises(DatasetError, match=message) as e:

@@ -2,33 +2,46 @@
 failure rows for bad annotations, reruns that skip what is done, evaluation against ground truth."""
 
 import json
-import shutil
 import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from datasets import bop_io, catalogue_io, strokes_io
-from datasets.synth_strokes import StrokeGeneratorConfig, generate
-from jobs import build_catalogue, eval_catalogue
-from pipeline.catalogue_config import CatalogueConfig
-from schemas import catalogue as S
-from workers.catalogue_worker import CatalogueWorker
+from plausible.datasets import bop_io, catalogue_io, strokes_io
+from plausible.datasets.stroke_dataset import StrokeDataset
+from plausible.jobs import build_catalogue, eval_catalogue
+from plausible.jobs.catalogue_worker import CatalogueWorker
+from plausible.jobs.synth_strokes import StrokeGeneratorConfig, generate
+from plausible.pipeline.catalogue.config import CatalogueConfig
+from plausible.schemas import catalogue as S
 
 REPO = Path(__file__).resolve().parents[2]
-BAD = {"bad_nogeo": "no_geometric_stroke", "bad_offimage": "strokes_off_image",
-       "bad_nodepth": "no_depth_under_strokes", "bad_degenerate": "degenerate_hull",
-       "bad_kind": "bad_annotation"}
+BAD = {
+    "bad_nogeo": "no_geometric_stroke",
+    "bad_offimage": "strokes_off_image",
+    "bad_nodepth": "no_depth_under_strokes",
+    "bad_degenerate": "degenerate_hull",
+    "bad_kind": "bad_annotation",
+}
 
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
     """4 generated annotations (primitives and the duck, 320x240) plus bad ones in the first file."""
-    root = generate(tmp_path_factory.mktemp("data") / "strokes_small",
-                    StrokeGeneratorConfig(annotations=4, kinds=("box", "cylinder", "sphere", "duck"),
-                                          objects_per_scene=(2, 2), width=320, height=240, min_pixels=150, seed=3),
-                    progress=False)
+    root = generate(
+        tmp_path_factory.mktemp("data") / "strokes_small",
+        StrokeGeneratorConfig(
+            annotations=4,
+            kinds=("box", "cylinder", "sphere", "duck"),
+            objects_per_scene=(2, 2),
+            width=320,
+            height=240,
+            min_pixels=150,
+            seed=3,
+        ),
+        progress=False,
+    )
     path = strokes_io.list_stroke_files(root)[0]
     sf = strokes_io.load_strokes(path)
     on_object = sf.annotations[0].strokes[1].points_uv[0]  # a scribble point: on the object
@@ -38,8 +51,11 @@ def dataset(tmp_path_factory):
         {"annotation_id": "bad_nogeo", "strokes": [S_("symmetry", [on_object, on_object + 20])]},
         {"annotation_id": "bad_offimage", "strokes": [S_("geometric", [[400, 300], [420, 310]])]},
         {"annotation_id": "bad_nodepth", "strokes": [S_("geometric", [[8, 8], [20, 8], [20, 20], [8, 20]])]},
-        {"annotation_id": "bad_degenerate", "obj_id": sf.annotations[0].obj_id,
-         "strokes": [S_("geometric", [on_object] * 10)]},
+        {
+            "annotation_id": "bad_degenerate",
+            "obj_id": sf.annotations[0].obj_id,
+            "strokes": [S_("geometric", [on_object] * 10)],
+        },
         {"annotation_id": "bad_kind", "strokes": [S_("outline", [[1, 2], [3, 4]])]},
     ]
     path.write_text(json.dumps(raw))
@@ -96,15 +112,19 @@ def test_one_recording_per_annotated_image_and_they_verify(first_run, dataset):
     recs = sorted((catalogue_io.catalogue_dir(out) / "recordings").glob("*.rrd"))
     images = {(p.parent.name, p.stem) for p in strokes_io.list_stroke_files(dataset)}
     assert len(recs) == len(images)
-    res = subprocess.run([str(REPO / ".venv" / "bin" / "rerun"), "rrd", "verify", *map(str, recs)],
-                         capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [str(REPO / ".venv" / "bin" / "rerun"), "rrd", "verify", *map(str, recs)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 0, res.stdout + res.stderr
 
 
 def test_results_do_not_depend_on_the_worker(first_run, dataset, tmp_path):
     out, _ = first_run
     rows = {r[S.ANNOTATION_ID]: r for r in catalogue_io.load_catalogue(catalogue_io.catalogue_path(out))}
-    items, _ = build_catalogue.collect_items(__import__("datasets.stroke_dataset").stroke_dataset.StrokeDataset(dataset))
+    items, _ = build_catalogue.collect_items(StrokeDataset(dataset))
     item = next(i for i in items if i["annotation_id"] not in BAD)
     row = CatalogueWorker(str(dataset), "test", str(tmp_path), CatalogueConfig().to_dict(), 0).process(item)
     ref = rows[item["annotation_id"]]
@@ -114,8 +134,8 @@ def test_results_do_not_depend_on_the_worker(first_run, dataset, tmp_path):
 def test_meshes_work_in_pybullet_and_pyrender(first_run):
     import pybullet as p
 
-    from pipeline import camera
-    from workers.rendering import Renderer
+    from plausible.pipeline import camera
+    from plausible.workers.rendering import Renderer
 
     out, _ = first_run
     cat = catalogue_io.catalogue_dir(out)
@@ -131,17 +151,24 @@ def test_meshes_work_in_pybullet_and_pyrender(first_run):
         body = p.createMultiBody(r[S.MASS_KG], shape, basePosition=[0, 0, 0.3], physicsClientId=cid)
         p.changeDynamics(body, -1, rollingFriction=0.02, spinningFriction=0.02, physicsClientId=cid)
         # A static body: the mesh itself as concave triangles; rays from above hit its surface.
-        static = p.createCollisionShape(p.GEOM_MESH, vertices=mesh.vertices.tolist(),
-                                        indices=mesh.faces.reshape(-1).tolist(),
-                                        flags=p.GEOM_FORCE_CONCAVE_TRIMESH, physicsClientId=cid)
+        static = p.createCollisionShape(
+            p.GEOM_MESH,
+            vertices=mesh.vertices.tolist(),
+            indices=mesh.faces.reshape(-1).tolist(),
+            flags=p.GEOM_FORCE_CONCAVE_TRIMESH,
+            physicsClientId=cid,
+        )
         sbody = p.createMultiBody(0, static, basePosition=[1.0, 0, 0.5], physicsClientId=cid)
         for _ in range(1200):
             p.stepSimulation(physicsClientId=cid)
         pos, _ = p.getBasePositionAndOrientation(body, physicsClientId=cid)
         lin, _ = p.getBaseVelocity(body, physicsClientId=cid)
         assert 0.0 < pos[2] < 0.3 and np.linalg.norm(lin) < 0.05  # fell and came to rest on the plane
-        hits = p.rayTestBatch([[1.0 + dx, 0, 1.0] for dx in (-0.01, 0, 0.01)], [[1.0 + dx, 0, 0.0] for dx in (-0.01, 0, 0.01)],
-                              physicsClientId=cid)
+        hits = p.rayTestBatch(
+            [[1.0 + dx, 0, 1.0] for dx in (-0.01, 0, 0.01)],
+            [[1.0 + dx, 0, 0.0] for dx in (-0.01, 0, 0.01)],
+            physicsClientId=cid,
+        )
         top = 0.5 + mesh.vertices[:, 2].max()
         assert all(h[0] == sbody and 0.5 < h[3][2] <= top + 1e-6 for h in hits)
     finally:

@@ -12,10 +12,11 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from datasets import bop_io, results_io
-from jobs import estimate_poses
-from pipeline.symmetry import box_symmetries, symmetric_rotation_error
-from schemas import estimates as S
+from plausible.datasets import bop_io, results_io
+from plausible.jobs import estimate_poses
+from plausible.pipeline.poses import geodesic_angle
+from plausible.pipeline.symmetry import box_symmetries, closest_symmetric_rotation
+from plausible.schemas import estimates as S
 
 RERUN = Path(sys.executable).parent / "rerun"
 
@@ -29,8 +30,13 @@ def _errors(dataset: Path, out: Path, method="pipf"):
         gt = bop_io.load_scene_gt(dataset / "test" / f"{r['scene_id']:06d}" / "scene_gt.json")[r["im_id"]]
         g = next(g for g in gt if g.obj_id == r["obj_id"])
         size = np.array([info[r["obj_id"]][k] for k in ("size_x", "size_y", "size_z")]) / 1000
-        errs.append((r["scene_id"], np.linalg.norm(r["t_m"] - g.t_m2c_m),
-                     symmetric_rotation_error(r["R"], g.R_m2c, box_symmetries(size))))
+        errs.append(
+            (
+                r["scene_id"],
+                np.linalg.norm(r["t_m"] - g.t_m2c_m),
+                geodesic_angle(r["R"], closest_symmetric_rotation(r["R"], g.R_m2c, box_symmetries(size))),
+            )
+        )
     return np.array(errs)
 
 
@@ -97,16 +103,19 @@ def test_rerun_skips_done_images(job_out, cuboid_dataset, ray_local):
 
 
 def _estimates(out: Path) -> dict:
-    return {(r[S.SCENE_ID], r[S.OBJ_ID]): (r[S.T_M2C_MM], r[S.R_M2C], r[S.LOGLIK])
-            for r in results_io.load_all_estimates(out)}
+    return {
+        (r[S.SCENE_ID], r[S.OBJ_ID]): (r[S.T_M2C_MM], r[S.R_M2C], r[S.LOGLIK])
+        for r in results_io.load_all_estimates(out)
+    }
 
 
 def test_serial_and_ray_paths_agree(ray_local, cuboid_dataset, tmp_path):
     cfg = estimate_poses.build_config("pipf", seed=3, particles=6, iterations=2)
     estimate_poses.run(str(cuboid_dataset), str(tmp_path / "serial"), cfg, serial=True, limit=2, progress=False)
     estimate_poses.run(str(cuboid_dataset), str(tmp_path / "ray1"), cfg, workers=1, limit=2, progress=False)
-    estimate_poses.run(str(cuboid_dataset), str(tmp_path / "ray2"), cfg, workers=2, in_flight=2, limit=2,
-                       progress=False)
+    estimate_poses.run(
+        str(cuboid_dataset), str(tmp_path / "ray2"), cfg, workers=2, in_flight=2, limit=2, progress=False
+    )
     serial = _estimates(tmp_path / "serial")
     assert len(serial) >= 4
     assert _estimates(tmp_path / "ray1") == serial
@@ -124,7 +133,8 @@ def test_bad_inputs_get_error_rows_and_the_rest_finish(ray_local, cuboid_dataset
     (test / "000003" / "scene_camera.json").write_text("{}")  # missing camera
     targets = json.loads((ds / "test_targets_bop19.json").read_text())
     targets = [t for t in targets if t["scene_id"] != 4] + [
-        {"scene_id": 4, "im_id": 0, "obj_id": 99, "inst_count": 1}]  # unknown obj_id
+        {"scene_id": 4, "im_id": 0, "obj_id": 99, "inst_count": 1}
+    ]  # unknown obj_id
     (ds / "test_targets_bop19.json").write_text(json.dumps(targets))
     out = tmp_path / "out"
     cfg = estimate_poses.build_config("pipf", seed=0, particles=6, iterations=1)
@@ -147,3 +157,43 @@ def test_cli_reports_a_missing_dataset(tmp_path, capsys):
     rc = estimate_poses.main(["--dataset", str(tmp_path / "nope"), "--out", str(tmp_path / "o"), "--serial"])
     assert rc == 2
     assert "dataset directory not found" in capsys.readouterr().err
+
+
+def test_config_file_changes_the_filter_and_bad_files_are_named(cuboid_dataset, tmp_path, capsys):
+    good = tmp_path / "fast.json"
+    good.write_text(
+        json.dumps({"filter": {"refine_iterations": 0, "initial_factor": 1}, "physics": {"max_time_s": 0.3}})
+    )
+    out = tmp_path / "o"
+    rc = estimate_poses.main(
+        [
+            "--dataset",
+            str(cuboid_dataset),
+            "--out",
+            str(out),
+            "--serial",
+            "--limit",
+            "1",
+            "--particles",
+            "4",
+            "--iterations",
+            "1",
+            "--config",
+            str(good),
+            "--no-progress",
+        ]
+    )
+    assert rc == 0
+    run = json.loads((out / "run.json").read_text())
+    assert run["config"]["filter"]["refine_iterations"] == 0 and run["config"]["filter"]["n_particles"] == 4
+    assert run["config"]["physics"]["max_time_s"] == 0.3
+    # 4 initial particles (factor 1) and 4 in the one iteration, no refinement
+    assert results_io.load_all_estimates(out)[0][S.EVALUATIONS] == 8
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"filter": {"n_particle": 4}}))
+    rc = estimate_poses.main(
+        ["--dataset", str(cuboid_dataset), "--out", str(tmp_path / "o2"), "--serial", "--config", str(bad)]
+    )
+    err = capsys.readouterr().err
+    assert rc == 2 and str(bad) in err and "filter.n_particle: unknown field" in err
+    assert not (tmp_path / "o2").exists()

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from datasets import bop_io, results_io
-from jobs import evaluate_poses
-from pipeline.poses import rpy_to_matrix
-from schemas import estimates as S
+from plausible.datasets import bop_io, results_io
+from plausible.jobs import evaluate_poses
+from plausible.pipeline.poses import rpy_to_matrix
+from plausible.schemas import estimates as S
 
 
 def _write_results(dataset, out, method, transform):
@@ -17,9 +17,18 @@ def _write_results(dataset, out, method, transform):
         for im_id, insts in gt.items():
             for g in insts:
                 R, t = transform(g.R_m2c, g.t_m2c_m, cams[im_id])
-                rows.append({S.SCENE_ID: int(sdir.name), S.IM_ID: im_id, S.OBJ_ID: g.obj_id, S.STATUS: "ok",
-                             S.SCORE: 1.0, S.R_M2C: R.reshape(-1).tolist(), S.T_M2C_MM: (t * 1000).tolist(),
-                             S.TIME_S: 0.5})
+                rows.append(
+                    {
+                        S.SCENE_ID: int(sdir.name),
+                        S.IM_ID: im_id,
+                        S.OBJ_ID: g.obj_id,
+                        S.STATUS: "ok",
+                        S.SCORE: 1.0,
+                        S.R_M2C: R.reshape(-1).tolist(),
+                        S.T_M2C_MM: (t * 1000).tolist(),
+                        S.TIME_S: 0.5,
+                    }
+                )
     results_io.save_bop_csv(results_io.bop_csv_path(out, method, dataset.name, "test"), rows)
 
 

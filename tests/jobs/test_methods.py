@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from datasets import bop_io, results_io
-from jobs import estimate_poses, evaluate_poses, report
-from schemas import estimates as S
+from plausible.datasets import bop_io, results_io
+from plausible.jobs import estimate_poses, evaluate_poses, report
+from plausible.schemas import estimates as S
 
 
 @pytest.fixture(scope="module")

@@ -3,12 +3,16 @@
 import numpy as np
 import pytest
 
-from pipeline import aabb_tree
+from plausible.pipeline import aabb_tree
 
 
 def _brute(q, a, b):
-    d = np.stack([aabb_tree.point_segment_distance(q, np.broadcast_to(a[i], q.shape), np.broadcast_to(b[i], q.shape))
-                  for i in range(len(a))])
+    d = np.stack(
+        [
+            aabb_tree.point_segment_distance(q, np.broadcast_to(a[i], q.shape), np.broadcast_to(b[i], q.shape))
+            for i in range(len(a))
+        ]
+    )
     return d.min(axis=0), d.argmin(axis=0)
 
 

@@ -1,6 +1,6 @@
 import numpy as np
 
-from pipeline import camera
+from plausible.pipeline import camera
 
 
 def test_project_backproject_roundtrip():

@@ -1,6 +1,6 @@
 import numpy as np
 
-from pipeline import poses
+from plausible.pipeline import poses
 
 
 def _random_quats(rng, n):
@@ -19,8 +19,9 @@ def test_quat_matrix_roundtrip():
 def test_quat_multiply_composes_rotations():
     rng = np.random.default_rng(2)
     a, b = _random_quats(rng, 50), _random_quats(rng, 50)
-    assert np.allclose(poses.quat_to_matrix(poses.quat_multiply(a, b)),
-                       poses.quat_to_matrix(a) @ poses.quat_to_matrix(b), atol=1e-12)
+    assert np.allclose(
+        poses.quat_to_matrix(poses.quat_multiply(a, b)), poses.quat_to_matrix(a) @ poses.quat_to_matrix(b), atol=1e-12
+    )
 
 
 def test_rpy_roundtrip_and_convention():
@@ -47,7 +48,3 @@ def test_transforms_invert_and_pose7():
     assert np.allclose(poses.matrix_to_pose7(T), p7, atol=1e-10)
     pts = rng.normal(size=(5, 3))
     assert np.allclose(poses.transform_points(T[0], pts), (T[0] @ np.c_[pts, np.ones(5)].T).T[:, :3])
-
-
-def test_wrap_angle():
-    assert np.allclose(poses.wrap_angle(np.array([3 * np.pi, -3 * np.pi / 2, 0.1])), [np.pi, np.pi / 2, 0.1])

@@ -1,7 +1,7 @@
 import numpy as np
 
-from pipeline import symmetry
-from pipeline.poses import rpy_to_matrix
+from plausible.pipeline import symmetry
+from plausible.pipeline.poses import geodesic_angle, rpy_to_matrix
 
 
 def test_box_symmetry_group_sizes():
@@ -14,6 +14,6 @@ def test_symmetric_error_ignores_symmetric_flips_only():
     syms = symmetry.box_symmetries(np.array([0.1, 0.2, 0.3]))
     R = rpy_to_matrix(np.array([0.2, -0.1, 1.0]))
     flipped = R @ rpy_to_matrix(np.array([0.0, 0.0, np.pi]))
-    assert symmetry.symmetric_rotation_error(flipped, R, syms) < 1e-9
+    assert geodesic_angle(flipped, symmetry.closest_symmetric_rotation(flipped, R, syms)) < 1e-9
     turned = R @ rpy_to_matrix(np.array([0.0, 0.0, np.pi / 2]))  # not a symmetry of this box
-    assert np.isclose(symmetry.symmetric_rotation_error(turned, R, syms), np.pi / 2)
+    assert np.isclose(geodesic_angle(turned, symmetry.closest_symmetric_rotation(turned, R, syms)), np.pi / 2)

@@ -1,8 +1,8 @@
 import pyarrow as pa
 import pytest
 
-from datasets import results_io
-from schemas import estimates as S
+from plausible.datasets import results_io
+from plausible.schemas import estimates as S
 
 
 def test_writer_rejects_rows_that_break_the_schema(tmp_path):

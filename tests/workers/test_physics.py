@@ -1,6 +1,6 @@
 import numpy as np
 
-from workers.physics import BodySpec, PhysicsWorld
+from plausible.workers.physics import BodySpec, PhysicsWorld
 
 
 def _box(h):

@@ -1,9 +1,9 @@
 import numpy as np
 import trimesh
 
-from pipeline import camera
-from pipeline.poses import make_transform
-from workers.rendering import Renderer
+from plausible.pipeline import camera
+from plausible.pipeline.poses import make_transform
+from plausible.workers.rendering import Renderer
 
 
 def test_depth_and_pixel_convention_match_the_pinhole_model():

@@ -1,0 +1,64 @@
+"""The ``plausible`` command: one entry point, one sub-command per job.
+
+    plausible estimate --dataset DIR --out DIR        # pose estimation (PI-PF and the other methods)
+    plausible evaluate --dataset DIR --out DIR        # errors and plausibility of a run's BOP CSV
+    plausible report --dataset DIR --out DIR          # Table I and plots for every method in OUT/<method>/
+    plausible catalogue --dataset DIR --out DIR       # stroke annotations -> object meshes
+    plausible evaluate-catalogue --dataset DIR --out DIR
+    plausible generate cuboids --out DIR              # synthetic BOP datasets
+    plausible generate strokes --out DIR
+
+``plausible COMMAND --help`` lists a command's options; ``python -m plausible`` is the same.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+# command -> (module with main(argv, prog), one-line description)
+COMMANDS = {
+    "estimate": ("plausible.jobs.estimate_poses", "estimate the poses of a BOP dataset's target objects"),
+    "evaluate": (
+        "plausible.jobs.evaluate_poses",
+        "evaluate a run's BOP CSV: errors per category and role, plausibility",
+    ),
+    "report": ("plausible.jobs.report", "Table I beside the paper's, with plots, for every method of a comparison"),
+    "catalogue": ("plausible.jobs.build_catalogue", "build the object catalogue from stroke annotations"),
+    "evaluate-catalogue": ("plausible.jobs.eval_catalogue", "score a catalogue against the dataset's true meshes"),
+    "generate cuboids": ("plausible.jobs.synth_cuboids", "generate box scenes in the paper's Table I categories"),
+    "generate strokes": ("plausible.jobs.synth_strokes", "generate stroke-annotated scenes of varied objects"),
+}
+
+
+def usage() -> str:
+    """The top-level help text."""
+    width = max(len(c) for c in COMMANDS)
+    lines = [
+        "usage: plausible COMMAND [options]   (plausible COMMAND --help for a command's options)",
+        "",
+        "physics-informed scene estimation and sketch-based object capture",
+        "",
+        "commands:",
+    ]
+    lines += [f"  {c:<{width}}  {d}" for c, (_, d) in COMMANDS.items()]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Dispatch ``argv`` (default ``sys.argv[1:]``) to a job's ``main``; returns its exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help", "help"):
+        print(usage())
+        return 0
+    for words in (2, 1):
+        name = " ".join(argv[:words])
+        if len(argv) >= words and name in COMMANDS:
+            module = importlib.import_module(COMMANDS[name][0])
+            return int(module.main(argv[words:], prog=f"plausible {name}") or 0)
+    print(f"plausible: unknown command {' '.join(argv[:2])!r}\n\n{usage()}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,300 @@
+"""Readers and writers of the BOP files of FORMATS.md: JSON, depth/RGB PNG, PLY models.
+
+Every ``load_*`` has its ``save_*``. Readers return metres and numpy arrays; writers take
+metres and write millimetres. Bad files raise :class:`DatasetError` naming the file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from plausible.datasets import atomic
+
+MM_PER_M = 1000.0
+
+
+class DatasetError(ValueError):
+    """A dataset file is missing or malformed; the message names the file and the problem."""
+
+
+def _read_json(path: Path):
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"{path}: file not found")
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise DatasetError(f"{path}: not valid JSON ({e})") from e
+
+
+def _floats(path: Path, where: str, value, n: int) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as e:
+        raise DatasetError(f"{path}: {where} is not a list of numbers") from e
+    if arr.size != n or not np.all(np.isfinite(arr)):
+        raise DatasetError(f"{path}: {where} must be {n} finite numbers, got {arr.size}")
+    return arr
+
+
+# --------------------------------------------------------------------------- cameras
+@dataclass(frozen=True)
+class CameraRecord:
+    """One image's entry of ``scene_camera.json``, in metres.
+
+    ``R_w2c`` (3, 3) and ``t_w2c_m`` (3,) are None when the file omits them.
+    """
+
+    K: np.ndarray
+    depth_scale: float
+    R_w2c: np.ndarray | None = None
+    t_w2c_m: np.ndarray | None = None
+
+    @property
+    def T_cam_world(self) -> np.ndarray | None:
+        """(4, 4) world-to-camera transform, or None."""
+        if self.R_w2c is None:
+            return None
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = self.R_w2c, self.t_w2c_m
+        return T
+
+
+def load_scene_camera(path: str | os.PathLike) -> dict[int, CameraRecord]:
+    """Read ``scene_camera.json``: ``{im_id: CameraRecord}``."""
+    path = Path(path)
+    raw = _read_json(path)
+    if not isinstance(raw, dict):
+        raise DatasetError(f"{path}: expected an object keyed by image id")
+    out = {}
+    for key, rec in raw.items():
+        if not isinstance(rec, dict) or "cam_K" not in rec:
+            raise DatasetError(f"{path}: image {key} has no cam_K")
+        K = _floats(path, f"image {key} cam_K", rec["cam_K"], 9).reshape(3, 3)
+        scale = float(rec.get("depth_scale", 1.0))
+        if not scale > 0:
+            raise DatasetError(f"{path}: image {key} depth_scale must be positive")
+        R = t = None
+        if "cam_R_w2c" in rec and "cam_t_w2c" in rec:
+            R = _floats(path, f"image {key} cam_R_w2c", rec["cam_R_w2c"], 9).reshape(3, 3)
+            t = _floats(path, f"image {key} cam_t_w2c", rec["cam_t_w2c"], 3) / MM_PER_M
+        out[int(key)] = CameraRecord(K, scale, R, t)
+    return out
+
+
+def save_scene_camera(path: str | os.PathLike, cameras: dict[int, CameraRecord]) -> None:
+    """Write ``scene_camera.json`` (translations in mm)."""
+    raw = {}
+    for im_id, cam in sorted(cameras.items()):
+        rec = {"cam_K": np.asarray(cam.K, float).reshape(-1).tolist(), "depth_scale": float(cam.depth_scale)}
+        if cam.R_w2c is not None:
+            rec["cam_R_w2c"] = np.asarray(cam.R_w2c, float).reshape(-1).tolist()
+            rec["cam_t_w2c"] = (np.asarray(cam.t_w2c_m, float) * MM_PER_M).tolist()
+        raw[str(im_id)] = rec
+    atomic.write_json(path, raw)
+
+
+# --------------------------------------------------------------------------- ground truth
+@dataclass(frozen=True)
+class GtInstance:
+    """One object instance of ``scene_gt.json``: model-to-camera pose in metres."""
+
+    obj_id: int
+    R_m2c: np.ndarray
+    t_m2c_m: np.ndarray
+
+    @property
+    def T_cam_obj(self) -> np.ndarray:
+        """(4, 4) model-to-camera transform."""
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = self.R_m2c, self.t_m2c_m
+        return T
+
+
+def load_scene_gt(path: str | os.PathLike) -> dict[int, list[GtInstance]]:
+    """Read ``scene_gt.json``: ``{im_id: [GtInstance, ...]}``."""
+    path = Path(path)
+    raw = _read_json(path)
+    if not isinstance(raw, dict):
+        raise DatasetError(f"{path}: expected an object keyed by image id")
+    out = {}
+    for key, insts in raw.items():
+        if not isinstance(insts, list):
+            raise DatasetError(f"{path}: image {key} must hold a list of instances")
+        recs = []
+        for i, inst in enumerate(insts):
+            try:
+                obj_id = int(inst["obj_id"])
+                R = _floats(path, f"image {key} instance {i} cam_R_m2c", inst["cam_R_m2c"], 9).reshape(3, 3)
+                t = _floats(path, f"image {key} instance {i} cam_t_m2c", inst["cam_t_m2c"], 3) / MM_PER_M
+            except (KeyError, TypeError) as e:
+                raise DatasetError(f"{path}: image {key} instance {i} lacks {e}") from e
+            recs.append(GtInstance(obj_id, R, t))
+        out[int(key)] = recs
+    return out
+
+
+def save_scene_gt(path: str | os.PathLike, gt: dict[int, list[GtInstance]]) -> None:
+    """Write ``scene_gt.json`` (translations in mm)."""
+    raw = {
+        str(im_id): [
+            {
+                "obj_id": int(g.obj_id),
+                "cam_R_m2c": np.asarray(g.R_m2c, float).reshape(-1).tolist(),
+                "cam_t_m2c": (np.asarray(g.t_m2c_m, float) * MM_PER_M).tolist(),
+            }
+            for g in insts
+        ]
+        for im_id, insts in sorted(gt.items())
+    }
+    atomic.write_json(path, raw)
+
+
+def load_scene_gt_info(path: str | os.PathLike) -> dict[int, list[dict]]:
+    """Read BOP's ``scene_gt_info.json`` (``visib_fract``, ``px_count_visib``, ...), as is."""
+    path = Path(path)
+    raw = _read_json(path)
+    return {int(k): list(v) for k, v in raw.items()}
+
+
+def save_scene_gt_info(path: str | os.PathLike, info: dict[int, list[dict]]) -> None:
+    """Write BOP's ``scene_gt_info.json``."""
+    atomic.write_json(path, {str(k): v for k, v in sorted(info.items())})
+
+
+# --------------------------------------------------------------------------- targets
+def load_targets(path: str | os.PathLike) -> list[dict]:
+    """Read ``test_targets_bop19.json``: a list of ``{scene_id, im_id, obj_id, inst_count}``."""
+    path = Path(path)
+    raw = _read_json(path)
+    if not isinstance(raw, list):
+        raise DatasetError(f"{path}: expected a list of targets")
+    out = []
+    for i, t in enumerate(raw):
+        try:
+            out.append({k: int(t[k]) for k in ("scene_id", "im_id", "obj_id", "inst_count")})
+        except (KeyError, TypeError, ValueError) as e:
+            raise DatasetError(f"{path}: target {i} lacks or has a bad {e}") from e
+    return out
+
+
+def save_targets(path: str | os.PathLike, targets: list[dict]) -> None:
+    """Write ``test_targets_bop19.json``."""
+    atomic.write_json(
+        path, [{k: int(t[k]) for k in ("scene_id", "im_id", "obj_id", "inst_count")} for t in targets], indent=None
+    )
+
+
+# --------------------------------------------------------------------------- models
+def load_models_info(path: str | os.PathLike) -> dict[int, dict]:
+    """Read ``models_info.json`` as is (values in mm): ``{obj_id: {...}}``."""
+    path = Path(path)
+    raw = _read_json(path)
+    if not isinstance(raw, dict):
+        raise DatasetError(f"{path}: expected an object keyed by obj_id")
+    return {int(k): v for k, v in raw.items()}
+
+
+def save_models_info(path: str | os.PathLike, info: dict[int, dict]) -> None:
+    """Write ``models_info.json`` (values in mm)."""
+    atomic.write_json(path, {str(k): v for k, v in sorted(info.items())})
+
+
+def load_models_physics(path: str | os.PathLike) -> dict[int, dict]:
+    """Read ``models_physics.json``; an absent file is an empty mapping."""
+    path = Path(path)
+    if not path.exists():
+        return {}
+    raw = _read_json(path)
+    return {int(k): v for k, v in raw.items()}
+
+
+def save_models_physics(path: str | os.PathLike, physics: dict[int, dict]) -> None:
+    """Write ``models_physics.json``."""
+    atomic.write_json(path, {str(k): v for k, v in sorted(physics.items())})
+
+
+def load_mesh(path: str | os.PathLike):
+    """Read a PLY triangle mesh in mm; returns a ``trimesh.Trimesh`` in metres."""
+    import trimesh
+
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"{path}: file not found")
+    try:
+        mesh = trimesh.load(path, force="mesh", process=False)
+    except Exception as e:  # trimesh raises many kinds
+        raise DatasetError(f"{path}: not a readable mesh ({e})") from e
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise DatasetError(f"{path}: holds no triangles")
+    mesh.apply_scale(1.0 / MM_PER_M)
+    return mesh
+
+
+def save_mesh(path: str | os.PathLike, mesh_m) -> None:
+    """Write a ``trimesh.Trimesh`` given in metres as a binary PLY in mm."""
+    mesh = mesh_m.copy()
+    mesh.apply_scale(MM_PER_M)
+    with atomic.atomic_path(path) as tmp:
+        mesh.export(tmp, file_type="ply")
+
+
+def model_path(dataset_dir: str | os.PathLike, obj_id: int) -> Path:
+    """``models/obj_<obj_id:06d>.ply``."""
+    return Path(dataset_dir) / "models" / f"obj_{obj_id:06d}.ply"
+
+
+# --------------------------------------------------------------------------- images
+def load_depth(path: str | os.PathLike, depth_scale: float) -> np.ndarray:
+    """Read a uint16 depth PNG; returns (h, w) float32 metres, 0 = no reading."""
+    from PIL import Image, UnidentifiedImageError
+
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"{path}: file not found")
+    try:
+        with Image.open(path) as im:
+            arr = np.array(im)
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as e:
+        raise DatasetError(f"{path}: not a readable PNG ({e})") from e
+    if arr.ndim != 2 or arr.dtype.kind not in "ui":
+        raise DatasetError(f"{path}: depth must be a single-channel integer image, got {arr.dtype} {arr.shape}")
+    return (arr.astype(np.float64) * depth_scale / MM_PER_M).astype(np.float32)
+
+
+def save_depth(path: str | os.PathLike, depth_m: np.ndarray, depth_scale: float) -> None:
+    """Write (h, w) depth in metres as a uint16 PNG with ``value = depth_mm / depth_scale``."""
+    from PIL import Image
+
+    vals = np.round(np.asarray(depth_m, np.float64) * MM_PER_M / depth_scale)
+    if vals.max(initial=0) > 65535:
+        raise ValueError(f"{path}: depth exceeds the uint16 range at depth_scale {depth_scale}")
+    with atomic.atomic_path(path) as tmp:
+        Image.fromarray(vals.astype(np.uint16)).save(tmp, format="PNG")
+
+
+def load_rgb(path: str | os.PathLike) -> np.ndarray:
+    """Read an 8-bit RGB PNG/JPEG: (h, w, 3) uint8."""
+    from PIL import Image, UnidentifiedImageError
+
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f"{path}: file not found")
+    try:
+        with Image.open(path) as im:
+            return np.array(im.convert("RGB"))
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as e:
+        raise DatasetError(f"{path}: not a readable image ({e})") from e
+
+
+def save_rgb(path: str | os.PathLike, rgb: np.ndarray) -> None:
+    """Write (h, w, 3) uint8 as PNG."""
+    from PIL import Image
+
+    with atomic.atomic_path(path) as tmp:
+        Image.fromarray(np.asarray(rgb, np.uint8)).save(tmp, format="PNG")

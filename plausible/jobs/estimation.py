@@ -1,0 +1,299 @@
+"""Per-image estimation state and the two drivers that run it: serial (reference) and Ray.
+
+An image goes through :func:`prepare_image` (load, world frame, compared window, initial
+particles), then iterations of its :class:`plausible.pipeline.pose.particle_filter.ParticleFilter`, each
+scored by :class:`plausible.workers.evaluator.ParticleEvaluator`, then :func:`finish_image`. Both
+drivers use exactly these steps, so they give the same estimates from the same seed.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from plausible.datasets.bop_io import DatasetError
+from plausible.datasets.dataset import Dataset
+from plausible.pipeline import camera, seeding, support_plane
+from plausible.pipeline.pose.config import EstimatorConfig
+from plausible.pipeline.pose.estimator import Estimator
+from plausible.pipeline.pose.icp import RegistrationEstimator
+from plausible.pipeline.pose.particle_filter import ParticleFilter
+from plausible.pipeline.pose.scores import ShardResult
+from plausible.pipeline.poses import pose7_to_matrix, transform_points
+from plausible.pipeline.seeding import Stream
+from plausible.pipeline.types import ImageKey, ImageRecord, ObjectModel
+from plausible.workers.evaluator import SceneContext
+
+MAX_PROPOSAL_POINTS = 3000  # observed points kept for proposals and recordings
+
+
+@dataclass
+class ImageJob:
+    """One image in flight: its data, its filter and its running timings."""
+
+    key: ImageKey
+    record: ImageRecord
+    models: list  # ObjectModel per instance, particle order
+    context: SceneContext
+    estimator: Estimator  # the method's: a ParticleFilter or the ICP RegistrationEstimator
+    points_world: np.ndarray  # (k, 3) observed points above the plane (subsampled), for recordings
+    t_start: float
+    timings: dict = field(
+        default_factory=lambda: {"physics_s": 0.0, "render_s": 0.0, "likelihood_s": 0.0, "driver_s": 0.0}
+    )
+
+
+@dataclass
+class ImageResult:
+    """The outcome of one image: an estimate, or an error with its reason."""
+
+    key: ImageKey
+    status: str  # "ok" or "error"
+    reason: str = ""
+    job: ImageJob | None = None
+    states_world: np.ndarray | None = None  # (m, 7) estimate
+    T_cam_obj: np.ndarray | None = None  # (m, 4, 4)
+    loglik: float = float("nan")
+    wall_s: float = 0.0
+
+
+class ModelCache:
+    """Object models of a dataset, loaded once each."""
+
+    def __init__(self, dataset: Dataset):
+        self.dataset = dataset
+        self._models: dict[int, ObjectModel] = {}
+
+    def get(self, obj_id: int) -> ObjectModel:
+        """The model of ``obj_id`` (raises DatasetError naming the file when unknown)."""
+        if obj_id not in self._models:
+            self._models[obj_id] = self.dataset.load_model(obj_id)
+        return self._models[obj_id]
+
+
+def compared_window(record: ImageRecord, points_cam: np.ndarray, cfg) -> tuple[np.ndarray, camera.Intrinsics]:
+    """The observed depth the likelihood compares: the objects' window, block-median downsampled.
+
+    Returns
+    -------
+    depth_m : (h', w') float32
+    intrinsics : camera.Intrinsics of that window
+    """
+    intr = record.intrinsics
+    uv = camera.project(points_cam, intr)
+    u0, v0, w, h = camera.region_of_interest(uv, intr.width, intr.height, cfg.roi_margin_px)
+    factor = 1
+    while (w // factor) * (h // factor) > cfg.max_pixels:
+        factor += 1
+    crop = record.depth_m[v0 : v0 + h, u0 : u0 + w]
+    return camera.downsample_depth(crop, factor), intr.cropped(u0, v0, w, h).downsampled(factor)
+
+
+def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, models: ModelCache) -> ImageJob:
+    """Load an image and set up its filter. Raises DatasetError (naming the file) on bad input."""
+    t0 = time.perf_counter()
+    seed = seeding.image_seed(config.seed, key.scene_id, key.im_id)
+    record = support_plane.resolve_world_frame(dataset.load_image(key), seeding.stream(seed, Stream.PLANE))
+    instance_models = []
+    for obj_id, count in record.targets:
+        instance_models += [models.get(obj_id)] * int(count)
+    if not instance_models:
+        raise DatasetError(f"{dataset.scene_dir(key.scene_id)}: image {key.im_id} lists no objects")
+    points_cam = camera.valid_points(record.depth_m, record.intrinsics)
+    points_world = transform_points(record.T_world_cam, points_cam)
+    above = points_world[:, 2] > config.filter.above_plane_m
+    if np.count_nonzero(above) < 20:
+        raise DatasetError(
+            f"{dataset.scene_dir(key.scene_id)}: image {key.im_id} shows nothing above the support plane"
+        )
+    depth_win, intr_win = compared_window(record, points_cam[above], config.likelihood)
+    ctx = SceneContext(
+        key=f"{key.name}-{config.seed}",
+        models=tuple(instance_models),
+        observed_depth_m=depth_win,
+        intrinsics=intr_win,
+        T_world_cam=record.T_world_cam,
+        likelihood=config.likelihood,
+        physics=config.physics,
+    )
+    half = np.array([m.half_extents for m in instance_models])
+    pts = points_world[above]
+    if len(pts) > MAX_PROPOSAL_POINTS:
+        pts = pts[seeding.stream(seed, Stream.SUBSAMPLE).choice(len(pts), MAX_PROPOSAL_POINTS, replace=False)]
+    if config.method == "icp":
+        estimator = RegistrationEstimator(pts, half, seed, record.T_world_cam[:3, 3])
+    else:
+        estimator = ParticleFilter(config.filter, pts, half, seed, record.T_world_cam[:3, 3])
+    job = ImageJob(key, record, instance_models, ctx, estimator, pts, t0)
+    job.timings["driver_s"] += time.perf_counter() - t0
+    return job
+
+
+def shard_bounds(n: int, n_shards: int) -> list[tuple[int, int]]:
+    """Split ``range(n)`` into at most ``n_shards`` contiguous, nearly equal, non-empty pieces."""
+    n_shards = max(1, min(n_shards, n))
+    edges = np.linspace(0, n, n_shards + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+
+
+def shard_moves(moves: dict | None, a: int, b: int) -> dict | None:
+    """The MH-move request of particles ``a:b`` (their seeds travel with them)."""
+    return None if moves is None else {**moves, "seeds": moves["seeds"][a:b]}
+
+
+def apply_results(job: ImageJob, scores: ShardResult) -> None:
+    """Hand an iteration's scores (its shards concatenated) to the image's estimator."""
+    t0 = time.perf_counter()
+    for k in ("physics_s", "render_s", "likelihood_s"):
+        job.timings[k] += getattr(scores, k)
+    job.estimator.update(scores)
+    job.timings["accepted"] = job.timings.get("accepted", 0) + scores.accepted
+    job.timings["driver_s"] += time.perf_counter() - t0
+
+
+def finish_image(job: ImageJob) -> ImageResult:
+    """The estimate of a finished image: the most likely particle, in world and camera frames."""
+    state, loglik = job.estimator.estimate()
+    T_cam_obj = job.record.T_cam_world @ pose7_to_matrix(state)
+    return ImageResult(
+        job.key,
+        "ok",
+        job=job,
+        states_world=state,
+        T_cam_obj=T_cam_obj,
+        loglik=loglik,
+        wall_s=time.perf_counter() - job.t_start,
+    )
+
+
+def error_result(key: ImageKey, err: Exception, t_start: float) -> ImageResult:
+    """An error row's result: the reason names the file and the problem where the error does."""
+    reason = str(err) if isinstance(err, DatasetError) else f"{type(err).__name__}: {err}"
+    return ImageResult(key, "error", reason=reason, wall_s=time.perf_counter() - t_start)
+
+
+def _proposals(job: ImageJob) -> tuple[np.ndarray, dict | None]:
+    t0 = time.perf_counter()
+    p = job.estimator.proposals()
+    moves = job.estimator.move_request()
+    job.timings["driver_s"] += time.perf_counter() - t0
+    return p, moves
+
+
+def run_serial(
+    dataset: Dataset, keys: Iterable[ImageKey], config: EstimatorConfig, evaluator, on_iteration: Callable | None = None
+) -> Iterator[ImageResult]:
+    """The reference path: every image, every particle, in this process, one after another."""
+    models = ModelCache(dataset)
+    project = config.filter.project
+    for key in keys:
+        t0 = time.perf_counter()
+        try:
+            job = prepare_image(dataset, key, config, models)
+            while not job.estimator.done:
+                particles, moves = _proposals(job)
+                apply_results(job, evaluator.evaluate(job.context, particles, project, moves))
+                if on_iteration:
+                    on_iteration(job)
+            yield finish_image(job)
+        except Exception as e:  # one bad image never stops the run
+            yield error_result(key, e, t0)
+
+
+def run_ray(
+    dataset: Dataset,
+    keys: Iterable[ImageKey],
+    config: EstimatorConfig,
+    actors: list,
+    in_flight: int,
+    on_iteration: Callable | None = None,
+) -> Iterator[ImageResult]:
+    """The distributed path: each iteration's particles sharded across ``actors``.
+
+    Up to ``in_flight`` images are under way at once, so the actors stay busy while the
+    driver resamples. Each image's context is ``ray.put`` once; every shard of an iteration
+    is submitted before any is awaited; completed shards are gathered with one ``ray.get``.
+    """
+    import ray
+
+    models = ModelCache(dataset)
+    project = config.filter.project
+    keys = iter(keys)
+    active: dict[int, dict] = {}  # slot id -> {"job", "ctx_ref", "results", "missing"}
+    pending: dict = {}  # ObjectRef -> (slot id, shard index)
+    next_slot = 0
+    exhausted = False
+
+    def submit(slot: int) -> None:
+        st = active[slot]
+        particles, moves = _proposals(st["job"])
+        bounds = shard_bounds(len(particles), len(actors))
+        st["results"], st["missing"] = [None] * len(bounds), len(bounds)
+        for i, (a, b) in enumerate(bounds):
+            actor = actors[(slot + i) % len(actors)]
+            ref = actor.evaluate.remote(st["ctx_ref"], particles[a:b], project, shard_moves(moves, a, b))
+            pending[ref] = (slot, i)
+
+    while True:
+        while not exhausted and len(active) < in_flight:
+            key = next(keys, None)
+            if key is None:
+                exhausted = True
+                break
+            t0 = time.perf_counter()
+            try:
+                job = prepare_image(dataset, key, config, models)
+            except Exception as e:
+                yield error_result(key, e, t0)
+                continue
+            active[next_slot] = {"job": job, "ctx_ref": ray.put(job.context)}
+            submit(next_slot)
+            next_slot += 1
+        if not pending:
+            break
+        ray.wait(list(pending), num_returns=1)
+        ready, _ = ray.wait(list(pending), num_returns=len(pending), timeout=0)
+        outcomes = dict(zip(ready, _get_all(ray, ready)))
+        finished_slots = []
+        for ref in ready:
+            slot, i = pending.pop(ref)
+            st = active[slot]
+            st["results"][i] = outcomes[ref]
+            st["missing"] -= 1
+            if st["missing"] == 0:
+                finished_slots.append(slot)
+        for slot in finished_slots:
+            st = active[slot]
+            job = st["job"]
+            errors = [r for r in st["results"] if isinstance(r, Exception)]
+            try:
+                if errors:
+                    raise errors[0]
+                apply_results(job, ShardResult.concat(st["results"]))
+                if on_iteration:
+                    on_iteration(job)
+                if job.estimator.done:
+                    del active[slot]
+                    yield finish_image(job)
+                else:
+                    submit(slot)
+            except Exception as e:
+                active.pop(slot, None)
+                yield error_result(job.key, e, job.t_start)
+
+
+def _get_all(ray, refs: list) -> list:
+    """``ray.get`` of several refs at once; a failed task's exception is returned in its place."""
+    try:
+        return ray.get(refs)
+    except Exception:
+        out = []
+        for ref in refs:  # only on failure: find which ones raised
+            try:
+                out.append(ray.get(ref))
+            except Exception as e:
+                out.append(e)
+        return out

@@ -1,0 +1,175 @@
+"""Configuration of sketch-based geometry extraction (the catalogue job): frozen dataclasses with defaults.
+
+Lengths are metres, angles degrees, counts plain integers. ``CatalogueConfig.digest()`` names
+a configuration so that a rerun of the job only skips annotations made with the same one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass, field
+
+from plausible.pipeline.config_overrides import with_overrides
+
+
+@dataclass(frozen=True)
+class StrokeConfig:
+    """Lifting 2D strokes onto the organised cloud (``pipeline/strokes.py``)."""
+
+    snap_radius_px: int = 7  # a stroke point may be moved this far (px) onto the object it aims at
+    table_clearance_m: float = 0.006  # pixels lower than this above the support plane are the table
+    depth_edge_m: float = 0.03  # a depth step larger than this separates foreground from background
+    depth_outlier_m: float = 0.04  # a point this far in depth from its stroke's running median is re-snapped
+    median_window: int = 9  # points in the running median along a stroke
+    smooth_sigma_m: float = 0.003  # Gaussian smoothing of the 3D stroke along its arc length
+    spacing_m: float = 0.002  # resampling step along the smoothed 3D stroke
+    max_gap_m: float = 0.03  # a 3D stroke is split where consecutive points are farther apart than this
+    stable_step_divisor: float = 3.0  # a reading is stable (not a flying pixel) when within depth_edge_m / this (m)
+    #                                   of its 3x3 median (pipeline/catalogue/strokes.py: stable_depth)
+    min_lifted_points: int = 4  # fewer geometric stroke points with depth on an object than this is a failure
+
+
+@dataclass(frozen=True)
+class SelectionConfig:
+    """Hull and stroke-distance selection, support-plane removal (``pipeline/selection.py``)."""
+
+    epsilon_m: float = 0.008  # keep cloud points within this distance of a geometric stroke
+    hull_tolerance_m: float = 0.003  # points this far outside the strokes' hull still count as on it
+    hull_view_extension: float = 1.0  # the hull also spans the strokes moved toward the camera by this many
+    #                                   times their extent (0 = the paper's hull; see pipeline/selection.py)
+    hull_back_extension_m: float = 0.04  # ... and moved this far away from it (0 = not): the visible flank
+    #                                      curves away behind an outline traced just inside the silhouette
+    min_hull_thickness_m: float = 0.002  # a hull thinner than this (RMS across its flattest axis) is degenerate
+    plane_clearance_m: float = 0.006  # points lower than this above the support plane are removed
+    plane_refine_band_m: float = 0.015  # points this close to the support plane refine it locally
+    component_radius_m: float = 0.007  # points closer than this are connected
+    min_component_fraction: float = 0.15  # components smaller than this share of the largest are dropped
+    roi_margin_px: int = 12  # image margin kept around the strokes' bounding box ...
+    roi_snap_pad_px: int = 2  # ... at least the strokes' snap_radius_px plus this many px
+    plane_window_divisor: int = 2  # the table window refining the support plane pads the strokes' bounding box
+    #                                by the region of interest's longer side (px) // this
+    min_segment_points: int = 50  # fewer selected points than this is a failure
+
+
+@dataclass(frozen=True)
+class ReflectionConfig:
+    """Symmetry-plane fit and reflection (``pipeline/reflection.py``)."""
+
+    straight_ratio: float = 0.15  # second/first singular value of a stroke below which it is 'straight'
+    point_sigma_m: float = 0.002  # expected scatter of stroke points about the plane
+    normal_sigma: float = 0.25  # expected sin(angle) between a surface normal and the plane
+    min_length_m: float = 0.005  # a symmetry stroke shorter than this (RMS extent, ~ length / 3.5) is skipped
+    trim_sigma: float = 3.0  # stroke points farther than this many sigmas from the fit are dropped, refit
+    free_space_margin_m: float = 0.008  # a reflected point this far in front of the observed depth is impossible
+    max_free_space_fraction: float = 0.55  # a plane with more impossible reflections than this is rejected
+    voxel_m: float = 0.002  # voxel size of the downsampling after each reflection
+    refine: bool = True  # move each stroke's plane to where its mirror image agrees best with the depth ...
+    refine_max_tilt_deg: float = 8.0  # ... within this tilt ...
+    refine_max_shift_m: float = 0.012  # ... and this shift of the stroke's fit
+    refine_tau_m: float = 0.008  # a visible reflection this far from the observed surface costs the most
+    refine_hidden_cost: float = 0.25  # cost of a reflection that cannot be checked (hidden), same units
+    refine_stroke_weight: float = 0.1  # weight of the stroke points' misfit (in (2 point_sigma)^2)
+    normal_neighbours: int = 16  # neighbours of the normals estimated on the selected points for the plane fit
+    stroke_surface_m: float = 0.005  # a symmetry stroke point this close to a selected point takes its normal ...
+    min_surface_points: int = 3  # ... when at least this many do (else the stroke is fitted without normals)
+    min_view_weight: float = 0.05  # floor of a stroke point's fit weight |normal . viewing ray| (grazing views)
+
+
+@dataclass(frozen=True)
+class SupportConfig:
+    """Completion of the face resting on the support plane (``pipeline/selection.py``)."""
+
+    enabled: bool = True  # add points where the object meets the support plane
+    contact_height_m: float = 0.012  # points lower than this above the plane mark the contact footprint ...
+    wall_max_cos: float = 0.35  # ... when their surface is a wall: |normal . up| below this (not a curved bottom)
+    min_contact_points: int = 20  # fewer contact points than this: no footprint
+    spacing_m: float = 0.003  # grid step of the added footprint points
+    seen_tolerance_m: float = 0.004  # a footprint point whose pixel shows the table this close to it is
+    wall_gap_m: float = 0.006  # ... not under the object, unless this close to the cloud (a wall's foot)
+    normal_neighbours: int = 16  # neighbours of the normals of the completed cloud that tell walls (wall_max_cos)
+    resting_point: bool = False  # a cloud that stops short of the plane touches it below its centroid:
+    #                              for mesh.solid = "hull" (the inflated solid reaches the table itself)
+
+
+@dataclass(frozen=True)
+class ClosureConfig:
+    """Closing what nothing else completed: samples of the closed mesh where the cloud has holes."""
+
+    enabled: bool = True
+    rim_reflection: bool = True  # the mesh also spans the cloud mirrored through its silhouette rim's plane
+    #                              where nothing else reached (a front-back symmetry prior, see
+    #                              pipeline/rim_prior.py) ...
+    rim_max_planes: int = 0  # ... when at most this many mirror planes were accepted (more complete better)
+    gap_m: float = 0.004  # mesh samples farther than this from the cloud are added
+    spacing_m: float = 0.002  # sampling step on the mesh surface (area / spacing_m^2 samples ...)
+    min_samples: int = 100  # ... but at least this many ...
+    max_samples: int = 200000  # ... and at most this many
+
+
+@dataclass(frozen=True)
+class MLSConfig:
+    """Moving least squares (``pipeline/mls.py``)."""
+
+    radius_m: float = 0.008  # Gaussian support radius of the local fit
+    neighbours: int = 24  # neighbours used per point
+    min_neighbours: int = 6  # fewer neighbours within radius: the point is an outlier
+    order: int = 2  # polynomial order of the local height field (1 = plane, 2 = quadric)
+    outlier_factor: float = 3.0  # residual above this many local RMS residuals: the point is dropped
+    outlier_floor_m: float = 0.002  # ... unless it is below this
+    statistical_k: int = 12  # statistical outlier removal: neighbours
+    statistical_std: float = 2.5  # ... mean-distance threshold in standard deviations
+
+
+@dataclass(frozen=True)
+class MeshConfig:
+    """Closed mesh and physical properties (``pipeline/meshing.py``)."""
+
+    voxel_m: float = 0.0025  # voxel size of the solid (grown when the object is large)
+    max_cells: int = 96  # the solid's grid has at most this many voxels along its longest side
+    closing_voxels: int = 2  # morphological closing radius of the surface voxels
+    smooth_sigma_voxels: float = 0.8  # Gaussian smoothing of the occupancy before iso-surfacing
+    free_space_margin_m: float = 0.008  # voxels this far in front of the observed depth are carved ...
+    table_tolerance_m: float = 0.003  # ... and, over a reading this close to the support plane (the table),
+    #                                   every voxel above the table in front of it (directly or mirrored)
+    solid: str = "inflated"  # what closes an open shell: "inflated" (front to inflated back, pixel by pixel)
+    #                          or "hull" (the convex hull); both minus free space (pipeline/meshing.py)
+    cavity_depth_m: float | None = 0.003  # a pit in the observed depth deeper than this is a cavity seen into
+    #                                       (a cup's inside): inflated from its opening (pipeline/rim_prior.py);
+    #                                       None: off
+    density_kg_m3: float = 500.0  # mass estimate = volume * density (FORMATS.md default)
+
+    def __post_init__(self):
+        if self.solid not in ("inflated", "hull"):
+            raise ValueError(f"mesh.solid must be 'inflated' or 'hull', not {self.solid!r}")
+        if self.cavity_depth_m is not None and not self.cavity_depth_m > 0:
+            raise ValueError(f"mesh.cavity_depth_m must be positive or null, not {self.cavity_depth_m!r}")
+
+
+@dataclass(frozen=True)
+class CatalogueConfig:
+    """Everything that changes what the catalogue job computes."""
+
+    strokes: StrokeConfig = field(default_factory=StrokeConfig)
+    selection: SelectionConfig = field(default_factory=SelectionConfig)
+    reflection: ReflectionConfig = field(default_factory=ReflectionConfig)
+    support: SupportConfig = field(default_factory=SupportConfig)
+    mls: MLSConfig = field(default_factory=MLSConfig)
+    mesh: MeshConfig = field(default_factory=MeshConfig)
+    closure: ClosureConfig = field(default_factory=ClosureConfig)
+    output_voxel_m: float = 0.0015  # voxel downsampling of the saved completed cloud
+
+    def to_dict(self) -> dict:
+        """Plain nested dict (JSON-serialisable)."""
+        return dataclasses.asdict(self)
+
+    def digest(self) -> str:
+        """Short stable hash of the configuration."""
+        text = json.dumps(self.to_dict(), sort_keys=True)
+        return hashlib.sha1(text.encode()).hexdigest()[:12]
+
+    @classmethod
+    def from_dict(cls, d: dict) -> CatalogueConfig:
+        """Inverse of :meth:`to_dict`; missing keys keep their defaults, unknown keys raise ConfigError."""
+        return with_overrides(cls(), d)

@@ -1,0 +1,627 @@
+"""Sketch-based geometry extraction (Algorithm 1 of Desingh et al.) of one annotated object, end to end.
+
+strokes (2D) -> lifted 3D strokes -> hull + AABB-tree selection -> support-plane removal ->
+cluster cleaning -> symmetry planes (refined) and reflection -> support footprint -> MLS ->
+closed mesh (inflated silhouette, rim prior, resting point) and its properties -> closure
+(mesh samples where the cloud still has holes). Failures raise
+:class:`ExtractionError` with a short code (``FAILURES``).
+
+The completed cloud keeps, per point, where it came from (``SOURCE_*``): observed, reflected
+through a symmetry plane, added on the support footprint, or closure. The paper's algorithm
+is observed + reflected (with ``support.enabled = closure.enabled = False``,
+``selection.hull_view_extension = selection.hull_back_extension_m = 0`` and
+``reflection.refine = False``: ``plausible.jobs.build_catalogue.paper_config``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from plausible.pipeline import aabb_tree, camera
+from plausible.pipeline.catalogue import (
+    free_space,
+    meshing,
+    mls,
+    reflection,
+    rim_prior,
+    selection,
+    strokes,
+    support_completion,
+)
+from plausible.pipeline.catalogue.config import CatalogueConfig
+from plausible.pipeline.mesh import MeshingError, MeshProperties, mesh_properties
+from plausible.pipeline.sampling import sample_surface_with_faces
+from plausible.pipeline.voxel_grid import voxel_downsample
+
+GEOMETRIC, SYMMETRY = "geometric", "symmetry"
+# Where each point of the completed cloud comes from (the ``source`` property of points PLYs).
+SOURCE_OBSERVED, SOURCE_REFLECTED, SOURCE_SUPPORT, SOURCE_CLOSURE = 0, 1, 2, 3
+SOURCE_NAMES = ("observed", "reflected", "support", "closure")
+FAILURES = {
+    "no_geometric_stroke": "the annotation has no geometric stroke",
+    "strokes_off_image": "a stroke lies entirely off the image",
+    "no_depth_under_strokes": "too few stroke points found depth on an object",
+    "degenerate_hull": "the geometric strokes' 3D points span no volume",
+    "empty_segment": "too few cloud points were selected",
+    "meshing_failed": "no closed mesh could be made",
+}
+
+
+class ExtractionError(ValueError):
+    """An annotation that cannot be processed; ``code`` is a key of ``FAILURES``."""
+
+    def __init__(self, code: str, message: str):
+        if code not in FAILURES:
+            raise KeyError(f"unknown failure code {code!r}")
+        super().__init__(message)
+        self.code = code
+
+
+@dataclass
+class Extraction:
+    """Everything extracted for one annotation (camera frame, metres).
+
+    Attributes
+    ----------
+    points_cam : (n, 3) float64
+        The completed, smoothed cloud (what ``points/<annotation_id>.ply`` holds).
+    normals_cam : (n, 3) float64
+        Unit normals of the MLS surface (or the mesh, for closure points) at those points.
+    points_source : (n,) uint8
+        ``SOURCE_*`` of each point.
+    segment_cam : (s, 3) float64
+        The selected observed points (after support-plane removal and cleaning).
+    reflected_cam : (r, 3) float64
+        Points added by reflection (free-space consistent).
+    support_cam : (q, 3) float64
+        Points added on the contact footprint.
+    closure_cam : (c, 3) float64
+        Mesh samples added where the cloud had holes.
+    strokes : list of LiftedStroke
+    planes : list of SymmetryPlane
+        Accepted mirror planes.
+    all_planes : list of (int, SymmetryPlane, ReflectionStats)
+        Every fitted plane with its stroke index and what its reflection did.
+    support_plane : tuple of (3,) float64, float
+        The (locally refined) support plane ``n . x + d = 0``.
+    mesh_vertices : (v, 3) float64
+    mesh_faces : (f, 3) int64
+    mesh_method : str
+    properties : MeshProperties
+    warnings : list of str
+    timings_s : dict
+    """
+
+    points_cam: np.ndarray
+    normals_cam: np.ndarray
+    points_source: np.ndarray
+    segment_cam: np.ndarray
+    reflected_cam: np.ndarray
+    support_cam: np.ndarray
+    closure_cam: np.ndarray
+    strokes: list
+    planes: list
+    all_planes: list
+    support_plane: tuple
+    mesh_vertices: np.ndarray
+    mesh_faces: np.ndarray
+    mesh_method: str
+    properties: MeshProperties
+    warnings: list = field(default_factory=list)
+    timings_s: dict = field(default_factory=dict)
+
+
+@dataclass
+class _State:
+    """What the stages of :func:`extract_object` read and pass on, camera frame, metres (``uv``: image px).
+
+    The first seven attributes are the inputs of :func:`extract_object`; each other one is empty (``None``,
+    ``[]``) until the stage that sets it has run (see the stages' docstrings, in ``STAGES`` order).
+    """
+
+    stroke_list: list
+    cloud_cam: np.ndarray
+    intr: camera.Intrinsics
+    plane_normal_cam: np.ndarray
+    plane_d: float
+    cfg: CatalogueConfig
+    rng: np.random.Generator
+    depth_m: np.ndarray = field(init=False)  # (h, w) float64 m, 0 = no reading
+    warnings: list[str] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+    kept: list = field(default_factory=list)  # (kind, (k, 2) float64 px) of each stroke, inside the image
+    crop: np.ndarray | None = None  # (h', w', 3) m: the organised cloud of the region of interest
+    roi_offset: np.ndarray | None = None  # (2,) float64 px: the region's top-left pixel (u0, v0)
+    plane: tuple | None = None  # the refined support plane n . x + d = 0: ((3,) float64, float m)
+    heights: np.ndarray | None = None  # (h', w') m: the crop's height above ``plane``
+    stable: np.ndarray | None = None  # (h', w') bool: the crop's readings that are no flying pixels
+    lifted: list = field(default_factory=list)  # LiftedStroke per kept stroke
+    geometric: list = field(default_factory=list)  # the geometric ones
+    geometric_pts: np.ndarray | None = None  # (g, 3) m: their 3D points
+    hull: selection.Hull | None = None
+    segment: np.ndarray | None = None  # (s, 3) m: the selected, cleaned observed points
+    fitted: list = field(default_factory=list)  # (stroke index, SymmetryPlane) per fitted symmetry stroke
+    completed: np.ndarray | None = None  # (s + r, 3) m: segment and its accepted reflections
+    source: np.ndarray | None = None  # (s + r,) int: 0 observed, > 0 reflected
+    accepted: list = field(default_factory=list)  # accepted SymmetryPlane
+    all_planes: list = field(default_factory=list)  # (stroke index, SymmetryPlane, ReflectionStats)
+    reflected: np.ndarray | None = None  # (r, 3) m
+    support_pts: np.ndarray | None = None  # (q, 3) m: contact footprint points
+    cloud: np.ndarray | None = None  # (s + r + q, 3) m: completed + support_pts ...
+    labels: np.ndarray | None = None  # ... and their SOURCE_*
+    points: np.ndarray | None = None  # (n, 3) m: the output cloud (after MLS, then + closure) ...
+    normals: np.ndarray | None = None  # ... (n, 3) its unit normals ...
+    point_labels: np.ndarray | None = None  # ... (n,) its SOURCE_*
+    mesh: tuple | None = None  # (vertices (v, 3) m, faces (f, 3) int64, method str)
+    properties: MeshProperties | None = None
+    closure: np.ndarray | None = None  # (c, 3) m: mesh samples added
+
+    def __post_init__(self):
+        self.depth_m = np.nan_to_num(self.cloud_cam[..., 2], nan=0.0)
+
+
+def _keep_strokes_inside_image(st: _State) -> None:
+    """Drop the stroke points that lie off the image.
+
+    Reads ``stroke_list`` and the image size (``cloud_cam``). Sets ``kept``: (kind, (k, 2) float64 px)
+    per stroke, image pixel coordinates; appends a warning for each stroke that lost points.
+
+    Raises
+    ------
+    ExtractionError
+        ``strokes_off_image`` when a stroke has no point inside; ``no_geometric_stroke`` when none is geometric.
+    """
+    h, w = st.cloud_cam.shape[:2]
+    for i, (kind, uv) in enumerate(st.stroke_list):
+        uv = np.asarray(uv, np.float64).reshape(-1, 2)
+        inside = strokes.inside_image(uv, w, h)
+        if not inside.any():
+            raise ExtractionError(
+                "strokes_off_image", f"stroke {i} ({kind}) has none of its {len(uv)} points inside the {w}x{h} image"
+            )
+        if not inside.all():
+            st.warnings.append(f"stroke {i}: {int((~inside).sum())} of {len(uv)} points off the image dropped")
+        st.kept.append((kind, uv[inside]))
+    if not any(kind == GEOMETRIC for kind, _ in st.kept):
+        raise ExtractionError(
+            "no_geometric_stroke", f"the annotation's {len(st.kept)} strokes include no geometric stroke"
+        )
+
+
+def _prepare_region(st: _State) -> None:
+    """Crop the region of interest; refine the support plane on the table around it.
+
+    Reads ``kept``, ``cloud_cam``, ``plane_normal_cam`` and ``plane_d``. Sets ``crop`` ((h', w', 3) m, the
+    organised cloud of the strokes' bounding box padded by ``selection.roi_margin_px``, or by
+    ``strokes.snap_radius_px + selection.roi_snap_pad_px`` if more), ``roi_offset`` ((2,) px, its top-left
+    pixel), ``plane`` (the support plane refined on the readings of the bounding box padded by the crop's
+    longer side // ``selection.plane_window_divisor``, camera frame, d in m), ``heights`` ((h', w') m above
+    that plane) and ``stable`` ((h', w') bool, readings within ``strokes.depth_edge_m /
+    strokes.stable_step_divisor`` of their 3x3 median).
+    """
+    cfg, sc = st.cfg, st.cfg.selection
+    h, w = st.cloud_cam.shape[:2]
+    all_uv = np.concatenate([uv for _, uv in st.kept])
+    margin = max(sc.roi_margin_px, cfg.strokes.snap_radius_px + sc.roi_snap_pad_px)
+    u0, v0, rw, rh = camera.region_of_interest(all_uv, w, h, margin)
+    st.crop = st.cloud_cam[v0 : v0 + rh, u0 : u0 + rw]
+    st.roi_offset = np.array([u0, v0], np.float64)
+    pu0, pv0, pw, ph = camera.region_of_interest(all_uv, w, h, max(rw, rh) // sc.plane_window_divisor)
+    around = st.cloud_cam[pv0 : pv0 + ph, pu0 : pu0 + pw].reshape(-1, 3)
+    around = around[np.isfinite(around).all(axis=1)]
+    n_plane, d_plane = selection.refine_plane(around, st.plane_normal_cam, st.plane_d, sc.plane_refine_band_m)
+    st.plane = (n_plane, d_plane)
+    st.heights = strokes.support_heights(st.crop, n_plane, d_plane)
+    st.stable = strokes.stable_depth(st.crop[..., 2], cfg.strokes.depth_edge_m / cfg.strokes.stable_step_divisor)
+
+
+def _lift_strokes(st: _State) -> None:
+    """Lift the kept strokes onto the crop's cloud.
+
+    Reads ``kept``, ``crop``, ``roi_offset``, ``heights`` and ``stable``. Sets ``lifted`` (a LiftedStroke per
+    kept stroke: 3D points in the camera frame, m; ``uv`` and ``snapped_uv`` in image px), ``geometric`` (its
+    geometric strokes) and ``geometric_pts`` ((g, 3) m, their points).
+
+    Raises
+    ------
+    ExtractionError
+        ``no_depth_under_strokes`` when fewer than ``strokes.min_lifted_points`` geometric stroke points found
+        depth on an object.
+    """
+    sc, off = st.cfg.strokes, st.roi_offset
+    for kind, uv in st.kept:
+        ls = strokes.lift_stroke(kind, uv - off, st.crop, st.heights, sc, st.stable)
+        ls.uv = uv
+        ls.snapped_uv = ls.snapped_uv + off.astype(np.int64)
+        st.lifted.append(ls)
+    st.geometric = [s for s in st.lifted if s.kind == GEOMETRIC]
+    st.geometric_pts = np.concatenate([s.points for s in st.geometric])
+    n_valid = int(sum(int(s.valid.sum()) for s in st.geometric))
+    n_total = int(sum(len(s.valid) for s in st.geometric))
+    if n_valid < sc.min_lifted_points:
+        raise ExtractionError(
+            "no_depth_under_strokes",
+            f"{n_valid} of {n_total} geometric stroke points found depth on an object within "
+            f"{sc.snap_radius_px} px (off the support plane)",
+        )
+
+
+def _build_hull(st: _State) -> None:
+    """Convex hull of the geometric strokes, stretched along the viewing rays.
+
+    Reads ``geometric_pts`` ((g, 3) m, camera frame). Sets ``hull``: the hull of those points and of their
+    copies moved toward the camera by ``selection.hull_view_extension`` times their extent (m) and away from
+    it by ``selection.hull_back_extension_m`` (both 0: the paper's plain hull). Strokes all on one flat face
+    span a volume once stretched; collinear strokes never do.
+
+    Raises
+    ------
+    ExtractionError
+        ``degenerate_hull`` when the hull is thinner than ``selection.min_hull_thickness_m``.
+    """
+    sc = st.cfg.selection
+    geo_pts = hull_pts = st.geometric_pts
+    if sc.hull_view_extension > 0 or sc.hull_back_extension_m > 0:
+        extent = float(np.linalg.norm(geo_pts.max(axis=0) - geo_pts.min(axis=0)))
+        hull_pts = selection.extend_along_rays(geo_pts, sc.hull_view_extension * extent, sc.hull_back_extension_m)
+    try:
+        st.hull = selection.convex_hull(hull_pts, sc.min_hull_thickness_m)
+    except selection.DegenerateHullError as e:
+        raise ExtractionError("degenerate_hull", str(e)) from e
+
+
+def _select_segment(st: _State) -> None:
+    """Select the crop's points in the hull or near a geometric stroke, off the support plane, cleaned.
+
+    Reads ``crop``, ``hull``, ``geometric`` and ``plane``. Sets ``segment`` ((s, 3) m, camera frame): the
+    points within ``selection.epsilon_m`` of a geometric stroke or in the hull, more than
+    ``selection.plane_clearance_m`` above the plane, voxel-downsampled to ``reflection.voxel_m``, small
+    components dropped (:func:`_large_components`).
+
+    Raises
+    ------
+    ExtractionError
+        ``empty_segment`` when fewer than ``selection.min_segment_points`` remain.
+    """
+    sc = st.cfg.selection
+    n_plane, d_plane = st.plane
+    a, b = aabb_tree.polyline_segments([p for s in st.geometric for p in s.pieces])
+    tree = aabb_tree.build(a, b)
+    pts = st.crop.reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    seg = pts[selection.select_points(pts, tree, st.hull, sc.epsilon_m, sc.hull_tolerance_m)]
+    seg = seg[selection.above_plane(seg, n_plane, d_plane, sc.plane_clearance_m)]
+    seg, _ = voxel_downsample(seg, st.cfg.reflection.voxel_m)
+    if len(seg):
+        seg = seg[_large_components(seg, st.geometric, st.intr, sc)]
+    if len(seg) < sc.min_segment_points:
+        raise ExtractionError(
+            "empty_segment",
+            f"{len(seg)} points selected (need {sc.min_segment_points}); hull volume {st.hull.volume * 1e6:.1f} cm^3",
+        )
+    st.segment = seg
+
+
+def _large_components(seg: np.ndarray, geometric: list, intr: camera.Intrinsics, sc) -> np.ndarray:
+    """(s,) bool: the points of ``seg`` ((s, 3) m, camera frame) in large enough connected components.
+
+    Points closer than ``sc.component_radius_m`` connect; components smaller than ``sc.min_component_fraction``
+    of the largest are dropped, except points that project inside a closed outline among ``geometric``.
+    """
+    outlines = [s.uv for s in geometric if selection.closed_outline(s.uv)]
+    protected = None
+    if outlines:
+        seg_uv = camera.project(seg, intr)
+        protected = np.any([selection.inside_polygon(seg_uv, o) for o in outlines], axis=0)
+    return selection.keep_large_components(seg, sc.component_radius_m, sc.min_component_fraction, protected)
+
+
+def _fit_symmetry_planes(st: _State) -> None:
+    """Fit (and refine) a mirror plane to each symmetry stroke.
+
+    Reads ``lifted``, ``segment``, ``plane``, ``depth_m``. Sets ``fitted``: (stroke index, SymmetryPlane,
+    camera frame) per symmetry stroke that gave a plane; appends a warning for each that did not. Normals are
+    estimated on the segment with ``reflection.normal_neighbours`` neighbours, oriented toward the camera.
+    """
+    seg = st.segment
+    seg_normals = mls.estimate_normals(seg, st.cfg.reflection.normal_neighbours, viewpoint=np.zeros(3))
+    seg_tree = cKDTree(seg)
+    for i, s in enumerate(st.lifted):
+        if s.kind != SYMMETRY:
+            continue
+        sp, nrm, wts = _surface_normals(s.points, seg_tree, seg_normals, st.cfg.reflection)
+        try:
+            st.fitted.append((i, _fit_plane(st, sp, nrm, wts)))
+        except reflection.DegenerateStrokeError as e:
+            st.warnings.append(f"stroke {i} (symmetry): {e}; not used")
+
+
+def _surface_normals(sp: np.ndarray, seg_tree: cKDTree, seg_normals: np.ndarray, rc) -> tuple:
+    """Where a symmetry stroke crosses the observed surface: ``(points, normals, weights)``.
+
+    ``sp`` ((k, 3) m, camera frame) are the stroke's points; those within ``rc.stroke_surface_m`` of the
+    segment (``seg_tree``) take the normal of their nearest segment point, weighted by |normal . viewing ray|
+    (at least ``rc.min_view_weight``): depth at grazing angles, near silhouettes, is poor. With fewer than
+    ``rc.min_surface_points`` such points (or none at all) the stroke comes back whole, without normals.
+    """
+    if not len(sp):
+        return sp, None, None
+    dist, j = seg_tree.query(sp)
+    near = dist < rc.stroke_surface_m
+    if near.sum() < rc.min_surface_points:
+        return sp, None, None
+    sp = sp[near]
+    nrm = seg_normals[j[near]]
+    view = sp / np.linalg.norm(sp, axis=1, keepdims=True)
+    return sp, nrm, np.clip(np.abs(np.einsum("ij,ij->i", nrm, view)), rc.min_view_weight, 1.0)
+
+
+def _fit_plane(st: _State, sp: np.ndarray, nrm: np.ndarray | None, wts: np.ndarray | None):
+    """The SymmetryPlane of one stroke's points ``sp`` ((k, 3) m, camera frame), refined when plausible.
+
+    Reads ``plane`` (its normal is up), ``segment``, ``depth_m``. Only a plane the stroke already makes
+    plausible (at most ``reflection.max_free_space_fraction`` of the segment's reflections in free space) is
+    refined: refinement must not rescue a wrong plane into acceptance.
+
+    Raises
+    ------
+    reflection.DegenerateStrokeError
+    """
+    rc = st.cfg.reflection
+    pl = reflection.fit_symmetry_plane(sp, rc, nrm, up=st.plane[0], weights=wts)
+    if not rc.refine:
+        return pl
+    in_free_space = reflection.reflect_into_free_space(st.segment, pl, st.depth_m, st.intr, rc)[1]
+    if float(np.mean(in_free_space)) <= rc.max_free_space_fraction:
+        pl = reflection.refine_symmetry_plane(pl, st.segment, sp, st.depth_m, st.intr, rc)
+    return pl
+
+
+def _reflect(st: _State) -> None:
+    """Reflect the segment through the fitted planes; accept those whose reflections fit the free space.
+
+    Reads ``segment``, ``fitted``, ``depth_m``. Sets ``completed`` ((s + r, 3) m, camera frame), ``source``
+    ((s + r,), 0 = observed), ``all_planes`` ((stroke index, SymmetryPlane, ReflectionStats) per fitted plane),
+    ``accepted`` (the accepted planes) and ``reflected`` ((r, 3) m); appends a warning per rejected plane.
+    """
+    planes = [pl for _, pl in st.fitted]
+    st.completed, st.source, stats = reflection.complete_by_symmetry(
+        st.segment, planes, st.depth_m, st.intr, st.cfg.reflection
+    )
+    for (i, pl), stat in zip(st.fitted, stats):
+        st.all_planes.append((i, pl, stat))
+        if stat.accepted:
+            st.accepted.append(pl)
+        else:
+            st.warnings.append(
+                f"stroke {i} (symmetry): plane rejected, {stat.free_space_fraction:.0%} of its reflections "
+                "lie in observed free space"
+            )
+    st.reflected = st.completed[st.source > 0]
+
+
+def _add_contact_footprint(st: _State) -> None:
+    """Add points on the contact footprint, where the object meets the support plane (``support.enabled``).
+
+    Reads ``completed``, ``source``, ``plane``, ``depth_m``. Sets ``support_pts`` ((q, 3) m, camera frame;
+    none when disabled), ``cloud`` (``completed`` then ``support_pts``) and ``labels`` (their SOURCE_*).
+    Footprint points in observed free space, or over a reading of the table, are dropped.
+    """
+    spc, rc = st.cfg.support, st.cfg.reflection
+    n_plane, d_plane = st.plane
+    support_pts = np.zeros((0, 3))
+    if spc.enabled:
+        nrm = mls.estimate_normals(st.completed, spc.normal_neighbours)
+        support_pts = support_completion.contact_footprint(
+            st.completed,
+            n_plane,
+            d_plane,
+            spc.contact_height_m,
+            spc.spacing_m,
+            spc.min_contact_points,
+            normals=nrm,
+            wall_max_cos=spc.wall_max_cos,
+        )
+        support_pts = support_pts[~free_space.in_free_space(support_pts, st.depth_m, st.intr, rc.free_space_margin_m)]
+        support_pts = support_completion.drop_seen_table(
+            support_pts, st.completed, st.depth_m, st.intr, spc.seen_tolerance_m, spc.wall_gap_m
+        )
+    st.support_pts = support_pts
+    st.cloud = np.concatenate([st.completed, support_pts])
+    st.labels = np.concatenate([np.minimum(st.source, SOURCE_REFLECTED), np.full(len(support_pts), SOURCE_SUPPORT)])
+
+
+def _smooth_mls(st: _State) -> None:
+    """Remove outliers, project onto the moving least squares surface, downsample.
+
+    Reads ``cloud``, ``labels``. Sets ``points`` ((n, 3) m, camera frame, voxel-downsampled to
+    ``output_voxel_m``), ``normals`` ((n, 3), unit, of the MLS surface at the nearest projected point) and
+    ``point_labels`` ((n,) SOURCE_*).
+
+    Raises
+    ------
+    ExtractionError
+        ``empty_segment`` when fewer than ``selection.min_segment_points`` survive the projection.
+    """
+    mc = st.cfg.mls
+    inl = mls.statistical_inliers(st.cloud, mc.statistical_k, mc.statistical_std)
+    smooth, keep, normals = mls.mls_project(st.cloud[inl], mc)
+    if len(smooth) < st.cfg.selection.min_segment_points:
+        raise ExtractionError("empty_segment", f"{len(smooth)} points survived moving least squares")
+    st.points, st.point_labels = voxel_downsample(smooth, st.cfg.output_voxel_m, st.labels[inl][keep])
+    _, j = cKDTree(smooth).query(st.points)
+    st.normals = normals[j]
+
+
+def _back_guess(st: _State) -> np.ndarray:
+    """(b, 3) m, camera frame: points the closed mesh also spans, where the cloud has holes.
+
+    Reads ``points``, ``segment``, ``plane``, ``accepted``, ``depth_m``: the cloud mirrored through its
+    silhouette rim's plane (``closure.rim_reflection``, with at most ``closure.rim_max_planes`` accepted
+    planes) and the resting point below its centroid (``support.resting_point``), outside free space.
+    """
+    cfg, spc = st.cfg, st.cfg.support
+    n_plane, d_plane = st.plane
+    guess = np.zeros((0, 3))
+    if cfg.closure.enabled and cfg.closure.rim_reflection and len(st.accepted) <= cfg.closure.rim_max_planes:
+        guess = rim_prior.back_guess(
+            st.points,
+            st.segment,
+            st.depth_m,
+            st.intr,
+            (n_plane, d_plane),
+            cfg.closure.gap_m,
+            cfg.mesh.free_space_margin_m,
+        )
+    if spc.enabled and spc.resting_point:
+        rest = support_completion.resting_point(st.points, n_plane, d_plane, spc.contact_height_m)
+        rest = rest[~free_space.in_free_space(rest, st.depth_m, st.intr, cfg.reflection.free_space_margin_m)]
+        guess = np.concatenate([guess, rest])
+    return guess
+
+
+def _close_mesh(st: _State) -> None:
+    """Make the closed mesh (inflated silhouette or hull, rim prior, resting point) and its properties.
+
+    Reads ``points``, ``segment``, ``plane``, ``accepted``, ``depth_m``. Sets ``mesh`` (vertices (v, 3) m,
+    camera frame; faces (f, 3) int64; method) and ``properties`` (mass from ``mesh.density_kg_m3``).
+
+    Raises
+    ------
+    ExtractionError
+        ``meshing_failed``.
+    """
+    cfg = st.cfg
+    guess = _back_guess(st)
+    inflation = None
+    if cfg.mesh.solid == "inflated":
+        maps = rim_prior.inflation_maps(st.segment, st.intr, cfg.reflection.voxel_m, cfg.mesh.cavity_depth_m)
+        inflation = (maps, st.plane) if maps is not None else None
+    try:
+        verts, faces, method = meshing.closed_mesh(
+            np.concatenate([st.points, guess]),
+            cfg.mesh,
+            st.depth_m,
+            st.intr,
+            [(p.normal, p.d) for p in st.accepted],
+            inflation,
+        )
+        st.properties = mesh_properties(verts, faces, cfg.mesh.density_kg_m3)
+    except MeshingError as e:
+        raise ExtractionError("meshing_failed", str(e)) from e
+    st.mesh = (verts, faces, method)
+
+
+def _add_closure(st: _State) -> None:
+    """Add mesh samples where nothing else completed the cloud (``closure.enabled``).
+
+    Reads ``mesh``, ``points``, ``normals``, ``point_labels``, ``rng`` (its only use: the samples). Sets
+    ``closure`` ((c, 3) m, camera frame: samples farther than ``closure.gap_m`` from ``points``,
+    voxel-downsampled to ``output_voxel_m``; none when disabled) and appends them, their face normals and
+    SOURCE_CLOSURE to ``points``, ``normals`` and ``point_labels``. The mesh gets area / ``closure.spacing_m``^2
+    samples, clipped to [``closure.min_samples``, ``closure.max_samples``].
+    """
+    cc = st.cfg.closure
+    st.closure = np.zeros((0, 3))
+    if not cc.enabled:
+        return
+    verts, faces, _ = st.mesh
+    tri = verts[faces]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = float(0.5 * np.linalg.norm(fn, axis=1).sum())
+    n_samples = int(min(cc.max_samples, max(cc.min_samples, area / cc.spacing_m**2)))
+    samples, face_idx = sample_surface_with_faces(verts, faces, n_samples, st.rng)
+    far = cKDTree(st.points).query(samples)[0] > cc.gap_m
+    st.closure, _ = voxel_downsample(samples[far], st.cfg.output_voxel_m)
+    cn = fn[face_idx[far]]
+    cn /= np.maximum(np.linalg.norm(cn, axis=1, keepdims=True), 1e-30)  # 1e-30: no division by zero
+    closure_nrm = np.zeros((0, 3))
+    if len(st.closure):
+        _, j = cKDTree(samples[far]).query(st.closure)
+        closure_nrm = cn[j]
+    st.points = np.concatenate([st.points, st.closure])
+    st.normals = np.concatenate([st.normals, closure_nrm])
+    st.point_labels = np.concatenate([st.point_labels, np.full(len(st.closure), SOURCE_CLOSURE)])
+
+
+# The stages of extract_object, in order, each with the key of ``Extraction.timings_s`` its time adds to.
+STAGES: tuple[tuple[str, Callable[[_State], None]], ...] = (
+    ("prepare", _keep_strokes_inside_image),
+    ("prepare", _prepare_region),
+    ("strokes", _lift_strokes),
+    ("selection", _build_hull),
+    ("selection", _select_segment),
+    ("reflection", _fit_symmetry_planes),
+    ("reflection", _reflect),
+    ("support", _add_contact_footprint),
+    ("mls", _smooth_mls),
+    ("mesh", _close_mesh),
+    ("closure", _add_closure),
+)
+
+
+def extract_object(
+    stroke_list: list[tuple[str, np.ndarray]],
+    cloud_cam: np.ndarray,
+    intr: camera.Intrinsics,
+    plane_normal_cam: np.ndarray,
+    plane_d: float,
+    cfg: CatalogueConfig,
+    rng: np.random.Generator,
+) -> Extraction:
+    """Extract one object from its strokes (runs ``STAGES`` in order).
+
+    Parameters
+    ----------
+    stroke_list : list of (kind, (k, 2) float64 px)
+        The annotation's strokes, ``kind`` in {"geometric", "symmetry"}.
+    cloud_cam : (h, w, 3) float64, m
+        Organised cloud of the image (:func:`plausible.pipeline.camera.organized_cloud`), NaN = no reading.
+    intr : Intrinsics
+    plane_normal_cam, plane_d : (3,) float64, float (m)
+        Support plane in the camera frame, normal pointing toward the objects (world +z).
+    cfg : CatalogueConfig
+    rng : numpy.random.Generator
+        Drives the sampling of the mesh surface for the closure points.
+
+    Raises
+    ------
+    ExtractionError
+    """
+    t0 = time.perf_counter()
+    st = _State(stroke_list, cloud_cam, intr, plane_normal_cam, plane_d, cfg, rng)
+    for key, stage in STAGES:
+        t = time.perf_counter()
+        stage(st)
+        st.timings[key] = st.timings.get(key, 0.0) + time.perf_counter() - t
+    st.timings["total"] = time.perf_counter() - t0
+    return _result(st)
+
+
+def _result(st: _State) -> Extraction:
+    """The :class:`Extraction` of a state every stage has run on."""
+    verts, faces, method = st.mesh
+    return Extraction(
+        points_cam=st.points,
+        normals_cam=st.normals,
+        points_source=st.point_labels.astype(np.uint8),
+        segment_cam=st.segment,
+        reflected_cam=st.reflected,
+        support_cam=st.support_pts,
+        closure_cam=st.closure,
+        strokes=st.lifted,
+        planes=st.accepted,
+        all_planes=st.all_planes,
+        support_plane=st.plane,
+        mesh_vertices=verts,
+        mesh_faces=faces,
+        mesh_method=method,
+        properties=st.properties,
+        warnings=st.warnings,
+        timings_s=st.timings,
+    )

@@ -1,0 +1,86 @@
+"""Configuration of the estimator: frozen dataclasses with their defaults explained."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """Physical projection: simulate a hypothesis under gravity until it is at rest."""
+
+    time_step_s: float = 1.0 / 240.0  # pybullet's default step; smaller is slower, not more accurate here
+    max_time_s: float = 1.0  # the paper's h: simulate at most this long
+    min_time_s: float = 0.05  # always simulate this long, so a floating object starts to fall
+    rest_linear_m_s: float = 0.01  # at rest: every object slower than 1 cm/s ...
+    rest_angular_rad_s: float = 0.05  # ... and turning slower than ~3 deg/s
+    check_every_steps: int = 6  # how often the rest test runs
+    solver_iterations: int = 50  # pybullet's default
+    table_friction: float = 1.0  # bullet multiplies frictions: 1.0 lets each object's own friction rule
+    gravity_m_s2: float = 9.81
+
+
+@dataclass(frozen=True)
+class LikelihoodConfig:
+    """Depth-image likelihood: the paper's sum of squared differences over valid pixels."""
+
+    max_pixels: int = 24000  # the compared window (objects' region) is downsampled by block medians
+    #                          until it has at most this many pixels
+    roi_margin_px: int = 40  # the window pads the observed objects' region by this many pixels
+    sigma_m: float = 0.01  # per-pixel standard deviation of the log-likelihood -SSD / (2 sigma^2)
+    clip_m: float = 0.05  # per-pixel difference is clipped here: one wrong pixel costs at most (5 cm)^2
+    pixel_weight: float = 0.05  # multiplies -SSD/(2 sigma^2); neighbouring pixels are far from independent
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Physics-informed particle filter (PI-PF) and its variants."""
+
+    n_particles: int = 64  # particles (scene hypotheses) per iteration
+    initial_factor: int = 4  # the initial iteration draws this many times more (the search starts wide)
+    max_iterations: int = 30  # iterations after the initial one
+    min_iterations: int = 8  # never stop before this many
+    patience: int = 6  # converged: best log-likelihood improved by < tol over this many iterations
+    tol_loglik: float = 0.5  # ... in log-likelihood units
+    sigma_pos_m: float = 0.02  # initial diffusion, position (m)
+    sigma_rot_rad: float = 0.15  # initial diffusion, rotation (rad, axis-angle)
+    anneal: float = 0.88  # diffusion sigmas are multiplied by this every iteration ...
+    min_sigma_pos_m: float = 0.0015  # ... down to these floors
+    min_sigma_rot_rad: float = 0.01
+    target_ess: float = 0.5  # tempering: weights exp(beta * loglik) with beta <= 1 chosen to keep
+    #                          this share of the particles' effective sample size
+    move_fraction: float = 0.5  # each object of a particle moves with this probability (at least one does)
+    jump_prob: float = 0.15  # a moving object is re-placed at observed points its neighbours leave unexplained
+    flip_prob: float = 0.1  # ... or turned onto a random face (sometimes tilted, to lean on a neighbour) ...
+    turn_prob: float = 0.1  # ... or turned 90 degrees about the vertical, else diffused
+    swap_prob: float = 0.1  # a particle's move swaps the places of two of its objects instead
+    hidden_prob: float = 0.2  # a placement puts the object beneath the observed surface (a hidden support)
+    tilt_prob: float = 0.25  # a placement or flip tilts the object 15-60 degrees (it may lean on a neighbour)
+    surface_prob: float = 0.5  # a placement lays a face on the plane of the observed points around it
+    explain_tol_m: float = 0.01  # an observed point within this of an object is explained by it
+    above_plane_m: float = 0.01  # observed points this far above the support plane seed initial particles
+    refine_iterations: int = 12  # after the filter: pattern-search iterations on the best scene (0 = off) ...
+    refine_step_m: float = 0.008  # ... starting with these steps, halved whenever no move improves ...
+    refine_step_rad: float = 0.08
+    refine_min_step_m: float = 0.0005  # ... until below these
+    refine_global_every: int = 3  # every this many refinement rounds (from the first) ...
+    refine_placements: int = 8  # ... also re-place each object this many ways, turn it, swap pairs
+    project: bool = True  # physical projection on (PI-PF) or off (plain PF, the ablation)
+    resample: bool = True  # False: particles are independent MH chains (PI-MCMC), never resampled
+    mcmc_steps: int = 0  # Metropolis-Hastings moves (each projected) per particle per iteration:
+    #                      PI-MCPF inside the filter, PI-MCMC's chain length per iteration
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Everything an estimation run is configured with."""
+
+    method: str = "pipf"
+    seed: int = 0
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    likelihood: LikelihoodConfig = field(default_factory=LikelihoodConfig)
+
+    def to_dict(self) -> dict:
+        """Plain nested dict (for run.json)."""
+        return asdict(self)

@@ -1,0 +1,61 @@
+"""What every pose estimator offers the drivers: propose hypotheses, take their scores, give the estimate.
+
+The drivers (serial or Ray) never know which method runs: they ask :meth:`Estimator.proposals`
+for the scene hypotheses of the next round, have them projected, rendered and scored by the
+workers, hand the scores back with :meth:`Estimator.update`, and stop when
+:attr:`Estimator.done`. :class:`plausible.pipeline.pose.particle_filter.ParticleFilter` (PI-PF,
+PI-MCPF, PI-MCMC, PF) and :class:`plausible.pipeline.pose.icp.RegistrationEstimator` (ICP)
+implement it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from plausible.pipeline.pose.scores import ShardResult
+
+
+@dataclass
+class IterationRecord:
+    """What one iteration saw: the scored particles and the filter's state after them."""
+
+    iteration: int
+    particles: np.ndarray  # (n, m, 7) projected poses that were scored
+    loglik: np.ndarray  # (n,)
+    settled: np.ndarray  # (n,) bool
+    best_loglik: float  # best over all iterations so far
+    beta: float  # tempering exponent used to resample from these particles
+    ess: float  # effective sample size of the tempered weights
+    sigma_pos_m: float  # diffusion that produced these particles (0 for the initial set)
+    sigma_rot_rad: float
+    best_state: np.ndarray | None = None  # (m, 7) most likely scene so far
+    evaluations: int = 0  # particle evaluations so far
+
+
+class Estimator(Protocol):
+    """The protocol of a pose estimator over scenes of ``m`` objects."""
+
+    iteration: int  # rounds scored so far
+    n_evaluations: int  # particle evaluations spent
+    converged: bool  # stopped because the estimate stopped improving
+    best_settled: bool  # the estimate's projection came to rest
+    history: list[IterationRecord]  # one record per round
+
+    @property
+    def done(self) -> bool:
+        """True once no more rounds are needed."""
+
+    def proposals(self) -> np.ndarray:
+        """(n, m, 7) float64 world poses to project and score in this round."""
+
+    def move_request(self) -> dict | None:
+        """Per-particle MH moves the workers run after projecting the proposals, or None."""
+
+    def update(self, scores: ShardResult) -> IterationRecord:
+        """Take the round's scores (in the proposals' order)."""
+
+    def estimate(self) -> tuple[np.ndarray, float]:
+        """The most likely scene (m, 7) seen so far and its log-likelihood."""

@@ -1,0 +1,91 @@
+"""Depth-image likelihood: clipped sum of squared differences over the observed pixels."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def depth_ssd(rendered_m: np.ndarray, observed_m: np.ndarray, clip_m: float) -> np.ndarray:
+    """Sum over valid observed pixels of the squared, clipped depth difference.
+
+    Pixels with no observed reading (0) are ignored; a rendered 0 (nothing there) against a
+    reading counts as a full ``clip_m`` difference.
+
+    Parameters
+    ----------
+    rendered_m : (..., h, w) float
+        Rendered depth (m), 0 where nothing is rendered.
+    observed_m : (h, w) float
+        Observed depth (m), 0 = no reading.
+    clip_m : float
+        Per-pixel difference bound (m).
+
+    Returns
+    -------
+    (...,) float64
+        SSD in m^2.
+    """
+    rendered = np.asarray(rendered_m, dtype=np.float64)
+    observed = np.asarray(observed_m, dtype=np.float64)
+    valid = observed > 0
+    diff = np.where(rendered > 0, rendered - observed, clip_m)
+    diff = np.minimum(np.abs(diff), clip_m)
+    return np.sum(np.where(valid, diff * diff, 0.0), axis=(-2, -1))
+
+
+def log_likelihood(
+    rendered_m: np.ndarray, observed_m: np.ndarray, sigma_m: float, clip_m: float, pixel_weight: float = 1.0
+) -> np.ndarray:
+    """Log-likelihood ``-pixel_weight * SSD / (2 sigma^2)`` of rendered against observed depth.
+
+    Parameters
+    ----------
+    rendered_m : (..., h, w) float
+    observed_m : (h, w) float
+    sigma_m : float
+        Per-pixel noise standard deviation (m).
+    clip_m : float
+        Per-pixel difference bound (m), see :func:`depth_ssd`.
+    pixel_weight : float
+        Down-weights correlated neighbouring pixels (1 = independent pixels).
+
+    Returns
+    -------
+    (...,) float64
+    """
+    return -pixel_weight * depth_ssd(rendered_m, observed_m, clip_m) / (2.0 * sigma_m * sigma_m)
+
+
+def out_of_view_log_penalty(
+    centres_cam: np.ndarray, radii_m: np.ndarray, intr, sigma_m: float, clip_m: float, pixel_weight: float = 1.0
+) -> float:
+    """Log-likelihood charge for objects outside the compared window.
+
+    An object rendered outside the window would otherwise cost nothing; it is charged as if
+    the part of its image outside the window disagreed by ``clip_m`` everywhere: its image is
+    approximated by the square of side ``2 f r / z`` around its projected centre.
+
+    Parameters
+    ----------
+    centres_cam : (m, 3) float64
+        Object centres in the camera frame (m).
+    radii_m : (m,) float64
+        Object radii (half diagonals, m).
+    intr : plausible.pipeline.camera.Intrinsics
+        The window's intrinsics.
+
+    Returns
+    -------
+    float (<= 0)
+    """
+    c = np.asarray(centres_cam, dtype=np.float64)
+    z = np.maximum(c[:, 2], 1e-3)
+    u = intr.fx * c[:, 0] / z + intr.cx
+    v = intr.fy * c[:, 1] / z + intr.cy
+    half = intr.fx * np.asarray(radii_m) / z
+    side = 2.0 * half
+    inside_u = np.clip(np.minimum(u + half, intr.width) - np.maximum(u - half, 0.0), 0.0, None)
+    inside_v = np.clip(np.minimum(v + half, intr.height) - np.maximum(v - half, 0.0), 0.0, None)
+    outside_px = side * side - inside_u * inside_v
+    outside_px = np.where(c[:, 2] > 1e-3, outside_px, side * side)
+    return float(-pixel_weight * np.sum(outside_px) * clip_m * clip_m / (2.0 * sigma_m * sigma_m))

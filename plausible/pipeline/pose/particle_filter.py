@@ -1,0 +1,262 @@
+"""The physics-informed particle filter (PI-PF) as a state machine: propose, then update with scores.
+
+The filter never evaluates particles itself: a driver asks it for the particles of the
+next iteration (:meth:`ParticleFilter.proposals`), has them physically projected, rendered
+and scored anywhere (serially, or sharded across Ray actors), and hands the results back
+(:meth:`ParticleFilter.update`). The same object therefore drives the serial reference path
+and the distributed one, and both give the same estimates from the same seed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from plausible.pipeline import seeding
+from plausible.pipeline.pose import diffusion, proposals, refinement, resampling
+from plausible.pipeline.pose.config import FilterConfig
+from plausible.pipeline.pose.estimator import IterationRecord
+from plausible.pipeline.pose.scores import ShardResult
+from plausible.pipeline.seeding import Stream
+
+
+def _subset(rec: IterationRecord, keep: np.ndarray) -> IterationRecord:
+    """The record restricted to particles ``keep``."""
+    from dataclasses import replace
+
+    return replace(rec, particles=rec.particles[keep], loglik=rec.loglik[keep], settled=rec.settled[keep])
+
+
+class ParticleFilter:
+    """PI-PF over scenes of ``m`` objects with ``n`` particles.
+
+    Parameters
+    ----------
+    config : FilterConfig
+    points_world : (k, 3) float64
+        Observed points above the support plane (world, m): where proposals put objects.
+    half_extents : (m, 3) float64
+        Half sizes of each object instance's bounding box (m).
+    camera_world : (3,) float64, optional
+        Camera centre in the world frame (for proposals aligned with visible surfaces).
+    seed : numpy.random.SeedSequence
+        The image's seed (see :func:`plausible.pipeline.seeding.image_seed`); particle ``i`` of
+        iteration ``t`` draws from its own stream ``(t, i)``.
+    """
+
+    def __init__(
+        self,
+        config: FilterConfig,
+        points_world: np.ndarray,
+        half_extents: np.ndarray,
+        seed: np.random.SeedSequence,
+        camera_world: np.ndarray | None = None,
+    ):
+        self.config = config
+        self.seed = seed
+        self.iteration = 0
+        self.points = np.asarray(points_world, dtype=np.float64)
+        self.half_extents = np.asarray(half_extents, dtype=np.float64)
+        self.camera_world = None if camera_world is None else np.asarray(camera_world, dtype=np.float64)
+        if len(self.points) == 0:
+            raise ValueError("no observed points above the support plane")
+        cfg = config
+        self._initial = np.stack(
+            [
+                proposals.propose_scene(
+                    self.points,
+                    self.half_extents,
+                    seeding.stream(seed, Stream.INIT, i),
+                    cfg.hidden_prob,
+                    cfg.explain_tol_m,
+                    cfg.tilt_prob,
+                    cfg.surface_prob,
+                    self.camera_world,
+                )
+                for i in range(cfg.n_particles * cfg.initial_factor)
+            ]
+        )
+        self.history: list[IterationRecord] = []
+        self.best_state: np.ndarray | None = None
+        self.best_loglik = -np.inf
+        self.best_settled = False
+        self.n_evaluations = 0
+        self.converged = False
+        self._pending_sigmas = (0.0, 0.0)
+        self.refining = False  # in the local-refinement phase after the filter
+        self.refine_done = config.refine_iterations <= 0
+        self._refine_steps = (config.refine_step_m, config.refine_step_rad)
+        self._refine_count = 0
+
+    @property
+    def n_particles(self) -> int:
+        """Particles per iteration (the initial iteration has ``initial_factor`` times more)."""
+        return self.config.n_particles
+
+    @property
+    def filter_done(self) -> bool:
+        """True once the filter converged or ran out of iterations."""
+        return self.converged or self.iteration > self.config.max_iterations
+
+    @property
+    def done(self) -> bool:
+        """True once the filter and the refinement after it are over."""
+        return self.filter_done and self.refine_done
+
+    def proposals(self) -> np.ndarray:
+        """Particles (n, m, 7) to project and score in this iteration.
+
+        Iteration 0 returns the initial particles; later ones resample the previous
+        iteration's scored particles by their tempered weights (systematic) and move them:
+        mostly the annealed Gaussian diffusion, sometimes a data-driven re-placement or flip
+        of one object (:func:`plausible.pipeline.pose.proposals.perturb_scene`).
+        """
+        cfg = self.config
+        if self.filter_done:  # refinement of the best scene
+            self.refining = True
+            self._pending_sigmas = (0.0, 0.0)
+            cands = refinement.local_moves(self.best_state, *self._refine_steps)
+            if cfg.refine_global_every > 0 and self._refine_count % cfg.refine_global_every == 0:
+                rng = seeding.stream(self.seed, Stream.REFINE, self.iteration)
+                cands = np.concatenate(
+                    [
+                        cands,
+                        refinement.global_moves(
+                            self.best_state,
+                            self.points,
+                            self.half_extents,
+                            rng,
+                            cfg.refine_placements,
+                            cfg.hidden_prob,
+                            cfg.explain_tol_m,
+                            cfg.tilt_prob,
+                            cfg.surface_prob,
+                            self.camera_world,
+                        ),
+                    ]
+                )
+            return cands
+        if self.iteration == 0:
+            self._pending_sigmas = (cfg.sigma_pos_m, cfg.sigma_rot_rad) if cfg.mcmc_steps else (0.0, 0.0)
+            return self._initial.copy()
+        if not cfg.resample and len(self.history) == 1 and len(self._initial) > self.n_particles:
+            # chains start from the best of the initial draws
+            keep = np.argsort(-self.history[0].loglik)[: self.n_particles]
+            self.history[0] = _subset(self.history[0], keep)
+        prev = self.history[-1]
+        if not cfg.resample:  # PI-MCMC: each chain continues from where it stopped
+            self._pending_sigmas = diffusion.annealed_sigmas(
+                self.iteration,
+                cfg.sigma_pos_m,
+                cfg.sigma_rot_rad,
+                cfg.anneal,
+                cfg.min_sigma_pos_m,
+                cfg.min_sigma_rot_rad,
+            )
+            return prev.particles.copy()
+        # Elitism: the best scene seen so far joins the pool it resamples from.
+        pool = np.concatenate([prev.particles, self.best_state[None]])
+        pool_ll = np.append(prev.loglik, self.best_loglik)
+        beta = resampling.tempering_exponent(pool_ll, self.config.target_ess)
+        w = resampling.normalized_weights(pool_ll, beta)
+        idx = resampling.systematic_resample(
+            w, seeding.stream(self.seed, Stream.RESAMPLE, self.iteration), self.n_particles
+        )
+        s_pos, s_rot = diffusion.annealed_sigmas(
+            self.iteration, cfg.sigma_pos_m, cfg.sigma_rot_rad, cfg.anneal, cfg.min_sigma_pos_m, cfg.min_sigma_rot_rad
+        )
+        self._pending_sigmas = (s_pos, s_rot)
+        return np.stack(
+            [
+                proposals.perturb_scene(
+                    pool[j],
+                    self.points,
+                    self.half_extents,
+                    seeding.stream(self.seed, Stream.MOVE, self.iteration, i),
+                    s_pos,
+                    s_rot,
+                    cfg.move_fraction,
+                    cfg.jump_prob,
+                    cfg.flip_prob,
+                    cfg.hidden_prob,
+                    cfg.explain_tol_m,
+                    cfg.turn_prob,
+                    cfg.tilt_prob,
+                    cfg.swap_prob,
+                    cfg.surface_prob,
+                    self.camera_world,
+                )
+                for i, j in enumerate(idx)
+            ]
+        )
+
+    def move_request(self) -> dict | None:
+        """The per-particle MH moves the evaluator must run after projecting this iteration's
+        proposals (PI-MCPF, PI-MCMC), with one seed per particle; None for the plain filter."""
+        if not self.config.mcmc_steps or self.iteration == 0 or self.refining:  # those are only scored
+            return None
+        return {
+            "steps": int(self.config.mcmc_steps),
+            "sigma_pos_m": self._pending_sigmas[0],
+            "sigma_rot_rad": self._pending_sigmas[1],
+            "seeds": seeding.particle_seeds(self.seed, self.iteration, self.n_particles),
+        }
+
+    def update(self, scores: ShardResult) -> IterationRecord:
+        """Take this iteration's scored particles (the proposals' order).
+
+        Parameters
+        ----------
+        scores : ShardResult
+            The physically projected particles (the proposals themselves without projection),
+            their log-likelihoods, whether each came to rest, the evaluations spent, and the most
+            likely state each particle's MH chain visited (see :meth:`ShardResult.from_scores`
+            for particles scored once).
+        """
+        particles, loglik, settled = scores.states, scores.loglik, scores.settled
+        best_states, best_loglik, best_settled = scores.best_states, scores.best_loglik, scores.best_settled
+        self.n_evaluations += int(scores.evaluations)
+        k = int(np.argmax(best_loglik))
+        previous_best = self.best_loglik
+        if best_loglik[k] > self.best_loglik:
+            self.best_loglik, self.best_state = float(best_loglik[k]), np.array(best_states[k], dtype=np.float64)
+            self.best_settled = bool(best_settled[k])
+        if self.refining:
+            self._refine_count += 1
+            if not self.best_loglik > previous_best:
+                self._refine_steps = (self._refine_steps[0] / 2, self._refine_steps[1] / 2)
+            self.refine_done = (
+                self._refine_count >= self.config.refine_iterations
+                or self._refine_steps[0] < self.config.refine_min_step_m
+            )
+        beta = resampling.tempering_exponent(loglik, self.config.target_ess)
+        ess = resampling.effective_sample_size(resampling.normalized_weights(loglik, beta))
+        rec = IterationRecord(
+            self.iteration,
+            particles,
+            loglik,
+            settled,
+            self.best_loglik,
+            beta,
+            ess,
+            *self._pending_sigmas,
+            best_state=self.best_state.copy(),
+            evaluations=self.n_evaluations,
+        )
+        self.history.append(rec)
+        if not self.refining:
+            self._check_convergence(previous_best)
+        self.iteration += 1
+        return rec
+
+    def _check_convergence(self, previous_best: float) -> None:
+        cfg = self.config
+        if self.iteration < cfg.min_iterations or len(self.history) <= cfg.patience:
+            return
+        then = self.history[-1 - cfg.patience].best_loglik
+        self.converged = self.best_loglik - then < cfg.tol_loglik
+
+    def estimate(self) -> tuple[np.ndarray, float]:
+        """The most likely particle seen so far, (m, 7), and its log-likelihood."""
+        if self.best_state is None:
+            raise RuntimeError("no particle has been scored yet")
+        return self.best_state.copy(), self.best_loglik

@@ -1,0 +1,115 @@
+"""Refinement of a scene estimate: a pattern search over each object's pose, with object-wise
+re-placements.
+
+After the filter, the most likely scene is polished: every object in turn is moved by
+``+-step`` along world x, y, z and turned by ``+-step`` about world x, y, z (12 candidates
+per object), each candidate is projected and scored like any particle, the best one is
+kept when it improves the likelihood, and the steps are halved when none does. Every few
+rounds the candidates also re-place each object elsewhere (the filter's placement move,
+with the other objects kept), turn it a quarter, and swap pairs of objects: the estimate is
+most often wrong in one object only.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from plausible.pipeline.pose.initialization import world_aabb_half_extents
+from plausible.pipeline.poses import quat_multiply, quat_normalize, quat_to_matrix, rotvec_to_quat
+
+
+def local_moves(state: np.ndarray, step_pos_m: float, step_rot_rad: float) -> np.ndarray:
+    """Candidate scenes (12 m, m, 7) around ``state`` (m, 7): one object moved or turned per candidate."""
+    state = np.asarray(state, dtype=np.float64)
+    m = len(state)
+    out = np.repeat(state[None], 12 * m, axis=0)
+    k = 0
+    for j in range(m):
+        for axis in range(3):
+            for sign in (1.0, -1.0):
+                out[k, j, axis] += sign * step_pos_m
+                k += 1
+                v = np.zeros(3)
+                v[axis] = sign * step_rot_rad
+                out[k, j, 3:7] = quat_normalize(quat_multiply(rotvec_to_quat(v), state[j, 3:7]))
+                k += 1
+    return out
+
+
+def global_moves(
+    state: np.ndarray,
+    points: np.ndarray,
+    half_extents: np.ndarray,
+    rng: np.random.Generator,
+    placements: int,
+    hidden_prob: float,
+    explain_tol_m: float,
+    tilt_prob: float,
+    surface_prob: float,
+    camera_world: np.ndarray | None,
+) -> np.ndarray:
+    """Candidate scenes (k, m, 7): per object, ``placements`` re-placements and two quarter
+    turns; per pair of objects, a swap of their horizontal positions."""
+    from plausible.pipeline.pose import proposals
+
+    state = np.asarray(state, dtype=np.float64)
+    m = len(state)
+    out = []
+    for j in range(m):
+        others = [i for i in range(m) if i != j]
+        free = ~proposals.explained(points, state[others], half_extents[others], explain_tol_m)
+        for _ in range(placements):
+            cand = state.copy()
+            cand[j], hidden = proposals.place_object(
+                points,
+                free,
+                half_extents[j],
+                state[others],
+                half_extents[others],
+                rng,
+                hidden_prob,
+                tilt_prob=tilt_prob,
+                surface_prob=surface_prob,
+                camera_world=camera_world,
+            )
+            out.append(proposals.lift_onto(cand, half_extents, j) if hidden else cand)
+        for sign in (1.0, -1.0):
+            cand = state.copy()
+            cand[j, 3:7] = proposals.quarter_turn(state[j, 3:7], sign)
+            out.append(cand)
+    for a in range(m):
+        for b in range(a + 1, m):
+            cand = state.copy()
+            cand[[a, b], :2] = state[[b, a], :2]
+            cand[[a, b], 2] = state[[a, b], 2] + abs(state[a, 2] - state[b, 2]) + 0.002
+            out.append(cand)
+    # hidden support: object j on the table under the middle of object k, k laid flat on it
+    for j in range(m):
+        for k in range(m):
+            if j == k:
+                continue
+            cand = state.copy()
+            q = proposals.random_resting_rotation(rng)
+            aabb = world_aabb_half_extents(half_extents[j], quat_to_matrix(q))
+            cand[j, :2] = state[k, :2] + rng.normal(0.0, 0.005, 2)
+            cand[j, 2] = aabb[2] + 0.002
+            cand[j, 3:7] = q
+            cand[k, 3:7] = rest_flat(state[k, 3:7])
+            ak = world_aabb_half_extents(half_extents[k], quat_to_matrix(cand[k, 3:7]))
+            cand[k, 2] = cand[j, 2] + aabb[2] + ak[2] + 0.002
+            out.append(cand)
+    return np.array(out)
+
+
+def rest_flat(q: np.ndarray) -> np.ndarray:
+    """The face-down rotation (4,) nearest ``q`` (w, x, y, z): the body axis closest to vertical
+    made exactly vertical, by the smallest turn."""
+    R = quat_to_matrix(q)
+    a = int(np.argmax(np.abs(R[2, :])))
+    up = R[:, a] * np.sign(R[2, a])
+    axis = np.cross(up, [0.0, 0.0, 1.0])
+    s, c = np.linalg.norm(axis), up[2]
+    if s < 1e-12:
+        return np.asarray(q, dtype=np.float64)
+    turn = rotvec_to_quat(axis / s * np.arctan2(s, c))
+    return quat_normalize(quat_multiply(turn, q))

@@ -1,0 +1,42 @@
+"""Object symmetries and pose errors that respect them (boxes: the 180-degree turns about their axes)."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from plausible.pipeline.poses import geodesic_angle
+
+
+def box_symmetries(size: np.ndarray, tol: float = 1e-3) -> np.ndarray:
+    """Proper rotations (k, 3, 3) mapping a centred box of ``size`` onto itself.
+
+    All signed permutation matrices with determinant +1 that permute only axes of equal
+    length (within ``tol``, m): 4 for a box of three distinct sides, 8 with two equal, 24
+    for a cube. The identity is first.
+
+    Parameters
+    ----------
+    size : (3,) float64
+        Side lengths (m).
+    """
+    size = np.asarray(size, dtype=np.float64)
+    out = [np.eye(3)]
+    for perm in itertools.permutations(range(3)):
+        if any(abs(size[perm[i]] - size[i]) > tol for i in range(3)):
+            continue
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            R = np.zeros((3, 3))
+            for i in range(3):
+                R[i, perm[i]] = signs[i]
+            if np.linalg.det(R) > 0 and not np.allclose(R, np.eye(3)):
+                out.append(R)
+    return np.array(out)
+
+
+def closest_symmetric_rotation(R_est: np.ndarray, R_gt: np.ndarray, symmetries: np.ndarray) -> np.ndarray:
+    """The ground-truth rotation ``R_gt @ S`` (3, 3) closest to ``R_est`` over symmetries ``S``."""
+    candidates = np.einsum("ij,kjl->kil", R_gt, symmetries)
+    k = int(np.argmin(geodesic_angle(np.broadcast_to(R_est, candidates.shape), candidates)))
+    return candidates[k]

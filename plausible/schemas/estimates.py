@@ -1,0 +1,66 @@
+"""Arrow schema of ``OUT/estimates/*.parquet``: one row per estimated instance, or one error row per image."""
+
+from __future__ import annotations
+
+import pyarrow as pa
+
+from plausible.schemas.validation import SchemaError, check_table  # noqa: F401  (SchemaError is part of this API)
+
+STATUS_OK = "ok"
+STATUS_ERROR = "error"
+
+# Field names, in schema order.
+SCENE_ID, IM_ID, STATUS, REASON, METHOD = "scene_id", "im_id", "status", "reason", "method"
+OBJ_ID, INSTANCE = "obj_id", "instance"
+R_M2C, T_M2C_MM = "R_m2c", "t_m2c_mm"  # BOP form: camera frame, row-major rotation, mm
+X_M, Y_M, Z_M, ROLL, PITCH, YAW = "x_m", "y_m", "z_m", "roll_rad", "pitch_rad", "yaw_rad"  # paper form, world frame
+QUAT_WXYZ = "quat_wxyz_world"
+SCORE, LOGLIK = "score", "loglik"
+SETTLED, ITERATIONS, EVALUATIONS, CONVERGED = "settled", "iterations", "evaluations", "converged"
+TIME_S, SEED, PLANE_ESTIMATED = "time_s", "seed", "plane_estimated"
+
+ESTIMATES_SCHEMA = pa.schema(
+    [
+        pa.field(SCENE_ID, pa.int32(), nullable=False),
+        pa.field(IM_ID, pa.int32(), nullable=False),
+        pa.field(STATUS, pa.string(), nullable=False),  # "ok" | "error"
+        pa.field(REASON, pa.string(), nullable=False),  # why an image failed; "" when ok
+        pa.field(METHOD, pa.string(), nullable=False),  # "pipf", ...
+        pa.field(OBJ_ID, pa.int32()),  # null on error rows
+        pa.field(INSTANCE, pa.int32()),  # index among the image's instances of obj_id
+        # Variable-size lists, their lengths checked by validate(): pyarrow 20 cannot read back a
+        # null fixed-size list from Parquet (error rows have none).
+        pa.field(R_M2C, pa.list_(pa.float64())),  # 9 numbers
+        pa.field(T_M2C_MM, pa.list_(pa.float64())),  # 3 numbers
+        pa.field(X_M, pa.float64()),
+        pa.field(Y_M, pa.float64()),
+        pa.field(Z_M, pa.float64()),
+        pa.field(ROLL, pa.float64()),  # R_world_obj = Rz(yaw) Ry(pitch) Rx(roll)
+        pa.field(PITCH, pa.float64()),
+        pa.field(YAW, pa.float64()),
+        pa.field(QUAT_WXYZ, pa.list_(pa.float64())),  # 4 numbers
+        pa.field(SCORE, pa.float64()),  # exp(loglik / pixels): 1 = perfect depth agreement
+        pa.field(LOGLIK, pa.float64()),  # the estimate's log-likelihood
+        pa.field(SETTLED, pa.bool_()),  # the estimate came to rest within the physics time limit
+        pa.field(ITERATIONS, pa.int32()),
+        pa.field(EVALUATIONS, pa.int64()),  # particle evaluations spent on the image
+        pa.field(CONVERGED, pa.bool_()),  # stopped by the convergence test (not the iteration limit)
+        pa.field(TIME_S, pa.float64(), nullable=False),  # the image's wall time
+        pa.field(SEED, pa.int64(), nullable=False),  # the run's seed
+        pa.field(PLANE_ESTIMATED, pa.bool_()),  # world frame from the depth's dominant plane
+    ]
+)
+
+
+LIST_LENGTHS = {R_M2C: 9, T_M2C_MM: 3, QUAT_WXYZ: 4}
+
+
+def validate(table: pa.Table, schema: pa.Schema = ESTIMATES_SCHEMA) -> pa.Table:
+    """Check ``table`` against ``schema`` (names, types, non-null fields, list lengths, status
+    values); return it unchanged."""
+    check_table(table, schema, LIST_LENGTHS)
+    status = table.column(STATUS).to_pylist()
+    bad = set(status) - {STATUS_OK, STATUS_ERROR}
+    if bad:
+        raise SchemaError(f"field {STATUS}: unknown values {sorted(bad)}")
+    return table

@@ -1,0 +1,168 @@
+"""Particle evaluation: physical projection (pybullet), depth rendering (pyrender) and scoring."""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+
+from plausible.pipeline import camera
+from plausible.pipeline.pose import likelihood, mcmc
+from plausible.pipeline.pose.config import LikelihoodConfig, PhysicsConfig
+from plausible.pipeline.pose.scores import ShardResult
+from plausible.pipeline.poses import pose7_to_matrix
+from plausible.workers.physics import PhysicsWorld, body_spec_from_model
+from plausible.workers.rendering import Renderer
+
+
+@dataclass(frozen=True)
+class SceneContext:
+    """What a worker needs to score hypotheses of one image. Pure data, sent once per image.
+
+    ``models`` holds one ``plausible.pipeline.types.ObjectModel`` per object instance, in particle order.
+    """
+
+    key: str  # unique per image and run, e.g. "000001_000000"
+    models: tuple
+    observed_depth_m: np.ndarray  # (h', w') float32: the compared window, block-median downsampled
+    intrinsics: camera.Intrinsics  # of that window
+    T_world_cam: np.ndarray  # (4, 4)
+    likelihood: LikelihoodConfig
+    physics: PhysicsConfig
+
+
+@dataclass
+class _Prepared:
+    specs: list
+    scene: object  # plausible.workers.rendering.RenderScene
+
+
+class ParticleEvaluator:
+    """Owns one pybullet client and one renderer; projects, renders and scores particles.
+
+    Used in-process by the serial path and wrapped as a Ray actor by the distributed one.
+    """
+
+    CACHE_IMAGES = 8  # prepared images kept (several images are in flight at once)
+
+    def __init__(self, physics: PhysicsConfig = PhysicsConfig()):
+        self.physics = PhysicsWorld(physics)
+        self.renderer: Renderer | None = None
+        self._cache: OrderedDict[str, _Prepared] = OrderedDict()
+
+    def _prepare(self, ctx: SceneContext) -> _Prepared:
+        if ctx.key in self._cache:
+            self._cache.move_to_end(ctx.key)
+            return self._cache[ctx.key]
+        import trimesh
+
+        intr = ctx.intrinsics
+        if self.renderer is None:
+            self.renderer = Renderer(intr.width, intr.height)
+        meshes = [trimesh.Trimesh(m.vertices, m.faces, process=False) for m in ctx.models]
+        prep = _Prepared(
+            [body_spec_from_model(m) for m in ctx.models], self.renderer.make_scene(meshes, intr, ctx.T_world_cam)
+        )
+        self._cache[ctx.key] = prep
+        while len(self._cache) > self.CACHE_IMAGES:
+            self._cache.popitem(last=False)
+        return prep
+
+    def render(self, ctx: SceneContext, state: np.ndarray) -> np.ndarray:
+        """Depth (h', w') float32 m of one scene state (m, 7) as the context's camera sees it."""
+        prep = self._prepare(ctx)
+        return self.renderer.render_depth(prep.scene, pose7_to_matrix(state))
+
+    def evaluate(
+        self, ctx: SceneContext, particles: np.ndarray, project: bool = True, moves: dict | None = None
+    ) -> ShardResult:
+        """Project, render and score a shard of particles, then run their MH moves if asked.
+
+        Parameters
+        ----------
+        ctx : SceneContext
+        particles : (k, m, 7) float64
+        project : bool
+            Physical projection on (PI-PF) or off (plain PF).
+        moves : dict, optional
+            ``steps``, ``sigma_pos_m``, ``sigma_rot_rad`` and ``seeds`` ((k,) uint64, one per
+            particle of the shard): single-site Metropolis-Hastings moves, each projected
+            before its acceptance test (PI-MCPF, PI-MCMC).
+
+        Returns
+        -------
+        ShardResult
+            The shard's projected states (the chains' last states after moves), their scores,
+            the most likely state each particle visited, evaluations, MH acceptances and the
+            seconds spent in physics, rendering and the likelihood.
+        """
+        prep = self._prepare(ctx)
+        if self.physics.config != ctx.physics:
+            self.physics.config = ctx.physics
+        particles = np.asarray(particles, dtype=np.float64)
+        k = len(particles)
+        lk = ctx.likelihood
+        self.physics.set_bodies(prep.specs)
+        out = ShardResult.empty(k, len(ctx.models))
+        T_cam_world = np.linalg.inv(ctx.T_world_cam)
+        radii = np.array([0.5 * np.linalg.norm(m.size) for m in ctx.models])
+
+        def score(state: np.ndarray):
+            t0 = time.perf_counter()
+            if project:
+                state, ok, _ = self.physics.project(state)
+            else:
+                ok = True
+            t1 = time.perf_counter()
+            depth = self.renderer.render_depth(prep.scene, pose7_to_matrix(state))
+            t2 = time.perf_counter()
+            ll = float(likelihood.log_likelihood(depth, ctx.observed_depth_m, lk.sigma_m, lk.clip_m, lk.pixel_weight))
+            centres_cam = state[:, :3] @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
+            ll += likelihood.out_of_view_log_penalty(
+                centres_cam, radii, ctx.intrinsics, lk.sigma_m, lk.clip_m, lk.pixel_weight
+            )
+            out.physics_s += t1 - t0
+            out.render_s += t2 - t1
+            out.likelihood_s += time.perf_counter() - t2
+            return state, ll, bool(ok)
+
+        for i in range(k):
+            state, ll, ok = score(particles[i])
+            out.evaluations += 1
+            b_state, b_ll, b_ok = state, ll, ok
+            if moves and moves["steps"] > 0:
+                chain = mcmc.metropolis_hastings(
+                    state,
+                    ll,
+                    ok,
+                    score,
+                    int(moves["steps"]),
+                    np.random.default_rng(int(moves["seeds"][i])),
+                    moves["sigma_pos_m"],
+                    moves["sigma_rot_rad"],
+                )
+                out.evaluations += int(moves["steps"])
+                out.accepted += chain["accepted"]
+                state, ll, ok = chain["state"], chain["loglik"], chain["settled"]
+                b_state, b_ll, b_ok = chain["best_state"], chain["best_loglik"], chain["best_settled"]
+            out.states[i], out.loglik[i], out.settled[i] = state, ll, ok
+            out.best_states[i], out.best_loglik[i], out.best_settled[i] = b_state, b_ll, b_ok
+        return out
+
+    def settle_check(self, ctx: SceneContext, state: np.ndarray) -> dict:
+        """Plausibility of one state (m, 7): penetration (m) per object and displacement (m)
+        per object after simulating ``physics.max_time_s``."""
+        prep = self._prepare(ctx)
+        self.physics.set_bodies(prep.specs)
+        pen = self.physics.penetration_depths(state)
+        after, settled, _ = self.physics.project(state)
+        disp = np.linalg.norm(after[:, :3] - np.asarray(state)[:, :3], axis=1)
+        return {"penetration_m": pen, "displacement_m": disp, "settled": settled}
+
+    def close(self) -> None:
+        """Release the physics client and the renderer."""
+        self.physics.close()
+        if self.renderer is not None:
+            self.renderer.close()

@@ -1,0 +1,192 @@
+"""Physical projection in pybullet: drop a scene hypothesis under gravity until it is at rest."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as pb
+
+from plausible.pipeline.pose.config import PhysicsConfig
+
+
+@dataclass(frozen=True)
+class BodySpec:
+    """Collision geometry and dynamics of one object instance (metres, kilograms)."""
+
+    half_extents: np.ndarray | None  # (3,) for a box, else None
+    hull_vertices: np.ndarray | None  # (k, 3) convex hull in the model frame, for non-boxes
+    com: np.ndarray  # (3,) centre of mass in the model frame
+    mass_kg: float
+    friction: float
+    restitution: float
+
+
+def body_spec_from_model(model) -> BodySpec:
+    """A :class:`BodySpec` from a ``plausible.pipeline.types.ObjectModel`` (boxes become exact box shapes)."""
+    if model.is_box:
+        return BodySpec(model.half_extents.copy(), None, np.zeros(3), model.mass_kg, model.friction, model.restitution)
+    import trimesh
+
+    mesh = trimesh.Trimesh(model.vertices, model.faces, process=False)
+    hull = mesh.convex_hull
+    com = np.asarray(mesh.center_mass if mesh.is_watertight else hull.center_mass, dtype=np.float64)
+    return BodySpec(None, np.asarray(hull.vertices, np.float64), com, model.mass_kg, model.friction, model.restitution)
+
+
+def _to_xyzw(q_wxyz: np.ndarray) -> list:
+    # project quaternions are (w, x, y, z); pybullet's are (x, y, z, w)
+    return [float(q_wxyz[1]), float(q_wxyz[2]), float(q_wxyz[3]), float(q_wxyz[0])]
+
+
+def _to_wxyz(q_xyzw) -> np.ndarray:
+    return np.array([q_xyzw[3], q_xyzw[0], q_xyzw[1], q_xyzw[2]], dtype=np.float64)
+
+
+class PhysicsWorld:
+    """One pybullet DIRECT client holding a table (the plane z = 0) and a set of bodies."""
+
+    def __init__(self, config: PhysicsConfig = PhysicsConfig()):
+        self.config = config
+        self.client = pb.connect(pb.DIRECT)
+        self.specs: list[BodySpec] = []
+        self.bodies: list[int] = []
+
+    def set_bodies(self, specs: list[BodySpec]) -> None:
+        """Use these bodies, one per object instance, from the next projection on."""
+        self.specs = list(specs)
+
+    def _build(self) -> None:
+        """Recreate the world from scratch: pybullet is deterministic only from a fresh world,
+        so a projection must not depend on which particles this client simulated before."""
+        c, cfg = self.client, self.config
+        pb.resetSimulation(physicsClientId=c)
+        pb.setPhysicsEngineParameter(
+            fixedTimeStep=cfg.time_step_s,
+            numSolverIterations=cfg.solver_iterations,
+            deterministicOverlappingPairs=1,
+            physicsClientId=c,
+        )
+        pb.setGravity(0, 0, -cfg.gravity_m_s2, physicsClientId=c)
+        plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
+        table = pb.createMultiBody(0.0, plane, physicsClientId=c)
+        pb.changeDynamics(table, -1, lateralFriction=cfg.table_friction, restitution=0.0, physicsClientId=c)
+        self.bodies = []
+        for s in self.specs:
+            if s.half_extents is not None:
+                shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=s.half_extents.tolist(), physicsClientId=c)
+            else:
+                shape = pb.createCollisionShape(pb.GEOM_MESH, vertices=s.hull_vertices.tolist(), physicsClientId=c)
+            body = pb.createMultiBody(s.mass_kg, shape, baseInertialFramePosition=s.com.tolist(), physicsClientId=c)
+            pb.changeDynamics(
+                body,
+                -1,
+                lateralFriction=s.friction,
+                restitution=s.restitution,
+                activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING,
+                physicsClientId=c,
+            )
+            self.bodies.append(body)
+
+    def _set_states(self, states: np.ndarray) -> None:
+        for body, s in zip(self.bodies, states):
+            pb.resetBasePositionAndOrientation(body, s[:3].tolist(), _to_xyzw(s[3:7]), physicsClientId=self.client)
+
+    def get_states(self) -> np.ndarray:
+        """Current poses (m, 7) of the bodies: position (m) and quaternion (w, x, y, z)."""
+        out = np.empty((len(self.bodies), 7))
+        for i, body in enumerate(self.bodies):
+            pos, q = pb.getBasePositionAndOrientation(body, physicsClientId=self.client)
+            out[i, :3], out[i, 3:] = pos, _to_wxyz(q)
+        return out
+
+    def _at_rest(self) -> bool:
+        cfg = self.config
+        for body in self.bodies:
+            lin, ang = pb.getBaseVelocity(body, physicsClientId=self.client)
+            if np.linalg.norm(lin) > cfg.rest_linear_m_s or np.linalg.norm(ang) > cfg.rest_angular_rad_s:
+                return False
+        return True
+
+    def project(self, states: np.ndarray) -> tuple[np.ndarray, bool, float]:
+        """Simulate a hypothesis from rest until it is at rest again, or ``max_time_s``.
+
+        Parameters
+        ----------
+        states : (m, 7) float64
+            World poses (x, y, z, qw, qx, qy, qz) of the bodies, in :meth:`set_bodies` order.
+
+        Returns
+        -------
+        projected : (m, 7) float64
+            The poses at rest (or at the time limit).
+        settled : bool
+            True if the scene came to rest within ``max_time_s``.
+        sim_time_s : float
+            Simulated time.
+        """
+        self._build()
+        self._set_states(states)
+        cfg = self.config
+        max_steps = int(round(cfg.max_time_s / cfg.time_step_s))
+        min_steps = int(round(cfg.min_time_s / cfg.time_step_s))
+        step, settled = 0, False
+        while step < max_steps:
+            n = min(cfg.check_every_steps, max_steps - step)
+            for _ in range(n):
+                pb.stepSimulation(physicsClientId=self.client)
+            step += n
+            if step >= min_steps and self._at_rest():
+                settled = True
+                break
+        return self.get_states(), settled, step * cfg.time_step_s
+
+    def _pose_static(self, states: np.ndarray) -> None:
+        """A fresh world with the bodies at ``states`` and its contacts computed, not stepped."""
+        self._build()
+        self._set_states(states)
+        pb.performCollisionDetection(physicsClientId=self.client)
+
+    def penetration_depths(self, states: np.ndarray) -> np.ndarray:
+        """Deepest penetration (m, >= 0) of each body with the table or another body, at ``states``.
+
+        Returns
+        -------
+        (m,) float64
+        """
+        self._pose_static(states)
+        depth = np.zeros(len(self.bodies))
+        index = {b: i for i, b in enumerate(self.bodies)}
+        for cp in pb.getContactPoints(physicsClientId=self.client):
+            d = -cp[8]  # contactDistance, negative when penetrating
+            for b in (cp[1], cp[2]):
+                if b in index:
+                    depth[index[b]] = max(depth[index[b]], d)
+        return depth
+
+    def support_gaps(self, states: np.ndarray, search_m: float = 0.05) -> np.ndarray:
+        """Distance (m) from each body down to whatever could hold it up at ``states``: the
+        table or a body beneath it (a closest-point pair whose normal is mostly vertical);
+        ``search_m`` when nothing is that close. An object resting on something has ~0, one
+        merely touching a neighbour's side does not.
+
+        Returns
+        -------
+        (m,) float64
+        """
+        self._pose_static(states)
+        gaps = np.full(len(self.bodies), search_m)
+        for i, body in enumerate(self.bodies):
+            for other in range(pb.getNumBodies(physicsClientId=self.client)):
+                if other == body:
+                    continue
+                for cp in pb.getClosestPoints(body, other, search_m, physicsClientId=self.client):
+                    if cp[7][2] > 0.5:  # contactNormalOnB points from the other body up to this one
+                        gaps[i] = min(gaps[i], max(cp[8], 0.0))
+        return gaps
+
+    def close(self) -> None:
+        """Disconnect the client."""
+        if self.client is not None and pb.isConnected(self.client):
+            pb.disconnect(self.client)
+        self.client = None

@@ -1,0 +1,116 @@
+"""Headless depth and colour rendering of posed meshes with pyrender (EGL)."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from plausible.pipeline.camera import Intrinsics
+
+# OpenCV camera (x right, y down, z forward) -> OpenGL camera (x right, y up, z backward).
+CV_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
+TABLE_HALF_SIZE_M = 2.0  # the rendered support plane is a 4 m square, top face at z = 0
+TABLE_THICKNESS_M = 0.02
+
+
+def _import_pyrender():
+    # Headless rendering through EGL (Mesa llvmpipe without a GPU). Set once, here, before
+    # PyOpenGL is first imported in this process.
+    os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+    if not hasattr(np, "infty"):  # pyrender 0.1.45 still uses np.infty, removed in numpy 2
+        np.infty = np.inf
+    import pyrender
+
+    return pyrender
+
+
+def table_mesh():
+    """A thin box whose top face is the world plane z = 0 (trimesh, metres)."""
+    import trimesh
+
+    box = trimesh.creation.box((2 * TABLE_HALF_SIZE_M, 2 * TABLE_HALF_SIZE_M, TABLE_THICKNESS_M))
+    box.apply_translation((0.0, 0.0, -TABLE_THICKNESS_M / 2))
+    return box
+
+
+class RenderScene:
+    """A pyrender scene: a camera, a table and one node per object instance."""
+
+    def __init__(
+        self,
+        pyrender,
+        meshes,
+        intr: Intrinsics,
+        T_world_cam: np.ndarray,
+        with_table: bool = True,
+        colors=None,
+        znear: float = 0.05,
+        zfar: float = 20.0,
+    ):
+        self.scene = pyrender.Scene(bg_color=(0.0, 0.0, 0.0, 0.0), ambient_light=(0.35, 0.35, 0.35))
+        # pyrender places pixel centres at half-integers; FORMATS.md puts them at integers.
+        cam = pyrender.IntrinsicsCamera(intr.fx, intr.fy, intr.cx + 0.5, intr.cy + 0.5, znear=znear, zfar=zfar)
+        self.camera_node = self.scene.add(cam, pose=np.asarray(T_world_cam) @ CV_TO_GL)
+        light = pyrender.DirectionalLight(color=np.ones(3), intensity=3.0)
+        self.scene.add(light, pose=np.asarray(T_world_cam) @ CV_TO_GL)
+        if with_table:
+            mat = pyrender.MetallicRoughnessMaterial(baseColorFactor=(0.55, 0.45, 0.35, 1.0), metallicFactor=0.0)
+            self.scene.add(pyrender.Mesh.from_trimesh(table_mesh(), material=mat, smooth=False))
+        self.size = (int(intr.width), int(intr.height))
+        self.object_nodes = []
+        for i, mesh in enumerate(meshes):
+            kwargs = {}
+            if colors is not None:
+                kwargs["material"] = pyrender.MetallicRoughnessMaterial(
+                    baseColorFactor=tuple(colors[i]) + (1.0,) if len(colors[i]) == 3 else tuple(colors[i]),
+                    metallicFactor=0.0,
+                    roughnessFactor=0.8,
+                )
+            pm = pyrender.Mesh.from_trimesh(mesh, smooth=False, **kwargs)
+            self.object_nodes.append(self.scene.add(pm, pose=np.eye(4)))
+
+    def set_poses(self, T_world_obj: np.ndarray) -> None:
+        """Place the objects: ``T_world_obj`` (m, 4, 4)."""
+        for node, T in zip(self.object_nodes, T_world_obj):
+            self.scene.set_pose(node, pose=T)
+
+
+class Renderer:
+    """One offscreen EGL context; renders :class:`RenderScene` objects (of any image size)."""
+
+    def __init__(self, width: int = 640, height: int = 480):
+        self._pyrender = _import_pyrender()
+        self.width, self.height = int(width), int(height)
+        self._renderer = self._pyrender.OffscreenRenderer(self.width, self.height)
+
+    def make_scene(
+        self, meshes, intr: Intrinsics, T_world_cam: np.ndarray, with_table: bool = True, colors=None
+    ) -> RenderScene:
+        """A scene of ``meshes`` (trimesh, metres, model frame) seen with ``intr`` from ``T_world_cam``."""
+        return RenderScene(self._pyrender, meshes, intr, T_world_cam, with_table, colors)
+
+    def _fit(self, scene: RenderScene) -> None:
+        # One context serves scenes of any size: the framebuffer follows the scene's camera.
+        w, h = scene.size
+        if (self._renderer.viewport_width, self._renderer.viewport_height) != (w, h):
+            self._renderer.viewport_width, self._renderer.viewport_height = w, h
+
+    def render_depth(self, scene: RenderScene, T_world_obj: np.ndarray) -> np.ndarray:
+        """Depth (h, w) float32 in metres (0 = nothing) of the objects at ``T_world_obj`` (m, 4, 4)."""
+        self._fit(scene)
+        scene.set_poses(T_world_obj)
+        return self._renderer.render(scene.scene, flags=self._pyrender.RenderFlags.DEPTH_ONLY)
+
+    def render_rgbd(self, scene: RenderScene, T_world_obj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Colour (h, w, 3) uint8 and depth (h, w) float32 metres of the objects at ``T_world_obj``."""
+        self._fit(scene)
+        scene.set_poses(T_world_obj)
+        color, depth = self._renderer.render(scene.scene)
+        return color[..., :3].copy(), depth
+
+    def close(self) -> None:
+        """Release the EGL context."""
+        if self._renderer is not None:
+            self._renderer.delete()
+            self._renderer = None

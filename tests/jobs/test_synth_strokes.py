@@ -1,0 +1,92 @@
+"""The stroke-annotated dataset generator: a complete BOP dataset, reproducible, annotator rules kept."""
+
+import numpy as np
+import pytest
+
+from plausible.datasets import bop_io, strokes_io
+from plausible.datasets.stroke_dataset import StrokeDataset
+from plausible.jobs.synth_strokes import StrokeGeneratorConfig, generate, main
+from plausible.pipeline import mesh as pipeline_mesh
+from plausible.pipeline import support_plane
+from plausible.pipeline.types import ImageKey
+
+CFG = StrokeGeneratorConfig(
+    annotations=3,
+    kinds=("box", "sphere", "teddy"),
+    objects_per_scene=(1, 2),
+    width=320,
+    height=240,
+    min_pixels=150,
+    seed=5,
+)
+
+
+@pytest.fixture(scope="module")
+def ds(tmp_path_factory):
+    return generate(tmp_path_factory.mktemp("gen") / "ds", CFG, progress=False)
+
+
+def test_a_complete_bop_dataset_is_written(ds):
+    info = bop_io.load_models_info(ds / "models" / "models_info.json")
+    phys = bop_io.load_models_physics(ds / "models" / "models_physics.json")
+    assert sorted(phys[i]["name"] for i in info) == sorted(CFG.kinds)
+    for obj_id in info:
+        mesh = bop_io.load_mesh(bop_io.model_path(ds, obj_id))
+        assert mesh.is_watertight and pipeline_mesh.is_watertight(np.asarray(mesh.faces))
+        assert np.allclose(mesh.bounds.mean(axis=0), 0.0, atol=1e-6)  # origin at the bbox centre
+        assert 1000 * mesh.extents.max() <= info[obj_id]["diameter"] <= 1000 * np.linalg.norm(mesh.extents) + 1e-6
+    files = strokes_io.list_stroke_files(ds)
+    assert sum(len(strokes_io.load_strokes(f).annotations) for f in files) == CFG.annotations
+    d = StrokeDataset(ds)
+    for f in files:
+        sf = strokes_io.load_strokes(f, strict=True)
+        im = d.load_stroke_image(ImageKey(sf.scene_id, sf.im_id))
+        assert im.rgb.shape == (240, 320, 3) and not im.plane_estimated
+        gt = bop_io.load_scene_gt(d.scene_dir(sf.scene_id) / "scene_gt.json")[sf.im_id]
+        for a in sf.annotations:
+            assert 1 <= len(a.strokes) <= 6 and a.n_geometric >= 1
+            assert a.obj_id in [g.obj_id for g in gt]
+            if phys[a.obj_id]["name"] == "box":
+                pass  # symmetric: it may get symmetry strokes
+            for s in a.strokes:
+                assert np.all((s.points_uv >= -10) & (s.points_uv <= [330, 250]))
+        # Objects rest on the table (world z = 0) in the ground truth.
+        n, dd = im.support_plane_cam
+        for g in gt:
+            mesh = bop_io.load_mesh(bop_io.model_path(ds, g.obj_id))
+            z = (np.asarray(mesh.vertices) @ g.R_m2c.T + g.t_m2c_m) @ n + dd
+            assert abs(z.min()) < 0.002
+
+
+def test_generation_is_reproducible(ds, tmp_path):
+    again = generate(tmp_path / "again", CFG, progress=False)
+    for f in strokes_io.list_stroke_files(ds):
+        g = again / f.relative_to(ds)
+        assert g.read_text() == f.read_text()
+
+
+def test_the_command_line_rejects_unknown_kinds(capsys):
+    with pytest.raises(SystemExit):
+        main(["--out", "/tmp/never", "--kinds", "box,unicorn"])
+    assert "unicorn" in capsys.readouterr().err
+
+
+def test_without_a_world_pose_the_support_plane_comes_from_the_depth(ds, tmp_path):
+    import shutil
+
+    from plausible.pipeline.types import ImageKey
+
+    copy = tmp_path / "no_w2c"
+    shutil.copytree(ds, copy)
+    f = strokes_io.list_stroke_files(copy)[0]
+    sf = strokes_io.load_strokes(f)
+    cam_path = copy / "test" / f"{sf.scene_id:06d}" / "scene_camera.json"
+    cams = bop_io.load_scene_camera(cam_path)
+    truth = StrokeDataset(ds).load_stroke_image(ImageKey(sf.scene_id, sf.im_id)).support_plane_cam
+    bop_io.save_scene_camera(cam_path, {k: bop_io.CameraRecord(c.K, c.depth_scale) for k, c in cams.items()})
+    im = support_plane.resolve_world_frame(
+        StrokeDataset(copy).load_stroke_image(ImageKey(sf.scene_id, sf.im_id)), np.random.default_rng(0)
+    )
+    n, d = im.support_plane_cam
+    assert im.plane_estimated
+    assert np.degrees(np.arccos(np.clip(n @ truth[0], -1, 1))) < 2.0 and abs(d - truth[1]) < 0.01

@@ -1,0 +1,77 @@
+import numpy as np
+
+from plausible.pipeline.pose import proposals
+from plausible.pipeline.pose.initialization import world_aabb_half_extents
+from plausible.pipeline.poses import quat_to_matrix
+
+
+def test_box_distance_inside_and_outside():
+    state = np.array([0.0, 0.0, 0.05, 1, 0, 0, 0])
+    half = np.array([0.1, 0.05, 0.05])
+    d = proposals.box_distances(np.array([[0, 0, 0.05], [0.2, 0, 0.05], [0.1, 0.05, 0.2]]), state, half)
+    assert np.allclose(d, [0.0, 0.1, 0.1])
+
+
+def test_place_object_prefers_unexplained_points_and_avoids_overlap():
+    rng = np.random.default_rng(0)
+    pts = np.r_[
+        np.c_[rng.uniform(-0.05, 0.05, (200, 2)), np.full(200, 0.06)],
+        np.c_[rng.uniform(0.3, 0.35, (200, 2)), np.full(200, 0.04)],
+    ]
+    other = np.array([[0.0, 0.0, 0.03, 1, 0, 0, 0]])
+    other_half = np.array([[0.06, 0.06, 0.03]])
+    free = ~proposals.explained(pts, other, other_half, 0.01)
+    assert free[200:].all() and not free[:200].any()
+    half = np.array([0.03, 0.02, 0.02])
+    for _ in range(20):
+        s, hidden = proposals.place_object(pts, free, half, other, other_half, rng, hidden_prob=0.0)
+        assert not hidden
+        assert s[0] > 0.25  # at the unexplained cluster
+        aabb = world_aabb_half_extents(half, quat_to_matrix(s[3:]))
+        assert s[2] - aabb[2] > 0  # above the table
+
+
+def test_hidden_placement_rests_on_table_under_observed_surface():
+    rng = np.random.default_rng(1)
+    pts = np.c_[rng.uniform(-0.05, 0.05, (100, 2)), np.full(100, 0.08)]
+    half = np.array([0.02, 0.02, 0.02])
+    s, hidden = proposals.place_object(pts, np.zeros(100, bool), half, np.zeros((0, 7)), np.zeros((0, 3)), rng, 1.0)
+    assert hidden
+    aabb = world_aabb_half_extents(half, quat_to_matrix(s[3:]))
+    assert abs(s[2] - aabb[2]) < 0.003 and abs(s[0]) < 0.1
+
+
+def test_propose_and_perturb_keep_shapes_and_unit_quaternions():
+    rng = np.random.default_rng(2)
+    pts = rng.uniform(0, 0.1, (50, 3)) + [0, 0, 0.02]
+    half = np.array([[0.03, 0.02, 0.01], [0.02, 0.02, 0.02]])
+    s = proposals.propose_scene(pts, half, rng, 0.2)
+    assert s.shape == (2, 7)
+    p = proposals.perturb_scene(s, pts, half, rng, 0.01, 0.05, 0.5, 0.2, 0.2, 0.2)
+    assert p.shape == (2, 7) and np.allclose(np.linalg.norm(p[:, 3:], axis=1), 1)
+    assert not np.allclose(p, s)
+
+
+def test_lift_onto_puts_overlapping_objects_on_top():
+    half = np.array([[0.1, 0.1, 0.02], [0.03, 0.03, 0.02]])
+    states = np.array([[0.0, 0.0, 0.02, 1, 0, 0, 0], [0.01, 0.0, 0.02, 1, 0, 0, 0]])  # lid and box intersect
+    out = proposals.lift_onto(states, half, 1)
+    assert np.isclose(out[0, 2], 0.02 + 0.02 + 0.02 + 0.002) and np.array_equal(out[1], states[1])
+
+
+def test_surface_aligned_pose_lays_a_face_on_the_points():
+    from plausible.pipeline.poses import rpy_to_matrix
+
+    rng = np.random.default_rng(3)
+    R_plane = rpy_to_matrix(np.array([0.5, 0.0, 0.3]))  # a tilted plane
+    uv = rng.uniform(-0.05, 0.05, (300, 2)) * [2.0, 0.7]
+    pts = uv @ R_plane[:, :2].T + [0.1, 0.0, 0.1]
+    half = np.array([0.09, 0.035, 0.015])
+    for _ in range(10):
+        pose = proposals.surface_aligned_pose(pts, half, np.array([0.1, -1.0, 1.0]), rng)
+        R = quat_to_matrix(pose[3:])
+        normal_axis = int(np.argmax(np.abs(R.T @ R_plane[:, 2])))
+        assert abs(abs(R[:, normal_axis] @ R_plane[:, 2]) - 1) < 1e-6
+        # centre half a size behind the surface
+        assert np.isclose(abs((pose[:3] - pts.mean(0)) @ R_plane[:, 2]), half[normal_axis], atol=1e-6)
+    assert proposals.surface_aligned_pose(pts[:3], half, None, rng) is None

@@ -1,0 +1,47 @@
+import pytest
+
+from plausible.pipeline.config_overrides import ConfigError, with_overrides
+from plausible.pipeline.pose.config import EstimatorConfig
+
+
+def test_nested_overrides_change_only_what_they_name():
+    base = EstimatorConfig()
+    cfg = with_overrides(base, {"filter": {"n_particles": 12, "sigma_pos_m": 1}, "physics": {"max_time_s": 0.5}})
+    assert cfg.filter.n_particles == 12 and cfg.filter.sigma_pos_m == 1.0 and isinstance(cfg.filter.sigma_pos_m, float)
+    assert cfg.physics.max_time_s == 0.5
+    assert cfg.likelihood == base.likelihood and cfg.filter.anneal == base.filter.anneal
+    assert base.filter.n_particles == 64  # the defaults are untouched
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [
+        ({"filter": {"n_particle": 3}}, "filter.n_particle: unknown field"),
+        ({"filtre": {}}, "filtre: unknown field"),
+        ({"filter": {"n_particles": 2.5}}, "filter.n_particles: expected an integer"),
+        ({"filter": {"project": "yes"}}, "filter.project: expected true or false"),
+        ({"physics": {"max_time_s": "1"}}, "physics.max_time_s: expected a number"),
+        ({"filter": 3}, "filter: expected an object"),
+    ],
+)
+def test_bad_overrides_name_the_field(overrides, message):
+    with pytest.raises(ConfigError, match=message.replace(".", r"\.")):
+        with_overrides(EstimatorConfig(), overrides)
+
+
+def test_optional_fields_take_null_and_tuples_come_back_as_tuples():
+    from plausible.pipeline.catalogue.config import CatalogueConfig
+
+    c = CatalogueConfig()
+    optional = [
+        (part, f.name)
+        for part in ("mesh", "selection", "reflection", "support", "closure", "strokes", "mls")
+        for f in __import__("dataclasses").fields(getattr(c, part))
+        if "None" in str(f.type)
+    ]
+    for part, name in optional:
+        changed = with_overrides(c, {part: {name: None}})
+        assert getattr(getattr(changed, part), name) is None
+    assert CatalogueConfig.from_dict(c.to_dict()) == c
+    with pytest.raises(ConfigError, match=r"mesh\.voxel_mm: unknown field"):
+        CatalogueConfig.from_dict({"mesh": {"voxel_mm": 2}})
