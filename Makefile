@@ -94,6 +94,14 @@ format: $(STAMP) ## apply ruff's fixes and formatting
 bench: $(STAMP) ## benchmark particle evaluations/s and the time split, 1 and 2 workers
 	$(PY) -m bench.bench_evaluations $(ARGS)
 
+.PHONY: bench-peer
+bench-peer: $(STAMP) ## evals/s per core on the Blender peer's scene vs the peer (runs when `apt-get install -y blender python3-numpy` is done; PEER_INSTALL=1 does it)
+	@if [ "$(PEER_INSTALL)" = 1 ] && ! dpkg -s blender python3-numpy >/dev/null 2>&1; then \
+	  SUDO=""; [ "$$(id -u)" = 0 ] || SUDO=sudo; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq blender python3-numpy; \
+	fi
+	LP_NUM_THREADS=1 OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) -m bench.bench_peer --seed $(SEED) $(ARGS)
+
 clean: ## remove outputs and generated data (keeps .venv)
 	rm -rf out data .pytest_cache
 
