@@ -47,7 +47,9 @@ def main(argv: list[str] | None = None) -> int:
                 "images": s["counts"]["ok"],
                 "evaluations": t["evaluations"],
                 "wall_s": round(t["wall_s"], 2),
-                "evaluations_per_s": round(t["evaluations_per_s"], 1),
+                "evaluations_per_s": round(t["compute_evaluations_per_s"], 1),
+                "evaluations_per_s_with_startup": round(t["evaluations_per_s"], 1),
+                "busy_share": round(t["worker_busy_share"], 3),
                 "image_wall_s_mean": round(t["image_wall_s_mean"], 2),
                 **{f"share_{k[:-2]}": round(v / total, 3) for k, v in split.items()},
                 **{f"ms_per_eval_{k[:-2]}": round(1000 * v / t["evaluations"], 2) for k, v in split.items()},
@@ -55,11 +57,20 @@ def main(argv: list[str] | None = None) -> int:
         )
     ray.shutdown()
     print(json.dumps(rows, indent=2))
-    print(f"{'workers':>8} {'evals/s':>9} {'wall s':>8} {'physics':>8} {'render':>8} {'likelih.':>8} {'driver':>8}")
+    print(
+        f"{'workers':>8} {'evals/s':>9} {'wall s':>8} {'busy':>6} {'physics':>8} {'render':>8} {'likelih.':>8} "
+        f"{'driver':>8}   (evals/s from the workers being up; busy: share of worker time evaluating)"
+    )
     for r in rows:
         print(
-            f"{r['workers']:>8} {r['evaluations_per_s']:>9} {r['wall_s']:>8} {r['share_physics']:>8.1%} "
-            f"{r['share_render']:>8.1%} {r['share_likelihood']:>8.1%} {r['share_driver']:>8.1%}"
+            f"{r['workers']:>8} {r['evaluations_per_s']:>9} {r['wall_s']:>8} {r['busy_share']:>6.0%} "
+            f"{r['share_physics']:>8.1%} {r['share_render']:>8.1%} {r['share_likelihood']:>8.1%} "
+            f"{r['share_driver']:>8.1%}"
+        )
+    if len(rows) > 1:
+        print(
+            f"speed-up {rows[0]['workers']} -> {rows[-1]['workers']} workers: "
+            f"{rows[-1]['evaluations_per_s'] / rows[0]['evaluations_per_s']:.2f}x"
         )
     return 0
 

@@ -255,15 +255,15 @@ def table_row_offset_px(table_depth_m: np.ndarray, intr, T_world_cam: np.ndarray
 # --------------------------------------------------------------------------------------------
 # honesty checks
 # --------------------------------------------------------------------------------------------
-def rest_check(physics_config, specs: list, states: np.ndarray, duration_s: float) -> dict:
-    """Simulate projected states further in a fresh world, starting from rest.
+def rest_check(specs: list, states: np.ndarray, duration_s: float) -> dict:
+    """Simulate projected states further in a fresh world, starting from rest, with Bullet's
+    plain dynamics (:meth:`PhysicsConfig.plain`: no analytic drop or topple, default damping).
 
     A state the projection really settled stays put; one that was cut short (or floats)
     moves on.
 
     Parameters
     ----------
-    physics_config : PhysicsConfig
     specs : list of BodySpec
     states : (k, m, 7) float64
         Projected world poses.
@@ -277,9 +277,11 @@ def rest_check(physics_config, specs: list, states: np.ndarray, duration_s: floa
     """
     import pybullet as pb
 
+    from plausible.pipeline.pose.config import PhysicsConfig
     from plausible.workers.physics import PhysicsWorld
 
-    cfg = replace(physics_config, max_time_s=duration_s, min_time_s=duration_s)
+    # Bullet's own dynamics, nothing analytic: the projection's shortcuts do not judge themselves
+    cfg = PhysicsConfig.plain(max_time_s=duration_s, min_time_s=duration_s)
     world = PhysicsWorld(cfg)
     world.set_bodies(specs)
     out = {key: np.empty(len(states)) for key in ("linear_m", "angular_rad", "speed_m_s", "speed_rad_s")}
@@ -325,7 +327,7 @@ def support_gaps_m(specs: list, states: np.ndarray) -> np.ndarray:
     from plausible.pipeline.pose.config import PhysicsConfig
     from plausible.workers.physics import PhysicsWorld
 
-    world = PhysicsWorld(PhysicsConfig())
+    world = PhysicsWorld(PhysicsConfig.plain())
     world.set_bodies(specs)
     try:
         return np.array([float(np.max(world.support_gaps(s))) for s in states])
@@ -393,8 +395,8 @@ def bench_ours(width: int, height: int, n_particles: int, seed: int) -> dict:
         assert result.evaluations == n_particles, result.evaluations
 
         # ---- checks (not timed)
-        table_scene = evaluator.renderer.make_scene([], intr, T_world_cam)
-        table_depth_m = evaluator.renderer.render_depth(table_scene, np.zeros((0, 4, 4)))
+        # the table as the evaluator sees it (its own renderer's depth of the table alone)
+        table_depth_m = evaluator.render(replace(ctx, key=ctx.key + "_table", models=()), np.zeros((0, 7)))
         depths_m = np.stack([evaluator.render(ctx, s) for s in result.states])
         reference_again = evaluator.evaluate(ctx, reference_init[None])
     finally:
@@ -403,7 +405,7 @@ def bench_ours(width: int, height: int, n_particles: int, seed: int) -> dict:
     box_px = np.sum(depths_m < table_depth_m - BOX_PIXEL_TOL_M, axis=(1, 2))
     drops_m = np.mean(particles[:, :, 2] - result.states[:, :, 2], axis=1)  # (k,) mean over boxes
     lowest_m = np.min(box_corners_world(result.states, models)[..., 2], axis=-1) - TABLE_TOP_M  # (k, m)
-    rest = rest_check(physics_config, specs, result.states, REST_CHECK_S)
+    rest = rest_check(specs, result.states, REST_CHECK_S)
     reproj = reprojection_check(physics_config, specs, particles, result.states)
     gaps_m = support_gaps_m(specs, result.states)
     table_err_m = float(np.max(np.abs(table_depth_m - table_depth_analytic_m(intr, T_world_cam))))

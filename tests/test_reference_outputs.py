@@ -1,6 +1,12 @@
 """Behaviour is pinned: the generators, the pose job and the catalogue worker give, from the same
-seed, the outputs recorded in ``tests/data/reference_outputs.json`` before the code was moved into
-the ``plausible`` package (``python tests/test_reference_outputs.py --record`` rewrites it)."""
+seed, the outputs recorded in ``tests/data/reference_outputs.json``.
+
+The generators' and the catalogue's outputs were recorded before the code was moved into the
+``plausible`` package and have not changed since; the pose estimates were re-recorded when the
+physical projection and the likelihood render changed on purpose (analytic drop and topple,
+restored world state, ray-cast boxes). ``python tests/test_reference_outputs.py --record``
+rewrites the whole file.
+"""
 
 from __future__ import annotations
 

@@ -53,7 +53,7 @@ def evaluate(
     if plausibility:
         from plausible.workers.physics import PhysicsWorld, body_spec_from_model
 
-        world = PhysicsWorld(PhysicsConfig(max_time_s=1.0, min_time_s=1.0))
+        world = PhysicsWorld(PhysicsConfig.plain(max_time_s=1.0, min_time_s=1.0))
     instances, images = [], []
     models: dict = {}
     for (scene_id, im_id), est in sorted(by_image.items()):

@@ -8,13 +8,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plausible.pipeline import camera
+from plausible.pipeline import camera, raycast
 from plausible.pipeline.pose import likelihood, mcmc
 from plausible.pipeline.pose.config import LikelihoodConfig, PhysicsConfig
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.pipeline.poses import pose7_to_matrix
 from plausible.workers.physics import PhysicsWorld, body_spec_from_model
-from plausible.workers.rendering import Renderer
+from plausible.workers.rendering import TABLE_HALF_SIZE_M, Renderer
 
 
 @dataclass(frozen=True)
@@ -35,8 +35,16 @@ class SceneContext:
 
 @dataclass
 class _Prepared:
-    specs: list
-    scene: object  # plausible.workers.rendering.RenderScene
+    """What scoring one image's particles needs, built once per image."""
+
+    specs: list  # BodySpec per object
+    observed: likelihood.ObservedDepth
+    T_cam_world: np.ndarray  # (4, 4)
+    radii: np.ndarray  # (m,) object half diagonals, m
+    scene: object = None  # plausible.workers.rendering.RenderScene (pyrender path)
+    rays: raycast.RayGrid | None = None  # ray-casting path (scenes of boxes) ...
+    background_m: np.ndarray | None = None  # ... (h', w') depth of the table alone
+    half_extents: np.ndarray | None = None  # ... (m, 3) m
 
 
 class ParticleEvaluator:
@@ -56,24 +64,41 @@ class ParticleEvaluator:
         if ctx.key in self._cache:
             self._cache.move_to_end(ctx.key)
             return self._cache[ctx.key]
-        import trimesh
-
         intr = ctx.intrinsics
-        if self.renderer is None:
-            self.renderer = Renderer(intr.width, intr.height)
-        meshes = [trimesh.Trimesh(m.vertices, m.faces, process=False) for m in ctx.models]
+        T_cam_world = np.linalg.inv(ctx.T_world_cam)
         prep = _Prepared(
-            [body_spec_from_model(m) for m in ctx.models], self.renderer.make_scene(meshes, intr, ctx.T_world_cam)
+            [body_spec_from_model(m) for m in ctx.models],
+            likelihood.ObservedDepth.of(ctx.observed_depth_m),
+            T_cam_world,
+            np.array([0.5 * np.linalg.norm(m.size) for m in ctx.models]),
         )
+        if ctx.likelihood.renderer == "auto" and all(m.is_box for m in ctx.models):
+            prep.rays = raycast.RayGrid.of(intr)
+            prep.background_m = raycast.table_depth(prep.rays, T_cam_world, TABLE_HALF_SIZE_M)
+            prep.half_extents = np.array([m.half_extents for m in ctx.models])
+        else:
+            import trimesh
+
+            if self.renderer is None:
+                self.renderer = Renderer(intr.width, intr.height)
+            meshes = [trimesh.Trimesh(m.vertices, m.faces, process=False) for m in ctx.models]
+            prep.scene = self.renderer.make_scene(meshes, intr, ctx.T_world_cam)
         self._cache[ctx.key] = prep
         while len(self._cache) > self.CACHE_IMAGES:
             self._cache.popitem(last=False)
         return prep
 
+    @staticmethod
+    def _draw(renderer, prep: _Prepared, state: np.ndarray) -> np.ndarray:
+        T_world_obj = pose7_to_matrix(state)
+        if prep.rays is not None:
+            return raycast.boxes_depth(prep.background_m, prep.rays, prep.T_cam_world @ T_world_obj, prep.half_extents)
+        return renderer.render_depth(prep.scene, T_world_obj)
+
     def render(self, ctx: SceneContext, state: np.ndarray) -> np.ndarray:
         """Depth (h', w') float32 m of one scene state (m, 7) as the context's camera sees it."""
         prep = self._prepare(ctx)
-        return self.renderer.render_depth(prep.scene, pose7_to_matrix(state))
+        return self._draw(self.renderer, prep, state)
 
     def evaluate(
         self, ctx: SceneContext, particles: np.ndarray, project: bool = True, moves: dict | None = None
@@ -106,8 +131,7 @@ class ParticleEvaluator:
         lk = ctx.likelihood
         self.physics.set_bodies(prep.specs)
         out = ShardResult.empty(k, len(ctx.models))
-        T_cam_world = np.linalg.inv(ctx.T_world_cam)
-        radii = np.array([0.5 * np.linalg.norm(m.size) for m in ctx.models])
+        T_cam_world = prep.T_cam_world
 
         def score(state: np.ndarray):
             t0 = time.perf_counter()
@@ -116,12 +140,12 @@ class ParticleEvaluator:
             else:
                 ok = True
             t1 = time.perf_counter()
-            depth = self.renderer.render_depth(prep.scene, pose7_to_matrix(state))
+            depth = self._draw(self.renderer, prep, state)
             t2 = time.perf_counter()
-            ll = float(likelihood.log_likelihood(depth, ctx.observed_depth_m, lk.sigma_m, lk.clip_m, lk.pixel_weight))
+            ll = prep.observed.log_likelihood(depth, lk.sigma_m, lk.clip_m, lk.pixel_weight)
             centres_cam = state[:, :3] @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
             ll += likelihood.out_of_view_log_penalty(
-                centres_cam, radii, ctx.intrinsics, lk.sigma_m, lk.clip_m, lk.pixel_weight
+                centres_cam, prep.radii, ctx.intrinsics, lk.sigma_m, lk.clip_m, lk.pixel_weight
             )
             out.physics_s += t1 - t0
             out.render_s += t2 - t1

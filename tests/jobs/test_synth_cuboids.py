@@ -15,7 +15,7 @@ def test_every_category_is_physically_settled(tmp_path):
     info = json.loads((root / "dataset_info.json").read_text())
     assert [s["category"] for s in info["scenes"].values()] == ["touching", "stacked", "slant", "occluded", "clutter"]
     ds = Dataset(root)
-    world = PhysicsWorld(PhysicsConfig(max_time_s=1.0))
+    world = PhysicsWorld(PhysicsConfig.plain(max_time_s=1.0))
     for key in ds.image_keys():
         rec = ds.load_image(key)
         states = np.stack([matrix_to_pose7(rec.T_world_cam @ g.T_cam_obj) for g in rec.gt])

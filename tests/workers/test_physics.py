@@ -1,5 +1,7 @@
 import numpy as np
 
+from plausible.pipeline.pose.config import PhysicsConfig
+from plausible.pipeline.poses import quat_to_matrix
 from plausible.workers.physics import BodySpec, PhysicsWorld
 
 
@@ -8,11 +10,32 @@ def _box(h):
 
 
 def test_floating_box_falls_to_rest_on_table():
-    w = PhysicsWorld()
-    w.set_bodies([_box([0.05, 0.04, 0.03])])
-    out, settled, t = w.project(np.array([[0.0, 0.0, 0.2, 1, 0, 0, 0]]))
+    plain = PhysicsWorld(PhysicsConfig.plain())  # Bullet simulates the fall
+    plain.set_bodies([_box([0.05, 0.04, 0.03])])
+    out, settled, t = plain.project(np.array([[0.0, 0.0, 0.2, 1, 0, 0, 0]]))
     assert settled and 0.1 < t < 1.0
     assert abs(out[0, 2] - 0.03) < 0.002
+    plain.close()
+    w = PhysicsWorld()  # the default drops it analytically, then simulates until at rest
+    w.set_bodies([_box([0.05, 0.04, 0.03])])
+    fast, settled, t_fast = w.project(np.array([[0.0, 0.0, 0.2, 1, 0, 0, 0]]))
+    assert settled and t_fast < 0.1
+    assert np.allclose(fast[:, :3], out[:, :3], atol=0.002)
+    w.close()
+
+
+def test_a_box_on_its_corner_rolls_onto_a_face_and_rests():
+    w = PhysicsWorld()
+    w.set_bodies([_box([0.05, 0.04, 0.03])])
+    q = np.array([0.88, 0.28, 0.36, 0.14])
+    out, settled, _ = w.project(np.array([[0.1, 0.0, 0.3, *(q / np.linalg.norm(q))]]))
+    R = quat_to_matrix(out[0, 3:])
+    assert settled and np.max(np.abs(R[2])) > 0.999  # a face on the table
+    check = PhysicsWorld(PhysicsConfig.plain(max_time_s=1.0, min_time_s=1.0))
+    check.set_bodies([_box([0.05, 0.04, 0.03])])
+    after, _, _ = check.project(out)
+    assert np.linalg.norm(after[0, :3] - out[0, :3]) < 0.002  # at rest for Bullet's own dynamics too
+    check.close()
     w.close()
 
 

@@ -26,3 +26,35 @@ def test_depth_and_pixel_convention_match_the_pinhole_model():
     rgb, d2 = r.render_rgbd(scene, T[None])
     assert rgb.shape == (240, 320, 3) and np.allclose(d2, depth)
     r.close()
+
+
+def test_ray_casting_draws_what_pyrender_rasterises():
+    """The evaluator ray casts scenes of boxes (pipeline.raycast); pyrender, which the generators and
+    other shapes use, must see the same scene: same silhouettes, depths within its sub-pixel sample
+    offset (llvmpipe reads the depth of multisample 0, not of the pixel centre)."""
+    from plausible.pipeline import raycast
+    from plausible.pipeline.poses import invert_transform, rpy_to_matrix
+    from plausible.pipeline.synth.views import look_at
+    from plausible.workers.rendering import TABLE_HALF_SIZE_M
+
+    intr = camera.Intrinsics(300.0, 300.0, 159.5, 119.5, 320, 240)
+    T_world_cam = look_at(np.array([0.0, -0.6, 0.7]), np.zeros(3))
+    half = np.array([[0.1, 0.05, 0.15], [0.05, 0.05, 0.05], [0.06, 0.06, 0.1]])
+    rng = np.random.default_rng(0)
+    T_world_obj = np.stack(
+        [
+            make_transform(rpy_to_matrix(rng.uniform(-3, 3, 3)), [0.15 * np.cos(a), 0.15 * np.sin(a), 0.1])
+            for a in (0.0, 2.0, 4.0)
+        ]
+    )
+    r = Renderer(320, 240)
+    gl = r.render_depth(r.make_scene([trimesh.creation.box(2 * h) for h in half], intr, T_world_cam), T_world_obj)
+    r.close()
+    rays = raycast.RayGrid.of(intr)
+    T_cam_world = invert_transform(T_world_cam)
+    rc = raycast.boxes_depth(
+        raycast.table_depth(rays, T_cam_world, TABLE_HALF_SIZE_M), rays, T_cam_world @ T_world_obj, half
+    )
+    assert np.array_equal(gl > 0, rc > 0)
+    diff = np.abs(gl - rc)
+    assert np.median(diff) < 1e-3 and np.mean(diff > 0.01) < 0.03  # only depth edges differ by more

@@ -9,15 +9,35 @@ from dataclasses import asdict, dataclass, field
 class PhysicsConfig:
     """Physical projection: simulate a hypothesis under gravity until it is at rest."""
 
-    time_step_s: float = 1.0 / 240.0  # pybullet's default step; smaller is slower, not more accurate here
+    time_step_s: float = 1.0 / 240.0  # pybullet's default step; 1/120 leaves contacts 5-10 mm deep
     max_time_s: float = 1.0  # the paper's h: simulate at most this long
-    min_time_s: float = 0.05  # always simulate this long, so a floating object starts to fall
+    min_time_s: float = 0.02  # always simulate this long before the first rest test
     rest_linear_m_s: float = 0.01  # at rest: every object slower than 1 cm/s ...
     rest_angular_rad_s: float = 0.05  # ... and turning slower than ~3 deg/s
-    check_every_steps: int = 6  # how often the rest test runs
-    solver_iterations: int = 50  # pybullet's default
+    check_every_steps: int = 3  # how often the rest test runs
+    solver_iterations: int = 50  # pybullet's default; 20 lets a lid on a small support sink 3-5 mm, and rest later
     table_friction: float = 1.0  # bullet multiplies frictions: 1.0 lets each object's own friction rule
     gravity_m_s2: float = 9.81
+    analytic_drop: bool = True  # objects first fall straight down to what holds them up (pose.settling)
+    analytic_topple: bool = True  # a box alone on the table rolls quasi-statically onto a face first
+    linear_damping: float = 0.2  # per-body velocity damping (pybullet's default 0.04): a projection
+    angular_damping: float = 0.6  # seeks the nearest rest, not a bounce; 0.2/0.6 halves the motion left
+
+    @classmethod
+    def plain(cls, **changes) -> PhysicsConfig:
+        """Bullet's own dynamics, nothing done analytically: what the generators settle scenes with
+        and the evaluation tests an estimate's stability with (pybullet's default solver and
+        damping, rest tested every 6 steps after 0.05 s)."""
+        base = dict(
+            min_time_s=0.05,
+            check_every_steps=6,
+            solver_iterations=50,
+            analytic_drop=False,
+            analytic_topple=False,
+            linear_damping=0.04,
+            angular_damping=0.04,
+        )
+        return cls(**{**base, **changes})
 
 
 @dataclass(frozen=True)
@@ -30,6 +50,8 @@ class LikelihoodConfig:
     sigma_m: float = 0.01  # per-pixel standard deviation of the log-likelihood -SSD / (2 sigma^2)
     clip_m: float = 0.05  # per-pixel difference is clipped here: one wrong pixel costs at most (5 cm)^2
     pixel_weight: float = 0.05  # multiplies -SSD/(2 sigma^2); neighbouring pixels are far from independent
+    renderer: str = "auto"  # "auto": scenes of boxes are ray cast exactly (pipeline.raycast), others
+    #                         rasterised by pyrender; "pyrender": always pyrender
 
 
 @dataclass(frozen=True)

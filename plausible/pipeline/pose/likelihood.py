@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 
@@ -54,6 +56,42 @@ def log_likelihood(
     (...,) float64
     """
     return -pixel_weight * depth_ssd(rendered_m, observed_m, clip_m) / (2.0 * sigma_m * sigma_m)
+
+
+@dataclass(frozen=True)
+class ObservedDepth:
+    """An observed depth image prepared for scoring many renders against it.
+
+    The pixels without a reading never count, so they are dropped once; :meth:`log_likelihood`
+    then equals :func:`log_likelihood` (up to float32 rounding) at a fraction of its cost.
+
+    Attributes
+    ----------
+    index : (k,) int64
+        Flat indices of the pixels with a reading.
+    values_m : (k,) float32
+        Their observed depth, m.
+    shape : (h, w)
+    """
+
+    index: np.ndarray
+    values_m: np.ndarray
+    shape: tuple
+
+    @classmethod
+    def of(cls, observed_m: np.ndarray) -> ObservedDepth:
+        """Prepare ``observed_m`` (h, w) float, m, 0 = no reading."""
+        flat = np.asarray(observed_m, dtype=np.float32).reshape(-1)
+        index = np.flatnonzero(flat > 0)
+        return cls(index, flat[index], tuple(np.shape(observed_m)))
+
+    def log_likelihood(self, rendered_m: np.ndarray, sigma_m: float, clip_m: float, pixel_weight: float = 1.0) -> float:
+        """``-pixel_weight * SSD / (2 sigma^2)`` of a render (h, w) float, m, 0 = nothing there."""
+        r = np.asarray(rendered_m, dtype=np.float32).reshape(-1)[self.index]
+        d = np.where(r > 0, r - self.values_m, np.float32(clip_m))
+        d = np.minimum(np.abs(d), np.float32(clip_m))
+        ssd = float(np.dot(d, d))
+        return -pixel_weight * ssd / (2.0 * sigma_m * sigma_m)
 
 
 def out_of_view_log_penalty(

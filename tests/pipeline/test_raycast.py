@@ -1,0 +1,34 @@
+import numpy as np
+import pytest
+
+from plausible.pipeline import raycast
+from plausible.pipeline.camera import Intrinsics
+from plausible.pipeline.poses import make_transform, rpy_to_matrix
+
+INTR = Intrinsics(100.0, 100.0, 31.5, 23.5, 64, 48)
+
+
+def test_a_box_face_on_has_the_depth_of_its_front_face_and_its_exact_outline():
+    rays = raycast.RayGrid.of(INTR)
+    T = make_transform(np.eye(3), np.array([0.0, 0.0, 1.0]))
+    depth = raycast.boxes_depth(np.zeros((48, 64)), rays, T[None], np.array([[0.1, 0.05, 0.02]]))
+    hit = depth > 0
+    assert np.allclose(depth[hit], 0.98, atol=1e-6)
+    # the front face spans |X| <= 0.1, |Y| <= 0.05 at z = 0.98: u within 31.5 +- 10.2 px
+    u = np.flatnonzero(hit.any(axis=0))
+    v = np.flatnonzero(hit.any(axis=1))
+    assert (u.min(), u.max()) == (22, 41) and (v.min(), v.max()) == (19, 28)
+
+
+def test_nearer_boxes_hide_farther_ones_and_the_table_is_a_plane():
+    rays = raycast.RayGrid.of(INTR)
+    T_cam_world = make_transform(rpy_to_matrix(np.array([np.pi, 0.0, 0.0])), np.array([0.0, 0.0, 1.0]))
+    table = raycast.table_depth(rays, T_cam_world, 2.0)  # camera 1 m above the table, looking down
+    assert np.allclose(table, 1.0)
+    near = make_transform(np.eye(3), np.array([0.0, 0.0, 0.5]))
+    far = make_transform(rpy_to_matrix(np.array([0.3, 0.2, 0.1])), np.array([0.0, 0.0, 0.8]))
+    depth = raycast.boxes_depth(table, rays, np.stack([far, near]), np.array([[0.05] * 3, [0.02] * 3]))
+    assert depth[23, 31] == pytest.approx(0.48) and depth.min() == pytest.approx(0.48)
+    assert np.isclose(depth, 1.0).sum() > 0.5 * depth.size  # the rest is table
+    behind = make_transform(np.eye(3), np.array([0.0, 0.0, -0.5]))
+    assert np.array_equal(raycast.boxes_depth(table, rays, behind[None], np.array([[0.05] * 3])), table)
