@@ -44,9 +44,12 @@ system-deps: ## install the system libraries (EGL/Mesa for headless pyrender, li
 venv: $(STAMP) ## create .venv with the pinned Python packages
 
 $(STAMP): requirements.txt requirements-nodeps.txt pyproject.toml | system-deps
+	@echo "creating $(VENV) with $$($(PYTHON_SYS) --version)"
 	$(PYTHON_SYS) -m venv $(VENV)
+	@echo "installing the pinned packages of requirements.txt (a few minutes the first time)"
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -r requirements.txt
+	@echo "installing pyrender without its PyOpenGL pin (requirements-nodeps.txt), then plausible itself (editable)"
 	$(PY) -m pip install -q --no-deps -r requirements-nodeps.txt
 	$(PY) -m pip install -q --no-deps -e . >$(VENV)/install-plausible.log 2>&1 || { cat $(VENV)/install-plausible.log; exit 1; }
 	touch $@

@@ -31,6 +31,9 @@ COMMANDS = {
 }
 
 
+VERBOSITY = ("-q", "--quiet", "-v", "--verbose")  # accepted before the command too
+
+
 def usage() -> str:
     """The top-level help text."""
     width = max(len(c) for c in COMMANDS)
@@ -48,6 +51,9 @@ def usage() -> str:
 def main(argv: list[str] | None = None) -> int:
     """Dispatch ``argv`` (default ``sys.argv[1:]``) to a job's ``main``; returns its exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    flags = []
+    while argv and argv[0] in VERBOSITY:  # plausible -v estimate ... == plausible estimate -v ...
+        flags.append(argv.pop(0))
     if not argv or argv[0] in ("-h", "--help", "help"):
         print(usage())
         return 0
@@ -55,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
         name = " ".join(argv[:words])
         if len(argv) >= words and name in COMMANDS:
             module = importlib.import_module(COMMANDS[name][0])
-            return int(module.main(argv[words:], prog=f"plausible {name}") or 0)
+            return int(module.main(argv[words:] + flags, prog=f"plausible {name}") or 0)
     print(f"plausible: unknown command {' '.join(argv[:2])!r}\n\n{usage()}", file=sys.stderr)
     return 2
 

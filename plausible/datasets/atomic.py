@@ -11,12 +11,25 @@ from collections.abc import Iterator
 from pathlib import Path
 
 
+def _umask() -> int:
+    """The process's umask (read by setting it and putting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _permit(path: Path, directory: bool = False) -> None:
+    """Give a temporary file (0600 from mkstemp) or folder (0700 from mkdtemp) the permissions an
+    ordinary ``open``/``mkdir`` would: 0666 or 0777 less the umask."""
+    os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success rename it onto ``path``.
 
     On an exception the temporary file is removed and ``path`` is untouched, so a reader
-    never sees a half-written file.
+    never sees a half-written file. The file gets the permissions the umask gives new files.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -25,6 +38,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     tmp_path = Path(tmp)
     try:
         yield tmp_path
+        _permit(tmp_path)
         os.replace(tmp_path, path)
     finally:
         if tmp_path.exists():
@@ -43,6 +57,7 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     try:
         yield tmp
+        _permit(tmp, directory=True)
         if path.exists():
             shutil.rmtree(path)
         tmp.rename(path)

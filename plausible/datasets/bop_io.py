@@ -1,7 +1,12 @@
-"""Readers and writers of the BOP files of FORMATS.md: JSON, depth/RGB PNG, PLY models.
+"""Readers and writers of the BOP files of FORMATS.md: JSON, depth/RGB/mask PNG, PLY models.
 
 Every ``load_*`` has its ``save_*``. Readers return metres and numpy arrays; writers take
 metres and write millimetres. Bad files raise :class:`DatasetError` naming the file.
+
+Where FORMATS.md is silent the files follow the BOP toolkit's ``docs/bop_datasets_format.md``
+(github.com/thodan/bop_toolkit): the dataset-level ``camera.json``, ``models_eval/``, the
+instance masks ``mask/`` and ``mask_visib/`` and the ``scene_gt_info.json`` fields of
+``scripts/calc_gt_info.py`` (:func:`gt_info_entry`).
 """
 
 from __future__ import annotations
@@ -99,6 +104,56 @@ def save_scene_camera(path: str | os.PathLike, cameras: dict[int, CameraRecord])
     atomic.write_json(path, raw)
 
 
+@dataclass(frozen=True)
+class DatasetCamera:
+    """The dataset-level ``camera.json`` of BOP: the sensor's intrinsics and image size.
+
+    Per-image intrinsics stay in ``scene_camera.json``; BOP keeps this file for simulating the
+    sensor (and its tools read the image size from it).
+    """
+
+    K: np.ndarray
+    width: int
+    height: int
+    depth_scale: float
+
+
+def load_camera_json(path: str | os.PathLike) -> DatasetCamera:
+    """Read BOP's ``camera.json``: ``{"cx", "cy", "depth_scale", "fx", "fy", "height", "width"}``."""
+    path = Path(path)
+    raw = _read_json(path)
+    if not isinstance(raw, dict):
+        raise DatasetError(f"{path}: expected an object")
+    try:
+        fx, fy, cx, cy = (float(raw[k]) for k in ("fx", "fy", "cx", "cy"))
+        width, height = int(raw["width"]), int(raw["height"])
+        scale = float(raw.get("depth_scale", 1.0))
+    except KeyError as e:
+        raise DatasetError(f"{path}: lacks {e}") from e
+    except (TypeError, ValueError) as e:
+        raise DatasetError(f"{path}: a field is not a number ({e})") from e
+    if not (width > 0 and height > 0 and scale > 0):
+        raise DatasetError(f"{path}: width, height and depth_scale must be positive")
+    return DatasetCamera(np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]), width, height, scale)
+
+
+def save_camera_json(path: str | os.PathLike, cam: DatasetCamera) -> None:
+    """Write BOP's ``camera.json`` (pixels; ``depth_scale`` turns stored depth values into mm)."""
+    K = np.asarray(cam.K, float).reshape(3, 3)
+    atomic.write_json(
+        path,
+        {
+            "cx": float(K[0, 2]),
+            "cy": float(K[1, 2]),
+            "depth_scale": float(cam.depth_scale),
+            "fx": float(K[0, 0]),
+            "fy": float(K[1, 1]),
+            "height": int(cam.height),
+            "width": int(cam.width),
+        },
+    )
+
+
 # --------------------------------------------------------------------------- ground truth
 @dataclass(frozen=True)
 class GtInstance:
@@ -165,6 +220,59 @@ def load_scene_gt_info(path: str | os.PathLike) -> dict[int, list[dict]]:
 def save_scene_gt_info(path: str | os.PathLike, info: dict[int, list[dict]]) -> None:
     """Write BOP's ``scene_gt_info.json``."""
     atomic.write_json(path, {str(k): v for k, v in sorted(info.items())})
+
+
+def bbox_xywh(mask: np.ndarray, offset: tuple[int, int] = (0, 0)) -> list[int]:
+    """BOP's 2D bounding box ``[x, y, w, h]`` (px) of a (h, w) mask's pixels; ``[-1, -1, -1, -1]``
+    for an empty mask.
+
+    As ``bop_toolkit_lib/misc.py::calc_2d_bbox``: ``(x, y)`` is the top-left pixel and
+    ``w = x_max - x_min``, ``h = y_max - y_min`` (a one-pixel mask has w = h = 0), not clipped
+    to the image. ``offset`` = ``(u0, v0)``, the image position of the mask's top-left pixel
+    (a mask on a canvas larger than the image).
+    """
+    vs, us = np.nonzero(np.asarray(mask))
+    if us.size == 0:
+        return [-1, -1, -1, -1]
+    u0, v0 = int(us.min()), int(vs.min())
+    return [u0 - offset[0], v0 - offset[1], int(us.max()) - u0, int(vs.max()) - v0]
+
+
+def gt_info_entry(
+    mask: np.ndarray,
+    mask_visib: np.ndarray,
+    depth_valid: np.ndarray,
+    mask_full: np.ndarray | None = None,
+    full_offset: tuple[int, int] = (0, 0),
+) -> dict:
+    """One instance's ``scene_gt_info.json`` entry, as ``bop_toolkit`` ``scripts/calc_gt_info.py``.
+
+    ``mask``: the object's silhouette in the image, (h, w) bool (what ``mask/`` holds);
+    ``mask_visib``: its visible part (``mask_visib/``); ``depth_valid``: the image's pixels with
+    a non-zero depth value. ``mask_full``: the whole silhouette including any part beyond the
+    image border, on a larger canvas where image pixel ``(u, v)`` is canvas pixel
+    ``(u + full_offset[0], v + full_offset[1])``; omit it when the silhouette lies inside the image.
+
+    Fields: ``px_count_all`` (silhouette pixels, truncated part included), ``px_count_valid``
+    (silhouette pixels in the image with a depth reading), ``px_count_visib``, ``visib_fract`` =
+    px_count_visib / px_count_all (0 when px_count_all is 0), ``bbox_obj`` (box of the whole
+    silhouette) and ``bbox_visib`` (box of the visible part). As in calc_gt_info.py both boxes
+    are ``[-1, -1, -1, -1]`` when no pixel is visible.
+    """
+    mask = np.asarray(mask, bool)
+    mask_visib = np.asarray(mask_visib, bool)
+    full = mask if mask_full is None else np.asarray(mask_full, bool)
+    n_all, n_visib = int(full.sum()), int(mask_visib.sum())
+    n_valid = int((mask & np.asarray(depth_valid, bool)).sum())
+    visible = n_visib > 0
+    return {
+        "px_count_all": n_all,
+        "px_count_valid": n_valid,
+        "px_count_visib": n_visib,
+        "visib_fract": n_visib / n_all if n_all else 0.0,
+        "bbox_obj": bbox_xywh(full, full_offset if mask_full is not None else (0, 0)) if visible else [-1] * 4,
+        "bbox_visib": bbox_xywh(mask_visib) if visible else [-1] * 4,
+    }
 
 
 # --------------------------------------------------------------------------- targets
@@ -244,14 +352,39 @@ def save_mesh(path: str | os.PathLike, mesh_m) -> None:
         mesh.export(tmp, file_type="ply")
 
 
-def model_path(dataset_dir: str | os.PathLike, obj_id: int) -> Path:
-    """``models/obj_<obj_id:06d>.ply``."""
-    return Path(dataset_dir) / "models" / f"obj_{obj_id:06d}.ply"
+MODELS_DIR = "models"
+MODELS_EVAL_DIR = "models_eval"
+
+
+def model_path(dataset_dir: str | os.PathLike, obj_id: int, models_dir: str = MODELS_DIR) -> Path:
+    """``models/obj_<obj_id:06d>.ply`` (``models_dir="models_eval"``: the evaluation model)."""
+    return Path(dataset_dir) / models_dir / f"obj_{obj_id:06d}.ply"
+
+
+def save_models_eval(dataset_dir: str | os.PathLike) -> list[int]:
+    """Write ``models_eval/``, BOP's models for computing pose errors, from ``models/``: the same
+    PLY files (mm) and ``models_info.json``, copied byte for byte; returns the obj_ids.
+
+    BOP resamples its models "uniformly" for evaluation; ours are the models themselves (box
+    corners suffice for the max-distance errors MSSD/MSPD of a convex box, and the stroke
+    generator's meshes are fine already).
+    """
+    root = Path(dataset_dir)
+    info_path = root / MODELS_DIR / "models_info.json"
+    ids = sorted(load_models_info(info_path))
+    atomic.write_bytes(root / MODELS_EVAL_DIR / "models_info.json", info_path.read_bytes())
+    for obj_id in ids:
+        src = model_path(root, obj_id)
+        if not src.is_file():
+            raise DatasetError(f"{src}: file not found")
+        atomic.write_bytes(model_path(root, obj_id, MODELS_EVAL_DIR), src.read_bytes())
+    return ids
 
 
 # --------------------------------------------------------------------------- images
-def load_depth(path: str | os.PathLike, depth_scale: float) -> np.ndarray:
-    """Read a uint16 depth PNG; returns (h, w) float32 metres, 0 = no reading."""
+def _read_image(path: str | os.PathLike, what: str, mode: str | None = None) -> np.ndarray:
+    """An image file's pixels (converted to ``mode`` when given); DatasetError naming the file when
+    it is missing or unreadable (``what``: "PNG", "image")."""
     from PIL import Image, UnidentifiedImageError
 
     path = Path(path)
@@ -259,9 +392,14 @@ def load_depth(path: str | os.PathLike, depth_scale: float) -> np.ndarray:
         raise DatasetError(f"{path}: file not found")
     try:
         with Image.open(path) as im:
-            arr = np.array(im)
+            return np.array(im.convert(mode) if mode else im)
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as e:
-        raise DatasetError(f"{path}: not a readable PNG ({e})") from e
+        raise DatasetError(f"{path}: not a readable {what} ({e})") from e
+
+
+def load_depth(path: str | os.PathLike, depth_scale: float) -> np.ndarray:
+    """Read a uint16 depth PNG; returns (h, w) float32 metres, 0 = no reading."""
+    arr = _read_image(path, "PNG")
     if arr.ndim != 2 or arr.dtype.kind not in "ui":
         raise DatasetError(f"{path}: depth must be a single-channel integer image, got {arr.dtype} {arr.shape}")
     return (arr.astype(np.float64) * depth_scale / MM_PER_M).astype(np.float32)
@@ -280,16 +418,7 @@ def save_depth(path: str | os.PathLike, depth_m: np.ndarray, depth_scale: float)
 
 def load_rgb(path: str | os.PathLike) -> np.ndarray:
     """Read an 8-bit RGB PNG/JPEG: (h, w, 3) uint8."""
-    from PIL import Image, UnidentifiedImageError
-
-    path = Path(path)
-    if not path.is_file():
-        raise DatasetError(f"{path}: file not found")
-    try:
-        with Image.open(path) as im:
-            return np.array(im.convert("RGB"))
-    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as e:
-        raise DatasetError(f"{path}: not a readable image ({e})") from e
+    return _read_image(path, "image", "RGB")
 
 
 def save_rgb(path: str | os.PathLike, rgb: np.ndarray) -> None:
@@ -298,3 +427,28 @@ def save_rgb(path: str | os.PathLike, rgb: np.ndarray) -> None:
 
     with atomic.atomic_path(path) as tmp:
         Image.fromarray(np.asarray(rgb, np.uint8)).save(tmp, format="PNG")
+
+
+def mask_path(scene_dir: str | os.PathLike, im_id: int, inst: int, visib: bool = False) -> Path:
+    """BOP's instance mask ``mask/<im_id:06d>_<inst:06d>.png`` (``visib``: ``mask_visib/...``), where
+    ``inst`` is the instance's index in the image's ``scene_gt.json`` list."""
+    return Path(scene_dir) / ("mask_visib" if visib else "mask") / f"{im_id:06d}_{inst:06d}.png"
+
+
+def load_mask(path: str | os.PathLike) -> np.ndarray:
+    """Read a BOP mask PNG: (h, w) bool, True where the value is non-zero."""
+    arr = _read_image(path, "PNG")
+    if arr.ndim != 2:
+        raise DatasetError(f"{path}: a mask must be a single-channel image, got shape {arr.shape}")
+    return arr > 0
+
+
+def save_mask(path: str | os.PathLike, mask: np.ndarray) -> None:
+    """Write a (h, w) bool mask as BOP does (``scripts/calc_gt_masks.py``): 8-bit grey PNG, 255 = in."""
+    from PIL import Image
+
+    arr = np.asarray(mask)
+    if arr.ndim != 2:
+        raise ValueError(f"{path}: a mask must be (h, w), got shape {arr.shape}")
+    with atomic.atomic_path(path) as tmp:
+        Image.fromarray(np.where(arr.astype(bool), 255, 0).astype(np.uint8)).save(tmp, format="PNG")

@@ -79,9 +79,33 @@ def load_traces(path: str | os.PathLike) -> list[dict]:
 BOP_HEADER = ["scene_id", "im_id", "obj_id", "score", "R", "t", "time"]
 
 
+def _letters_and_digits(text: str) -> str:
+    return "".join(c for c in text if c.isalnum())
+
+
+def bop_dataset_name(dataset: str) -> str:
+    """The dataset's name as it stands in a BOP result file name: the folder name with every
+    character other than letters and digits dropped (FORMATS.md), ``my_boxes-v2`` -> ``myboxesv2``.
+
+    The BOP toolkit (``bop_toolkit_lib/inout.py::parse_result_filename``) splits the name at
+    ``.``, then ``_``, then ``-``; a name holding none of letters or digits becomes ``dataset``.
+    """
+    return _letters_and_digits(dataset) or "dataset"
+
+
+def bop_split_name(split: str) -> str:
+    """The split as it stands in a BOP result file name: a split folder ``<split>_<type>`` (BOP's
+    ``test_primesense``) is written ``<split>-<type>``, as the toolkit parses it; each part keeps
+    only its letters and digits. ``test`` stays ``test``."""
+    parts = [_letters_and_digits(p) for p in split.split("_", 1)]
+    return "-".join(p for p in parts if p) or "split"
+
+
 def bop_csv_path(out_dir: str | os.PathLike, method: str, dataset: str, split: str) -> Path:
-    """``OUT/bop/<method>_<dataset>-<split>.csv``."""
-    return Path(out_dir) / "bop" / f"{method.lower()}_{dataset}-{split}.csv"
+    """``OUT/bop/<method>_<dataset>-<split>.csv``, with the names BOP tools can parse:
+    ``dataset`` (the DATASET folder's name) through :func:`bop_dataset_name` and ``split``
+    through :func:`bop_split_name`; ``my_boxes-1``, ``test`` -> ``pipf_myboxes1-test.csv``."""
+    return Path(out_dir) / "bop" / f"{method.lower()}_{bop_dataset_name(dataset)}-{bop_split_name(split)}.csv"
 
 
 def save_bop_csv(path: str | os.PathLike, rows: list[dict]) -> None:

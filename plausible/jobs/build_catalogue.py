@@ -17,6 +17,7 @@ Run ``plausible catalogue --dataset DIR --out DIR`` (``--help`` for options).
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 import time
 from pathlib import Path
@@ -28,12 +29,26 @@ from plausible.datasets.bop_io import DatasetError
 from plausible.datasets.stroke_dataset import StrokeDataset
 from plausible.jobs.catalogue_worker import failure_row
 from plausible.jobs.config_file import apply_config_file
+from plausible.jobs.console import add_verbosity, configure
 from plausible.jobs.session import package_versions, start_ray
 from plausible.pipeline.catalogue.config import CatalogueConfig, ClosureConfig, SupportConfig
 from plausible.pipeline.config_overrides import ConfigError
 from plausible.schemas import catalogue as S
 
 SAVE_EVERY_S = 10.0  # catalogue.parquet is rewritten at most this often while results come in
+EXIT_OK = 0  # every annotation extracted (or already done)
+EXIT_USAGE = 2  # bad arguments, dataset or configuration: nothing was extracted
+EXIT_SOME_FAILED = 3  # some annotations failed (their rows give the code and reason); the others are written
+EXIT_ALL_FAILED = 4  # every annotation failed
+
+log = logging.getLogger(__name__)
+
+
+def exit_code(counts: dict) -> int:
+    """The job's exit status from its catalogue counts (``ok``, ``failed``)."""
+    if not counts["failed"]:
+        return EXIT_OK
+    return EXIT_SOME_FAILED if counts["ok"] else EXIT_ALL_FAILED
 
 
 def paper_config() -> CatalogueConfig:
@@ -135,7 +150,7 @@ def run(
         try:
             previous = {r[S.ANNOTATION_ID]: r for r in catalogue_io.load_catalogue(cat_path)}
         except DatasetError as e:
-            print(f"warning: {e}; recomputing everything", file=sys.stderr)
+            log.warning("warning: %s; recomputing everything", e)
     rows = {u["annotation_id"]: failure_row(u, "bad_annotation", u["problem"], digest, seed) for u in unreadable}
     by_image: dict[tuple, list[dict]] = {}
     for it in items:
@@ -190,7 +205,7 @@ def run(
                     value = ray.get(ref)
                 except Exception as e:  # the actor died: record the annotation, go on
                     if what == "rec":
-                        print(f"\nwarning: recording of {obj} failed: {e}", file=sys.stderr)
+                        log.warning("warning: recording of %s failed: %s", obj, e)
                         continue
                     value = failure_row(obj, "error", f"worker failed: {type(e).__name__}: {e}", digest, seed)
                 if what == "row":
@@ -256,7 +271,7 @@ def main(argv: list[str] | None = None, prog: str = "plausible catalogue") -> in
     )
     ap.add_argument("--dataset", required=True, help="BOP-format dataset directory with strokes/ (FORMATS.md)")
     ap.add_argument("--out", required=True, help="output directory (the catalogue goes to OUT/catalogue/)")
-    ap.add_argument("--split", default="test")
+    ap.add_argument("--split", default="test", help="the dataset's split folder")
     ap.add_argument("--workers", type=int, default=2, help="Ray actors")
     ap.add_argument("--seed", type=int, default=0, help="the run's seed (per-annotation streams derive from it)")
     ap.add_argument(
@@ -272,15 +287,13 @@ def main(argv: list[str] | None = None, prog: str = "plausible catalogue") -> in
     )
     ap.add_argument("--no-recordings", action="store_true", help="no Rerun recordings")
     ap.add_argument("--limit", type=int, default=None, help="only the first N annotations")
-    ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_verbosity(ap)
     args = ap.parse_args(argv)
+    show_progress = configure(args)
     config = paper_config() if args.paper else CatalogueConfig()
     try:
         config = apply_config_file(config, args.config)
-    except ConfigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    try:
         summary = run(
             args.dataset,
             args.out,
@@ -290,18 +303,18 @@ def main(argv: list[str] | None = None, prog: str = "plausible catalogue") -> in
             seed=args.seed,
             recordings=not args.no_recordings,
             limit=args.limit,
-            progress=not args.no_progress,
+            progress=show_progress and not args.no_progress,
         )
-    except DatasetError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    except (ConfigError, DatasetError) as e:
+        log.error("error: %s", e)
+        return EXIT_USAGE
     c = summary["counts"]
-    print(
+    log.info(
         f"catalogue: {c['annotations']} annotations, {c['ok']} ok, {c['failed']} failed {c['failed_by_code']}, "
         f"{c['processed']} processed, {c['skipped']} skipped, {summary['timings']['wall_s']:.1f} s "
         f"-> {catalogue_io.catalogue_dir(args.out)}"
     )
-    return 0
+    return exit_code(c)
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ cluster instead of starting a local one.
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
 import time
@@ -25,12 +26,15 @@ from plausible.datasets.bop_io import DatasetError
 from plausible.datasets.dataset import Dataset
 from plausible.jobs import estimation, recording
 from plausible.jobs.config_file import apply_config_file
+from plausible.jobs.console import add_verbosity, configure
 from plausible.jobs.session import package_versions, start_ray
 from plausible.pipeline.config_overrides import ConfigError
 from plausible.pipeline.pose.config import EstimatorConfig, FilterConfig
 from plausible.pipeline.poses import matrix_to_rpy, quat_to_matrix
 from plausible.pipeline.types import ImageKey
 from plausible.schemas import estimates as S
+
+log = logging.getLogger(__name__)
 
 METHODS = {
     "pipf": "physics-informed particle filter (the paper's PI-PF)",
@@ -41,6 +45,19 @@ METHODS = {
 }
 MCPF_STEPS = 2  # PI-MCPF: MH moves per particle per iteration
 MCMC_CHAINS = 4  # PI-MCMC: independent chains
+
+
+EXIT_OK = 0  # every image estimated (or already done)
+EXIT_USAGE = 2  # bad arguments, dataset or configuration: nothing was estimated
+EXIT_SOME_FAILED = 3  # some images failed (their error rows say why); the others are written
+EXIT_ALL_FAILED = 4  # every image to do failed
+
+
+def exit_code(counts: dict) -> int:
+    """The job's exit status from its ``ok`` / ``error`` / ``skipped`` counts."""
+    if not counts["error"]:
+        return EXIT_OK
+    return EXIT_SOME_FAILED if counts["ok"] or counts["skipped"] else EXIT_ALL_FAILED
 
 
 def build_config(
@@ -78,7 +95,8 @@ def result_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list
         S.SCENE_ID: result.key.scene_id,
         S.IM_ID: result.key.im_id,
         S.METHOD: config.method,
-        S.TIME_S: float(result.wall_s),
+        S.TIME_S: float(result.work_s),
+        S.LATENCY_S: float(result.wall_s),
         S.SEED: int(config.seed),
     }
     if result.status != S.STATUS_OK:
@@ -114,6 +132,8 @@ def result_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list
                 S.EVALUATIONS: int(job.estimator.n_evaluations),
                 S.CONVERGED: bool(job.estimator.converged),
                 S.PLANE_ESTIMATED: bool(job.record.plane_estimated),
+                S.PLANE_REFINED_DEG: None if job.record.plane_refined is None else job.record.plane_refined[0],
+                S.PLANE_REFINED_MM: None if job.record.plane_refined is None else 1000 * job.record.plane_refined[1],
             }
         )
     return rows
@@ -197,10 +217,11 @@ def run(
         actors = [EvaluatorActor.remote(config.physics) for _ in range(n_workers)]
         ray.get([a.ping.remote() for a in actors])
         results = estimation.run_ray(dataset, todo, config, actors, in_flight or 2 * n_workers)
+    t_compute = time.perf_counter()  # the workers are up: from here on, images are estimated
 
     counts = {"ok": 0, "error": 0, "skipped": skipped}
     timing = {"physics_s": 0.0, "render_s": 0.0, "likelihood_s": 0.0, "driver_s": 0.0}
-    image_times, evaluations = [], 0
+    image_times, work_times, evaluations = [], [], 0
     bar = None
     if progress:
         from tqdm import tqdm
@@ -221,14 +242,17 @@ def run(
                 f"{dataset.name}-{split}-{result.key.name}-{config.method}-seed{config.seed}",
                 job,
                 result,
+                dataset_root=dataset.root,
+                split=split,
             )
             for k in timing:
                 timing[k] += job.timings[k]
             image_times.append(result.wall_s)
+            work_times.append(result.work_s)
             evaluations += job.estimator.n_evaluations
         else:
             rows_by_key.pop(result.key, None)
-            print(f"\nerror {result.key.name}: {result.reason}", file=sys.stderr)
+            log.warning("error %s: %s", result.key.name, result.reason)
         results_io.save_bop_csv(
             csv_path, [r for k in sorted(rows_by_key, key=lambda k: (k.scene_id, k.im_id)) for r in rows_by_key[k]]
         )
@@ -244,6 +268,8 @@ def run(
 
         ray.kill(a)
     wall = time.perf_counter() - t_run
+    compute = time.perf_counter() - t_compute
+    worker_s = timing["physics_s"] + timing["render_s"] + timing["likelihood_s"]
     summary = {
         "dataset": str(Path(dataset_dir).resolve()),
         "dataset_name": dataset.name,
@@ -257,9 +283,17 @@ def run(
         "counts": counts,
         "timings": {
             "wall_s": wall,
+            # latency: one image from start to estimate, waits for the others in flight included
             "image_wall_s_mean": float(np.mean(image_times)) if image_times else None,
+            # work: the seconds spent on one image (the BOP CSV's time)
+            "image_work_s_mean": float(np.mean(work_times)) if work_times else None,
+            # throughput: images finished per second of the run, once the workers are up
+            "images_per_s": counts["ok"] / compute if compute > 0 and counts["ok"] else None,
             "evaluations": evaluations,
             "evaluations_per_s": evaluations / wall if wall > 0 and evaluations else None,
+            "compute_wall_s": compute,  # from the workers being ready to the last result
+            "compute_evaluations_per_s": evaluations / compute if compute > 0 and evaluations else None,
+            "worker_busy_share": worker_s / (compute * n_workers) if compute > 0 and evaluations else None,
             "worker_split_s": timing,
         },
         "outputs": {
@@ -280,7 +314,7 @@ def main(argv: list[str] | None = None, prog: str = "plausible estimate") -> int
     )
     ap.add_argument("--dataset", required=True, help="BOP-format dataset directory (FORMATS.md)")
     ap.add_argument("--out", required=True, help="output directory")
-    ap.add_argument("--split", default="test")
+    ap.add_argument("--split", default="test", help="the dataset's split folder")
     ap.add_argument(
         "--method", default="pipf", choices=sorted(METHODS), help="; ".join(f"{k}: {v}" for k, v in METHODS.items())
     )
@@ -303,8 +337,10 @@ def main(argv: list[str] | None = None, prog: str = "plausible estimate") -> int
     ap.add_argument("--limit", type=int, default=None, help="only the first N images")
     ap.add_argument("--serial", action="store_true", help="no Ray: the in-process reference path")
     ap.add_argument("--ray-address", default=None, help="a running Ray cluster (default: $RAY_ADDRESS, else local)")
-    ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_verbosity(ap)
     args = ap.parse_args(argv)
+    show_progress = configure(args)
     try:
         base = apply_config_file(EstimatorConfig(), args.config)
         config = build_config(args.method, args.seed, args.particles, args.iterations, base)
@@ -318,18 +354,23 @@ def main(argv: list[str] | None = None, prog: str = "plausible estimate") -> int
             serial=args.serial,
             ray_address=args.ray_address,
             limit=args.limit,
-            progress=not args.no_progress,
+            progress=show_progress and not args.no_progress,
         )
     except (DatasetError, ConfigError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        log.error("error: %s", e)
+        return EXIT_USAGE
     c, t = summary["counts"], summary["timings"]
-    per = f", {t['image_wall_s_mean']:.1f} s/image" if t["image_wall_s_mean"] else ""
-    print(
-        f"done: {c['ok']} ok, {c['error']} failed, {c['skipped']} skipped (already done) in {t['wall_s']:.1f} s{per}; "
-        f"outputs in {args.out}"
+    rates = ""
+    if t["images_per_s"]:
+        rates = (
+            f": {1 / t['images_per_s']:.1f} s/image throughput, {t['image_wall_s_mean']:.1f} s latency, "
+            f"{t['image_work_s_mean']:.1f} s of work per image"
+        )
+    log.info(
+        f"done: {c['ok']} ok, {c['error']} failed, {c['skipped']} skipped (already done) in {t['wall_s']:.1f} s"
+        f"{rates}; outputs in {args.out}"
     )
-    return 1 if c["error"] and not c["ok"] and not c["skipped"] else 0
+    return exit_code(c)
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ drivers use exactly these steps, so they give the same estimates from the same s
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
@@ -57,7 +58,8 @@ class ImageResult:
     states_world: np.ndarray | None = None  # (m, 7) estimate
     T_cam_obj: np.ndarray | None = None  # (m, 4, 4)
     loglik: float = float("nan")
-    wall_s: float = 0.0
+    wall_s: float = 0.0  # latency: from starting the image to its result, waits for other images included
+    work_s: float = 0.0  # the image's own work: worker seconds on its particles plus the driver's
 
 
 class ModelCache:
@@ -72,6 +74,16 @@ class ModelCache:
         if obj_id not in self._models:
             self._models[obj_id] = self.dataset.load_model(obj_id)
         return self._models[obj_id]
+
+
+def refined_world_frame(record: ImageRecord, rng: np.random.Generator) -> ImageRecord:
+    """``record`` with its given world frame moved onto the observed table where they disagree
+    (:func:`plausible.pipeline.support_plane.refine_world_frame`), noting by how much."""
+    refined = support_plane.refine_world_frame(record.depth_m, record.intrinsics, record.T_world_cam, rng)
+    if refined is None:
+        return record
+    T_world_cam, angle_deg, offset_m = refined
+    return dataclasses.replace(record, T_world_cam=T_world_cam, plane_refined=(angle_deg, offset_m))
 
 
 def compared_window(record: ImageRecord, points_cam: np.ndarray, cfg) -> tuple[np.ndarray, camera.Intrinsics]:
@@ -97,6 +109,8 @@ def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, mode
     t0 = time.perf_counter()
     seed = seeding.image_seed(config.seed, key.scene_id, key.im_id)
     record = support_plane.resolve_world_frame(dataset.load_image(key), seeding.stream(seed, Stream.PLANE))
+    if config.refine_given_plane and not record.plane_estimated:
+        record = refined_world_frame(record, seeding.stream(seed, Stream.PLANE_REFINE))
     instance_models = []
     for obj_id, count in record.targets:
         instance_models += [models.get(obj_id)] * int(count)
@@ -158,6 +172,7 @@ def finish_image(job: ImageJob) -> ImageResult:
     """The estimate of a finished image: the most likely particle, in world and camera frames."""
     state, loglik = job.estimator.estimate()
     T_cam_obj = job.record.T_cam_world @ pose7_to_matrix(state)
+    work_s = sum(job.timings[k] for k in ("physics_s", "render_s", "likelihood_s", "driver_s"))
     return ImageResult(
         job.key,
         "ok",
@@ -166,13 +181,15 @@ def finish_image(job: ImageJob) -> ImageResult:
         T_cam_obj=T_cam_obj,
         loglik=loglik,
         wall_s=time.perf_counter() - job.t_start,
+        work_s=work_s,
     )
 
 
 def error_result(key: ImageKey, err: Exception, t_start: float) -> ImageResult:
     """An error row's result: the reason names the file and the problem where the error does."""
     reason = str(err) if isinstance(err, DatasetError) else f"{type(err).__name__}: {err}"
-    return ImageResult(key, "error", reason=reason, wall_s=time.perf_counter() - t_start)
+    elapsed = time.perf_counter() - t_start
+    return ImageResult(key, "error", reason=reason, wall_s=elapsed, work_s=elapsed)
 
 
 def _proposals(job: ImageJob) -> tuple[np.ndarray, dict | None]:

@@ -276,10 +276,10 @@ def main(argv: list[str] | None = None, prog: str = "plausible evaluate-catalogu
     )
     ap.add_argument("--dataset", required=True, help="the dataset the catalogue was built from (with ground truth)")
     ap.add_argument("--out", required=True, help="the catalogue job's output directory")
-    ap.add_argument("--split", default="test")
+    ap.add_argument("--split", default="test", help="the dataset's split folder")
     ap.add_argument("--tau-mm", type=float, default=5.0, help="F-score threshold (mm)")
     ap.add_argument("--samples", type=int, default=30000, help="samples of each true surface")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="the seed of random draws (per-scene streams derive from it)")
     args = ap.parse_args(argv)
     try:
         summary = run(args.dataset, args.out, args.split, args.tau_mm, args.samples, args.seed)

@@ -180,10 +180,10 @@ def format_table(report: dict) -> str:
 def main(argv: list[str] | None = None, prog: str = "plausible evaluate") -> int:
     """Command line."""
     ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
-    ap.add_argument("--dataset", required=True)
+    ap.add_argument("--dataset", required=True, help="BOP-format dataset directory (FORMATS.md)")
     ap.add_argument("--out", required=True, help="the estimation job's output directory")
-    ap.add_argument("--method", default="pipf")
-    ap.add_argument("--split", default="test")
+    ap.add_argument("--method", default="pipf", help="the method whose OUT/bop/<method>_*.csv to evaluate")
+    ap.add_argument("--split", default="test", help="the dataset's split folder")
     ap.add_argument("--no-plausibility", action="store_true", help="skip the physics checks")
     a = ap.parse_args(argv)
     rep = evaluate(a.dataset, a.out, a.method, a.split, plausibility=not a.no_plausibility)

@@ -17,19 +17,27 @@ def start_ray(address: str | None = None, workers: int | None = None) -> None:
     A local Ray's workers import ``plausible`` from where this driver does; a cluster is sent
     the package itself (``py_modules``), so its nodes need only the pinned dependencies.
     """
+    import logging
+
     import ray
+
+    from plausible.jobs.console import VERBOSE_ENV, verbose
 
     if ray.is_initialized():
         return
     env_vars = {"PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "egl")}
+    if verbose():
+        env_vars[VERBOSE_ENV] = "1"
+    quiet = {} if verbose() else {"logging_level": logging.ERROR}  # Ray's start-up INFO and WARNING lines
     if address:
-        ray.init(address=address, runtime_env={"py_modules": [str(PACKAGE_DIR)], "env_vars": env_vars})
+        ray.init(address=address, runtime_env={"py_modules": [str(PACKAGE_DIR)], "env_vars": env_vars}, **quiet)
     else:
         ray.init(
             num_cpus=workers or os.cpu_count(),
             include_dashboard=False,
             log_to_driver=False,
             runtime_env={"env_vars": {**env_vars, "PYTHONPATH": str(PACKAGE_DIR.parent)}},
+            **quiet,
         )
 
 

@@ -4,7 +4,9 @@ Categories: ``touching`` (boxes side by side, in contact), ``stacked`` (a box on
 ``slant`` (a box leaning on another), ``occluded`` (a small box completely hidden beneath a
 large box resting on it) and ``clutter`` (4 to 6 boxes dropped together). Ground truth is
 what pybullet settles the scene to; the depth is rendered with pyrender at 640x480 and
-degraded with :mod:`plausible.pipeline.synth.depth_noise`.
+degraded with :mod:`plausible.pipeline.synth.depth_noise`. Besides what the pose job reads, the
+dataset holds what the BOP toolkit's evaluation reads: ``camera.json``, ``models_eval/``, the
+instance masks ``mask/`` and ``mask_visib/`` and ``scene_gt_info.json``.
 
 Run ``plausible generate cuboids --out DIR`` (``--help`` for options).
 """
@@ -57,7 +59,9 @@ def _spec(obj_id: int) -> BodySpec:
 
 
 def _visibility(renderer: Renderer, meshes, intr, T_world_cam, T_world_obj, full_depth) -> tuple[list, list]:
-    fracs, counts = [], []
+    """Per object: the visible fraction and (silhouette, visible mask), the object rendered alone
+    against the full scene's clean depth."""
+    fracs, masks = [], []
     for mesh, T in zip(meshes, T_world_obj):
         scene = renderer.make_scene([mesh], intr, T_world_cam, with_table=False)
         alone = renderer.render_depth(scene, T[None])
@@ -65,8 +69,38 @@ def _visibility(renderer: Renderer, meshes, intr, T_world_cam, T_world_obj, full
         vis = mask & (np.abs(full_depth - alone) < 1e-3)
         n_all, n_vis = int(mask.sum()), int(vis.sum())
         fracs.append(n_vis / n_all if n_all else 0.0)
-        counts.append((n_all, n_vis))
-    return fracs, counts
+        masks.append((mask, vis))
+    return fracs, masks
+
+
+def _cut_by_border(mask: np.ndarray) -> bool:
+    """Whether a silhouette may go on beyond the image border: it reaches the border, or it is
+    not in the image at all."""
+    return bool(not mask.any() or mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+
+
+def whole_silhouette(renderer: Renderer, mesh, intr, T_world_cam, T_world_obj) -> tuple[np.ndarray, tuple[int, int]]:
+    """The whole silhouette of an object that the image border cuts, on a canvas three times the
+    image's size with the image in its middle (as the BOP toolkit's ``scripts/calc_gt_info.py``),
+    and the canvas position of the image's top-left pixel."""
+    big = camera.Intrinsics(
+        intr.fx, intr.fy, intr.cx + intr.width, intr.cy + intr.height, 3 * intr.width, 3 * intr.height
+    )
+    alone = renderer.render_depth(renderer.make_scene([mesh], big, T_world_cam, with_table=False), T_world_obj[None])
+    return alone > 0, (int(intr.width), int(intr.height))
+
+
+def image_gt_info(renderer: Renderer, meshes, intr, T_world_cam, T_world_obj, masks, depth_valid) -> list[dict]:
+    """``scene_gt_info.json`` entries of one image (see :func:`plausible.datasets.bop_io.gt_info_entry`):
+    ``masks`` holds each object's (silhouette, visible mask) in the image; an object the image
+    border may cut is rendered again on a larger canvas (:func:`whole_silhouette`)."""
+    out = []
+    for mesh, T, (sil, vis) in zip(meshes, T_world_obj, masks):
+        full, offset = None, (0, 0)
+        if _cut_by_border(sil):
+            full, offset = whole_silhouette(renderer, mesh, intr, T_world_cam, T)
+        out.append(bop_io.gt_info_entry(sil, vis, depth_valid, full, offset))
+    return out
 
 
 def write_models(root: Path) -> None:
@@ -113,8 +147,10 @@ def generate(out: str | Path, config: GeneratorConfig = GeneratorConfig(), progr
     out = Path(out)
     with atomic.atomic_dir(out) as tmp:
         write_models(tmp)
+        bop_io.save_models_eval(tmp)
+        bop_io.save_camera_json(tmp / "camera.json", bop_io.DatasetCamera(K_DEFAULT, WIDTH, HEIGHT, DEPTH_SCALE))
         meshes_by_id = {i: trimesh.creation.box(box_size_m(i)) for i in BOXES_MM}
-        phys_cfg = PhysicsConfig(max_time_s=config.settle_time_s, rest_linear_m_s=0.002, rest_angular_rad_s=0.01)
+        phys_cfg = PhysicsConfig.plain(max_time_s=config.settle_time_s, rest_linear_m_s=0.002, rest_angular_rad_s=0.01)
         world = PhysicsWorld(phys_cfg)
         renderer = Renderer(WIDTH, HEIGHT)
         intr = camera.Intrinsics.from_K(K_DEFAULT, WIDTH, HEIGHT)
@@ -140,7 +176,7 @@ def generate(out: str | Path, config: GeneratorConfig = GeneratorConfig(), progr
                     meshes = [meshes_by_id[i] for i in ids]
                     scene = renderer.make_scene(meshes, intr, T_world_cam)
                     clean = renderer.render_depth(scene, T_world_obj)
-                    visib, counts = _visibility(renderer, meshes, intr, T_world_cam, T_world_obj, clean)
+                    visib, masks = _visibility(renderer, meshes, intr, T_world_cam, T_world_obj, clean)
                     if ok and acceptable(category, ids, settled_states, moved, visib):
                         break
                 else:
@@ -151,7 +187,8 @@ def generate(out: str | Path, config: GeneratorConfig = GeneratorConfig(), progr
                 )
                 noisy = depth_noise.apply_depth_noise(clean, rng)
                 sdir = tmp / "test" / f"{scene_id:06d}"
-                bop_io.save_depth(sdir / "depth" / "000000.png", noisy, DEPTH_SCALE)
+                depth_path = sdir / "depth" / "000000.png"
+                bop_io.save_depth(depth_path, noisy, DEPTH_SCALE)
                 bop_io.save_rgb(sdir / "rgb" / "000000.png", rgb)
                 T_cam_world = invert_transform(T_world_cam)
                 bop_io.save_scene_camera(
@@ -163,14 +200,13 @@ def generate(out: str | Path, config: GeneratorConfig = GeneratorConfig(), progr
                     T_co = T_cam_world @ T
                     gts.append(GtInstance(i, T_co[:3, :3], T_co[:3, 3]))
                 bop_io.save_scene_gt(sdir / "scene_gt.json", {0: gts})
+                for k, (sil, vis) in enumerate(masks):
+                    bop_io.save_mask(bop_io.mask_path(sdir, 0, k), sil)
+                    bop_io.save_mask(bop_io.mask_path(sdir, 0, k, visib=True), vis)
+                depth_valid = bop_io.load_depth(depth_path, DEPTH_SCALE) > 0  # the stored image's readings
                 bop_io.save_scene_gt_info(
                     sdir / "scene_gt_info.json",
-                    {
-                        0: [
-                            {"visib_fract": float(v), "px_count_all": c[0], "px_count_visib": c[1]}
-                            for v, c in zip(visib, counts)
-                        ]
-                    },
+                    {0: image_gt_info(renderer, meshes, intr, T_world_cam, T_world_obj, masks, depth_valid)},
                 )
                 for i in ids:
                     targets.append({"scene_id": scene_id, "im_id": 0, "obj_id": i, "inst_count": 1})
@@ -203,11 +239,13 @@ def main(argv: list[str] | None = None, prog: str = "plausible generate cuboids"
         prog=prog, description=__doc__.split("\n\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
     )
     ap.add_argument("--out", required=True, help="dataset directory to write (replaced if present)")
-    ap.add_argument("--scenes-per-category", type=int, default=GeneratorConfig.scenes_per_category)
+    ap.add_argument(
+        "--scenes-per-category", type=int, default=GeneratorConfig.scenes_per_category, help="scenes of each category"
+    )
     ap.add_argument(
         "--categories", default=",".join(CATEGORIES), help="comma-separated subset of " + ",".join(CATEGORIES)
     )
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="the seed of random draws (per-scene streams derive from it)")
     args = ap.parse_args(argv)
     cats = tuple(c.strip() for c in args.categories.split(",") if c.strip())
     bad = [c for c in cats if c not in CATEGORIES]

@@ -9,7 +9,8 @@ resting pose (trimesh's stable poses, then settled by pybullet) with gaps betwee
 image is rendered with pyrender (colour, clean depth, per-object masks) and the depth degraded
 by :mod:`plausible.pipeline.synth.depth_noise`. Every object seen whole enough gets an annotation from
 :mod:`plausible.pipeline.synth.annotator`: at most 6 strokes, symmetry strokes only for objects with mirror
-planes.
+planes. The dataset also holds what the BOP toolkit's evaluation reads: ``camera.json``,
+``models_eval/``, the instance masks ``mask/`` and ``mask_visib/`` and ``scene_gt_info.json``.
 
 Run ``plausible generate strokes --out DIR --annotations 50`` (``--help`` for options).
 """
@@ -256,6 +257,7 @@ def generate(out: str | Path, cfg: StrokeGeneratorConfig = StrokeGeneratorConfig
 
     Built in a temporary folder beside ``out`` and renamed into place.
     """
+    from plausible.jobs.synth_cuboids import image_gt_info
     from plausible.workers.physics import PhysicsWorld
     from plausible.workers.rendering import Renderer
 
@@ -273,11 +275,13 @@ def generate(out: str | Path, cfg: StrokeGeneratorConfig = StrokeGeneratorConfig
                     file=sys.stderr,
                 )
         write_models(tmp, models)
+        bop_io.save_models_eval(tmp)
         obj_ids = sorted(models)
-        world = PhysicsWorld(PhysicsConfig(max_time_s=2.0, rest_linear_m_s=0.002, rest_angular_rad_s=0.01))
+        world = PhysicsWorld(PhysicsConfig.plain(max_time_s=2.0, rest_linear_m_s=0.002, rest_angular_rad_s=0.01))
         renderer = Renderer(cfg.width, cfg.height)
         K = camera_matrix(cfg.width, cfg.height)
         intr = camera.Intrinsics.from_K(K, cfg.width, cfg.height)
+        bop_io.save_camera_json(tmp / "camera.json", bop_io.DatasetCamera(K, cfg.width, cfg.height, DEPTH_SCALE))
         acfg = annotator.AnnotatorConfig()
         targets, n_ann, scene_id, meta = [], 0, 0, {}
         while n_ann < cfg.annotations:
@@ -325,19 +329,20 @@ def generate(out: str | Path, cfg: StrokeGeneratorConfig = StrokeGeneratorConfig
                 rgb_noisy = np.clip(rgb.astype(np.float64) + rng.normal(0, cfg.rgb_noise, rgb.shape), 0, 255).astype(
                     np.uint8
                 )
-                bop_io.save_depth(sdir / "depth" / f"{im_id:06d}.png", noisy, DEPTH_SCALE)
+                depth_path = sdir / "depth" / f"{im_id:06d}.png"
+                bop_io.save_depth(depth_path, noisy, DEPTH_SCALE)
+                depth_valid = bop_io.load_depth(depth_path, DEPTH_SCALE) > 0  # the stored image's readings
                 bop_io.save_rgb(sdir / "rgb" / f"{im_id:06d}.png", rgb_noisy)
                 cams[im_id] = CameraRecord(K, DEPTH_SCALE, T_cam_world[:3, :3], T_cam_world[:3, 3])
-                gts[im_id], gt_info[im_id] = [], []
+                gts[im_id] = []
                 points_cam = camera.organized_cloud(clean, intr)
                 anns = []
                 for k, (i, (sil, vis)) in enumerate(zip(ids, masks)):
                     T_co = T_cam_world @ T_world_obj[k]
                     gts[im_id].append(GtInstance(i, T_co[:3, :3], T_co[:3, 3]))
                     n_all, n_vis = int(sil.sum()), int(vis.sum())
-                    gt_info[im_id].append(
-                        {"visib_fract": n_vis / max(n_all, 1), "px_count_all": n_all, "px_count_visib": n_vis}
-                    )
+                    bop_io.save_mask(bop_io.mask_path(sdir, im_id, k), sil)
+                    bop_io.save_mask(bop_io.mask_path(sdir, im_id, k, visib=True), vis)
                     targets.append({"scene_id": scene_id, "im_id": im_id, "obj_id": i, "inst_count": 1})
                     if n_ann >= cfg.annotations or n_vis < cfg.min_pixels or n_vis < cfg.min_visible_fraction * n_all:
                         continue
@@ -347,6 +352,7 @@ def generate(out: str | Path, cfg: StrokeGeneratorConfig = StrokeGeneratorConfig
                     strokes = tuple(strokes_io.Stroke(kind, uv) for kind, uv in drawn)
                     anns.append(strokes_io.Annotation(f"{scene_id:06d}_{im_id:06d}_{len(anns):02d}", strokes, i))
                     n_ann += 1
+                gt_info[im_id] = image_gt_info(renderer, meshes, intr, T_world_cam, T_world_obj, masks, depth_valid)
                 if anns:
                     stroke_files.append(strokes_io.StrokeFile(scene_id, im_id, tuple(anns)))
             if not cams:
@@ -400,10 +406,10 @@ def main(argv: list[str] | None = None, prog: str = "plausible generate strokes"
     ap.add_argument(
         "--objects-per-scene", default=f"{d.objects_per_scene[0]}-{d.objects_per_scene[1]}", help="range 'lo-hi'"
     )
-    ap.add_argument("--images-per-scene", type=int, default=d.images_per_scene)
-    ap.add_argument("--width", type=int, default=d.width)
-    ap.add_argument("--height", type=int, default=d.height)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--images-per-scene", type=int, default=d.images_per_scene, help="views rendered of each scene")
+    ap.add_argument("--width", type=int, default=d.width, help="image width (px)")
+    ap.add_argument("--height", type=int, default=d.height, help="image height (px)")
+    ap.add_argument("--seed", type=int, default=0, help="the seed of random draws (per-scene streams derive from it)")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     args = ap.parse_args(argv)
     kinds = tuple(k.strip() for k in args.kinds.split(",") if k.strip())

@@ -24,6 +24,7 @@ class Stream(IntEnum):
     SUBSAMPLE = 4  # subsampling of the observed points the proposals draw from
     ICP = 5  # the ICP baseline's registration seeds
     REFINE = 6  # the refinement's global moves, key (REFINE, iteration)
+    PLANE_REFINE = 7  # RANSAC of the observed table near a given world frame
 
 
 def image_seed(run_seed: int, scene_id: int, im_id: int) -> np.random.SeedSequence:

@@ -1,4 +1,9 @@
-"""Dominant-plane estimation (RANSAC + least squares) and the world frame it defines."""
+"""The support plane (RANSAC + least squares) and the world frame it defines.
+
+Real captures show more than the table: a floor beyond it, walls, shelves. The largest plane is
+then often the floor, so the support plane is chosen among the planes RANSAC finds one after
+another as the one the observed objects stand on (:func:`support_score`).
+"""
 
 from __future__ import annotations
 
@@ -10,6 +15,15 @@ from plausible.pipeline import camera
 from plausible.pipeline.poses import invert_transform
 
 MAX_RANSAC_POINTS = 20000  # valid pixels sampled for the plane search
+MAX_CANDIDATE_PLANES = 4  # planes found one after another (each one's inliers removed)
+MIN_PLANE_SHARE = 0.03  # a candidate holds at least this share of the sampled points
+OBJECT_BAND_M = (0.01, 0.30)  # points this high above a plane (m) may be objects standing on it
+BELOW_M = 0.02  # points this far below a plane, over its extent, mean it holds nothing up
+MIN_UPRIGHT = 0.17  # a support normal points up in the image: -y_cam component >= cos(80 deg)
+REFINE_BAND_M = 0.04  # a given table is looked for among the points this close to it ...
+REFINE_MAX_DEG = 8.0  # ... and accepted this far turned from it at most
+REFINE_MIN_DEG, REFINE_MIN_M = 0.5, 0.003  # smaller corrections are noise: the given frame stays
+REFINE_MIN_SHARE = 0.3  # the observed table holds this share of the points near the given one
 
 
 def fit_plane_lstsq(points: np.ndarray) -> tuple[np.ndarray, float]:
@@ -115,8 +129,97 @@ def world_from_plane(normal_cam: np.ndarray, d_cam: float) -> np.ndarray:
     return T
 
 
+def candidate_planes(
+    points: np.ndarray, rng: np.random.Generator, threshold_m: float = 0.01
+) -> list[tuple[np.ndarray, float, np.ndarray]]:
+    """Planes found one after another, the inliers of each removed before the next search.
+
+    Parameters
+    ----------
+    points : (k, 3) float64, camera frame, m
+    rng : numpy.random.Generator
+    threshold_m : float
+
+    Returns
+    -------
+    list of (normal (3,), d, inliers (k,) bool)
+        At most ``MAX_CANDIDATE_PLANES``, largest first, each with at least ``MIN_PLANE_SHARE``
+        of the points; normals turned toward the camera (``d > 0``).
+    """
+    points = np.asarray(points, dtype=np.float64)
+    left = np.ones(len(points), bool)
+    out = []
+    for _ in range(MAX_CANDIDATE_PLANES):
+        if left.sum() < max(3, MIN_PLANE_SHARE * len(points)):
+            break
+        n, d, inl = ransac_plane(points[left], rng, threshold_m)
+        if inl.sum() < MIN_PLANE_SHARE * len(points):
+            break
+        inliers = np.zeros(len(points), bool)
+        inliers[np.flatnonzero(left)[inl]] = True
+        if d < 0:
+            n, d = -n, -d
+        out.append((n, d, inliers))
+        left &= ~inliers
+    return out
+
+
+def support_score(points: np.ndarray, normal: np.ndarray, d: float, inliers: np.ndarray) -> float:
+    """How much a plane looks like what the objects stand on.
+
+    Over the plane's extent (the 2-98 % range of its inliers along two in-plane axes), the
+    points just above it (``OBJECT_BAND_M``) count for it and the points more than
+    ``BELOW_M`` below it against it: a table holds objects and hides what is under it; a floor
+    beyond a table holds little within 30 cm (the table top is higher), and the top of a box has
+    the table below it. A plane whose normal does not point up in the image (a wall facing the
+    camera) scores nothing.
+
+    Parameters
+    ----------
+    points : (k, 3) float64, camera frame, m
+    normal : (3,) float64, unit, toward the camera
+    d : float
+    inliers : (k,) bool
+
+    Returns
+    -------
+    float
+        Points above minus points below, as a share of all points; ``-inf`` for a wall.
+    """
+    n = np.asarray(normal, np.float64)
+    if -n[1] < MIN_UPRIGHT:
+        return -np.inf
+    a = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(n, a)
+    uv = np.stack([points @ a, points @ b], axis=1)
+    lo, hi = np.percentile(uv[inliers], 2, axis=0), np.percentile(uv[inliers], 98, axis=0)
+    over = np.all((uv >= lo) & (uv <= hi), axis=1)
+    height = points @ n + d
+    above = over & (height > OBJECT_BAND_M[0]) & (height < OBJECT_BAND_M[1])
+    below = over & (height < -BELOW_M)
+    return float(above.sum() - below.sum()) / len(points)
+
+
+def support_plane(points: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+    """The plane the observed objects stand on: the best :func:`support_score` among
+    :func:`candidate_planes` (the largest plane when none scores above 0).
+
+    Returns
+    -------
+    normal : (3,) float64, unit, toward the camera
+    d : float, m
+    """
+    planes = candidate_planes(points, rng)
+    if not planes:
+        raise ValueError("no plane found in the depth image")
+    scores = [support_score(points, n, d, inl) for n, d, inl in planes]
+    k = int(np.argmax(scores)) if max(scores) > 0 else 0
+    return planes[k][0], planes[k][1]
+
+
 def estimate_world_frame(depth_m: np.ndarray, intr: camera.Intrinsics, rng: np.random.Generator) -> np.ndarray:
-    """``T_world_cam`` (4, 4) of a world frame on the depth image's dominant plane (RANSAC).
+    """``T_world_cam`` (4, 4) of a world frame on the plane the objects stand on (:func:`support_plane`).
 
     Parameters
     ----------
@@ -127,7 +230,7 @@ def estimate_world_frame(depth_m: np.ndarray, intr: camera.Intrinsics, rng: np.r
     """
     pts = camera.valid_points(depth_m, intr)
     sample = pts[rng.choice(len(pts), min(len(pts), MAX_RANSAC_POINTS), replace=False)]
-    n, d, _ = ransac_plane(sample, rng)
+    n, d = support_plane(sample, rng)
     return invert_transform(world_from_plane(n, d))
 
 
@@ -146,3 +249,53 @@ def resolve_world_frame(record, rng: np.random.Generator):
         return record
     T_world_cam = estimate_world_frame(record.depth_m, record.intrinsics, rng)
     return dataclasses.replace(record, T_world_cam=T_world_cam, plane_estimated=True)
+
+
+def _turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(3, 3) the smallest rotation taking unit vector ``a`` to unit vector ``b``."""
+    v, c = np.cross(a, b), float(np.clip(a @ b, -1.0, 1.0))
+    s = np.linalg.norm(v)
+    if s < 1e-12:
+        return np.eye(3)
+    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]]) / s
+    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+
+
+def refine_world_frame(
+    depth_m: np.ndarray, intr: camera.Intrinsics, T_world_cam: np.ndarray, rng: np.random.Generator
+) -> tuple[np.ndarray, float, float] | None:
+    """The given world frame moved onto the table the depth shows, when the two disagree.
+
+    Real extrinsics are a few degrees and centimetres off. The plane is looked for among the
+    points within ``REFINE_BAND_M`` of the given table (z = 0); if it holds enough of them, is
+    within ``REFINE_MAX_DEG`` and differs by more than ``REFINE_MIN_DEG`` or ``REFINE_MIN_M``,
+    the frame is turned (the smallest rotation of its z axis onto the observed normal) and
+    shifted (its origin onto the observed plane).
+
+    Returns
+    -------
+    (T_world_cam (4, 4), angle_deg, offset_m) or None
+        None when the given frame stands (no better plane, or the difference is noise).
+    """
+    T_cam_world = invert_transform(T_world_cam)
+    R, t = T_cam_world[:3, :3], T_cam_world[:3, 3]
+    n_given = R[:, 2]
+    d_given = -float(n_given @ t)
+    pts = camera.valid_points(depth_m, intr)
+    near = pts[np.abs(pts @ n_given + d_given) < REFINE_BAND_M]
+    if len(near) < 100:
+        return None
+    near = near[rng.choice(len(near), min(len(near), MAX_RANSAC_POINTS), replace=False)]
+    n, d, inliers = ransac_plane(near, rng)
+    if n @ n_given < 0:
+        n, d = -n, -d
+    angle = float(np.degrees(np.arccos(np.clip(n @ n_given, -1.0, 1.0))))
+    offset = float(n @ t + d)  # the given origin's height above the observed plane
+    if inliers.mean() < REFINE_MIN_SHARE or angle > REFINE_MAX_DEG:
+        return None
+    if angle < REFINE_MIN_DEG and abs(offset) < REFINE_MIN_M:
+        return None
+    T = np.eye(4)
+    T[:3, :3] = _turn(n_given, n) @ R
+    T[:3, 3] = t - offset * n
+    return invert_transform(T), angle, offset

@@ -53,9 +53,10 @@ class ImageRecord:
     depth_m: np.ndarray  # (h, w) float32, 0 = no reading
     intrinsics: camera.Intrinsics
     T_world_cam: np.ndarray | None  # (4, 4); None until estimated when the dataset gives no cam_R_w2c
-    plane_estimated: bool  # True when the world frame came from the depth's dominant plane
+    plane_estimated: bool  # True when the world frame came from the depth's support plane
     targets: list  # [(obj_id, inst_count)]
     gt: list = field(default_factory=list)  # [bop_io.GtInstance], camera frame
+    plane_refined: tuple | None = None  # (angle_deg, offset_m) when the given frame was moved onto the observed table
 
     @property
     def T_cam_world(self) -> np.ndarray:

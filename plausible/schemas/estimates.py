@@ -17,7 +17,8 @@ X_M, Y_M, Z_M, ROLL, PITCH, YAW = "x_m", "y_m", "z_m", "roll_rad", "pitch_rad", 
 QUAT_WXYZ = "quat_wxyz_world"
 SCORE, LOGLIK = "score", "loglik"
 SETTLED, ITERATIONS, EVALUATIONS, CONVERGED = "settled", "iterations", "evaluations", "converged"
-TIME_S, SEED, PLANE_ESTIMATED = "time_s", "seed", "plane_estimated"
+TIME_S, LATENCY_S, SEED, PLANE_ESTIMATED = "time_s", "latency_s", "seed", "plane_estimated"
+PLANE_REFINED_DEG, PLANE_REFINED_MM = "plane_refined_deg", "plane_refined_mm"
 
 ESTIMATES_SCHEMA = pa.schema(
     [
@@ -45,9 +46,16 @@ ESTIMATES_SCHEMA = pa.schema(
         pa.field(ITERATIONS, pa.int32()),
         pa.field(EVALUATIONS, pa.int64()),  # particle evaluations spent on the image
         pa.field(CONVERGED, pa.bool_()),  # stopped by the convergence test (not the iteration limit)
-        pa.field(TIME_S, pa.float64(), nullable=False),  # the image's wall time
+        # seconds of work spent on the image: its particles on the workers plus the driver's work
+        # for it, not time spent waiting while other images were in flight (the BOP CSV's time)
+        pa.field(TIME_S, pa.float64(), nullable=False),
+        pa.field(LATENCY_S, pa.float64(), nullable=False),  # from starting the image to its estimate, waits included
         pa.field(SEED, pa.int64(), nullable=False),  # the run's seed
-        pa.field(PLANE_ESTIMATED, pa.bool_()),  # world frame from the depth's dominant plane
+        pa.field(PLANE_ESTIMATED, pa.bool_()),  # world frame from the depth's support plane (no cam_R_w2c)
+        # the given world frame was moved onto the observed table: by this angle and this offset
+        # (null when it stood)
+        pa.field(PLANE_REFINED_DEG, pa.float64()),
+        pa.field(PLANE_REFINED_MM, pa.float64()),
     ]
 )
 

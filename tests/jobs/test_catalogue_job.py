@@ -223,3 +223,9 @@ def test_evaluation_reports_similarity_per_kind(first_run, dataset):
 def test_the_command_line_runs_and_a_missing_dataset_is_an_error(tmp_path, capsys):
     assert build_catalogue.main(["--dataset", str(tmp_path / "nope"), "--out", str(tmp_path / "o")]) == 2
     assert "dataset directory not found" in capsys.readouterr().err
+
+
+def test_exit_codes_count_failed_annotations():
+    assert build_catalogue.exit_code({"ok": 4, "failed": 0}) == build_catalogue.EXIT_OK == 0
+    assert build_catalogue.exit_code({"ok": 4, "failed": 5}) == build_catalogue.EXIT_SOME_FAILED
+    assert build_catalogue.exit_code({"ok": 0, "failed": 5}) == build_catalogue.EXIT_ALL_FAILED

@@ -73,7 +73,7 @@ def test_outputs_follow_the_formats(job_out, cuboid_dataset):
         assert all(r[S.STATUS] == "ok" and r[S.SETTLED] for r in rows)
         R = np.array(rows[0][S.R_M2C]).reshape(3, 3)
         assert np.allclose(R @ R.T, np.eye(3), atol=1e-6)
-    csv_path = out / "bop" / f"pipf_{cuboid_dataset.name}-test.csv"
+    csv_path = results_io.bop_csv_path(out, "pipf", cuboid_dataset.name, "test")
     lines = csv_path.read_text().splitlines()
     assert lines[0] == "scene_id,im_id,obj_id,score,R,t,time"
     first = lines[1].split(",")
@@ -149,7 +149,7 @@ def test_bad_inputs_get_error_rows_and_the_rest_finish(ray_local, cuboid_dataset
     assert "scene_camera.json" in reasons["000003_000000"] and "no camera" in reasons["000003_000000"]
     assert "unknown obj_id 99" in reasons["000004_000000"]
     assert sorted(p.name for p in (out / "recordings").glob("*.rrd")) == ["000002_000000.rrd"]
-    csv_rows = (out / "bop" / f"pipf_{ds.name}-test.csv").read_text().splitlines()[1:]
+    csv_rows = results_io.bop_csv_path(out, "pipf", ds.name, "test").read_text().splitlines()[1:]
     assert csv_rows and all(r.startswith("2,") for r in csv_rows)
 
 
@@ -197,3 +197,30 @@ def test_config_file_changes_the_filter_and_bad_files_are_named(cuboid_dataset, 
     err = capsys.readouterr().err
     assert rc == 2 and str(bad) in err and "filter.n_particle: unknown field" in err
     assert not (tmp_path / "o2").exists()
+
+
+def test_exit_codes_say_whether_every_image_succeeded(cuboid_dataset, tmp_path, capsys):
+    ds = tmp_path / "ds"
+    shutil.copytree(cuboid_dataset, ds)
+    args = ["--dataset", str(ds), "--serial", "--limit", "2", "--particles", "4", "--iterations", "1", "--no-progress"]
+    assert estimate_poses.main([*args, "--out", str(tmp_path / "ok")]) == estimate_poses.EXIT_OK
+    (ds / "test" / "000001" / "depth" / "000000.png").write_bytes(b"not a png")
+    assert estimate_poses.main([*args, "--out", str(tmp_path / "some")]) == estimate_poses.EXIT_SOME_FAILED
+    rows = results_io.load_all_estimates(tmp_path / "some")
+    assert {r[S.STATUS] for r in rows} == {"ok", "error"}  # the good image is still written
+    (ds / "test" / "000002" / "depth" / "000000.png").write_bytes(b"not a png")
+    assert estimate_poses.main([*args, "--out", str(tmp_path / "none")]) == estimate_poses.EXIT_ALL_FAILED
+    assert estimate_poses.main(["--dataset", str(tmp_path / "nope"), "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "s/image throughput" in err and "s latency" in err
+
+
+def test_time_column_is_the_image_s_own_work_not_its_latency(job_out):
+    out, summary = job_out
+    rows = {(r[S.SCENE_ID], r[S.IM_ID]): r for r in results_io.load_all_estimates(out) if r[S.STATUS] == "ok"}
+    assert rows and all(r[S.TIME_S] > 0 for r in rows.values())
+    # With several images in flight each waits for the others: latencies add up to more than the
+    # run took, work does not (2 workers and the driver work at once).
+    t = summary["timings"]
+    assert sum(r[S.LATENCY_S] for r in rows.values()) > t["compute_wall_s"]
+    assert sum(r[S.TIME_S] for r in rows.values()) <= 3 * t["compute_wall_s"]

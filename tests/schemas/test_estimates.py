@@ -6,7 +6,18 @@ from plausible.schemas import estimates as S
 
 
 def test_writer_rejects_rows_that_break_the_schema(tmp_path):
-    good = [{S.SCENE_ID: 1, S.IM_ID: 0, S.STATUS: "error", S.REASON: "x", S.METHOD: "pipf", S.TIME_S: 0.1, S.SEED: 0}]
+    good = [
+        {
+            S.SCENE_ID: 1,
+            S.IM_ID: 0,
+            S.STATUS: "error",
+            S.REASON: "x",
+            S.METHOD: "pipf",
+            S.TIME_S: 0.1,
+            S.LATENCY_S: 0.2,
+            S.SEED: 0,
+        }
+    ]
     results_io.save_estimates(tmp_path / "a.parquet", good)
     assert results_io.load_estimates(tmp_path / "a.parquet")[0][S.REASON] == "x"
     with pytest.raises(S.SchemaError):

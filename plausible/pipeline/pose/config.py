@@ -99,6 +99,8 @@ class EstimatorConfig:
 
     method: str = "pipf"
     seed: int = 0
+    refine_given_plane: bool = True  # a given world frame a few degrees or cm off the observed table is
+    #                                  moved onto it (pipeline.support_plane.refine_world_frame)
     filter: FilterConfig = field(default_factory=FilterConfig)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     likelihood: LikelihoodConfig = field(default_factory=LikelihoodConfig)

@@ -33,6 +33,7 @@ class IterationRecord:
     sigma_rot_rad: float
     best_state: np.ndarray | None = None  # (m, 7) most likely scene so far
     evaluations: int = 0  # particle evaluations so far
+    phase: str = "filter"  # "filter", or "refinement" for the local refinement of the best scene after it
 
 
 class Estimator(Protocol):

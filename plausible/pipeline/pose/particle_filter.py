@@ -241,6 +241,7 @@ class ParticleFilter:
             *self._pending_sigmas,
             best_state=self.best_state.copy(),
             evaluations=self.n_evaluations,
+            phase="refinement" if self.refining else "filter",
         )
         self.history.append(rec)
         if not self.refining:
