@@ -75,7 +75,7 @@ compare: $(STAMP) ## run every method of METHODS on DATASET into OUT/<method>/, 
 	@if [ -z "$(DATASET)" ]; then $(MAKE) --no-print-directory sample-data; fi
 	for m in $(METHODS); do \
 	  $(PLAUSIBLE) estimate --dataset $(or $(DATASET),$(SAMPLE)) --out $(OUT)/$$m --split $(SPLIT) \
-	    --method $$m --seed $(SEED) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS); \
+	    --method $$m --seed $(SEED) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS) || [ $$? -eq 3 ]; \
 	done
 	$(MAKE) --no-print-directory report DATASET=$(or $(DATASET),$(SAMPLE)) OUT=$(OUT)
 

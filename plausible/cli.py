@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 
 # command -> (module with main(argv, prog), one-line description)
@@ -57,6 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or argv[0] in ("-h", "--help", "help"):
         print(usage())
         return 0
+    if any(a in ("-v", "--verbose") for a in argv + flags):
+        # before the job's modules load: pybullet prints its banner when first imported
+        os.environ["PLAUSIBLE_VERBOSE"] = "1"
     for words in (2, 1):
         name = " ".join(argv[:words])
         if len(argv) >= words and name in COMMANDS:

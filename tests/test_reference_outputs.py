@@ -1,10 +1,12 @@
 """Behaviour is pinned: the generators, the pose job and the catalogue worker give, from the same
 seed, the outputs recorded in ``tests/data/reference_outputs.json``.
 
-The generators' and the catalogue's outputs were recorded before the code was moved into the
-``plausible`` package and have not changed since; the pose estimates were re-recorded when the
-physical projection and the likelihood render changed on purpose (analytic drop and topple,
-restored world state, ray-cast boxes). ``python tests/test_reference_outputs.py --record``
+The cuboid generator's outputs were recorded before the code was moved into the ``plausible``
+package and have not changed since. The pose estimates were re-recorded when the physical
+projection and the likelihood render changed on purpose (analytic drop and topple, restored world
+state, ray-cast boxes); the stroke generator's and the catalogue's when pybullet bodies whose
+centre of mass is off their model origin were placed by their origin instead of their centre of
+mass (a fix: their meshes settled up to the offset into the table). ``python tests/test_reference_outputs.py --record``
 rewrites the whole file.
 """
 

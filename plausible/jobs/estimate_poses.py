@@ -73,6 +73,10 @@ def build_config(
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose from {sorted(METHODS)}")
+    if particles is not None and particles < 1:
+        raise ConfigError(f"--particles {particles}: need at least 1 particle per iteration")
+    if iterations is not None and iterations < 0:
+        raise ConfigError(f"--iterations {iterations}: cannot be negative")
     f = base.filter
     n = particles if particles is not None else f.n_particles
     T = iterations if iterations is not None else f.max_iterations
@@ -200,12 +204,13 @@ def run(
     skipped = len(keys) - len(todo)
     csv_path = results_io.bop_csv_path(out, config.method, dataset.name, split)
 
-    actors = []
+    actors, closers = [], []  # closers: release the evaluator or the actors however the run ends
     if serial:
         from plausible.workers.evaluator import ParticleEvaluator
 
         evaluator = ParticleEvaluator(config.physics)
         results = estimation.run_serial(dataset, todo, config, evaluator)
+        closers.append(evaluator.close)
         n_workers = 1
     else:
         import ray
@@ -216,57 +221,58 @@ def run(
         n_workers = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
         actors = [EvaluatorActor.remote(config.physics) for _ in range(n_workers)]
         ray.get([a.ping.remote() for a in actors])
+        closers.append(lambda: [ray.kill(a) for a in actors])
         results = estimation.run_ray(dataset, todo, config, actors, in_flight or 2 * n_workers)
     t_compute = time.perf_counter()  # the workers are up: from here on, images are estimated
 
     counts = {"ok": 0, "error": 0, "skipped": skipped}
     timing = {"physics_s": 0.0, "render_s": 0.0, "likelihood_s": 0.0, "driver_s": 0.0}
     image_times, work_times, evaluations = [], [], 0
-    bar = None
-    if progress:
-        from tqdm import tqdm
+    try:
+        bar = None
+        if progress:
+            from tqdm import tqdm
 
-        bar = tqdm(total=len(todo), desc=f"{config.method} {dataset.name}", unit="img", file=sys.stderr)
-    for result in results:
-        rows = result_rows(result, config)
-        results_io.save_estimates(results_io.estimates_path(out, result.key.scene_id, result.key.im_id), rows)
-        counts[result.status] += 1
-        if result.status == S.STATUS_OK:
-            rows_by_key[result.key] = rows
-            job = result.job
-            results_io.save_traces(
-                results_io.traces_path(out, result.key.scene_id, result.key.im_id), trace_rows(result, config)
+            bar = tqdm(total=len(todo), desc=f"{config.method} {dataset.name}", unit="img", file=sys.stderr)
+        for result in results:
+            rows = result_rows(result, config)
+            results_io.save_estimates(results_io.estimates_path(out, result.key.scene_id, result.key.im_id), rows)
+            counts[result.status] += 1
+            if result.status == S.STATUS_OK:
+                rows_by_key[result.key] = rows
+                job = result.job
+                results_io.save_traces(
+                    results_io.traces_path(out, result.key.scene_id, result.key.im_id), trace_rows(result, config)
+                )
+                recording.write_image_recording(
+                    recording.recording_path(out, result.key.scene_id, result.key.im_id),
+                    f"{dataset.name}-{split}-{result.key.name}-{config.method}-seed{config.seed}",
+                    job,
+                    result,
+                    dataset_root=dataset.root,
+                    split=split,
+                )
+                for k in timing:
+                    timing[k] += job.timings[k]
+                image_times.append(result.wall_s)
+                work_times.append(result.work_s)
+                evaluations += job.estimator.n_evaluations
+            else:
+                rows_by_key.pop(result.key, None)
+                log.warning("error %s: %s", result.key.name, result.reason)
+            results_io.save_bop_csv(
+                csv_path, [r for k in sorted(rows_by_key, key=lambda k: (k.scene_id, k.im_id)) for r in rows_by_key[k]]
             )
-            recording.write_image_recording(
-                recording.recording_path(out, result.key.scene_id, result.key.im_id),
-                f"{dataset.name}-{split}-{result.key.name}-{config.method}-seed{config.seed}",
-                job,
-                result,
-                dataset_root=dataset.root,
-                split=split,
-            )
-            for k in timing:
-                timing[k] += job.timings[k]
-            image_times.append(result.wall_s)
-            work_times.append(result.work_s)
-            evaluations += job.estimator.n_evaluations
-        else:
-            rows_by_key.pop(result.key, None)
-            log.warning("error %s: %s", result.key.name, result.reason)
-        results_io.save_bop_csv(
-            csv_path, [r for k in sorted(rows_by_key, key=lambda k: (k.scene_id, k.im_id)) for r in rows_by_key[k]]
-        )
+            if bar:
+                bar.update(1)
+                bar.set_postfix(ok=counts["ok"], error=counts["error"])
         if bar:
-            bar.update(1)
-            bar.set_postfix(ok=counts["ok"], error=counts["error"])
-    if bar:
-        bar.close()
+            bar.close()
+    finally:
+        for close in closers:
+            close()
     if not rows_by_key and not csv_path.exists():
         results_io.save_bop_csv(csv_path, [])
-    for a in actors:
-        import ray
-
-        ray.kill(a)
     wall = time.perf_counter() - t_run
     compute = time.perf_counter() - t_compute
     worker_s = timing["physics_s"] + timing["render_s"] + timing["likelihood_s"]

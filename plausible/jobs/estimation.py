@@ -76,6 +76,18 @@ class ModelCache:
         return self._models[obj_id]
 
 
+def framed_image(dataset: Dataset, key: ImageKey, run_seed: int, refine: bool = True) -> ImageRecord:
+    """An image with the world frame the estimator works in: the support plane estimated from the
+    depth when the dataset gives none, else the dataset's (moved onto the observed table where it is
+    off, with ``refine``). The same for every caller with the same run seed: the evaluation tests
+    an estimate's plausibility on the table the estimator used."""
+    seed = seeding.image_seed(run_seed, key.scene_id, key.im_id)
+    record = support_plane.resolve_world_frame(dataset.load_image(key), seeding.stream(seed, Stream.PLANE))
+    if refine and not record.plane_estimated:
+        record = refined_world_frame(record, seeding.stream(seed, Stream.PLANE_REFINE))
+    return record
+
+
 def refined_world_frame(record: ImageRecord, rng: np.random.Generator) -> ImageRecord:
     """``record`` with its given world frame moved onto the observed table where they disagree
     (:func:`plausible.pipeline.support_plane.refine_world_frame`), noting by how much."""
@@ -108,9 +120,7 @@ def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, mode
     """Load an image and set up its filter. Raises DatasetError (naming the file) on bad input."""
     t0 = time.perf_counter()
     seed = seeding.image_seed(config.seed, key.scene_id, key.im_id)
-    record = support_plane.resolve_world_frame(dataset.load_image(key), seeding.stream(seed, Stream.PLANE))
-    if config.refine_given_plane and not record.plane_estimated:
-        record = refined_world_frame(record, seeding.stream(seed, Stream.PLANE_REFINE))
+    record = framed_image(dataset, key, config.seed, config.refine_given_plane)
     instance_models = []
     for obj_id, count in record.targets:
         instance_models += [models.get(obj_id)] * int(count)

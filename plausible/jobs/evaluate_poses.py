@@ -22,19 +22,29 @@ import numpy as np
 
 from plausible.datasets import atomic, results_io
 from plausible.datasets.dataset import Dataset
-from plausible.pipeline import support_plane
+from plausible.jobs import estimation
 from plausible.pipeline.evaluation import pose_errors
 from plausible.pipeline.pose.config import PhysicsConfig
 from plausible.pipeline.poses import make_transform, matrix_to_pose7
 from plausible.pipeline.types import ImageKey
 
 UNSUPPORTED_GAP_M = 0.005  # an object farther than this from everything else floats
-PLANE_SEED = 0  # the RANSAC stream of the world frame of images without cam_R_w2c
 
 
-def load_image_with_frame(ds: Dataset, key: ImageKey):
-    """An image with its world frame: the dataset's, else estimated from the depth (seed ``PLANE_SEED``)."""
-    return support_plane.resolve_world_frame(ds.load_image(key), np.random.default_rng(PLANE_SEED))
+def run_settings(out_dir: str | Path) -> tuple[int, bool]:
+    """The run seed and ``refine_given_plane`` of the run in ``out_dir`` (its run.json), else the
+    defaults (seed 0, refine): the world frame the estimator used is rebuilt from them."""
+    path = Path(out_dir) / "run.json"
+    try:
+        cfg = json.loads(path.read_text())["config"]
+        return int(cfg["seed"]), bool(cfg.get("refine_given_plane", True))
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0, True
+
+
+def load_image_with_frame(ds: Dataset, key: ImageKey, settings: tuple[int, bool] = (0, True)):
+    """An image in the world frame the estimator used (:func:`plausible.jobs.estimation.framed_image`)."""
+    return estimation.framed_image(ds, key, *settings)
 
 
 def evaluate(
@@ -46,6 +56,7 @@ def evaluate(
     scenes = json.loads(info_path.read_text()).get("scenes", {}) if info_path.exists() else {}
     csv_path = results_io.bop_csv_path(out_dir, method, ds.name, split)
     rows = results_io.load_bop_csv(csv_path)
+    settings = run_settings(out_dir)
     by_image: dict = {}
     for r in rows:
         by_image.setdefault((r["scene_id"], r["im_id"]), []).append(r)
@@ -57,7 +68,7 @@ def evaluate(
     instances, images = [], []
     models: dict = {}
     for (scene_id, im_id), est in sorted(by_image.items()):
-        rec = load_image_with_frame(ds, ImageKey(scene_id, im_id))
+        rec = load_image_with_frame(ds, ImageKey(scene_id, im_id), settings)
         meta = scenes.get(str(scene_id), {})
         roles = meta.get("roles", ["object"] * len(rec.gt))
         for e in est:

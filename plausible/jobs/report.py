@@ -323,12 +323,13 @@ def convergence_curves(ds: Dataset, out: Path, method: str) -> dict:
     the objects of the best scene so far, against particle evaluations (``images``: how many)."""
     curves = {"evaluations": [], "loglik": [], "error_cm": [], "images": 0}
     per_image = []
+    settings = evaluate_poses.run_settings(out / method)  # the traces' states are in its world frame
     for tp in sorted((out / method / "traces").glob("*.parquet")):
         rows = results_io.load_traces(tp)
         if not rows:
             continue
         key = ImageKey(rows[0]["scene_id"], rows[0]["im_id"])
-        rec = evaluate_poses.load_image_with_frame(ds, key)
+        rec = evaluate_poses.load_image_with_frame(ds, key, settings)
         est_rows = results_io.load_estimates(results_io.estimates_path(out / method, key.scene_id, key.im_id))
         obj_ids = [r["obj_id"] for r in est_rows]
         ev, ll, err = [], [], []

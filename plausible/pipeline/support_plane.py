@@ -21,7 +21,8 @@ OBJECT_BAND_M = (0.01, 0.30)  # points this high above a plane (m) may be object
 BELOW_M = 0.02  # points this far below a plane, over its extent, mean it holds nothing up
 MIN_UPRIGHT = 0.17  # a support normal points up in the image: -y_cam component >= cos(80 deg)
 REFINE_BAND_M = 0.04  # a given table is looked for among the points this close to it ...
-REFINE_MAX_DEG = 8.0  # ... and accepted this far turned from it at most
+REFINE_MAX_DEG = 8.0  # ... and accepted this far turned from it at most ...
+REFINE_MAX_M = 0.02  # ... and this far from it (the tops of 3 cm boxes lie within the band)
 REFINE_MIN_DEG, REFINE_MIN_M = 0.5, 0.003  # smaller corrections are noise: the given frame stays
 REFINE_MIN_SHARE = 0.3  # the observed table holds this share of the points near the given one
 
@@ -268,7 +269,8 @@ def refine_world_frame(
 
     Real extrinsics are a few degrees and centimetres off. The plane is looked for among the
     points within ``REFINE_BAND_M`` of the given table (z = 0); if it holds enough of them, is
-    within ``REFINE_MAX_DEG`` and differs by more than ``REFINE_MIN_DEG`` or ``REFINE_MIN_M``,
+    within ``REFINE_MAX_DEG`` and ``REFINE_MAX_M`` of it and differs by more than
+    ``REFINE_MIN_DEG`` or ``REFINE_MIN_M``,
     the frame is turned (the smallest rotation of its z axis onto the observed normal) and
     shifted (its origin onto the observed plane).
 
@@ -291,7 +293,7 @@ def refine_world_frame(
         n, d = -n, -d
     angle = float(np.degrees(np.arccos(np.clip(n @ n_given, -1.0, 1.0))))
     offset = float(n @ t + d)  # the given origin's height above the observed plane
-    if inliers.mean() < REFINE_MIN_SHARE or angle > REFINE_MAX_DEG:
+    if inliers.mean() < REFINE_MIN_SHARE or angle > REFINE_MAX_DEG or abs(offset) > REFINE_MAX_M:
         return None
     if angle < REFINE_MIN_DEG and abs(offset) < REFINE_MIN_M:
         return None

@@ -175,16 +175,6 @@ class ParticleEvaluator:
             out.best_states[i], out.best_loglik[i], out.best_settled[i] = b_state, b_ll, b_ok
         return out
 
-    def settle_check(self, ctx: SceneContext, state: np.ndarray) -> dict:
-        """Plausibility of one state (m, 7): penetration (m) per object and displacement (m)
-        per object after simulating ``physics.max_time_s``."""
-        prep = self._prepare(ctx)
-        self.physics.set_bodies(prep.specs)
-        pen = self.physics.penetration_depths(state)
-        after, settled, _ = self.physics.project(state)
-        disp = np.linalg.norm(after[:, :3] - np.asarray(state)[:, :3], axis=1)
-        return {"penetration_m": pen, "displacement_m": disp, "settled": settled}
-
     def close(self) -> None:
         """Release the physics client and the renderer."""
         self.physics.close()

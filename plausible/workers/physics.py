@@ -12,6 +12,7 @@ import numpy as np
 
 from plausible.pipeline.pose.config import PhysicsConfig
 from plausible.pipeline.pose.settling import drop_to_support, topple_isolated_boxes
+from plausible.pipeline.poses import quat_to_matrix
 
 
 def _import_pybullet():
@@ -173,23 +174,18 @@ class PhysicsWorld:
         # The saved bodies are far apart: a collision pass there drops every contact pair and its
         # cached manifold, so nothing of the previous projection warm-starts this one.
         pb.performCollisionDetection(physicsClientId=self.client)
-        for body, s in zip(self.bodies, states):
-            pb.resetBasePositionAndOrientation(body, s[:3].tolist(), _to_xyzw(s[3:7]), physicsClientId=self.client)
+        for body, spec, s in zip(self.bodies, self.specs, states):
+            # pybullet places a body by its centre of mass; a state is the model frame's pose
+            com_world = s[:3] + quat_to_matrix(s[3:7]) @ spec.com
+            pb.resetBasePositionAndOrientation(body, com_world.tolist(), _to_xyzw(s[3:7]), physicsClientId=self.client)
 
     def get_states(self) -> np.ndarray:
         """Current poses (m, 7) of the bodies: position (m) and quaternion (w, x, y, z)."""
         out = np.empty((len(self.bodies), 7))
-        for i, body in enumerate(self.bodies):
-            pos, q = pb.getBasePositionAndOrientation(body, physicsClientId=self.client)
-            out[i, :3], out[i, 3:] = pos, _to_wxyz(q)
-        return out
-
-    def speeds(self) -> np.ndarray:
-        """(m, 2) float64: each body's linear (m/s) and angular (rad/s) speed now."""
-        out = np.empty((len(self.bodies), 2))
-        for i, body in enumerate(self.bodies):
-            lin, ang = pb.getBaseVelocity(body, physicsClientId=self.client)
-            out[i] = np.linalg.norm(lin), np.linalg.norm(ang)
+        for i, (body, spec) in enumerate(zip(self.bodies, self.specs)):
+            com_world, q = pb.getBasePositionAndOrientation(body, physicsClientId=self.client)
+            out[i, 3:] = _to_wxyz(q)
+            out[i, :3] = np.asarray(com_world) - quat_to_matrix(out[i, 3:]) @ spec.com  # the model frame's origin
         return out
 
     def _at_rest(self) -> bool:

@@ -68,3 +68,17 @@ def test_support_gaps_see_floating_and_side_touching_objects():
     gaps = w.support_gaps(np.array([[0, 0, 0.07, 1, 0, 0, 0], [0.1, 0, 0.07, 1, 0, 0, 0], [0, 0, 0.14, 1, 0, 0, 0]]))
     assert np.allclose(gaps[:2], 0.02, atol=1e-3) and gaps[2] < 1e-3
     w.close()
+
+
+def test_a_body_whose_centre_of_mass_is_off_its_origin_rests_on_the_table_not_in_it():
+    # a 10 x 10 x 5 cm hull whose centre of mass is 2 cm above its model origin
+    h = np.array([0.05, 0.05, 0.025])
+    hull = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * h
+    spec = BodySpec(None, hull, np.array([0.0, 0.0, 0.02]), 0.3, 0.6, 0.0)
+    w = PhysicsWorld()
+    w.set_bodies([spec])
+    out, settled, _ = w.project(np.array([[0.0, 0.0, 0.2, 1, 0, 0, 0]]))
+    assert settled and abs(out[0, 2] - 0.025) < 0.002  # the hull's bottom on the table
+    assert w.penetration_depths(out)[0] < 0.002
+    assert np.allclose(w.get_states(), out)  # what is read back is the model frame, as set
+    w.close()
