@@ -39,7 +39,7 @@ def usage() -> str:
     """The top-level help text."""
     width = max(len(c) for c in COMMANDS)
     lines = [
-        "usage: plausible COMMAND [options]   (plausible COMMAND --help for a command's options)",
+        "usage: plausible [-q | -v] COMMAND [options]   (plausible COMMAND --help for its options)",
         "",
         "physics-informed scene estimation and sketch-based object capture",
         "",

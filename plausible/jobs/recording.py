@@ -32,12 +32,11 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from plausible.datasets import atomic
-from plausible.pipeline import camera
+from plausible.pipeline import camera, raycast
 
 APPLICATION_ID = "plausible"
 MAX_CLOUD_POINTS = 60000
 RESIDUAL_RANGE_M = 0.03  # the residual's colour scale saturates at +-3 cm
-RENDER_TABLE_HALF_SIZE_M = 2.0
 
 ESTIMATE_COLOR = [255, 50, 50]
 LABEL_COLOR = [255, 230, 230]  # the estimate's labels: light text on the viewer's dark label boxes
@@ -51,9 +50,8 @@ PHASE_TEXT = {
     "refinement": "refinement",
 }
 
-# Corner k of a box has signs _CORNER_SIGNS[k] (x slowest, z fastest); _OUTLINE visits all 12
+# Corner k of a box has signs raycast.CORNER_SIGNS[k] (x slowest, z fastest); _OUTLINE visits all 12
 # edges in one polyline (four of them twice), so each box is one strip with one label.
-_CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], np.float64)
 _OUTLINE = [0, 2, 6, 4, 0, 1, 3, 7, 5, 1, 3, 2, 6, 7, 5, 4]
 
 # Entity paths (the blueprint and the tests name them).
@@ -101,7 +99,7 @@ def _boxes(states: np.ndarray, half_extents: np.ndarray, color, labels=None, rad
 
 def box_corners(T: np.ndarray, half_extents: np.ndarray) -> np.ndarray:
     """(8, 3) corners of the box of half sizes ``half_extents`` centred on frame ``T`` (4, 4)."""
-    return (_CORNER_SIGNS * np.asarray(half_extents, np.float64)) @ T[:3, :3].T + T[:3, 3]
+    return (raycast.CORNER_SIGNS * np.asarray(half_extents, np.float64)) @ T[:3, :3].T + T[:3, 3]
 
 
 def box_outlines_uv(T_cam_obj: np.ndarray, half_extents: np.ndarray, intr: camera.Intrinsics) -> list:
@@ -146,13 +144,12 @@ def load_dataset_rgb(dataset_root, split: str, key, shape: tuple[int, int]) -> n
 def rendered_depth(job, result) -> np.ndarray | None:
     """Depth (h, w) float32 m of the estimate on the table at the image's full resolution, by ray
     casting; None unless every model is a box."""
-    from plausible.pipeline import raycast
 
     if not all(m.is_box for m in job.models):
         return None
     record = job.record
     rays = raycast.RayGrid.of(record.intrinsics)
-    background = raycast.table_depth(rays, record.T_cam_world, half_size_m=RENDER_TABLE_HALF_SIZE_M)
+    background = raycast.table_depth(rays, record.T_cam_world, half_size_m=raycast.TABLE_HALF_SIZE_M)
     half = np.array([m.half_extents for m in job.models])
     return raycast.boxes_depth(background, rays, np.asarray(result.T_cam_obj), half)
 

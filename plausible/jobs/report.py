@@ -421,9 +421,8 @@ class _DepthRenderer:
     def table(self, rec) -> np.ndarray:
         """Depth (h, w) m of the table alone (0 where a ray misses it)."""
         from plausible.pipeline import raycast
-        from plausible.workers.rendering import TABLE_HALF_SIZE_M
 
-        return raycast.table_depth(raycast.RayGrid.of(rec.intrinsics), rec.T_cam_world, TABLE_HALF_SIZE_M)
+        return raycast.table_depth(raycast.RayGrid.of(rec.intrinsics), rec.T_cam_world, raycast.TABLE_HALF_SIZE_M)
 
     def render(self, rec, objects: list[dict]) -> np.ndarray:
         """Depth (h, w) float32 m of ``objects`` (``obj_id``, ``T_cam_obj`` (4, 4)) on the table."""

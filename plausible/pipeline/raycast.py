@@ -16,7 +16,9 @@ import numpy as np
 
 from plausible.pipeline.camera import Intrinsics
 
-_CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], np.float64)
+# (8, 3) signs of a box's corners, x slowest, z fastest: corner k is CORNER_SIGNS[k] * half extents
+CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], np.float64)
+TABLE_HALF_SIZE_M = 2.0  # the table that is rendered: a 4 m square, its top face at world z = 0
 
 
 @dataclass(frozen=True)
@@ -102,7 +104,7 @@ def add_box(depth_m: np.ndarray, rays: RayGrid, T_cam_obj: np.ndarray, half_exte
     """
     R, t = T_cam_obj[:3, :3], T_cam_obj[:3, 3]
     h = np.asarray(half_extents, np.float64)
-    win = _window((_CORNER_SIGNS * h) @ R.T + t, rays.intrinsics)
+    win = _window((CORNER_SIGNS * h) @ R.T + t, rays.intrinsics)
     if win is None:
         return
     u0, v0, u1, v1 = win

@@ -14,7 +14,7 @@ from plausible.pipeline.pose.config import LikelihoodConfig, PhysicsConfig
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.pipeline.poses import pose7_to_matrix
 from plausible.workers.physics import PhysicsWorld, body_spec_from_model
-from plausible.workers.rendering import TABLE_HALF_SIZE_M, Renderer
+from plausible.workers.rendering import Renderer
 
 
 @dataclass(frozen=True)
@@ -74,7 +74,7 @@ class ParticleEvaluator:
         )
         if ctx.likelihood.renderer == "auto" and all(m.is_box for m in ctx.models):
             prep.rays = raycast.RayGrid.of(intr)
-            prep.background_m = raycast.table_depth(prep.rays, T_cam_world, TABLE_HALF_SIZE_M)
+            prep.background_m = raycast.table_depth(prep.rays, T_cam_world, raycast.TABLE_HALF_SIZE_M)
             prep.half_extents = np.array([m.half_extents for m in ctx.models])
         else:
             import trimesh

@@ -13,6 +13,7 @@ import numpy as np
 from plausible.pipeline.pose.config import PhysicsConfig
 from plausible.pipeline.pose.settling import drop_to_support, topple_isolated_boxes
 from plausible.pipeline.poses import quat_to_matrix
+from plausible.pipeline.raycast import CORNER_SIGNS
 
 
 def _import_pybullet():
@@ -82,8 +83,7 @@ def extreme_points(spec: BodySpec) -> np.ndarray:
     """(k, 3) float64 model-frame points whose hull is the body's collision shape: a box's 8
     corners, or the hull's vertices."""
     if spec.half_extents is not None:
-        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], np.float64)
-        return signs * np.asarray(spec.half_extents, np.float64)
+        return CORNER_SIGNS * np.asarray(spec.half_extents, np.float64)
     return np.asarray(spec.hull_vertices, np.float64)
 
 

@@ -7,10 +7,10 @@ import os
 import numpy as np
 
 from plausible.pipeline.camera import Intrinsics
+from plausible.pipeline.raycast import TABLE_HALF_SIZE_M
 
 # OpenCV camera (x right, y down, z forward) -> OpenGL camera (x right, y up, z backward).
 CV_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
-TABLE_HALF_SIZE_M = 2.0  # the rendered support plane is a 4 m square, top face at z = 0
 TABLE_THICKNESS_M = 0.02
 
 

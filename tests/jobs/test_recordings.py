@@ -203,7 +203,7 @@ def test_rendered_depth_of_the_ground_truth_matches_the_observed_depth(pose_run)
     rendered = recording.rendered_depth(fake_job, fake_result)
     assert rendered.shape == record.depth_m.shape
     rays = raycast.RayGrid.of(record.intrinsics)
-    table = raycast.table_depth(rays, record.T_cam_world, recording.RENDER_TABLE_HALF_SIZE_M)
+    table = raycast.table_depth(rays, record.T_cam_world, raycast.TABLE_HALF_SIZE_M)
     on_boxes = (np.abs(rendered - table) > 1e-6) & (record.depth_m > 0)
     assert np.count_nonzero(on_boxes) > 500
     err = np.abs(rendered - record.depth_m)[on_boxes]

@@ -34,8 +34,8 @@ def test_ray_casting_draws_what_pyrender_rasterises():
     offset (llvmpipe reads the depth of multisample 0, not of the pixel centre)."""
     from plausible.pipeline import raycast
     from plausible.pipeline.poses import invert_transform, rpy_to_matrix
+    from plausible.pipeline.raycast import TABLE_HALF_SIZE_M
     from plausible.pipeline.synth.views import look_at
-    from plausible.workers.rendering import TABLE_HALF_SIZE_M
 
     intr = camera.Intrinsics(300.0, 300.0, 159.5, 119.5, 320, 240)
     T_world_cam = look_at(np.array([0.0, -0.6, 0.7]), np.zeros(3))
