@@ -26,7 +26,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from plausible.datasets import atomic
-from plausible.jobs.recording import LABEL_COLOR, cloud_pixels, eye_on, image_bounds
+from plausible.jobs.recording import LABEL_COLOR, cloud_pixels, eye_on, image_bounds, log_camera
 from plausible.schemas import catalogue as S
 
 APPLICATION_ID = "plausible_catalogue"
@@ -170,17 +170,7 @@ def write_image_recording(
         rec.send_blueprint(blueprint(eye=eye, bounds=bounds, completed=completed), make_active=True, make_default=True)
         if image.T_world_cam is not None:
             rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        rec.log(CAMERA, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=True)
-        rec.log(
-            IMAGE,
-            rr.Pinhole(
-                image_from_camera=intr.K,
-                resolution=[intr.width, intr.height],
-                camera_xyz=rr.ViewCoordinates.RDF,
-                image_plane_distance=plane_distance,
-            ),
-            static=True,
-        )
+        log_camera(rec, CAMERA, IMAGE, T, intr, plane_distance)
         rec.log(RGB, rr.Image(image.rgb), static=True)
         rec.log(DEPTH, rr.DepthImage(image.depth_m, meter=1.0), static=True)
         valid = np.isfinite(cloud_cam[..., 2])

@@ -312,6 +312,25 @@ def blueprint(
     )
 
 
+def log_camera(
+    rec, camera_path: str, pinhole_path: str, T_world_cam: np.ndarray, intr, plane_distance_m: float
+) -> None:
+    """Log the camera once (static): its pose at ``camera_path`` and its pinhole (OpenCV axes, the
+    image plane drawn ``plane_distance_m`` in front) at ``pinhole_path`` (the same path or a child)."""
+    T = np.asarray(T_world_cam)
+    rec.log(camera_path, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=True)
+    rec.log(
+        pinhole_path,
+        rr.Pinhole(
+            image_from_camera=intr.K,
+            resolution=[intr.width, intr.height],
+            camera_xyz=rr.ViewCoordinates.RDF,
+            image_plane_distance=plane_distance_m,
+        ),
+        static=True,
+    )
+
+
 def write_image_recording(
     path: str | os.PathLike,
     recording_id: str,
@@ -384,17 +403,7 @@ def write_image_recording(
             make_default=True,
         )
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        rec.log(CAMERA, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]), static=True)
-        rec.log(
-            CAMERA,
-            rr.Pinhole(
-                image_from_camera=intr.K,
-                resolution=[intr.width, intr.height],
-                camera_xyz=rr.ViewCoordinates.RDF,
-                image_plane_distance=max(0.15 * cam_dist, 0.03),
-            ),
-            static=True,
-        )
+        log_camera(rec, CAMERA, CAMERA, T, intr, max(0.15 * cam_dist, 0.03))
         depth_img = rr.DepthImage(depth, meter=1.0, depth_range=depth_range)
         if rgb is not None:
             rec.log(IMAGE, rr.Image(rgb), static=True)
