@@ -303,3 +303,23 @@ def geodesic_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
     R_rel = np.einsum("...ji,...jk->...ik", R_a, R_b)
     cos = (np.trace(R_rel, axis1=-2, axis2=-1) - 1.0) / 2.0
     return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
+def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(3, 3) float64: the smallest rotation taking the direction of ``a`` (3,) to that of ``b`` (3,).
+
+    Opposite directions are turned half a turn about the axis of ``x`` (else ``y``) orthogonal to ``a``.
+    """
+    a = np.asarray(a, np.float64) / np.linalg.norm(a)
+    b = np.asarray(b, np.float64) / np.linalg.norm(b)
+    v, c = np.cross(a, b), float(np.clip(a @ b, -1.0, 1.0))
+    s = np.linalg.norm(v)
+    if s < 1e-12:
+        if c > 0:
+            return np.eye(3)
+        e = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        k = e - (e @ a) * a
+        k /= np.linalg.norm(k)
+        return 2.0 * np.outer(k, k) - np.eye(3)
+    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]]) / s
+    return np.eye(3) + s * K + (1.0 - c) * (K @ K)

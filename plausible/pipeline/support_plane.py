@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 
 from plausible.pipeline import camera
-from plausible.pipeline.poses import invert_transform
+from plausible.pipeline.poses import invert_transform, rotation_between
 
 MAX_RANSAC_POINTS = 20000  # valid pixels sampled for the plane search
 MAX_CANDIDATE_PLANES = 4  # planes found one after another (each one's inliers removed)
@@ -252,16 +252,6 @@ def resolve_world_frame(record, rng: np.random.Generator):
     return dataclasses.replace(record, T_world_cam=T_world_cam, plane_estimated=True)
 
 
-def _turn(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(3, 3) the smallest rotation taking unit vector ``a`` to unit vector ``b``."""
-    v, c = np.cross(a, b), float(np.clip(a @ b, -1.0, 1.0))
-    s = np.linalg.norm(v)
-    if s < 1e-12:
-        return np.eye(3)
-    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]]) / s
-    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
-
-
 def refine_world_frame(
     depth_m: np.ndarray, intr: camera.Intrinsics, T_world_cam: np.ndarray, rng: np.random.Generator
 ) -> tuple[np.ndarray, float, float] | None:
@@ -298,6 +288,6 @@ def refine_world_frame(
     if angle < REFINE_MIN_DEG and abs(offset) < REFINE_MIN_M:
         return None
     T = np.eye(4)
-    T[:3, :3] = _turn(n_given, n) @ R
+    T[:3, :3] = rotation_between(n_given, n) @ R
     T[:3, 3] = t - offset * n
     return invert_transform(T), angle, offset

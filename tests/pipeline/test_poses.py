@@ -48,3 +48,15 @@ def test_transforms_invert_and_pose7():
     assert np.allclose(poses.matrix_to_pose7(T), p7, atol=1e-10)
     pts = rng.normal(size=(5, 3))
     assert np.allclose(poses.transform_points(T[0], pts), (T[0] @ np.c_[pts, np.ones(5)].T).T[:, :3])
+
+
+def test_rotation_between_turns_one_direction_onto_another():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        a, b = rng.normal(size=3), rng.normal(size=3)
+        R = poses.rotation_between(a, b)
+        assert np.allclose(R @ (a / np.linalg.norm(a)), b / np.linalg.norm(b)) and np.isclose(np.linalg.det(R), 1.0)
+        assert np.allclose(np.cross(a, b) @ R.T, np.cross(a, b))  # about the axis a x b: the smallest turn
+    z = np.array([0.0, 0.0, 1.0])
+    assert np.allclose(poses.rotation_between(z, z), np.eye(3))
+    assert np.allclose(poses.rotation_between(z, -z), np.diag([1.0, -1.0, -1.0]))  # half a turn about x

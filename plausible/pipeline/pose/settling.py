@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from plausible.pipeline.poses import matrix_to_quat, quat_to_matrix
+from plausible.pipeline.poses import matrix_to_quat, quat_to_matrix, rotation_between
 
 DEFAULT_CLEARANCE_M = 0.0005  # objects are lowered to this far above what they will land on
 
@@ -81,19 +81,6 @@ def drop_to_support(
     return out
 
 
-def _turn_onto(v_world: np.ndarray) -> np.ndarray:
-    """(3, 3) the smallest rotation taking the unit vector ``v_world`` to world down (0, 0, -1)."""
-    down = np.array([0.0, 0.0, -1.0])
-    v = v_world / np.linalg.norm(v_world)
-    axis = np.cross(v, down)
-    s, c = np.linalg.norm(axis), float(np.clip(v @ down, -1.0, 1.0))
-    if s < 1e-12:
-        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-    k = axis / s
-    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
-
-
 def resting_face(R_world_obj: np.ndarray, half_extents: np.ndarray) -> tuple[np.ndarray, list[int]]:
     """Where a box standing on a corner rolls to, quasi-statically (infinitely damped, no slip).
 
@@ -143,7 +130,7 @@ def topple_box(state: np.ndarray, half_extents: np.ndarray) -> np.ndarray:
     for target in (u_edge, signs * np.eye(3)[k_face]):
         if np.linalg.norm(target) < 1e-12:
             continue
-        Q = _turn_onto(R @ target)
+        Q = rotation_between(R @ target, np.array([0.0, 0.0, -1.0]))  # onto world down
         R, t = Q @ R, pivot + Q @ (t - pivot)
     q = matrix_to_quat(R)
     return np.concatenate([t, q])
