@@ -59,8 +59,8 @@ sample-data: $(SAMPLE)/dataset_info.json ## build the small embedded sample data
 $(SAMPLE)/dataset_info.json: $(STAMP) plausible/jobs/synth_cuboids.py
 	$(PLAUSIBLE) generate cuboids --out $(SAMPLE) --scenes-per-category 1 --seed $(SEED)
 
-dataset: $(STAMP) ## generate cuboid scenes: DATASET=dir (default data/cuboids) SCENES per category
-	$(PLAUSIBLE) generate cuboids --out $(or $(DATASET),data/cuboids) --scenes-per-category $(SCENES) --seed $(SEED)
+dataset: $(STAMP) ## generate realistic cuboid scenes: DATASET=dir (default data/cuboids) SCENES per category, ARGS='--profile tabletop --no-extrinsics --random-model-axes'
+	$(PLAUSIBLE) generate cuboids --out $(or $(DATASET),data/cuboids) --scenes-per-category $(SCENES) --seed $(SEED) $(ARGS)
 
 run-job: $(STAMP) ## estimate poses: DATASET=dir (default: the sample dataset) OUT=dir METHOD WORKERS
 	@if [ -z "$(DATASET)" ]; then $(MAKE) --no-print-directory sample-data; fi
@@ -82,7 +82,7 @@ compare: $(STAMP) ## run every method of METHODS on DATASET into OUT/<method>/, 
 report: $(STAMP) ## Table I for every method in OUT/<method>/ beside the paper, with plots: DATASET OUT
 	$(PLAUSIBLE) report --dataset $(or $(DATASET),$(SAMPLE)) --out $(OUT)
 
-test: $(STAMP) ## run the test suite (real pybullet, pyrender/EGL, 2-worker Ray), the layer contracts included
+test: $(STAMP) browser-deps ## run the test suite (real pybullet, pyrender/EGL, 2-worker Ray, headless chromium), the layer contracts included
 	$(PY) -m pytest -q $(ARGS)
 
 lint: $(STAMP) ## ruff (lint and format check) and the import contracts between the layers (pyproject.toml)
@@ -97,6 +97,11 @@ format: $(STAMP) ## apply ruff's fixes and formatting
 bench: $(STAMP) ## benchmark particle evaluations/s and the time split, 1 and 2 workers
 	$(PY) -m bench.bench_evaluations $(ARGS)
 
+.PHONY: bench-driver
+bench-driver: $(STAMP) ## the driver and output path on 1k/10k/100k synthetic images (stub, no physics): time, peak memory
+	@if [ ! -f $(SAMPLE)/dataset_info.json ]; then $(MAKE) --no-print-directory sample-data; fi
+	$(PY) -m bench.bench_driver --models-from $(SAMPLE) $(ARGS)
+
 .PHONY: bench-peer
 bench-peer: $(STAMP) ## evals/s per core on the Blender peer's scene vs the peer (runs when `apt-get install -y blender python3-numpy` is done; PEER_INSTALL=1 does it)
 	@if [ "$(PEER_INSTALL)" = 1 ] && ! dpkg -s blender python3-numpy >/dev/null 2>&1; then \
@@ -104,6 +109,12 @@ bench-peer: $(STAMP) ## evals/s per core on the Blender peer's scene vs the peer
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq blender python3-numpy; \
 	fi
 	LP_NUM_THREADS=1 OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) -m bench.bench_peer --seed $(SEED) $(ARGS)
+
+.PHONY: bench-clutter
+CLUTTER_SEED ?= 1000
+bench-clutter: $(STAMP) ## issue 13's measurement on held-out realistic clutter, with and without extrinsics: CLUTTER_SEED (1000-1999: measure, never tune) SCENES WORKERS OUT (default out/bench-clutter) ARGS='--particles N --iterations T --reuse'
+	$(PY) -m bench.bench_clutter --out $(if $(filter out/run,$(OUT)),out/bench-clutter,$(OUT)) --seed $(CLUTTER_SEED) \
+	  --scenes-per-category $(SCENES) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS)
 
 clean: ## remove outputs and generated data (keeps .venv)
 	rm -rf out data .pytest_cache
@@ -115,10 +126,11 @@ clean: ## remove outputs and generated data (keeps .venv)
 CAT_DATA := data/strokes
 ANNOTATIONS ?= 50
 
-.PHONY: catalogue-dataset run-catalogue eval-catalogue bench-catalogue
+.PHONY: catalogue-dataset run-catalogue eval-catalogue bench-catalogue annotate browser-deps
 
-catalogue-dataset: $(STAMP) ## generate stroke-annotated scenes: DATASET=dir (default data/strokes) ANNOTATIONS=50
-	$(PLAUSIBLE) generate strokes --out $(or $(DATASET),$(CAT_DATA)) --annotations $(ANNOTATIONS) --seed $(SEED)
+catalogue-dataset: $(STAMP) ## generate stroke-annotated scenes: DATASET=dir (default data/strokes) ANNOTATIONS=50 PROFILE=realistic
+	$(PLAUSIBLE) generate strokes --out $(or $(DATASET),$(CAT_DATA)) --annotations $(ANNOTATIONS) --seed $(SEED) \
+	  $(if $(PROFILE),--profile $(PROFILE))
 
 run-catalogue: $(STAMP) ## build the object catalogue: DATASET=dir (default: generated data/strokes) OUT=dir WORKERS
 	@if [ -z "$(DATASET)" ] && [ ! -f $(CAT_DATA)/dataset_info.json ]; then $(MAKE) --no-print-directory catalogue-dataset; fi
@@ -128,5 +140,68 @@ run-catalogue: $(STAMP) ## build the object catalogue: DATASET=dir (default: gen
 eval-catalogue: $(STAMP) ## score a catalogue against ground truth: DATASET=dir OUT=dir -> OUT/catalogue/eval.md
 	$(PLAUSIBLE) evaluate-catalogue --dataset $(or $(DATASET),$(CAT_DATA)) --out $(OUT) --split $(SPLIT)
 
-bench-catalogue: $(STAMP) ## generate ANNOTATIONS annotations, build and evaluate the catalogue, print the table
-	$(PY) -m bench.bench_catalogue --annotations $(ANNOTATIONS) --seed $(SEED) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS)
+bench-catalogue: $(STAMP) ## generate ANNOTATIONS annotations (PROFILE=realistic|close|multiview, SEED), build the catalogue with VIEWS=1,2,4 fused views, print the tables
+	$(PY) -m bench.bench_catalogue --annotations $(ANNOTATIONS) --seed $(SEED) $(if $(WORKERS),--workers $(WORKERS)) \
+	  $(if $(PROFILE),--profile $(PROFILE)) $(if $(VIEWS),--views $(VIEWS)) $(ARGS)
+
+# --- the stroke-drawing page (plausible/jobs/annotate/): people annotate, the catalogue job extracts
+PORT ?= 8765
+BROWSER_PACKAGES := chromium chromium-driver
+
+annotate: $(STAMP) ## serve the stroke-drawing page on 127.0.0.1 (URL with a token): DATASET=dir [PORT=8765] [OUT=dir: strokes saved there]
+	@if [ -z "$(DATASET)" ]; then echo "usage: make annotate DATASET=dir [PORT=8765] [OUT=dir]" >&2; exit 2; fi
+	$(PLAUSIBLE) annotate --dataset $(DATASET) --port $(PORT) --seed $(SEED) $(if $(filter command line environment,$(origin OUT)),--out $(OUT)) $(ARGS)
+
+browser-deps: ## install Debian's chromium and chromedriver for the page's browser tests when missing (without apt they are skipped)
+	@missing=""; for p in $(BROWSER_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  if command -v apt-get >/dev/null 2>&1; then \
+	    echo "installing for the browser tests:$$missing"; \
+	    SUDO=""; [ "$$(id -u)" = 0 ] || SUDO="sudo -n"; \
+	    { $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; } \
+	      || echo "warning: could not install$$missing: the browser tests will be skipped"; \
+	  else echo "warning: no apt-get here: the browser tests (chromium) will be skipped"; fi; \
+	fi
+
+# --- the whole path: stroke capture -> catalogue -> models -> poses in mesh clutter -> errors
+# Jobs: plausible/jobs/catalogue_to_models.py, plausible/jobs/synth_meshes.py. The capture set's
+# obj_ids must be the clutter set's (the defaults below are), else MAPPING='{"<annotation_id>": obj_id}' file.
+PIPE_DATA := data/pipeline
+PIPE_STROKE_KINDS := duck,mug,teddy,bunny,lego,cylinder,box
+PIPE_MESH_KINDS := duck,mug,teddy,bunny,lego,can,box
+PIPE_ANNOTATIONS ?= 14
+PIPE_SCENES ?= 3
+CAPTURE ?=
+MAPPING ?=
+PIPE_OUT = $(if $(filter out/run,$(OUT)),out/pipeline,$(OUT))
+PIPE_CAPTURE = $(or $(CAPTURE),$(PIPE_DATA)/strokes)
+PIPE_DATASET = $(or $(DATASET),$(PIPE_DATA)/meshes)
+
+.PHONY: mesh-dataset run-pipeline
+
+mesh-dataset: $(STAMP) ## generate mesh-clutter scenes (stacked, leaning, touching): DATASET=dir (default data/meshes) SCENES SEED ARGS
+	$(PLAUSIBLE) generate meshes --out $(or $(DATASET),data/meshes) --scenes $(SCENES) --seed $(SEED) $(ARGS)
+
+$(PIPE_DATA)/strokes/dataset_info.json: | $(STAMP)
+	$(PLAUSIBLE) generate strokes --out $(PIPE_DATA)/strokes --profile close --kinds $(PIPE_STROKE_KINDS) \
+	  --annotations $(PIPE_ANNOTATIONS) --seed $(SEED) --quiet
+
+$(PIPE_DATA)/meshes/dataset_info.json: | $(STAMP)
+	$(PLAUSIBLE) generate meshes --out $(PIPE_DATA)/meshes --kinds $(PIPE_MESH_KINDS) --scenes $(PIPE_SCENES) \
+	  --seed $$(( $(SEED) + 1 )) --quiet
+
+run-pipeline: $(STAMP) ## catalogue from CAPTURE=strokes_dataset, its meshes as models, poses in DATASET=clutter_dataset with them and with the true ones, errors: OUT (default out/pipeline) MAPPING WORKERS ARGS
+	@if [ -z "$(CAPTURE)" ]; then $(MAKE) --no-print-directory $(PIPE_DATA)/strokes/dataset_info.json; fi
+	@if [ -z "$(DATASET)" ]; then $(MAKE) --no-print-directory $(PIPE_DATA)/meshes/dataset_info.json; fi
+	$(PLAUSIBLE) catalogue --dataset $(PIPE_CAPTURE) --out $(PIPE_OUT) --seed $(SEED) --workers $(or $(WORKERS),2) \
+	  --no-recordings || [ $$? -eq 3 ]
+	$(PLAUSIBLE) catalogue-to-models $(PIPE_OUT) $(PIPE_OUT)/models $(if $(MAPPING),--mapping $(MAPPING))
+	$(PLAUSIBLE) estimate --dataset $(PIPE_DATASET) --out $(PIPE_OUT) --models $(PIPE_OUT)/models --split $(SPLIT) \
+	  --method $(METHOD) --seed $(SEED) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS) || [ $$? -eq 3 ]
+	$(PLAUSIBLE) estimate --dataset $(PIPE_DATASET) --out $(PIPE_OUT)/true_models --split $(SPLIT) \
+	  --method $(METHOD) --seed $(SEED) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS) || [ $$? -eq 3 ]
+	@echo "== catalogue meshes ($(PIPE_OUT)), scored against the true meshes"
+	$(MAKE) --no-print-directory eval DATASET=$(PIPE_DATASET) OUT=$(PIPE_OUT)
+	@echo "== true meshes ($(PIPE_OUT)/true_models)"
+	$(MAKE) --no-print-directory eval DATASET=$(PIPE_DATASET) OUT=$(PIPE_OUT)/true_models
+	$(PY) -m plausible.jobs.pipeline_gap $(PIPE_OUT) --dataset $(PIPE_DATASET) --method $(METHOD) --split $(SPLIT)

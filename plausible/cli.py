@@ -5,8 +5,11 @@
     plausible report --dataset DIR --out DIR          # Table I and plots for every method in OUT/<method>/
     plausible catalogue --dataset DIR --out DIR       # stroke annotations -> object meshes
     plausible evaluate-catalogue --dataset DIR --out DIR
+    plausible annotate --dataset DIR [--port 8765]    # draw stroke annotations in a local web page
+    plausible catalogue-to-models CATALOGUE_OUT OUT_MODELS   # the catalogue as a models/ folder
     plausible generate cuboids --out DIR              # synthetic BOP datasets
     plausible generate strokes --out DIR
+    plausible generate meshes --out DIR
 
 ``plausible COMMAND --help`` lists a command's options; ``python -m plausible`` is the same.
 """
@@ -27,8 +30,14 @@ COMMANDS = {
     "report": ("plausible.jobs.report", "Table I beside the paper's, with plots, for every method of a comparison"),
     "catalogue": ("plausible.jobs.build_catalogue", "build the object catalogue from stroke annotations"),
     "evaluate-catalogue": ("plausible.jobs.eval_catalogue", "score a catalogue against the dataset's true meshes"),
+    "annotate": ("plausible.jobs.annotate.launcher", "serve the stroke-drawing page to annotate a dataset's objects"),
+    "catalogue-to-models": (
+        "plausible.jobs.catalogue_to_models",
+        "write a catalogue's meshes as a BOP models/ folder (model frames, symmetries, physics)",
+    ),
     "generate cuboids": ("plausible.jobs.synth_cuboids", "generate box scenes in the paper's Table I categories"),
     "generate strokes": ("plausible.jobs.synth_strokes", "generate stroke-annotated scenes of varied objects"),
+    "generate meshes": ("plausible.jobs.synth_meshes", "generate cluttered scenes of meshes (stacked, leaning)"),
 }
 
 

@@ -32,7 +32,8 @@ def _fixed_size(column: pa.ChunkedArray, size: int) -> pa.Array:
 
 
 def read_estimates(out_dir: str | os.PathLike, ok_only: bool = False) -> pa.Table:
-    """Every estimates row of a pose-estimation run's ``OUT/estimates/``, sorted by scene and image.
+    """Every committed estimates row of a pose-estimation run's ``OUT/estimates/`` (the files its
+    ``manifest.jsonl`` names), sorted by scene and image.
 
     Parameters
     ----------
@@ -51,11 +52,10 @@ def read_estimates(out_dir: str | os.PathLike, ok_only: bool = False) -> pa.Tabl
     FileNotFoundError
         When ``OUT/estimates/`` holds no estimates.
     """
-    folder = Path(out_dir) / "estimates"
-    files = sorted(folder.glob("*.parquet")) if folder.is_dir() else []
-    if not files:
+    table = results_io.estimates_table(out_dir)
+    if table.num_rows == 0:
+        folder = Path(out_dir) / "estimates"
         raise FileNotFoundError(f"{folder}: no estimates (run `plausible estimate --out {out_dir}` first)")
-    table = pa.Table.from_pylist([r for f in files for r in results_io.load_estimates(f)], schema=S.ESTIMATES_SCHEMA)
     if ok_only:
         table = table.filter(pc.equal(table.column(S.STATUS), S.STATUS_OK))
     for name, size in S.LIST_LENGTHS.items():

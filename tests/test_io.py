@@ -5,6 +5,7 @@ import pyarrow as pa
 import pytest
 
 from plausible.datasets import results_io
+from plausible.datasets.output_store import OutputStore
 from plausible.io import read_estimates
 from plausible.schemas import estimates as S
 
@@ -48,9 +49,19 @@ def _row(scene, im, status="ok", **kw):
     return {**base, **kw}
 
 
+HEADER = {"method": "pipf", "seed": 0, "config_digest": "x", "dataset": "d", "split": "test"}
+
+
+def _commit(out, *images):
+    """Commit each ``(scene, im, status)`` image as its own batch, as the job does."""
+    with OutputStore(out, HEADER) as store:
+        for scene, im, status in images:
+            store.add((scene, im), status, [_row(scene, im, status)], [])
+            store.commit()
+
+
 def test_read_estimates_gives_fixed_size_rotations_and_keeps_error_rows(tmp_path):
-    results_io.save_estimates(results_io.estimates_path(tmp_path, 2, 0), [_row(2, 0)])
-    results_io.save_estimates(results_io.estimates_path(tmp_path, 1, 0), [_row(1, 0, "error")])
+    _commit(tmp_path, (2, 0, "ok"), (1, 0, "error"))
     t = read_estimates(tmp_path)
     assert t.num_rows == 2 and t.column(S.SCENE_ID).to_pylist() == [1, 2]
     assert t.schema.field(S.R_M2C).type == pa.list_(pa.float64(), 9)
@@ -60,6 +71,13 @@ def test_read_estimates_gives_fixed_size_rotations_and_keeps_error_rows(tmp_path
     assert ok.num_rows == 1 and ok.column(S.T_M2C_MM)[0].as_py() == [1.0, 2.0, 3.0]
     R = np.asarray(ok.column(S.R_M2C).combine_chunks().flatten()).reshape(-1, 3, 3)
     assert np.allclose(R[0], np.eye(3))
+
+
+def test_read_estimates_reads_only_committed_files(tmp_path):
+    _commit(tmp_path, (1, 0, "ok"))
+    # a file written by a job killed before its manifest line: not part of the run
+    results_io.save_estimates(tmp_path / "estimates" / "part-dead-000000.parquet", [_row(9, 0)])
+    assert read_estimates(tmp_path).column(S.SCENE_ID).to_pylist() == [1]
 
 
 def test_read_estimates_names_the_missing_folder(tmp_path):

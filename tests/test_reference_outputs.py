@@ -6,7 +6,11 @@ package and have not changed since. The pose estimates were re-recorded when the
 projection and the likelihood render changed on purpose (analytic drop and topple, restored world
 state, ray-cast boxes); the stroke generator's and the catalogue's when pybullet bodies whose
 centre of mass is off their model origin were placed by their origin instead of their centre of
-mass (a fix: their meshes settled up to the offset into the table). ``python tests/test_reference_outputs.py --record``
+mass (a fix: their meshes settled up to the offset into the table). Both were re-recorded again
+when the estimator learnt contact-rich clutter (planar-patch placements, the robust pixel model,
+only what stands over the table taken for objects) and the catalogue its flat-faced prior (a box
+seen from one side is closed as a box); the generators' own outputs (the ``tabletop`` and
+``close`` profiles) did not change. ``python tests/test_reference_outputs.py --record``
 rewrites the whole file.
 """
 
@@ -42,7 +46,7 @@ def compute_outputs(tmp: Path) -> dict:
     out: dict = {"cuboids": {}, "estimates": {}, "strokes": {}, "catalogue": {}}
     root = generate(
         tmp / "cuboids",
-        GeneratorConfig(scenes_per_category=1, categories=("touching", "clutter"), seed=0),
+        GeneratorConfig(scenes_per_category=1, categories=("touching", "clutter"), seed=0, profile="tabletop"),
         progress=False,
     )
     for sdir in sorted((root / "test").iterdir()):
@@ -59,9 +63,8 @@ def compute_outputs(tmp: Path) -> dict:
         from plausible.datasets import results_io
 
         rows = []
-        for p in sorted((tmp / method / "estimates").glob("*.parquet")):
-            for r in results_io.load_estimates(p):
-                rows.append([r["scene_id"], r["im_id"], r["obj_id"], *r["R_m2c"], *r["t_m2c_mm"], r["loglik"]])
+        for r in results_io.load_all_estimates(tmp / method):  # sorted by scene and image
+            rows.append([r["scene_id"], r["im_id"], r["obj_id"], *r["R_m2c"], *r["t_m2c_mm"], r["loglik"]])
         out["estimates"][method] = rows
     sroot = generate_strokes(
         tmp / "strokes",

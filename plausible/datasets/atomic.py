@@ -31,12 +31,23 @@ def _permit(path: Path, directory: bool = False) -> None:
     os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
 
 
+def _fsync(path: Path) -> None:
+    """Flush a file's (or a folder's entries') data to the disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+def atomic_path(path: str | os.PathLike, fsync: bool = False) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success rename it onto ``path``.
 
     On an exception the temporary file is removed and ``path`` is untouched, so a reader
     never sees a half-written file. The file gets the permissions the umask gives new files.
+    With ``fsync`` the file's data reach the disk before the rename, and the rename before
+    this returns (for files a later commit record points to).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -46,7 +57,11 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     try:
         yield tmp_path
         _permit(tmp_path)
+        if fsync:
+            _fsync(tmp_path)
         os.replace(tmp_path, path)
+        if fsync:
+            _fsync(path.parent)
     finally:
         if tmp_path.exists():
             tmp_path.unlink()

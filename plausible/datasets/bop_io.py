@@ -71,25 +71,70 @@ class CameraRecord:
 
 
 def load_scene_camera(path: str | os.PathLike) -> dict[int, CameraRecord]:
-    """Read ``scene_camera.json``: ``{im_id: CameraRecord}``."""
+    """Read ``scene_camera.json``: ``{im_id: CameraRecord}``; a bad entry fails the whole file
+    (see :func:`load_scene_camera_entries` to fail only its image)."""
+    out = {}
+    for im_id, rec in load_scene_camera_entries(path).items():
+        if isinstance(rec, DatasetError):
+            raise rec
+        out[im_id] = rec
+    return out
+
+
+def load_scene_camera_entries(path: str | os.PathLike) -> dict[int, CameraRecord | DatasetError]:
+    """Read ``scene_camera.json`` entry by entry: ``{im_id: CameraRecord}``, a bad entry's value
+    the :class:`DatasetError` saying what is wrong with it (so that it fails its image only)."""
     path = Path(path)
     raw = _read_json(path)
     if not isinstance(raw, dict):
         raise DatasetError(f"{path}: expected an object keyed by image id")
-    out = {}
+    out: dict[int, CameraRecord | DatasetError] = {}
     for key, rec in raw.items():
-        if not isinstance(rec, dict) or "cam_K" not in rec:
-            raise DatasetError(f"{path}: image {key} has no cam_K")
-        K = _floats(path, f"image {key} cam_K", rec["cam_K"], 9).reshape(3, 3)
-        scale = float(rec.get("depth_scale", 1.0))
-        if not scale > 0:
-            raise DatasetError(f"{path}: image {key} depth_scale must be positive")
-        R = t = None
-        if "cam_R_w2c" in rec and "cam_t_w2c" in rec:
-            R = _floats(path, f"image {key} cam_R_w2c", rec["cam_R_w2c"], 9).reshape(3, 3)
-            t = _floats(path, f"image {key} cam_t_w2c", rec["cam_t_w2c"], 3) / MM_PER_M
-        out[int(key)] = CameraRecord(K, scale, R, t)
+        try:
+            im_id = int(key)
+        except ValueError as e:
+            raise DatasetError(f"{path}: image id {key!r} is not an integer") from e
+        try:
+            out[im_id] = _camera_record(path, key, rec)
+        except DatasetError as e:
+            out[im_id] = e
     return out
+
+
+def _camera_record(path: Path, key: str, rec) -> CameraRecord:
+    """One ``scene_camera.json`` entry, checked: K finite with positive focal lengths."""
+    if not isinstance(rec, dict) or "cam_K" not in rec:
+        raise DatasetError(f"{path}: image {key} has no cam_K")
+    K = _floats(path, f"image {key} cam_K", rec["cam_K"], 9).reshape(3, 3)
+    if not (K[0, 0] > 0 and K[1, 1] > 0):
+        raise DatasetError(
+            f"{path}: image {key} cam_K has fx = {K[0, 0]:g}, fy = {K[1, 1]:g}: focal lengths must be positive"
+        )
+    if not np.allclose(K[2], [0.0, 0.0, 1.0]):
+        raise DatasetError(f"{path}: image {key} cam_K's last row must be 0 0 1, got {K[2].tolist()}")
+    try:
+        scale = float(rec.get("depth_scale", 1.0))
+    except (TypeError, ValueError) as e:
+        raise DatasetError(f"{path}: image {key} depth_scale is not a number") from e
+    if not (np.isfinite(scale) and scale > 0):
+        raise DatasetError(f"{path}: image {key} depth_scale must be positive")
+    R = t = None
+    if "cam_R_w2c" in rec and "cam_t_w2c" in rec:
+        R = _floats(path, f"image {key} cam_R_w2c", rec["cam_R_w2c"], 9).reshape(3, 3)
+        t = _floats(path, f"image {key} cam_t_w2c", rec["cam_t_w2c"], 3) / MM_PER_M
+    return CameraRecord(K, scale, R, t)
+
+
+def check_image_size(depth_path: Path, camera_path: Path, im_id: int, K: np.ndarray, width: int, height: int) -> None:
+    """Refuse a depth image whose size cannot be the one ``cam_K`` was calibrated for: its
+    principal point far from the image centre (outside the middle half), as when the depth is
+    of another resolution (320x240 depth, 640x480 ``cam_K``)."""
+    cx, cy = float(K[0, 2]), float(K[1, 2])
+    if not (0.25 * width <= cx <= 0.75 * width and 0.25 * height <= cy <= 0.75 * height):
+        raise DatasetError(
+            f"{depth_path}: depth is {width}x{height} px but {camera_path} image {im_id} has cam_K's principal "
+            f"point at ({cx:g}, {cy:g}), far from its centre: cam_K is for another image size"
+        )
 
 
 def save_scene_camera(path: str | os.PathLike, cameras: dict[int, CameraRecord]) -> None:
@@ -276,8 +321,12 @@ def gt_info_entry(
 
 
 # --------------------------------------------------------------------------- targets
+MAX_INST_COUNT = 20  # instances of one object in one image: more is taken as a bad entry
+
+
 def load_targets(path: str | os.PathLike) -> list[dict]:
-    """Read ``test_targets_bop19.json``: a list of ``{scene_id, im_id, obj_id, inst_count}``."""
+    """Read ``test_targets_bop19.json``: a list of ``{scene_id, im_id, obj_id, inst_count}``
+    (``inst_count`` unchecked here: :func:`check_inst_count` fails only its image)."""
     path = Path(path)
     raw = _read_json(path)
     if not isinstance(raw, list):
@@ -289,6 +338,16 @@ def load_targets(path: str | os.PathLike) -> list[dict]:
         except (KeyError, TypeError, ValueError) as e:
             raise DatasetError(f"{path}: target {i} lacks or has a bad {e}") from e
     return out
+
+
+def check_inst_count(path: str | os.PathLike, target: dict) -> None:
+    """Refuse an ``inst_count`` that is not a positive integer up to ``MAX_INST_COUNT``."""
+    n = target["inst_count"]
+    if not 1 <= n <= MAX_INST_COUNT:
+        raise DatasetError(
+            f"{path}: scene {target['scene_id']} image {target['im_id']} obj_id {target['obj_id']}: "
+            f"inst_count {n} must be a positive integer of at most {MAX_INST_COUNT}"
+        )
 
 
 def save_targets(path: str | os.PathLike, targets: list[dict]) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from functools import cached_property
 from pathlib import Path
@@ -28,6 +29,27 @@ def _mesh_is_box(mesh) -> bool:
     except Exception:
         return False
     return box_volume > 0 and abs(hull_volume - box_volume) < 1e-3 * box_volume
+
+
+def _mesh_cylinder_axis(mesh) -> int:
+    """The model axis of a mesh that is a solid cylinder centred on its origin (its convex hull
+    within 3 % of the cylinder's volume and its bounding box centred), else -1."""
+    lo, hi = mesh.bounds
+    extents = hi - lo
+    if np.any(extents <= 0) or np.linalg.norm((lo + hi) / 2) > 1e-3 * np.linalg.norm(extents):
+        return -1
+    try:
+        hull_volume = float(mesh.convex_hull.volume)
+    except Exception:
+        return -1
+    for axis in range(3):
+        p, q = [k for k in range(3) if k != axis]
+        if abs(extents[p] - extents[q]) > 0.01 * extents[p]:
+            continue
+        r = (extents[p] + extents[q]) / 4
+        if abs(hull_volume - np.pi * r * r * extents[axis]) < 0.03 * hull_volume and not _mesh_is_box(mesh):
+            return axis
+    return -1
 
 
 class Dataset:
@@ -81,6 +103,11 @@ class Dataset:
     def targets(self, key: ImageKey) -> list[tuple[int, int]]:
         """``[(obj_id, inst_count)]`` of an image: from the targets file, else from its ground truth."""
         if self._targets_by_image:
+            path = self.root / "test_targets_bop19.json"
+            for obj_id, n in self._targets_by_image.get(key, []):
+                bop_io.check_inst_count(
+                    path, {"scene_id": key.scene_id, "im_id": key.im_id, "obj_id": obj_id, "inst_count": n}
+                )
             return list(self._targets_by_image.get(key, []))
         counts: dict[int, int] = {}
         for g in self._scene_gt(key.scene_id).get(key.im_id, []):
@@ -103,13 +130,17 @@ class Dataset:
         instead of being an error (stroke annotations say which objects to take).
         """
         sdir = self.scene_dir(key.scene_id)
-        cams = bop_io.load_scene_camera(sdir / "scene_camera.json")
+        cam_path = sdir / "scene_camera.json"
+        cams = bop_io.load_scene_camera_entries(cam_path)  # a bad entry fails its image only
         if key.im_id not in cams:
-            raise DatasetError(f"{sdir / 'scene_camera.json'}: no camera for image {key.im_id}")
+            raise DatasetError(f"{cam_path}: no camera for image {key.im_id}")
         cam = cams[key.im_id]
+        if isinstance(cam, DatasetError):
+            raise cam
         depth_path = sdir / "depth" / f"{key.im_id:06d}.png"
         depth_m = bop_io.load_depth(depth_path, cam.depth_scale)
         h, w = depth_m.shape
+        bop_io.check_image_size(depth_path, cam_path, key.im_id, cam.K, w, h)
         if np.count_nonzero(depth_m) < MIN_VALID_DEPTH_FRACTION * depth_m.size:
             raise DatasetError(f"{depth_path}: fewer than {MIN_VALID_DEPTH_FRACTION:.0%} of pixels have depth")
         intr = camera.Intrinsics.from_K(cam.K, w, h)
@@ -138,13 +169,59 @@ class Dataset:
         """An object's mesh (m), physics and symmetries."""
         return load_object_model(self.root, obj_id, self.models_info, self.models_physics)
 
+    def load_shape_model(self, obj_id: int) -> ObjectModel:
+        """The model in its shape's own frame when it is a box or a cylinder whose axes are not
+        the model frame's (:func:`in_shape_frame`): what the estimator works with."""
+        return in_shape_frame(self.load_model(obj_id))
+
+
+def in_shape_frame(model: ObjectModel) -> ObjectModel:
+    """``model`` with its vertices in the frame of its oriented bounding box when that makes it a
+    box or a cylinder it is not in its own frame (a box model whose frame is turned against its
+    sides, or off its centre); ``T_model_shape`` says where that frame is. Other models, and boxes
+    and cylinders already aligned, are returned unchanged."""
+    import trimesh
+
+    if model.is_box or model.cylinder_axis >= 0:
+        return model
+    mesh = trimesh.Trimesh(model.vertices, model.faces, process=False)
+    try:
+        obb = mesh.bounding_box_oriented.primitive
+    except Exception:
+        return model
+    T_model_shape = np.asarray(obb.transform, dtype=np.float64)
+    T_shape_model = invert_transform(T_model_shape)
+    vertices = model.vertices @ T_shape_model[:3, :3].T + T_shape_model[:3, 3]
+    shape_mesh = trimesh.Trimesh(vertices, model.faces, process=False)
+    is_box, axis = _mesh_is_box(shape_mesh), _mesh_cylinder_axis(shape_mesh)
+    if not is_box and axis < 0:
+        return model
+    syms = tuple(T_shape_model @ S @ T_model_shape for S in model.symmetries)
+    return dataclasses.replace(
+        model,
+        vertices=vertices,
+        size=np.asarray(shape_mesh.bounds[1] - shape_mesh.bounds[0], dtype=np.float64),
+        is_box=is_box,
+        cylinder_axis=axis,
+        symmetries=syms,
+        T_model_shape=T_model_shape,
+    )
+
 
 def load_object_model(root: Path, obj_id: int, models_info: dict, models_physics: dict) -> ObjectModel:
     """Build an :class:`ObjectModel` from a dataset's model files, applying FORMATS.md defaults."""
     info_path = Path(root) / "models" / "models_info.json"
+    return model_from_files(bop_io.model_path(root, obj_id), info_path, obj_id, models_info, models_physics)
+
+
+def model_from_files(
+    mesh_path: Path, info_path: Path, obj_id: int, models_info: dict, models_physics: dict
+) -> ObjectModel:
+    """An :class:`ObjectModel` (m) from a model's mesh file (mm) and its ``models_info.json`` and
+    ``models_physics.json`` entries, with FORMATS.md's defaults; boxes and cylinders recognised."""
     if obj_id not in models_info:
         raise DatasetError(f"{info_path}: unknown obj_id {obj_id}")
-    mesh = bop_io.load_mesh(bop_io.model_path(root, obj_id))
+    mesh = bop_io.load_mesh(mesh_path)
     info = models_info[obj_id]
     phys = models_physics.get(obj_id, {})
     size = mesh.bounds[1] - mesh.bounds[0]
@@ -166,6 +243,7 @@ def load_object_model(root: Path, obj_id: int, models_info: dict, models_physics
         size=np.asarray(size, dtype=np.float64),
         diameter=diameter,
         is_box=_mesh_is_box(mesh),
+        cylinder_axis=_mesh_cylinder_axis(mesh),
         mass_kg=mass,
         friction=float(phys.get("friction", DEFAULT_FRICTION)),
         restitution=float(phys.get("restitution", DEFAULT_RESTITUTION)),

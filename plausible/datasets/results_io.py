@@ -1,79 +1,80 @@
-"""Result files of the pose-estimation job: per-image estimates Parquet and the BOP results CSV.
+"""Result files of the pose-estimation job: the estimates and traces Parquet datasets and the BOP CSV.
 
-Each reader is paired with its writer. On disk translations are mm (BOP); rows are plain
-dicts keyed by the field names of :mod:`plausible.schemas.estimates`.
+The job writes the Parquet files through :mod:`plausible.datasets.output_store` (many images
+per file, committed by its manifest); the readers here read the committed files only. On disk
+translations are mm (BOP); rows are plain dicts keyed by the field names of
+:mod:`plausible.schemas.estimates`.
 """
 
 from __future__ import annotations
 
 import csv
-import io
 import os
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute  # noqa: F401  (pa.compute)
 import pyarrow.parquet as pq
 
 from plausible.datasets import atomic
+from plausible.datasets.output_store import committed_parts
+from plausible.datasets.output_store import estimates_table as _estimates_table
 from plausible.schemas import estimates as S
 
 
-def estimates_path(out_dir: str | os.PathLike, scene_id: int, im_id: int) -> Path:
-    """``OUT/estimates/<scene_id:06d>_<im_id:06d>.parquet``."""
-    return Path(out_dir) / "estimates" / f"{scene_id:06d}_{im_id:06d}.parquet"
-
-
 def save_estimates(path: str | os.PathLike, rows: list[dict]) -> None:
-    """Write one image's rows as Parquet, validated against the schema, atomically."""
-    columns = {f.name: [r.get(f.name) for r in rows] for f in S.ESTIMATES_SCHEMA}
-    table = S.validate(
-        pa.table(
-            {f.name: pa.array(columns[f.name], type=f.type) for f in S.ESTIMATES_SCHEMA}, schema=S.ESTIMATES_SCHEMA
-        )
-    )
+    """Write estimates rows as one Parquet file, validated against the schema, atomically."""
     with atomic.atomic_path(path) as tmp:
-        pq.write_table(table, tmp)
+        pq.write_table(_estimates_table(rows), tmp)
 
 
 def load_estimates(path: str | os.PathLike) -> list[dict]:
-    """Read one image's rows (validated against the schema)."""
+    """Read one Parquet file's estimates rows (validated against the schema)."""
     table = S.validate(pq.read_table(path))
     return table.to_pylist()
 
 
+def _read_committed(
+    out_dir: str | os.PathLike, folder: str, schema: pa.Schema, columns: list[str] | None = None
+) -> pa.Table:
+    """The committed files of ``OUT/<folder>/`` as one table (``columns`` only, when given),
+    sorted (stably) by scene and image."""
+    import pyarrow.dataset as pds
+
+    files = [str(p) for p in committed_parts(out_dir, folder)]
+    if not files:
+        table = schema.empty_table()
+        return table.select(columns) if columns else table
+    table = pds.dataset(files, schema=schema, format="parquet").to_table(columns=columns)
+    return table.sort_by([(S.SCENE_ID, "ascending"), (S.IM_ID, "ascending")])
+
+
+def estimates_table(out_dir: str | os.PathLike) -> pa.Table:
+    """Every committed estimates row of a run's OUT (one manifest read, then its files), validated,
+    sorted by scene and image (each image's rows in their written order)."""
+    return S.validate(_read_committed(out_dir, "estimates", S.ESTIMATES_SCHEMA))
+
+
 def load_all_estimates(out_dir: str | os.PathLike) -> list[dict]:
-    """Rows of every ``OUT/estimates/*.parquet``, sorted by file name."""
-    rows = []
-    for p in sorted((Path(out_dir) / "estimates").glob("*.parquet")):
-        rows += load_estimates(p)
-    return rows
+    """The rows of :func:`estimates_table` as dicts."""
+    return estimates_table(out_dir).to_pylist()
 
 
-def traces_path(out_dir: str | os.PathLike, scene_id: int, im_id: int) -> Path:
-    """``OUT/traces/<scene_id:06d>_<im_id:06d>.parquet``."""
-    return Path(out_dir) / "traces" / f"{scene_id:06d}_{im_id:06d}.parquet"
+def estimates_by_image(out_dir: str | os.PathLike) -> dict[tuple[int, int], list[dict]]:
+    """``{(scene_id, im_id): rows}`` of a run's committed estimates."""
+    out: dict[tuple[int, int], list[dict]] = {}
+    for r in load_all_estimates(out_dir):
+        out.setdefault((r[S.SCENE_ID], r[S.IM_ID]), []).append(r)
+    return out
 
 
-def save_traces(path: str | os.PathLike, rows: list[dict]) -> None:
-    """Write one image's per-iteration rows (plausible.schemas.traces), atomically."""
+def load_all_traces(out_dir: str | os.PathLike) -> list[dict]:
+    """Every committed per-iteration row (plausible.schemas.traces), sorted by scene and image."""
     from plausible.schemas.traces import TRACES_SCHEMA
 
-    table = pa.table(
-        {f.name: pa.array([r[f.name] for r in rows], type=f.type) for f in TRACES_SCHEMA}, schema=TRACES_SCHEMA
-    )
-    with atomic.atomic_path(path) as tmp:
-        pq.write_table(table, tmp)
-
-
-def load_traces(path: str | os.PathLike) -> list[dict]:
-    """Read one image's per-iteration rows."""
-    from plausible.schemas.traces import TRACES_SCHEMA
-
-    table = pq.read_table(path)
-    if not table.schema.equals(TRACES_SCHEMA, check_metadata=False):
-        raise ValueError(f"{path}: schema {table.schema} is not the traces schema")
-    return table.to_pylist()
+    return _read_committed(out_dir, "traces", TRACES_SCHEMA).to_pylist()
 
 
 BOP_HEADER = ["scene_id", "im_id", "obj_id", "score", "R", "t", "time"]
@@ -108,26 +109,42 @@ def bop_csv_path(out_dir: str | os.PathLike, method: str, dataset: str, split: s
     return Path(out_dir) / "bop" / f"{method.lower()}_{bop_dataset_name(dataset)}-{bop_split_name(split)}.csv"
 
 
-def save_bop_csv(path: str | os.PathLike, rows: list[dict]) -> None:
+def save_bop_csv(path: str | os.PathLike, rows: Iterable[dict]) -> None:
     """Write the BOP results CSV of the ``ok`` rows, atomically (R: 9 numbers, t: 3 numbers in mm)."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(BOP_HEADER)
-    for r in rows:
-        if r[S.STATUS] != S.STATUS_OK:
-            continue
-        w.writerow(
-            [
-                r[S.SCENE_ID],
-                r[S.IM_ID],
-                r[S.OBJ_ID],
-                f"{r[S.SCORE]:.6f}",
-                " ".join(f"{v:.8f}" for v in r[S.R_M2C]),
-                " ".join(f"{v:.4f}" for v in r[S.T_M2C_MM]),
-                f"{r[S.TIME_S]:.3f}",
-            ]
-        )
-    atomic.write_text(path, buf.getvalue())
+    with atomic.atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(BOP_HEADER)
+        for r in rows:
+            if r[S.STATUS] != S.STATUS_OK:
+                continue
+            w.writerow(
+                [
+                    r[S.SCENE_ID],
+                    r[S.IM_ID],
+                    r[S.OBJ_ID],
+                    f"{r[S.SCORE]:.6f}",
+                    " ".join(f"{v:.8f}" for v in r[S.R_M2C]),
+                    " ".join(f"{v:.4f}" for v in r[S.T_M2C_MM]),
+                    f"{r[S.TIME_S]:.3f}",
+                ]
+            )
+
+
+CSV_COLUMNS = (S.SCENE_ID, S.IM_ID, S.STATUS, S.OBJ_ID, S.SCORE, S.R_M2C, S.T_M2C_MM, S.TIME_S)
+
+
+def rebuild_bop_csv(out_dir: str | os.PathLike, path: str | os.PathLike, batch_rows: int = 65536) -> int:
+    """Write the BOP CSV at ``path`` from the committed estimates of ``out_dir``, in one pass
+    of ``batch_rows`` rows at a time; returns the number of rows written."""
+    table = _read_committed(out_dir, "estimates", S.ESTIMATES_SCHEMA, list(CSV_COLUMNS))
+    table = table.filter(pa.compute.equal(table.column(S.STATUS), S.STATUS_OK))
+
+    def rows() -> Iterator[dict]:
+        for batch in table.to_batches(max_chunksize=batch_rows):
+            yield from batch.to_pylist()
+
+    save_bop_csv(path, rows())
+    return table.num_rows
 
 
 def load_bop_csv(path: str | os.PathLike) -> list[dict]:

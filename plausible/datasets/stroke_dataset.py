@@ -82,6 +82,19 @@ class StrokeDataset(Dataset):
             )
         return StrokeImage(key, rgb, record.depth_m, record.intrinsics, record.T_world_cam, record.plane_estimated)
 
+    def posed_views(self, scene_id: int) -> list[int]:
+        """The scene's image ids whose camera has a known pose (``cam_R_w2c``) and whose depth exists, sorted.
+
+        Raises
+        ------
+        DatasetError
+        """
+        sdir = self.scene_dir(scene_id)
+        cams = bop_io.load_scene_camera(sdir / "scene_camera.json")
+        return sorted(
+            i for i, c in cams.items() if c.T_cam_world is not None and (sdir / "depth" / f"{i:06d}.png").is_file()
+        )
+
     def kind_of(self, obj_id: int | None) -> str:
         """An object's kind for reports: its ``models_physics.json`` name, else ``obj_<id>``."""
         if obj_id is None:

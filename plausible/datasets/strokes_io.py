@@ -22,6 +22,8 @@ from plausible.datasets import atomic
 from plausible.datasets.bop_io import DatasetError
 
 STROKE_KINDS = ("geometric", "symmetry")
+MIN_GEOMETRIC_POINTS = 3  # an annotation's longest geometric stroke has at least this many points
+TOO_SHORT = "strokes_too_short"  # the problem code of an annotation whose geometric strokes are shorter
 _ID_RE = re.compile(r"^[A-Za-z0-9_.-]+$")  # annotation ids name output files
 
 
@@ -54,11 +56,19 @@ class Annotation:
 
 @dataclass(frozen=True)
 class AnnotationProblem:
-    """An annotation the reader could not accept; ``annotation_id`` is a stand-in when absent."""
+    """An annotation the reader could not accept; ``annotation_id`` is a stand-in when absent.
+    ``code``: ``bad_annotation`` (malformed) or ``strokes_too_short`` (no geometric stroke of
+    ``MIN_GEOMETRIC_POINTS`` points: a dot or a segment outlines nothing; the message starts
+    with the code)."""
 
     annotation_id: str
     message: str
     obj_id: int | None = None
+    code: str = "bad_annotation"
+
+
+class StrokeTooShort(ValueError):
+    """An annotation whose geometric strokes all have fewer than :data:`MIN_GEOMETRIC_POINTS` points."""
 
 
 @dataclass(frozen=True)
@@ -115,6 +125,12 @@ def _parse_annotation(where: str, raw) -> Annotation:
         if kind not in STROKE_KINDS:
             raise ValueError(f"{sw}.kind must be one of {list(STROKE_KINDS)}, got {kind!r}")
         out.append(Stroke(kind, _parse_points(sw, s.get("points"))))
+    lengths = [len(s.points_uv) for s in out if s.kind == "geometric"]
+    if lengths and max(lengths) < MIN_GEOMETRIC_POINTS:
+        raise StrokeTooShort(
+            f"{TOO_SHORT}: {where}'s geometric strokes have {', '.join(map(str, lengths))} point(s); "
+            f"one needs at least {MIN_GEOMETRIC_POINTS}"
+        )
     return Annotation(aid, tuple(out), obj_id)
 
 
@@ -176,7 +192,8 @@ def load_strokes(path: str | os.PathLike, strict: bool = False) -> StrokeFile:
                 aid = f"{scene_id:06d}_{im_id:06d}_bad{i:02d}"
             seen.add(aid)
             oid = a.get("obj_id") if isinstance(a, dict) and isinstance(a.get("obj_id"), int) else None
-            bad.append(AnnotationProblem(aid, f"{path}: {e}", oid))
+            code = TOO_SHORT if isinstance(e, StrokeTooShort) else "bad_annotation"
+            bad.append(AnnotationProblem(aid, f"{path}: {e}", oid, code))
     return StrokeFile(scene_id, im_id, tuple(good), tuple(bad))
 
 

@@ -17,6 +17,7 @@ Run ``plausible catalogue --dataset DIR --out DIR`` (``--help`` for options).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import sys
 import time
@@ -53,8 +54,6 @@ def exit_code(counts: dict) -> int:
 
 def paper_config() -> CatalogueConfig:
     """The paper's Algorithm 1 only: the strokes' plain hull, stroke-fitted planes, no footprint, no closure."""
-    import dataclasses
-
     c = CatalogueConfig()
     return dataclasses.replace(
         c,
@@ -71,7 +70,8 @@ def collect_items(dataset: StrokeDataset) -> tuple[list[dict], list[dict]]:
     Returns
     -------
     items : list of dict
-        One per annotation (``problem`` set when its stroke file entry is malformed).
+        One per annotation (``problem`` set when its stroke file entry is malformed, and
+        ``problem_code`` the failure code it gets: ``bad_annotation`` or ``strokes_too_short``).
     unreadable : list of dict
         One per stroke file that cannot be read at all (its id is ``<scene>_<im>``).
     """
@@ -92,9 +92,9 @@ def collect_items(dataset: StrokeDataset) -> tuple[list[dict], list[dict]]:
                 }
             )
             continue
-        entries = [(a.annotation_id, a.obj_id, a, None) for a in sf.annotations]
-        entries += [(p.annotation_id, p.obj_id, None, p.message) for p in sf.problems]
-        for index, (aid, obj_id, ann, problem) in enumerate(entries):
+        entries = [(a.annotation_id, a.obj_id, a, None, None) for a in sf.annotations]
+        entries += [(p.annotation_id, p.obj_id, None, p.message, p.code) for p in sf.problems]
+        for index, (aid, obj_id, ann, problem, code) in enumerate(entries):
             item = {
                 "annotation_id": aid,
                 "scene_id": sf.scene_id,
@@ -102,11 +102,13 @@ def collect_items(dataset: StrokeDataset) -> tuple[list[dict], list[dict]]:
                 "obj_id": obj_id,
                 "index": index,
                 "problem": problem,
+                "problem_code": code,
                 "strokes": [(s.kind, s.points_uv.tolist()) for s in ann.strokes] if ann else [],
             }
             if aid in seen:
                 item["annotation_id"] = f"{aid}__dup_{scene_id:06d}_{im_id:06d}_{index:02d}"
                 item["problem"] = f"{path}: annotation_id {aid!r} repeats one of {seen[aid]}"
+                item["problem_code"] = "bad_annotation"
             else:
                 seen[aid] = str(path)
             items.append(item)
@@ -285,6 +287,13 @@ def main(argv: list[str] | None = None, prog: str = "plausible catalogue") -> in
         help="the paper's Algorithm 1 only (plain stroke hull, planes as the strokes fit them, no "
         "support footprint, no closure)",
     )
+    ap.add_argument(
+        "--views",
+        type=int,
+        default=None,
+        help="fuse the depth of up to this many images of each scene with known poses (the annotated one first; "
+        "default: the configuration's fusion.views, 1 = the annotated image alone)",
+    )
     ap.add_argument("--no-recordings", action="store_true", help="no Rerun recordings")
     ap.add_argument("--limit", type=int, default=None, help="only the first N annotations")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -294,6 +303,10 @@ def main(argv: list[str] | None = None, prog: str = "plausible catalogue") -> in
     config = paper_config() if args.paper else CatalogueConfig()
     try:
         config = apply_config_file(config, args.config)
+        if args.views is not None:
+            if args.views < 1:
+                raise ConfigError(f"--views must be at least 1, not {args.views}")
+            config = dataclasses.replace(config, fusion=dataclasses.replace(config.fusion, views=args.views))
         summary = run(
             args.dataset,
             args.out,

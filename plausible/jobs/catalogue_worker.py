@@ -70,6 +70,7 @@ class CatalogueWorker:
         self.digest = self.cfg.digest()
         self.seed = int(seed)
         self._image = None  # (ImageKey, StrokeImage, cloud) of the last image
+        self._fused = None  # (fused points (f, 3) m or None, views) of the last image, once asked for
         self._kept: dict[str, dict] = {}  # annotation_id -> what the recording shows
         self.keep = bool(keep_for_recording)
 
@@ -78,7 +79,36 @@ class CatalogueWorker:
             im = self.dataset.load_stroke_image(key)
             im = support_plane.resolve_world_frame(im, seeding.image_rng(self.seed, key.scene_id, key.im_id))
             self._image = (key, im, im.organized_cloud())
+            self._fused = None
         return self._image[1], self._image[2]
+
+    def _fused_surface(self, key: ImageKey, im):
+        """The scene's surface fused from up to ``fusion.views`` images (the annotated one first), in the
+        annotated camera's frame: ``(points (f, 3) m or None, views used)``; None when only one view is there
+        (or the annotated image has no known pose)."""
+        fc = self.cfg.fusion
+        if fc.views <= 1 or im.plane_estimated or im.T_world_cam is None:
+            return None, 1
+        if self._fused is None:
+            from plausible.workers.fusion import fuse_views
+
+            others = [i for i in self.dataset.posed_views(key.scene_id) if i != key.im_id][: fc.views - 1]
+            records = [im] + [self.dataset.load_image(ImageKey(key.scene_id, i), require_targets=False) for i in others]
+            if len(records) < 2:
+                self._fused = (None, 1)
+            else:
+                surface = fuse_views(
+                    [r.depth_m for r in records],
+                    [r.intrinsics for r in records],
+                    [np.linalg.inv(r.T_world_cam) for r in records],
+                    im.T_world_cam,
+                    fc.voxel_m,
+                    fc.sdf_trunc_m,
+                    fc.max_depth_m,
+                    fc.min_height_m,
+                )
+                self._fused = (surface.points_cam, surface.views)
+        return self._fused
 
     def process(self, item: dict) -> dict:
         """Extract one annotation and write its PLYs; return its catalogue row (never raises).
@@ -90,17 +120,19 @@ class CatalogueWorker:
         t0 = time.perf_counter()
         aid = item["annotation_id"]
         if item.get("problem"):
-            return failure_row(item, "bad_annotation", item["problem"], self.digest, self.seed)
+            code = item.get("problem_code") or "bad_annotation"
+            return failure_row(item, code, item["problem"], self.digest, self.seed)
         key = ImageKey(item["scene_id"], item["im_id"])
         try:
             im, cloud = self._load(key)
+            fused_cam, n_views = self._fused_surface(key, im)
         except (DatasetError, ValueError) as e:
             return failure_row(item, "bad_image", str(e), self.digest, self.seed, time.perf_counter() - t0)
         strokes = [(k, np.asarray(p, np.float64).reshape(-1, 2)) for k, p in item["strokes"]]
         rng = seeding.annotation_rng(self.seed, key.scene_id, key.im_id, item.get("index", 0))
         n, d = im.support_plane_cam
         try:
-            ex = extract_object(strokes, cloud, im.intrinsics, n, d, self.cfg, rng)
+            ex = extract_object(strokes, cloud, im.intrinsics, n, d, self.cfg, rng, fused_cam=fused_cam)
         except ExtractionError as e:
             if self.keep:
                 self._kept[aid] = {"strokes_uv": strokes, "failure": f"{e.code}: {e}"}
@@ -147,6 +179,7 @@ class CatalogueWorker:
             ],
             S.N_PLANES_REJECTED: sum(k == "symmetry" for k, _ in strokes) - len(ex.planes),
             S.SUPPORT_PLANE: ex.support_plane[0].tolist() + [ex.support_plane[1] * mm],
+            S.VIEWS: n_views,
             S.WARNINGS: list(ex.warnings),
             S.WALL_TIME_S: time.perf_counter() - t0,
             S.CONFIG_DIGEST: self.digest,

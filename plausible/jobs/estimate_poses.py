@@ -2,35 +2,40 @@
 
     plausible estimate --dataset DATASET --out OUT [--workers N] [--method pipf]
 
-Writes, per image and atomically, ``OUT/estimates/<scene>_<im>.parquet`` and
-``OUT/recordings/<scene>_<im>.rrd``; keeps ``OUT/bop/<method>_<dataset>-<split>.csv`` up to
-date; writes ``OUT/run.json`` at the end. A rerun skips the images already estimated and
-retries those that failed. Set ``RAY_ADDRESS`` (or ``--ray-address``) to use a running Ray
-cluster instead of starting a local one.
+Writes ``OUT/estimates/`` (a Parquet dataset, many images per file), ``OUT/traces/``,
+``OUT/recordings/<scene>_<im>.rrd`` (``--recordings``), commits each batch of images in
+``OUT/manifest.jsonl`` (:mod:`plausible.datasets.output_store`), writes
+``OUT/bop/<method>_<dataset>-<split>.csv`` from the committed estimates and ``OUT/run.json`` at
+the end. A rerun of the same method, seed and configuration skips the images committed and
+retries those that failed; another run's OUT is refused. ``--ray-address`` (or a concrete
+``RAY_ADDRESS``) uses a running Ray cluster instead of starting a local one.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
-import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from plausible.datasets import atomic, results_io
+from plausible.datasets import atomic, output_store, results_io
 from plausible.datasets.bop_io import DatasetError
 from plausible.datasets.dataset import Dataset
-from plausible.jobs import estimation, recording
+from plausible.datasets.models_io import with_models
+from plausible.jobs import estimation, recording, session
 from plausible.jobs.config_file import apply_config_file
 from plausible.jobs.console import add_verbosity, configure
 from plausible.jobs.session import package_versions, start_ray
+from plausible.pipeline import seeding
 from plausible.pipeline.config_overrides import ConfigError
+from plausible.pipeline.pose import ambiguity
 from plausible.pipeline.pose.config import EstimatorConfig, FilterConfig
-from plausible.pipeline.poses import matrix_to_rpy, quat_to_matrix
+from plausible.pipeline.poses import matrix_to_pose7, matrix_to_rpy, pose7_to_matrix, quat_to_matrix
 from plausible.pipeline.types import ImageKey
 from plausible.schemas import estimates as S
 
@@ -109,9 +114,12 @@ def result_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list
     n_pixels = max(int(np.count_nonzero(job.context.observed_depth_m)), 1)
     score = float(np.exp(result.loglik / n_pixels))
     rows, seen = [], {}
-    for model, state, T in zip(job.models, result.states_world, result.T_cam_obj):
+    margins = np.full(len(job.models), np.nan) if result.margins is None else np.asarray(result.margins, float)
+    for model, state_shape, T_shape, margin in zip(job.models, result.states_world, result.T_cam_obj, margins):
         inst = seen.get(model.obj_id, 0)
         seen[model.obj_id] = inst + 1
+        T = model.T_shape_to_model(T_shape)  # the dataset's model frame, at the file boundary
+        state = matrix_to_pose7(model.T_shape_to_model(pose7_to_matrix(state_shape)))
         rpy = matrix_to_rpy(quat_to_matrix(state[3:7]))
         rows.append(
             {
@@ -138,6 +146,9 @@ def result_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list
                 S.PLANE_ESTIMATED: bool(job.record.plane_estimated),
                 S.PLANE_REFINED_DEG: None if job.record.plane_refined is None else job.record.plane_refined[0],
                 S.PLANE_REFINED_MM: None if job.record.plane_refined is None else 1000 * job.record.plane_refined[1],
+                S.MARGIN: None if np.isnan(margin) else float(margin),
+                S.CONFIDENCE: None if np.isnan(margin) else float(ambiguity.confidence(margin)),
+                S.EXPLAINED_SHARE: None if np.isnan(result.explained_share) else float(result.explained_share),
             }
         )
     return rows
@@ -169,6 +180,137 @@ def trace_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list[
     return rows
 
 
+RECORD_ALL_UP_TO = 1000  # runs of at most this many images record every image by default ...
+DEFAULT_SAMPLE = 100  # ... larger ones this many, chosen by the seed
+FLUSH_IMAGES = 500  # estimates files hold up to this many images ...
+FLUSH_S = 60.0  # ... or what finished within this many seconds
+
+
+def validate_arguments(
+    workers: int | None,
+    in_flight: int | None,
+    limit: int | None,
+    recordings: str | None = None,
+    flush_images: int = FLUSH_IMAGES,
+    flush_s: float = FLUSH_S,
+) -> None:
+    """Refuse (ConfigError) arguments that would fail later: before any work is started."""
+    counts = (("--workers", workers), ("--in-flight", in_flight), ("--limit", limit), ("--flush-images", flush_images))
+    for name, value in counts:
+        if value is not None and value < 1:
+            raise ConfigError(f"{name} {value}: must be a positive integer")
+    if not flush_s > 0:
+        raise ConfigError(f"--flush-seconds {flush_s}: must be positive")
+    if recordings is not None:
+        parse_recordings(recordings)
+
+
+def parse_recordings(text: str) -> tuple[str, int]:
+    """``--recordings``: ``all``, ``failed`` (images whose estimate did not settle or converge),
+    ``sample:N`` (N images chosen by the seed) or ``none``; returns ``(mode, N)``."""
+    mode, _, n = text.partition(":")
+    if mode in ("all", "failed", "none") and not n:
+        return mode, 0
+    if mode == "sample" and n.isdigit() and int(n) > 0:
+        return mode, int(n)
+    raise ConfigError(f"--recordings {text}: choose all, failed, none or sample:N (N a positive integer)")
+
+
+def recording_selection(text: str | None, keys: list[ImageKey], seed: int) -> tuple[str, set]:
+    """The recording mode and, for ``sample:N``, the images it records (the same on a resume):
+    the default is ``all`` up to ``RECORD_ALL_UP_TO`` images, else ``sample:DEFAULT_SAMPLE``."""
+    if text is None:
+        text = "all" if len(keys) <= RECORD_ALL_UP_TO else f"sample:{DEFAULT_SAMPLE}"
+    mode, n = parse_recordings(text)
+    if mode != "sample":
+        return mode, set()
+
+    def rank(k: ImageKey) -> tuple:
+        return int(seeding.image_seed(seed, k.scene_id, k.im_id).generate_state(1)[0]), k.scene_id, k.im_id
+
+    ranked = sorted(keys, key=rank)
+    return mode, set(ranked[:n])
+
+
+def wants_recording(mode: str, sample: set, result: estimation.ImageResult) -> bool:
+    """Whether an ``ok`` result is recorded under the selection."""
+    if result.status != S.STATUS_OK or mode == "none":
+        return False
+    if mode == "failed":
+        return not (result.job.estimator.best_settled and result.job.estimator.converged)
+    return mode == "all" or result.key in sample
+
+
+class LocalRecorder:
+    """Recordings written in this process (the serial path)."""
+
+    def __init__(self, dataset: Dataset):
+        self.dataset = dataset
+
+    def record(self, path: Path, recording_id: str, result: estimation.ImageResult) -> None:
+        """Write the recording of ``result`` into ``path`` now."""
+        recording.write_image_recording(
+            path, recording_id, result.job, result, dataset_root=self.dataset.root, split=self.dataset.split
+        )
+
+    def flush(self) -> None:
+        """Nothing outstanding: every recording is written when asked for."""
+
+
+class RunTotals:
+    """What the summary needs of the finished images: counts and sums, not the images."""
+
+    def __init__(self, skipped: int):
+        self.counts = {"ok": 0, "error": 0, "skipped": skipped}
+        self.timing = {"physics_s": 0.0, "render_s": 0.0, "likelihood_s": 0.0, "driver_s": 0.0}
+        self.wall_s = self.work_s = 0.0
+        self.evaluations = 0
+
+    def add(self, result: estimation.ImageResult) -> None:
+        """Count one finished image."""
+        self.counts[result.status] += 1
+        if result.status != S.STATUS_OK:
+            log.warning("error %s: %s", result.key.name, result.reason)
+            return
+        for k in self.timing:
+            self.timing[k] += result.job.timings[k]
+        self.wall_s += result.wall_s
+        self.work_s += result.work_s
+        self.evaluations += result.job.estimator.n_evaluations
+
+
+def _store_header(config: EstimatorConfig, dataset: Dataset) -> dict:
+    return {
+        "method": config.method,
+        "seed": int(config.seed),
+        "config_digest": output_store.config_digest(config.to_dict()),
+        "dataset": dataset.name,
+        "split": dataset.split,
+    }
+
+
+def _start_workers(dataset, todo, config, serial, workers, in_flight, ray_address, on_iteration):
+    """``(results iterator, recorder, number of workers, closers)`` of the serial or the Ray path."""
+    if serial:
+        from plausible.workers.evaluator import ParticleEvaluator
+
+        evaluator = ParticleEvaluator(config.physics)
+        results = estimation.run_serial(dataset, todo, config, evaluator, on_iteration)
+        return results, LocalRecorder(dataset), 1, [evaluator.close]
+    import ray
+
+    start_ray(ray_address, workers)
+    from plausible.jobs import ray_driver
+    from plausible.workers.actors import EvaluatorActor
+
+    n_workers = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+    pool = ray_driver.ActorPool(lambda: EvaluatorActor.remote(config.physics), n_workers)
+    in_flight = in_flight or ray_driver.default_in_flight(config.filter.n_particles, n_workers)
+    driver = ray_driver.RayDriver(dataset, config, pool, in_flight)
+    recorder = ray_driver.RayRecorder(dataset, config, max_pending=in_flight)
+    return driver.run(todo, on_iteration), recorder, n_workers, [pool.close]
+
+
 def run(
     dataset_dir: str,
     out_dir: str,
@@ -180,121 +322,112 @@ def run(
     ray_address: str | None = None,
     limit: int | None = None,
     progress: bool = True,
+    recordings: str | None = None,
+    flush_images: int = FLUSH_IMAGES,
+    flush_s: float = FLUSH_S,
+    models_dir: str | None = None,
+    on_iteration: Callable | None = None,
 ) -> dict:
-    """Run the job; returns the summary that is also written to ``run.json``."""
+    """Run the job; returns the summary that is also written to ``run.json``.
+
+    ``on_iteration(job)`` is called on the driver after each iteration of each image.
+
+    ``models_dir``: a models folder (``plausible catalogue-to-models``) replacing the dataset's.
+
+    Raises ConfigError (bad arguments), DatasetError (bad dataset) or
+    :class:`plausible.datasets.output_store.OutputError` (OUT not usable) before any work.
+    """
     t_run = time.perf_counter()
+    validate_arguments(workers, in_flight, limit, recordings, flush_images, flush_s)
     out = Path(out_dir)
-    dataset = Dataset(dataset_dir, split)
-    keys = dataset.image_keys()
-    if limit is not None:
-        keys = keys[:limit]
-    rows_by_key: dict[ImageKey, list] = {}
-    todo = []
-    for key in keys:
-        path = results_io.estimates_path(out, key.scene_id, key.im_id)
-        if path.exists():
-            try:
-                rows = results_io.load_estimates(path)
-                if rows and rows[0][S.STATUS] == S.STATUS_OK:
-                    rows_by_key[key] = rows
-                    continue
-            except Exception:  # unreadable previous output: redo the image
-                pass
-        todo.append(key)
-    skipped = len(keys) - len(todo)
+    dataset = with_models(Dataset(dataset_dir, split), models_dir)
+    keys = dataset.image_keys()[:limit]
+    rec_mode, rec_sample = recording_selection(recordings, keys, config.seed)
     csv_path = results_io.bop_csv_path(out, config.method, dataset.name, split)
+    with output_store.OutputStore(out, _store_header(config, dataset), flush_images, flush_s) as store:
+        store.release_failed((k.scene_id, k.im_id) for k in keys)  # failed images are retried
+        done = store.committed()
+        todo = [k for k in keys if (k.scene_id, k.im_id) not in done]
+        if done and not csv_path.exists():
+            results_io.rebuild_bop_csv(out, csv_path)
+        totals = RunTotals(skipped=len(keys) - len(todo))
+        results, recorder, n_workers, closers = _start_workers(
+            dataset, todo, config, serial, workers, in_flight, ray_address, on_iteration
+        )
+        t_compute = time.perf_counter()  # the workers are up: from here on, images are estimated
+        try:
+            _consume(results, store, recorder, totals, config, dataset, (rec_mode, rec_sample), progress, len(todo))
+        finally:
+            for close in closers:
+                close()
+        results_io.rebuild_bop_csv(out, csv_path)
+        summary = _summary(dataset, config, n_workers, serial, totals, t_run, t_compute, csv_path.relative_to(out))
+        summary["recordings"] = rec_mode if rec_mode != "sample" else f"sample:{len(rec_sample)}"
+        atomic.write_json(out / "run.json", summary)
+    return summary
 
-    actors, closers = [], []  # closers: release the evaluator or the actors however the run ends
-    if serial:
-        from plausible.workers.evaluator import ParticleEvaluator
 
-        evaluator = ParticleEvaluator(config.physics)
-        results = estimation.run_serial(dataset, todo, config, evaluator)
-        closers.append(evaluator.close)
-        n_workers = 1
-    else:
-        import ray
+def _consume(results, store, recorder, totals, config, dataset, selection, progress, n_todo) -> None:
+    """Commit the results as they come: rows buffered, recordings written, batches committed."""
+    bar = None
+    if progress:
+        from tqdm import tqdm
 
-        start_ray(ray_address or os.environ.get("RAY_ADDRESS"), workers)
-        from plausible.workers.actors import EvaluatorActor
+        bar = tqdm(total=n_todo, desc=f"{config.method} {dataset.name}", unit="img", file=sys.stderr)
 
-        n_workers = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
-        actors = [EvaluatorActor.remote(config.physics) for _ in range(n_workers)]
-        ray.get([a.ping.remote() for a in actors])
-        closers.append(lambda: [ray.kill(a) for a in actors])
-        results = estimation.run_ray(dataset, todo, config, actors, in_flight or 2 * n_workers)
-    t_compute = time.perf_counter()  # the workers are up: from here on, images are estimated
+    def write_recordings() -> None:
+        recorder.flush()
+        output_store.crash_point("recording")
 
-    counts = {"ok": 0, "error": 0, "skipped": skipped}
-    timing = {"physics_s": 0.0, "render_s": 0.0, "likelihood_s": 0.0, "driver_s": 0.0}
-    image_times, work_times, evaluations = [], [], 0
-    try:
-        bar = None
-        if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=len(todo), desc=f"{config.method} {dataset.name}", unit="img", file=sys.stderr)
-        for result in results:
-            rows = result_rows(result, config)
-            results_io.save_estimates(results_io.estimates_path(out, result.key.scene_id, result.key.im_id), rows)
-            counts[result.status] += 1
-            if result.status == S.STATUS_OK:
-                rows_by_key[result.key] = rows
-                job = result.job
-                results_io.save_traces(
-                    results_io.traces_path(out, result.key.scene_id, result.key.im_id), trace_rows(result, config)
-                )
-                recording.write_image_recording(
-                    recording.recording_path(out, result.key.scene_id, result.key.im_id),
-                    f"{dataset.name}-{split}-{result.key.name}-{config.method}-seed{config.seed}",
-                    job,
-                    result,
-                    dataset_root=dataset.root,
-                    split=split,
-                )
-                for k in timing:
-                    timing[k] += job.timings[k]
-                image_times.append(result.wall_s)
-                work_times.append(result.work_s)
-                evaluations += job.estimator.n_evaluations
-            else:
-                rows_by_key.pop(result.key, None)
-                log.warning("error %s: %s", result.key.name, result.reason)
-            results_io.save_bop_csv(
-                csv_path, [r for k in sorted(rows_by_key, key=lambda k: (k.scene_id, k.im_id)) for r in rows_by_key[k]]
-            )
-            if bar:
-                bar.update(1)
-                bar.set_postfix(ok=counts["ok"], error=counts["error"])
+    for result in results:
+        key = result.key
+        ok = result.status == S.STATUS_OK
+        if wants_recording(*selection, result):
+            name = f"{dataset.name}-{dataset.split}-{key.name}-{config.method}-seed{config.seed}"
+            recorder.record(recording.recording_path(store.out, key.scene_id, key.im_id), name, result)
+        store.add(
+            (key.scene_id, key.im_id),
+            result.status,
+            result_rows(result, config),
+            trace_rows(result, config) if ok else [],
+        )
+        totals.add(result)
+        if store.due():
+            store.commit(before=write_recordings)
         if bar:
-            bar.close()
-    finally:
-        for close in closers:
-            close()
-    if not rows_by_key and not csv_path.exists():
-        results_io.save_bop_csv(csv_path, [])
+            bar.update(1)
+            bar.set_postfix(ok=totals.counts["ok"], error=totals.counts["error"])
+    store.commit(before=write_recordings)
+    if bar:
+        bar.close()
+
+
+def _summary(dataset, config, n_workers, serial, totals, t_run, t_compute, csv_rel) -> dict:
+    """The ``run.json`` of a finished run."""
     wall = time.perf_counter() - t_run
     compute = time.perf_counter() - t_compute
+    timing, n_ok, evaluations = totals.timing, totals.counts["ok"], totals.evaluations
     worker_s = timing["physics_s"] + timing["render_s"] + timing["likelihood_s"]
-    summary = {
-        "dataset": str(Path(dataset_dir).resolve()),
+    return {
+        "dataset": str(dataset.root.resolve()),
         "dataset_name": dataset.name,
-        "split": split,
+        "split": dataset.split,
         "method": config.method,
         "seed": config.seed,
+        "config_digest": output_store.config_digest(config.to_dict()),
         "workers": n_workers,
         "serial": serial,
         "config": config.to_dict(),
         "versions": package_versions(),
-        "counts": counts,
+        "counts": totals.counts,
         "timings": {
             "wall_s": wall,
             # latency: one image from start to estimate, waits for the others in flight included
-            "image_wall_s_mean": float(np.mean(image_times)) if image_times else None,
+            "image_wall_s_mean": totals.wall_s / n_ok if n_ok else None,
             # work: the seconds spent on one image (the BOP CSV's time)
-            "image_work_s_mean": float(np.mean(work_times)) if work_times else None,
+            "image_work_s_mean": totals.work_s / n_ok if n_ok else None,
             # throughput: images finished per second of the run, once the workers are up
-            "images_per_s": counts["ok"] / compute if compute > 0 and counts["ok"] else None,
+            "images_per_s": n_ok / compute if compute > 0 and n_ok else None,
             "evaluations": evaluations,
             "evaluations_per_s": evaluations / wall if wall > 0 and evaluations else None,
             "compute_wall_s": compute,  # from the workers being ready to the last result
@@ -304,13 +437,12 @@ def run(
         },
         "outputs": {
             "estimates": "estimates/",
-            "bop_csv": str(csv_path.relative_to(out)),
+            "bop_csv": str(csv_rel),
             "recordings": "recordings/",
             "traces": "traces/",
+            "manifest": output_store.MANIFEST,
         },
     }
-    atomic.write_json(out / "run.json", summary)
-    return summary
 
 
 def main(argv: list[str] | None = None, prog: str = "plausible estimate") -> int:
@@ -321,6 +453,7 @@ def main(argv: list[str] | None = None, prog: str = "plausible estimate") -> int
     ap.add_argument("--dataset", required=True, help="BOP-format dataset directory (FORMATS.md)")
     ap.add_argument("--out", required=True, help="output directory")
     ap.add_argument("--split", default="test", help="the dataset's split folder")
+    ap.add_argument("--models", default=None, help="a models folder used instead of the dataset's (a catalogue's)")
     ap.add_argument(
         "--method", default="pipf", choices=sorted(METHODS), help="; ".join(f"{k}: {v}" for k, v in METHODS.items())
     )
@@ -342,7 +475,22 @@ def main(argv: list[str] | None = None, prog: str = "plausible estimate") -> int
     )
     ap.add_argument("--limit", type=int, default=None, help="only the first N images")
     ap.add_argument("--serial", action="store_true", help="no Ray: the in-process reference path")
-    ap.add_argument("--ray-address", default=None, help="a running Ray cluster (default: $RAY_ADDRESS, else local)")
+    ap.add_argument(
+        "--ray-address",
+        default=None,
+        help="a running Ray cluster: host:6379, ray://host:10001, or 'auto' (the last one started on this "
+        "machine); default $RAY_ADDRESS when it names one, else a new local Ray",
+    )
+    ap.add_argument(
+        "--recordings",
+        default=None,
+        help=f"which images get a Rerun recording: all, failed (not settled or not converged), sample:N or "
+        f"none (default: all up to {RECORD_ALL_UP_TO} images, else sample:{DEFAULT_SAMPLE})",
+    )
+    ap.add_argument(
+        "--flush-images", type=int, default=FLUSH_IMAGES, help="commit the estimates every this many images ..."
+    )
+    ap.add_argument("--flush-seconds", type=float, default=FLUSH_S, help="... or every this many seconds")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_verbosity(ap)
     args = ap.parse_args(argv)
@@ -350,6 +498,7 @@ def main(argv: list[str] | None = None, prog: str = "plausible estimate") -> int
     try:
         base = apply_config_file(EstimatorConfig(), args.config)
         config = build_config(args.method, args.seed, args.particles, args.iterations, base)
+        ray_address = None if args.serial else session.resolve_address(args.ray_address)
         summary = run(
             args.dataset,
             args.out,
@@ -358,11 +507,15 @@ def main(argv: list[str] | None = None, prog: str = "plausible estimate") -> int
             workers=args.workers,
             in_flight=args.in_flight,
             serial=args.serial,
-            ray_address=args.ray_address,
+            ray_address=ray_address,
             limit=args.limit,
             progress=show_progress and not args.no_progress,
+            recordings=args.recordings,
+            flush_images=args.flush_images,
+            flush_s=args.flush_seconds,
+            models_dir=args.models,
         )
-    except (DatasetError, ConfigError) as e:
+    except (DatasetError, ConfigError, output_store.OutputError) as e:
         log.error("error: %s", e)
         return EXIT_USAGE
     c, t = summary["counts"], summary["timings"]

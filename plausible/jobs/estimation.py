@@ -1,4 +1,5 @@
-"""Per-image estimation state and the two drivers that run it: serial (reference) and Ray.
+"""Per-image estimation state and the serial (reference) driver; the Ray driver
+(:mod:`plausible.jobs.ray_driver`) runs the same steps.
 
 An image goes through :func:`prepare_image` (load, world frame, compared window, initial
 particles), then iterations of its :class:`plausible.pipeline.pose.particle_filter.ParticleFilter`, each
@@ -17,7 +18,8 @@ import numpy as np
 
 from plausible.datasets.bop_io import DatasetError
 from plausible.datasets.dataset import Dataset
-from plausible.pipeline import camera, seeding, support_plane
+from plausible.pipeline import camera, seeding, support_plane, symmetry, table_region
+from plausible.pipeline.pose import explanation, segments
 from plausible.pipeline.pose.config import EstimatorConfig
 from plausible.pipeline.pose.estimator import Estimator
 from plausible.pipeline.pose.icp import RegistrationEstimator
@@ -58,12 +60,15 @@ class ImageResult:
     states_world: np.ndarray | None = None  # (m, 7) estimate
     T_cam_obj: np.ndarray | None = None  # (m, 4, 4)
     loglik: float = float("nan")
+    margins: np.ndarray | None = None  # (m,) log-likelihood margin of each object's place (ambiguity)
+    explained_share: float = float("nan")  # share of the observed points on the table the estimate explains
     wall_s: float = 0.0  # latency: from starting the image to its result, waits for other images included
     work_s: float = 0.0  # the image's own work: worker seconds on its particles plus the driver's
 
 
 class ModelCache:
-    """Object models of a dataset, loaded once each."""
+    """Object models of a dataset, loaded once each, in their shapes' own frames
+    (:meth:`plausible.datasets.dataset.Dataset.load_shape_model`)."""
 
     def __init__(self, dataset: Dataset):
         self.dataset = dataset
@@ -72,7 +77,7 @@ class ModelCache:
     def get(self, obj_id: int) -> ObjectModel:
         """The model of ``obj_id`` (raises DatasetError naming the file when unknown)."""
         if obj_id not in self._models:
-            self._models[obj_id] = self.dataset.load_model(obj_id)
+            self._models[obj_id] = self.dataset.load_shape_model(obj_id)
         return self._models[obj_id]
 
 
@@ -126,9 +131,11 @@ def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, mode
         instance_models += [models.get(obj_id)] * int(count)
     if not instance_models:
         raise DatasetError(f"{dataset.scene_dir(key.scene_id)}: image {key.im_id} lists no objects")
-    points_cam = camera.valid_points(record.depth_m, record.intrinsics)
+    cloud_cam = camera.organized_cloud(record.depth_m, record.intrinsics)
+    valid = np.isfinite(cloud_cam[..., 2])
+    points_cam = cloud_cam[valid]
     points_world = transform_points(record.T_world_cam, points_cam)
-    above = points_world[:, 2] > config.filter.above_plane_m
+    above = table_region.on_table(points_world, config.filter.above_plane_m)
     if np.count_nonzero(above) < 20:
         raise DatasetError(
             f"{dataset.scene_dir(key.scene_id)}: image {key.im_id} shows nothing above the support plane"
@@ -150,10 +157,26 @@ def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, mode
     if config.method == "icp":
         estimator = RegistrationEstimator(pts, half, seed, record.T_world_cam[:3, 3])
     else:
-        estimator = ParticleFilter(config.filter, pts, half, seed, record.T_world_cam[:3, 3])
+        patches = observed_patches(record, valid, points_world, above) if config.filter.segment_prob > 0 else None
+        syms = [symmetry.object_symmetries(m) for m in instance_models]
+        estimator = ParticleFilter(config.filter, pts, half, seed, record.T_world_cam[:3, 3], patches, syms)
     job = ImageJob(key, record, instance_models, ctx, estimator, pts, t0)
     job.timings["driver_s"] += time.perf_counter() - t0
     return job
+
+
+def observed_patches(
+    record: ImageRecord, valid: np.ndarray, points_world: np.ndarray, on_table: np.ndarray
+) -> segments.FacePatches:
+    """The planar patches of what the image shows on the table (:mod:`plausible.pipeline.pose.segments`).
+
+    ``valid`` (h, w) bool marks the pixels with a reading, ``points_world`` (k, 3) their points in
+    that order and ``on_table`` (k,) bool the ones over the table."""
+    cloud_world = np.full(valid.shape + (3,), np.nan)
+    cloud_world[valid] = points_world
+    mask = np.zeros(valid.shape, bool)
+    mask[valid] = on_table
+    return segments.face_patches(cloud_world, mask, record.T_world_cam[:3, 3])
 
 
 def shard_bounds(n: int, n_shards: int) -> list[tuple[int, int]]:
@@ -182,6 +205,8 @@ def finish_image(job: ImageJob) -> ImageResult:
     """The estimate of a finished image: the most likely particle, in world and camera frames."""
     state, loglik = job.estimator.estimate()
     T_cam_obj = job.record.T_cam_world @ pose7_to_matrix(state)
+    shapes = [m.ray_shape if m.ray_shape is not None else m.half_extents for m in job.models]
+    share = explanation.explained_share(job.points_world, state, shapes)
     work_s = sum(job.timings[k] for k in ("physics_s", "render_s", "likelihood_s", "driver_s"))
     return ImageResult(
         job.key,
@@ -190,6 +215,8 @@ def finish_image(job: ImageJob) -> ImageResult:
         states_world=state,
         T_cam_obj=T_cam_obj,
         loglik=loglik,
+        margins=job.estimator.margins(),
+        explained_share=share,
         wall_s=time.perf_counter() - job.t_start,
         work_s=work_s,
     )
@@ -228,99 +255,3 @@ def run_serial(
             yield finish_image(job)
         except Exception as e:  # one bad image never stops the run
             yield error_result(key, e, t0)
-
-
-def run_ray(
-    dataset: Dataset,
-    keys: Iterable[ImageKey],
-    config: EstimatorConfig,
-    actors: list,
-    in_flight: int,
-    on_iteration: Callable | None = None,
-) -> Iterator[ImageResult]:
-    """The distributed path: each iteration's particles sharded across ``actors``.
-
-    Up to ``in_flight`` images are under way at once, so the actors stay busy while the
-    driver resamples. Each image's context is ``ray.put`` once; every shard of an iteration
-    is submitted before any is awaited; completed shards are gathered with one ``ray.get``.
-    """
-    import ray
-
-    models = ModelCache(dataset)
-    project = config.filter.project
-    keys = iter(keys)
-    active: dict[int, dict] = {}  # slot id -> {"job", "ctx_ref", "results", "missing"}
-    pending: dict = {}  # ObjectRef -> (slot id, shard index)
-    next_slot = 0
-    exhausted = False
-
-    def submit(slot: int) -> None:
-        st = active[slot]
-        particles, moves = _proposals(st["job"])
-        bounds = shard_bounds(len(particles), len(actors))
-        st["results"], st["missing"] = [None] * len(bounds), len(bounds)
-        for i, (a, b) in enumerate(bounds):
-            actor = actors[(slot + i) % len(actors)]
-            ref = actor.evaluate.remote(st["ctx_ref"], particles[a:b], project, shard_moves(moves, a, b))
-            pending[ref] = (slot, i)
-
-    while True:
-        while not exhausted and len(active) < in_flight:
-            key = next(keys, None)
-            if key is None:
-                exhausted = True
-                break
-            t0 = time.perf_counter()
-            try:
-                job = prepare_image(dataset, key, config, models)
-            except Exception as e:
-                yield error_result(key, e, t0)
-                continue
-            active[next_slot] = {"job": job, "ctx_ref": ray.put(job.context)}
-            submit(next_slot)
-            next_slot += 1
-        if not pending:
-            break
-        ray.wait(list(pending), num_returns=1)
-        ready, _ = ray.wait(list(pending), num_returns=len(pending), timeout=0)
-        outcomes = dict(zip(ready, _get_all(ray, ready)))
-        finished_slots = []
-        for ref in ready:
-            slot, i = pending.pop(ref)
-            st = active[slot]
-            st["results"][i] = outcomes[ref]
-            st["missing"] -= 1
-            if st["missing"] == 0:
-                finished_slots.append(slot)
-        for slot in finished_slots:
-            st = active[slot]
-            job = st["job"]
-            errors = [r for r in st["results"] if isinstance(r, Exception)]
-            try:
-                if errors:
-                    raise errors[0]
-                apply_results(job, ShardResult.concat(st["results"]))
-                if on_iteration:
-                    on_iteration(job)
-                if job.estimator.done:
-                    del active[slot]
-                    yield finish_image(job)
-                else:
-                    submit(slot)
-            except Exception as e:
-                active.pop(slot, None)
-                yield error_result(job.key, e, job.t_start)
-
-
-def _get_all(ray, refs: list) -> list:
-    """``ray.get`` of several refs at once; a failed task's exception is returned in its place."""
-    try:
-        return ray.get(refs)
-    except Exception:
-        out = []
-        for ref in refs:  # only on failure: find which ones raised
-            try:
-                out.append(ray.get(ref))
-            except Exception as e:
-                out.append(e)
-        return out

@@ -28,6 +28,7 @@ import numpy as np
 from plausible.datasets import atomic, bop_io, catalogue_io
 from plausible.datasets.bop_io import MM_PER_M, DatasetError
 from plausible.datasets.stroke_dataset import StrokeDataset
+from plausible.jobs import synth_shapes
 from plausible.pipeline.catalogue.extraction import SOURCE_NAMES, SOURCE_OBSERVED, SOURCE_REFLECTED
 from plausible.pipeline.catalogue.free_space import on_observed_surface
 from plausible.pipeline.evaluation import shape_similarity
@@ -41,6 +42,9 @@ METRICS = ("similarity", "fscore", "precision", "recall", "chamfer", "hausdorff"
 # true surface, and the farthest true point from the cloud among those the camera saw / did not.
 BREAKDOWN = tuple(f"from_{n}" for n in SOURCE_NAMES) + ("to_visible", "to_hidden")
 VISIBLE_TOLERANCE_MM = 6.0  # a true point within this of the measured depth at its pixel was seen
+# Camera-to-object distance bands (m; the last one open above) of the tables by distance.
+DISTANCE_BANDS_M = ((0.0, 0.7), (0.7, 1.0), (1.0, np.inf))
+BAND_NAMES = ("< 0.7 m", "0.7-1.0 m", "1.0-1.5 m")
 
 
 def hausdorff_breakdown(d_pred: np.ndarray, source: np.ndarray | None, d_true: np.ndarray, seen: np.ndarray) -> dict:
@@ -71,6 +75,29 @@ def hausdorff_breakdown(d_pred: np.ndarray, source: np.ndarray | None, d_true: n
     return out
 
 
+def _instances(dataset: StrokeDataset, gt_cache: dict, scene_id: int, im_id: int, obj_id: int) -> list:
+    """The ground-truth instances of ``obj_id`` in an image (raises DatasetError when there is none)."""
+    if scene_id not in gt_cache:
+        path = dataset.scene_dir(scene_id) / "scene_gt.json"
+        gt_cache[scene_id] = bop_io.load_scene_gt(path) if path.exists() else {}
+    insts = [g for g in gt_cache[scene_id].get(im_id, []) if g.obj_id == obj_id]
+    if not insts:
+        raise DatasetError(
+            f"{dataset.scene_dir(scene_id) / 'scene_gt.json'}: no instance of obj {obj_id} in image {im_id}"
+        )
+    return insts
+
+
+def distance_band(distance_m: float | None) -> str:
+    """The band of ``DISTANCE_BANDS_M`` a camera-to-object distance (m) falls in."""
+    if distance_m is None:
+        return "unknown"
+    for (lo, hi), name in zip(DISTANCE_BANDS_M, BAND_NAMES):
+        if lo <= distance_m < hi:
+            return name
+    return BAND_NAMES[-1] if distance_m >= DISTANCE_BANDS_M[-1][0] else BAND_NAMES[0]
+
+
 def evaluate_row(
     dataset: StrokeDataset,
     out_cat: Path,
@@ -83,14 +110,7 @@ def evaluate_row(
 ) -> dict:
     """Metrics of one ok row (raises DatasetError when its ground truth is missing)."""
     scene_id, im_id, obj_id = row[S.SCENE_ID], row[S.IM_ID], row[S.OBJ_ID]
-    if scene_id not in gt_cache:
-        path = dataset.scene_dir(scene_id) / "scene_gt.json"
-        gt_cache[scene_id] = bop_io.load_scene_gt(path) if path.exists() else {}
-    insts = [g for g in gt_cache[scene_id].get(im_id, []) if g.obj_id == obj_id]
-    if not insts:
-        raise DatasetError(
-            f"{dataset.scene_dir(scene_id) / 'scene_gt.json'}: no instance of obj {obj_id} in image {im_id}"
-        )
+    insts = _instances(dataset, gt_cache, scene_id, im_id, obj_id)
     centroid = np.asarray(row[S.CENTROID_MM]) / MM_PER_M
     g = min(insts, key=lambda g: float(np.linalg.norm(g.t_m2c_m - centroid)))
     model = dataset.load_model(obj_id)
@@ -106,6 +126,10 @@ def evaluate_row(
         "annotation_id": row[S.ANNOTATION_ID],
         "obj_id": obj_id,
         "kind": dataset.kind_of(obj_id),
+        "family": synth_shapes.family_of(dataset.kind_of(obj_id)),
+        "distance_m": float(np.linalg.norm(g.t_m2c_m)),
+        "band": distance_band(float(np.linalg.norm(g.t_m2c_m))),
+        "views": row.get(S.VIEWS) or 1,
         "diameter_mm": diam_mm,
         "n_points": len(cloud.points_m),
         **m,
@@ -159,6 +183,17 @@ def _fmt(x, nd=1):
     return "-" if x is None else f"{x:.{nd}f}"
 
 
+def group_table(groups: dict) -> list[str]:
+    """Markdown lines of a short table (n, failed, similarity, F@5mm, Chamfer) with one row per group."""
+    lines = ["| group | n | failed | similarity | F@5mm | Chamfer |", "|---|---|---|---|---|---|"]
+    for name, a in groups.items():
+        lines.append(
+            f"| {name} | {a['annotations']} | {a['failed']} | {_fmt(a['similarity_mean'])} | "
+            f"{_fmt(a['fscore_mean'], 3)} | {_fmt(a['chamfer_mean'], 2)} |"
+        )
+    return lines
+
+
 def markdown(summary: dict) -> str:
     """The report table (one row per kind of object, then all)."""
     lines = [
@@ -179,6 +214,9 @@ def markdown(summary: dict) -> str:
             f"{_fmt(a['chamfer_mean'], 2)} | {_fmt(a['hausdorff_mean'])} | {_fmt(a['volume_ratio_median'], 2)} | "
             f"{_fmt(a['wall_time_s_mean'], 2)} |"
         )
+    for title, key in (("shape family", "per_family"), ("distance band (camera to object)", "per_band")):
+        if summary.get(key):
+            lines += ["", f"By {title}:", ""] + group_table(summary[key])
     lines += [
         "",
         "Where the Hausdorff distance comes from (mm, mean over annotations): the farthest extracted point "
@@ -224,10 +262,18 @@ def run(
             continue
         kind = dataset.kind_of(row[S.OBJ_ID])
         if row[S.STATUS] != S.STATUS_OK:
+            try:
+                insts = _instances(dataset, gt_cache, row[S.SCENE_ID], row[S.IM_ID], row[S.OBJ_ID])
+                dist = float(np.linalg.norm(insts[0].t_m2c_m))
+            except DatasetError:
+                dist = None
             failed.append(
                 {
                     "annotation_id": row[S.ANNOTATION_ID],
                     "kind": kind,
+                    "family": synth_shapes.family_of(kind),
+                    "distance_m": dist,
+                    "band": distance_band(dist),
                     "failure": row[S.FAILURE],
                     "reason": row[S.REASON],
                     "wall_time_s": row[S.WALL_TIME_S],
@@ -242,6 +288,12 @@ def run(
     per_kind = {
         k: _aggregate([r for r in results if r["kind"] == k], [f for f in failed if f["kind"] == k]) for k in kinds
     }
+    per = {}
+    for by in ("family", "band"):
+        keys = sorted({r[by] for r in results} | {f[by] for f in failed})
+        if by == "band":
+            keys = [b for b in BAND_NAMES + ("unknown",) if b in keys]
+        per[by] = {k: _aggregate([r for r in results if r[by] == k], [f for f in failed if f[by] == k]) for k in keys}
     summary = {
         "dataset_name": dataset.name,
         "split": split,
@@ -249,6 +301,8 @@ def run(
         "true_samples": n_samples,
         "all": _aggregate(results, failed),
         "per_kind": per_kind,
+        "per_family": per["family"],
+        "per_band": per["band"],
         "annotations": results,
         "failed": failed,
         "skipped": skipped,

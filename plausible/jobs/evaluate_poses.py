@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from plausible.datasets import atomic, results_io
+from plausible.datasets import atomic, models_io, results_io
 from plausible.datasets.dataset import Dataset
 from plausible.jobs import estimation
 from plausible.pipeline.evaluation import pose_errors
@@ -29,6 +29,8 @@ from plausible.pipeline.poses import make_transform, matrix_to_pose7
 from plausible.pipeline.types import ImageKey
 
 UNSUPPORTED_GAP_M = 0.005  # an object farther than this from everything else floats
+AMBIGUOUS_BELOW = 0.9  # an instance whose confidence is below this could as well be elsewhere
+LOW_EXPLAINED = 0.9  # images whose estimate explains less of the depth on the table are listed
 
 
 def run_settings(out_dir: str | Path) -> tuple[int, bool]:
@@ -57,6 +59,7 @@ def evaluate(
     csv_path = results_io.bop_csv_path(out_dir, method, ds.name, split)
     rows = results_io.load_bop_csv(csv_path)
     settings = run_settings(out_dir)
+    estimates = results_io.estimates_by_image(out_dir)  # the committed estimates, read once
     by_image: dict = {}
     for r in rows:
         by_image.setdefault((r["scene_id"], r["im_id"]), []).append(r)
@@ -67,6 +70,7 @@ def evaluate(
         world = PhysicsWorld(PhysicsConfig.plain(max_time_s=1.0, min_time_s=1.0))
     instances, images = [], []
     models: dict = {}
+    shape_models: dict = {}  # obj_id -> the model in its shape's frame (physics)
     for (scene_id, im_id), est in sorted(by_image.items()):
         rec = load_image_with_frame(ds, ImageKey(scene_id, im_id), settings)
         meta = scenes.get(str(scene_id), {})
@@ -74,6 +78,7 @@ def evaluate(
         for e in est:
             if e["obj_id"] not in models:
                 models[e["obj_id"]] = ds.load_model(e["obj_id"])
+        er = estimates.get((scene_id, im_id))
         for ei, gi in pose_errors.match_instances(est, rec.gt):
             e, g, model = est[ei], rec.gt[gi], models[est[ei]["obj_id"]]
             instances.append(
@@ -83,7 +88,16 @@ def evaluate(
                     "obj_id": g.obj_id,
                     "category": meta.get("category", "all"),
                     "role": roles[gi],
-                    **pose_errors.instance_errors(e["R"], e["t_m"], g.R_m2c, g.t_m2c_m, model, rec.T_world_cam),
+                    "confidence": _estimate_row_value(er, e, "confidence"),
+                    **pose_errors.instance_errors(
+                        e["R"],
+                        e["t_m"],
+                        g.R_m2c,
+                        g.t_m2c_m,
+                        model,
+                        rec.T_world_cam,
+                        models_io.continuous_symmetries(ds.models_info.get(g.obj_id, {})),
+                    ),
                 }
             )
         image = {
@@ -92,14 +106,23 @@ def evaluate(
             "category": meta.get("category", "all"),
             "time_s": est[0]["time"],
         }
-        est_path = results_io.estimates_path(out_dir, scene_id, im_id)
-        if est_path.exists():
-            er = results_io.load_estimates(est_path)
+        if er:
             image["evaluations"] = int(er[0]["evaluations"] or 0)
             image["iterations"] = int(er[0]["iterations"] or 0)
+            image["explained_share"] = er[0].get("explained_share")
         if world is not None:
-            states = np.stack([matrix_to_pose7(rec.T_world_cam @ make_transform(e["R"], e["t_m"])) for e in est])
-            world.set_bodies([body_spec_from_model(models[e["obj_id"]]) for e in est])
+            # physics in each shape's own frame: a box model turned against its sides is still an exact box
+            for e in est:
+                if e["obj_id"] not in shape_models:
+                    shape_models[e["obj_id"]] = ds.load_shape_model(e["obj_id"])
+            shapes = [shape_models[e["obj_id"]] for e in est]
+            states = np.stack(
+                [
+                    matrix_to_pose7(m.T_model_to_shape(rec.T_world_cam @ make_transform(e["R"], e["t_m"])))
+                    for m, e in zip(shapes, est)
+                ]
+            )
+            world.set_bodies([body_spec_from_model(m) for m in shapes])
             pen = world.penetration_depths(states)
             gaps = world.support_gaps(states)
             after, _, _ = world.project(states)
@@ -117,6 +140,10 @@ def evaluate(
 
     def image_summary(group):
         out = {"images": len(group), "time_s_mean": float(np.mean([x["time_s"] for x in group]))}
+        shares = [x["explained_share"] for x in group if x.get("explained_share") is not None]
+        if shares:
+            out["explained_share_mean"] = float(np.mean(shares))
+            out["explained_share_min"] = float(np.min(shares))
         if group and "evaluations" in group[0]:
             out["evaluations_mean"] = float(np.mean([x["evaluations"] for x in group]))
         if group and "max_penetration_mm" in group[0]:
@@ -144,15 +171,19 @@ def evaluate(
         "by_category": {
             c: {
                 **pose_errors.summarize([x for x in instances if x["category"] == c]),
+                **confidence_summary([x for x in instances if x["category"] == c]),
                 **image_summary([x for x in images if x["category"] == c]),
             }
             for c in cats
         },
         "by_role": {
-            k: pose_errors.summarize([x for x in instances if x["role"] == k])
+            k: {
+                **pose_errors.summarize([x for x in instances if x["role"] == k]),
+                **confidence_summary([x for x in instances if x["role"] == k]),
+            }
             for k in sorted({x["role"] for x in instances})
         },
-        "all": {**pose_errors.summarize(instances), **image_summary(images)},
+        "all": {**pose_errors.summarize(instances), **confidence_summary(instances), **image_summary(images)},
         "instances": instances,
         "images": images,
     }
@@ -160,11 +191,30 @@ def evaluate(
     return report
 
 
+def _estimate_row_value(rows: list[dict] | None, bop_row: dict, field: str):
+    """``field`` of the estimates row a BOP CSV row came from (same obj_id, nearest translation);
+    None when there is none or it has no value."""
+    cands = [r for r in rows or [] if r.get("status") == "ok" and r.get("obj_id") == bop_row["obj_id"]]
+    if not cands:
+        return None
+    t_mm = np.asarray(bop_row["t_m"]) * 1000.0
+    best = min(cands, key=lambda r: float(np.linalg.norm(np.asarray(r["t_m2c_mm"]) - t_mm)))
+    return best.get(field)
+
+
+def confidence_summary(group: list[dict]) -> dict:
+    """Mean confidence of the instances that have one, and how many are below 0.9 (ambiguous)."""
+    c = [x["confidence"] for x in group if x.get("confidence") is not None]
+    if not c:
+        return {}
+    return {"confidence_mean": float(np.mean(c)), "ambiguous": int(sum(v < AMBIGUOUS_BELOW for v in c))}
+
+
 def format_table(report: dict) -> str:
     """The report as a plain-text table."""
     head = (
         f"{'group':<16} {'n':>3} {'pos cm':>7} {'var':>6} {'roll':>6} {'pitch':>6} {'yaw':>6} {'geo deg':>7} "
-        f"{'ADD-S mm':>8} {'<1cm5d':>6} {'pen mm':>6} {'disp mm':>7} {'float':>5}"
+        f"{'ADD-S mm':>8} {'<1cm5d':>6} {'conf':>5} {'amb':>4} {'expl':>5} {'pen mm':>6} {'disp mm':>7} {'float':>5}"
     )
     lines = [head]
     groups = (
@@ -180,11 +230,28 @@ def format_table(report: dict) -> str:
             if "max_penetration_mm_mean" in s
             else ""
         )
+        conf = f"{s['confidence_mean']:>5.2f} {s['ambiguous']:>4}" if "confidence_mean" in s else f"{'-':>5} {'-':>4}"
+        expl = f"{s['explained_share_mean']:>5.0%}" if "explained_share_mean" in s else f"{'-':>5}"
         lines.append(
             f"{name:<16} {s['n']:>3} {s['position_cm_mean']:>7.2f} {s['position_cm_var']:>6.1f} "
             f"{s['roll_deg_mean']:>6.1f} {s['pitch_deg_mean']:>6.1f} {s['yaw_deg_mean']:>6.1f} "
-            f"{s['rotation_deg_mean']:>7.1f} {s['add_s_mm_mean']:>8.1f} {s['within_1cm_5deg']:>6.0%} {plaus}"
+            f"{s['rotation_deg_mean']:>7.1f} {s['add_s_mm_mean']:>8.1f} {s['within_1cm_5deg']:>6.0%} "
+            f"{conf} {expl} {plaus}"
         )
+    low = sorted(
+        (x for x in report.get("images", []) if x.get("explained_share") is not None),
+        key=lambda x: x["explained_share"],
+    )
+    low = [x for x in low if x["explained_share"] < LOW_EXPLAINED]
+    lines.append(
+        "conf: mean confidence of the instances' places, amb: instances below "
+        f"{AMBIGUOUS_BELOW:.0%} (another place explains the depth almost as well); expl: share of the "
+        "observed points on the table within 1 cm of the estimate (per image in the JSON)"
+    )
+    if low:
+        shown = ", ".join(f"{x['scene_id']:06d}_{x['im_id']:06d} {x['explained_share']:.0%}" for x in low[:12])
+        more = f" and {len(low) - 12} more" if len(low) > 12 else ""
+        lines.append(f"images explained below {LOW_EXPLAINED:.0%}: {shown}{more}")
     return "\n".join(lines)
 
 

@@ -33,6 +33,7 @@ import rerun.blueprint as rrb
 
 from plausible.datasets import atomic
 from plausible.pipeline import camera, raycast
+from plausible.pipeline.types import ObjectModel
 
 APPLICATION_ID = "plausible"
 MAX_CLOUD_POINTS = 60000
@@ -143,15 +144,14 @@ def load_dataset_rgb(dataset_root, split: str, key, shape: tuple[int, int]) -> n
 
 def rendered_depth(job, result) -> np.ndarray | None:
     """Depth (h, w) float32 m of the estimate on the table at the image's full resolution, by ray
-    casting; None unless every model is a box."""
+    casting; None unless every model is a box or a cylinder."""
 
-    if not all(m.is_box for m in job.models):
+    if not all(m.ray_shape is not None for m in job.models):
         return None
     record = job.record
     rays = raycast.RayGrid.of(record.intrinsics)
     background = raycast.table_depth(rays, record.T_cam_world, half_size_m=raycast.TABLE_HALF_SIZE_M)
-    half = np.array([m.half_extents for m in job.models])
-    return raycast.boxes_depth(background, rays, np.asarray(result.T_cam_obj), half)
+    return raycast.shapes_depth(background, rays, np.asarray(result.T_cam_obj), [m.ray_shape for m in job.models])
 
 
 def residual_image(rendered_m: np.ndarray, observed_m: np.ndarray, range_m: float = RESIDUAL_RANGE_M) -> np.ndarray:
@@ -371,8 +371,8 @@ def write_image_recording(
     half = np.array([m.half_extents for m in job.models])
     labels = [f"obj {m.obj_id}" for m in job.models]
     T_cam_est = np.asarray(result.T_cam_obj).reshape(-1, 4, 4)
-    gt_T = [g.T_cam_obj for g in record.gt]
-    gt_half = [job_half(job, g.obj_id) for g in record.gt]
+    gt_T = [job_model(job, g.obj_id).T_model_to_shape(g.T_cam_obj) for g in record.gt]  # the shapes' frames
+    gt_half = [job_model(job, g.obj_id).half_extents for g in record.gt]
 
     # Framing: the 3D eye on the estimate and ground-truth boxes, the 2D views on their pixels.
     corners_cam = np.concatenate(
@@ -530,9 +530,13 @@ def _log_history(
         rec.log("stats/best_loglik_per_pixel", rr.Scalars(it.best_loglik / n_pixels))
 
 
-def job_half(job, obj_id: int) -> np.ndarray:
-    """Half extents of ``obj_id`` among the image's models (ground truth may list objects in another order)."""
+_UNKNOWN = ObjectModel(0, np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.full(3, 0.02), 0.035, True, 0.0, 0.0, 0.0)
+
+
+def job_model(job, obj_id: int) -> ObjectModel:
+    """``obj_id``'s model among the image's (ground truth may list objects in another order, or
+    objects the targets do not: those are drawn as 2 cm cubes)."""
     for m in job.models:
         if m.obj_id == obj_id:
-            return m.half_extents
-    return np.full(3, 0.01)
+            return m
+    return _UNKNOWN

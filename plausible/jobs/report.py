@@ -181,18 +181,26 @@ def summary_table(reports: dict[str, dict]) -> str:
     """Markdown: one row per method over all images."""
     lines = [
         "| method | objects | pos cm mean | pos cm median | geodesic deg mean | ADD-S mm | within 1 cm & 5 deg | "
+        "confidence | ambiguous | depth explained | "
         "penetration mm | displacement 1 s mm | unsupported | implausible images | s / image | evaluations / image |",
-        "|" + "---|" * 13,
+        "|" + "---|" * 16,
     ]
     nan = float("nan")
     for m in ordered_methods(reports):
         s = reports[m]["all"]
         if not s.get("n"):
-            lines.append(f"| {m} | 0 |" + " - |" * 11)
+            lines.append(f"| {m} | 0 |" + " - |" * 14)
             continue
+        conf = f"{s['confidence_mean']:.2f} | {s['ambiguous']}" if "confidence_mean" in s else "- | -"
+        expl = (
+            f"{s['explained_share_mean']:.0%} (min {s['explained_share_min']:.0%})"
+            if "explained_share_mean" in s
+            else "-"
+        )
         lines.append(
             f"| {m} | {s['n']} | {s['position_cm_mean']:.2f} | {s['position_cm_median']:.2f} | "
             f"{s['rotation_deg_mean']:.1f} | {s['add_s_mm_mean']:.1f} | {s['within_1cm_5deg']:.0%} | "
+            f"{conf} | {expl} | "
             f"{s.get('max_penetration_mm_mean', nan):.1f} | "
             f"{s.get('displacement_1s_mm_mean', nan):.1f} | {s.get('unsupported_objects', '-')} | "
             f"{s.get('implausible_images', '-')} / {s.get('images', '-')} | {s.get('time_s_mean', nan):.1f} | "
@@ -324,13 +332,14 @@ def convergence_curves(ds: Dataset, out: Path, method: str) -> dict:
     curves = {"evaluations": [], "loglik": [], "error_cm": [], "images": 0}
     per_image = []
     settings = evaluate_poses.run_settings(out / method)  # the traces' states are in its world frame
-    for tp in sorted((out / method / "traces").glob("*.parquet")):
-        rows = results_io.load_traces(tp)
-        if not rows:
-            continue
-        key = ImageKey(rows[0]["scene_id"], rows[0]["im_id"])
+    traces: dict = {}
+    for r in results_io.load_all_traces(out / method):
+        traces.setdefault((r["scene_id"], r["im_id"]), []).append(r)
+    estimates = results_io.estimates_by_image(out / method)
+    for (scene_id, im_id), rows in sorted(traces.items()):
+        key = ImageKey(scene_id, im_id)
         rec = evaluate_poses.load_image_with_frame(ds, key, settings)
-        est_rows = results_io.load_estimates(results_io.estimates_path(out / method, key.scene_id, key.im_id))
+        est_rows = estimates.get((scene_id, im_id), [])
         obj_ids = [r["obj_id"] for r in est_rows]
         ev, ll, err = [], [], []
         for r in sorted(rows, key=lambda r: r["evaluations"]):
@@ -396,10 +405,22 @@ def plot_convergence(curves: dict[str, dict], path: Path) -> None:
     plt.close(fig)
 
 
+def _estimates_of(run_dir: Path) -> dict:
+    """A run's committed estimates by image, read once per run folder and manifest state."""
+    manifest = run_dir / "manifest.jsonl"
+    stamp = manifest.stat().st_mtime_ns if manifest.exists() else None
+    key = (str(run_dir), stamp)
+    if key not in _ESTIMATES_CACHE:
+        _ESTIMATES_CACHE[key] = results_io.estimates_by_image(run_dir)
+    return _ESTIMATES_CACHE[key]
+
+
+_ESTIMATES_CACHE: dict = {}  # (run folder, manifest mtime) -> estimates by image
+
+
 def _estimate_poses(out: Path, method: str, key: ImageKey) -> list[dict] | None:
     """A method's ok rows of one image (``obj_id``, ``T_cam_obj`` (4, 4)), None without any."""
-    p = results_io.estimates_path(out / method, key.scene_id, key.im_id)
-    rows = results_io.load_estimates(p) if p.exists() else []
+    rows = _estimates_of(out / method).get((key.scene_id, key.im_id), [])
     if not rows or rows[0]["status"] != "ok":
         return None
     return [
@@ -638,7 +659,12 @@ def build_report(dataset_dir: str, out_dir: str, methods: list[str] | None = Non
         "Plausibility: largest penetration between objects or with the table, largest displacement after 1 s of "
         "simulation from the estimate, objects more than 5 mm above anything that could hold them up (floating). "
         "An image is implausible "
-        "with penetration > 5 mm, displacement > 10 mm or a floating object.",
+        "with penetration > 5 mm, displacement > 10 mm or a floating object. "
+        "Confidence: the mean over objects of 1 / (1 + exp(-margin)), the margin being the log-likelihood the "
+        "estimate is ahead of the best scored scene that puts that object more than 2 cm or 15 deg elsewhere "
+        "(0.5: a tie); ambiguous: objects below 0.9. Depth explained: the share of the observed points on the "
+        "table within 1 cm of an estimated object, the mean over images and the lowest image's (unlisted "
+        "objects on the table lower it too).",
         "",
         "## Plots",
         "",

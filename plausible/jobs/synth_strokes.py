@@ -12,6 +12,13 @@ by :mod:`plausible.pipeline.synth.depth_noise`. Every object seen whole enough g
 planes. The dataset also holds what the BOP toolkit's evaluation reads: ``camera.json``,
 ``models_eval/``, the instance masks ``mask/`` and ``mask_visib/`` and ``scene_gt_info.json``.
 
+Profiles (``PROFILES``, ``--profile``): ``realistic`` (the command line's default) puts the camera
+0.7-1.5 m from the scene and draws every model at a random size of its shape family, 5-40 cm
+(:mod:`plausible.jobs.synth_shapes`: boxes, cubes, plates, prisms, cones, a shape sorter, ...);
+``multiview`` adds 2-4 posed views around the table per scene, strokes on the first only (the
+others are there to be fused); ``close`` (the dataclass defaults) is the earlier 0.4-0.6 m view
+of fixed-size objects.
+
 Run ``plausible generate strokes --out DIR --annotations 50`` (``--help`` for options).
 """
 
@@ -20,13 +27,14 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from plausible.datasets import atomic, bop_io, strokes_io
 from plausible.datasets.bop_io import CameraRecord, GtInstance
+from plausible.jobs import synth_shapes
 from plausible.pipeline import camera
 from plausible.pipeline.mesh import is_watertight
 from plausible.pipeline.pose.config import PhysicsConfig
@@ -45,10 +53,15 @@ MESH_KINDS = {
     "random_urdf": ("random_urdfs/000/000.obj", 0.11, "+z"),
     "prism": ("toys/prism.obj", 0.11, "+z"),
 }
-PRIMITIVE_UP = {"box": "+z", "cylinder": "+z", "sphere": "+z"}
+PRIMITIVE_UP = {"box": "+z", "cylinder": "+z", "sphere": "+z"} | {k: "+z" for k in synth_shapes.SHAPE_KINDS}
 PRIMITIVE_KINDS = {"box": (0.10, 0.07, 0.05), "cylinder": (0.035, 0.11), "sphere": (0.04,)}  # sizes (m)
-ALL_KINDS = tuple(PRIMITIVE_KINDS) + tuple(MESH_KINDS)
+ALL_KINDS = tuple(PRIMITIVE_KINDS) + synth_shapes.SHAPE_KINDS + tuple(MESH_KINDS)
 DEFAULT_KINDS = ("box", "cylinder", "sphere", "duck", "teddy", "mug", "lego", "bunny", "random_urdf")
+# The realistic profile's models: several boxes (one size each), every shape family, concave toys.
+REALISTIC_KINDS = (
+    "box", "box", "box", "cube", "cube", "plate", "hex_prism", "tri_prism", "cone", "cylinder", "sphere",
+    "shape_sorter", "mug", "duck", "teddy", "bunny", "lego",
+)  # fmt: skip
 
 DEPTH_SCALE = 0.1  # stored value = depth_mm / 0.1
 DENSITY_KG_M3 = 400.0
@@ -76,6 +89,34 @@ class StrokeGeneratorConfig:
     upright: float = 0.75  # probability that an object stands the way it is made to stand (a mug on
     #                        its base); otherwise it rests in a random stable pose (a mug on its side)
     rgb_noise: float = 3.0  # std of the colour noise (8-bit levels)
+    random_sizes: bool = False  # each model at a random size of its family (synth_shapes), else the fixed sizes
+    layout_half_m: float = 0.12  # objects are placed within this of the scene centre (x and y)
+    look_at_height_m: float | None = 0.04  # the cameras aim this high above the table (None: the objects' mean
+    #                                        centre height)
+    views_per_scene: tuple | None = None  # (lo, hi): that many views around the table, strokes on the first
+    #                                       only (the others for fusion); None: images_per_scene, all annotated
+    profile: str = "close"  # the name recorded in dataset_info.json
+
+
+# Named generator configurations. ``close`` (the dataclass defaults): the camera 0.4-0.6 m from the
+# scene, fixed-size objects. ``realistic`` (the command line's default): a robot head camera 0.7-1.5 m
+# away, every shape family at 5-40 cm, boxes lying on any face. ``multiview``: realistic scenes seen from
+# 2-4 views around the table, strokes on the first.
+PROFILES = {
+    "close": StrokeGeneratorConfig(),
+    "realistic": StrokeGeneratorConfig(
+        kinds=REALISTIC_KINDS,
+        camera_distance_m=(0.7, 1.5),
+        camera_elevation_deg=(30.0, 60.0),
+        random_sizes=True,
+        layout_half_m=0.3,
+        look_at_height_m=None,
+        upright=0.5,
+        min_pixels=250,
+        profile="realistic",
+    ),
+}
+PROFILES["multiview"] = replace(PROFILES["realistic"], views_per_scene=(2, 4), profile="multiview")
 
 
 def camera_matrix(width: int, height: int) -> np.ndarray:
@@ -99,12 +140,25 @@ def _decimate(vertices: np.ndarray, faces: np.ndarray, target: int) -> tuple[np.
     return (v, f) if is_watertight(f) else (vertices, faces)
 
 
-def build_model(kind: str, cfg: StrokeGeneratorConfig, rng: np.random.Generator):
-    """A model of ``kind``: (trimesh in metres centred on its bounding box, MirrorSymmetry)."""
+def build_model(
+    kind: str, cfg: StrokeGeneratorConfig, rng: np.random.Generator, size_rng: np.random.Generator | None = None
+):
+    """A model of ``kind``: (trimesh in metres centred on its bounding box, MirrorSymmetry).
+
+    ``rng`` drives remeshing and symmetry detection; ``size_rng`` (default ``rng``) draws the size when
+    ``cfg.random_sizes``.
+    """
     import trimesh
 
     e = np.eye(3)
-    if kind == "box":
+    size_rng = rng if size_rng is None else size_rng
+    if cfg.random_sizes and kind not in MESH_KINDS:
+        mesh, sym = synth_shapes.random_shape(kind, size_rng)
+        if len(mesh.faces) > cfg.model_faces:  # the voxel-built shape sorter
+            mesh = trimesh.Trimesh(*_decimate(mesh.vertices, mesh.faces, cfg.model_faces), process=False)
+    elif kind in synth_shapes.SHAPE_KINDS:
+        raise ValueError(f"kind {kind!r} needs random_sizes (the realistic profile)")
+    elif kind == "box":
         mesh = trimesh.creation.box(PRIMITIVE_KINDS["box"])
         sym = mirror_symmetry.MirrorSymmetry(planes=tuple((e[i], 0.0) for i in range(3)))
     elif kind == "cylinder":
@@ -120,6 +174,8 @@ def build_model(kind: str, cfg: StrokeGeneratorConfig, rng: np.random.Generator)
         import pybullet_data
 
         rel, diameter, _ = MESH_KINDS[kind]
+        if cfg.random_sizes:
+            diameter = float(size_rng.uniform(*synth_shapes.MESH_DIAMETER_M))
         raw = trimesh.load(Path(pybullet_data.getDataPath()) / rel, force="mesh")
         raw.apply_scale(diameter / np.linalg.norm(raw.extents))
         v, f = remesh_closed(raw.vertices, raw.faces, diameter * cfg.model_resolution, rng)
@@ -157,7 +213,7 @@ def write_models(root: Path, models: dict[int, tuple]) -> None:
             "size_y": size[1],
             "size_z": size[2],
         }
-        if kind in ("cylinder", "sphere"):
+        if kind in ("cylinder", "sphere", "cone"):
             info[obj_id]["symmetries_continuous"] = [{"axis": [0, 0, 1], "offset": [0, 0, 0]}]
         phys[obj_id] = {
             "name": kind,
@@ -203,7 +259,7 @@ def _layout(meshes: list, ups: list, rng: np.random.Generator, cfg: StrokeGenera
         v = np.asarray(mesh.vertices) @ R.T
         radius = float(np.linalg.norm(v[:, :2] - v[:, :2].mean(axis=0), axis=1).max())
         for _ in range(200):
-            p = rng.uniform(-0.12, 0.12, 2)
+            p = rng.uniform(-cfg.layout_half_m, cfg.layout_half_m, 2)
             if all(np.linalg.norm(p - q) > radius + r + rng.uniform(*cfg.gap_m) for q, r in zip(xy, radii)):
                 break
         else:
@@ -242,6 +298,18 @@ def _settle(world, meshes: list, T0: np.ndarray):
     return T, ok and moved < 0.05
 
 
+def _draw_eye(rng: np.random.Generator, cfg: StrokeGeneratorConfig, centre: np.ndarray, azimuth: float | None):
+    """A camera position (3,) m, world frame: at ``cfg.camera_distance_m`` from ``centre`` and
+    ``cfg.camera_elevation_deg`` above the table, at a random azimuth (or ``azimuth`` +- 0.35 rad)."""
+    if azimuth is None:
+        az = rng.uniform(0, 2 * np.pi)
+    else:
+        az = azimuth + rng.uniform(-0.35, 0.35)
+    el = np.deg2rad(rng.uniform(*cfg.camera_elevation_deg))
+    dist = rng.uniform(*cfg.camera_distance_m)
+    return centre + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+
+
 def _masks(renderer, meshes, intr, T_world_cam, T_world_obj, full_depth) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per object: (silhouette alone, visible mask)."""
     out = []
@@ -266,7 +334,12 @@ def generate(out: str | Path, cfg: StrokeGeneratorConfig = StrokeGeneratorConfig
     with atomic.atomic_dir(out) as tmp:
         models = {}
         for obj_id, kind in enumerate(cfg.kinds, start=1):
-            mesh, sym = build_model(kind, cfg, np.random.default_rng([cfg.seed, 1000 + obj_id]))
+            mesh, sym = build_model(
+                kind,
+                cfg,
+                np.random.default_rng([cfg.seed, 1000 + obj_id]),
+                np.random.default_rng([cfg.seed, 2000 + obj_id]),
+            )
             models[obj_id] = (kind, mesh, sym)
             if progress:
                 print(
@@ -306,15 +379,18 @@ def generate(out: str | Path, cfg: StrokeGeneratorConfig = StrokeGeneratorConfig
             sdir = tmp / "test" / f"{scene_id:06d}"
             cams, gts, gt_info, stroke_files = {}, {}, {}, []
             centre = T_world_obj[:, :3, 3].mean(axis=0)
-            centre[2] = 0.04
-            for im_id in range(cfg.images_per_scene):
-                if n_ann >= cfg.annotations:
+            if cfg.look_at_height_m is not None:
+                centre[2] = cfg.look_at_height_m
+            multiview = cfg.views_per_scene is not None
+            n_views, az0 = cfg.images_per_scene, 0.0
+            if multiview:
+                n_views = int(rng.integers(cfg.views_per_scene[0], cfg.views_per_scene[1] + 1))
+                az0 = rng.uniform(0, 2 * np.pi)
+            for im_id in range(n_views):
+                if n_ann >= cfg.annotations and not (multiview and cams):
                     break
                 for _ in range(50):
-                    az = rng.uniform(0, 2 * np.pi)
-                    el = np.deg2rad(rng.uniform(*cfg.camera_elevation_deg))
-                    dist = rng.uniform(*cfg.camera_distance_m)
-                    eye = centre + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+                    eye = _draw_eye(rng, cfg, centre, az0 + 2 * np.pi * im_id / n_views if multiview else None)
                     T_world_cam = look_at(eye, centre)
                     rgb, clean = renderer.render_rgbd(
                         renderer.make_scene(meshes, intr, T_world_cam, colors=colors), T_world_obj
@@ -345,6 +421,8 @@ def generate(out: str | Path, cfg: StrokeGeneratorConfig = StrokeGeneratorConfig
                     bop_io.save_mask(bop_io.mask_path(sdir, im_id, k, visib=True), vis)
                     targets.append({"scene_id": scene_id, "im_id": im_id, "obj_id": i, "inst_count": 1})
                     if n_ann >= cfg.annotations or n_vis < cfg.min_pixels or n_vis < cfg.min_visible_fraction * n_all:
+                        continue
+                    if multiview and len(cams) > 1:  # strokes on the scene's first view only
                         continue
                     arng = np.random.default_rng([cfg.seed, scene_id, im_id, k])
                     planes = mirror_symmetry.view_planes(models[i][2], T_co)
@@ -383,6 +461,9 @@ def generate(out: str | Path, cfg: StrokeGeneratorConfig = StrokeGeneratorConfig
                     "kinds": list(cfg.kinds),
                     "objects_per_scene": list(cfg.objects_per_scene),
                     "images_per_scene": cfg.images_per_scene,
+                    "views_per_scene": list(cfg.views_per_scene) if cfg.views_per_scene else None,
+                    "profile": cfg.profile,
+                    "camera_distance_m": list(cfg.camera_distance_m),
                     "width": cfg.width,
                     "height": cfg.height,
                     "seconds": round(time.perf_counter() - t_start, 1),
@@ -394,45 +475,64 @@ def generate(out: str | Path, cfg: StrokeGeneratorConfig = StrokeGeneratorConfig
     return out
 
 
+def _range(text: str, name: str, ap) -> tuple[int, int]:
+    try:
+        lo, hi = (int(x) for x in text.split("-"))
+    except ValueError:
+        ap.error(f"{name} must look like 1-3")
+    if not 1 <= lo <= hi:
+        ap.error(f"{name} needs 1 <= lo <= hi")
+    return lo, hi
+
+
 def main(argv: list[str] | None = None, prog: str = "plausible generate strokes") -> int:
-    """Command line: ``plausible generate strokes --out DIR [--annotations N] [--kinds a,b] ...``."""
-    d = StrokeGeneratorConfig()
+    """Command line: ``plausible generate strokes --out DIR [--profile realistic] [--annotations N] ...``."""
     ap = argparse.ArgumentParser(
         prog=prog, description=__doc__.split("\n\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
     )
     ap.add_argument("--out", required=True, help="dataset directory to write (replaced if present)")
-    ap.add_argument("--annotations", type=int, default=d.annotations, help="annotated objects to generate")
-    ap.add_argument("--kinds", default=",".join(d.kinds), help="comma-separated subset of " + ",".join(ALL_KINDS))
     ap.add_argument(
-        "--objects-per-scene", default=f"{d.objects_per_scene[0]}-{d.objects_per_scene[1]}", help="range 'lo-hi'"
+        "--profile",
+        choices=sorted(PROFILES),
+        default="realistic",
+        help="realistic: camera 0.7-1.5 m, every shape family at 5-40 cm; close: 0.4-0.6 m, fixed sizes (the "
+        "earlier default); multiview: realistic with 2-4 views per scene, strokes on the first",
     )
-    ap.add_argument("--images-per-scene", type=int, default=d.images_per_scene, help="views rendered of each scene")
-    ap.add_argument("--width", type=int, default=d.width, help="image width (px)")
-    ap.add_argument("--height", type=int, default=d.height, help="image height (px)")
+    ap.add_argument("--annotations", type=int, default=50, help="annotated objects to generate")
+    ap.add_argument("--kinds", default=None, help="comma-separated subset of " + ",".join(ALL_KINDS))
+    ap.add_argument("--objects-per-scene", default=None, help="range 'lo-hi' (default: the profile's)")
+    ap.add_argument("--images-per-scene", type=int, default=None, help="views rendered of each scene, all annotated")
+    ap.add_argument(
+        "--views-per-scene", default=None, help="range 'lo-hi': views around the table, strokes on the first"
+    )
+    ap.add_argument("--width", type=int, default=640, help="image width (px)")
+    ap.add_argument("--height", type=int, default=480, help="image height (px)")
     ap.add_argument("--seed", type=int, default=0, help="the seed of random draws (per-scene streams derive from it)")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     args = ap.parse_args(argv)
-    kinds = tuple(k.strip() for k in args.kinds.split(",") if k.strip())
+    d = PROFILES[args.profile]
+    kinds = d.kinds if args.kinds is None else tuple(k.strip() for k in args.kinds.split(",") if k.strip())
     bad = [k for k in kinds if k not in ALL_KINDS]
     if bad or not kinds:
         ap.error(f"unknown kinds {bad}; choose from {list(ALL_KINDS)}")
-    try:
-        lo, hi = (int(x) for x in args.objects_per_scene.split("-"))
-    except ValueError:
-        ap.error("--objects-per-scene must look like 1-3")
-    if not 1 <= lo <= hi:
-        ap.error("--objects-per-scene needs 1 <= lo <= hi")
+    if not d.random_sizes and any(k in synth_shapes.SHAPE_KINDS for k in kinds):
+        ap.error(f"kinds {list(synth_shapes.SHAPE_KINDS)} need --profile realistic or multiview")
     scale = args.width / 640.0
-    cfg = StrokeGeneratorConfig(
+    cfg = replace(
+        d,
         annotations=args.annotations,
         kinds=kinds,
-        objects_per_scene=(lo, hi),
-        images_per_scene=args.images_per_scene,
         seed=args.seed,
         width=args.width,
         height=args.height,
         min_pixels=int(d.min_pixels * scale**2),
     )
+    if args.objects_per_scene:
+        cfg = replace(cfg, objects_per_scene=_range(args.objects_per_scene, "--objects-per-scene", ap))
+    if args.images_per_scene:
+        cfg = replace(cfg, images_per_scene=args.images_per_scene, views_per_scene=None)
+    if args.views_per_scene:
+        cfg = replace(cfg, views_per_scene=_range(args.views_per_scene, "--views-per-scene", ap))
     path = generate(args.out, cfg, progress=not args.quiet)
     print(f"wrote {path}")
     return 0

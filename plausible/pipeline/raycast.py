@@ -125,6 +125,71 @@ def add_box(depth_m: np.ndarray, rays: RayGrid, T_cam_obj: np.ndarray, half_exte
     window[nearer] = t_near[nearer]
 
 
+def add_cylinder(
+    depth_m: np.ndarray, rays: RayGrid, T_cam_obj: np.ndarray, radius_m: float, half_height_m: float, axis: int
+) -> None:
+    """Draw one solid cylinder into ``depth_m`` (h, w) float, in place (the nearer depth wins).
+
+    Parameters
+    ----------
+    depth_m : (h, w) float32 or float64, m
+    rays : RayGrid
+    T_cam_obj : (4, 4) float64
+        Cylinder-to-camera transform; the cylinder is centred on its frame's origin ...
+    radius_m, half_height_m : float
+    axis : int
+        ... with its axis along this axis of its frame (0, 1 or 2).
+    """
+    R, t = T_cam_obj[:3, :3], T_cam_obj[:3, 3]
+    h = np.full(3, float(radius_m))
+    h[axis] = half_height_m
+    win = _window((CORNER_SIGNS * h) @ R.T + t, rays.intrinsics)
+    if win is None:
+        return
+    u0, v0, u1, v1 = win
+    x, y = rays.x[u0:u1][None, :], rays.y[v0:v1][:, None]
+    o = -(R.T @ t)
+    d = [R[0, k] * x + R[1, k] * y + R[2, k] for k in range(3)]  # ray directions, object frame
+    p, q = [k for k in range(3) if k != axis]
+    a = d[p] * d[p] + d[q] * d[q]
+    b = o[p] * d[p] + o[q] * d[q]
+    c = o[p] ** 2 + o[q] ** 2 - radius_m**2
+    disc = b * b - a * c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_side = (-b - np.sqrt(np.maximum(disc, 0.0))) / a
+        side_ok = (disc >= 0) & (a > 0) & (np.abs(o[axis] + t_side * d[axis]) <= half_height_m) & (t_side > 0)
+        best = np.where(side_ok, t_side, np.inf)
+        for cap in (-half_height_m, half_height_m):
+            t_cap = (cap - o[axis]) / d[axis]
+            rp, rq = o[p] + t_cap * d[p], o[q] + t_cap * d[q]
+            cap_ok = (t_cap > 0) & (rp * rp + rq * rq <= radius_m**2)
+            best = np.where(cap_ok & (t_cap < best), t_cap, best)
+    hit = np.isfinite(best)
+    window = depth_m[v0:v1, u0:u1]
+    nearer = hit & ((window <= 0) | (window > best))
+    window[nearer] = best[nearer]
+
+
+def shapes_depth(background_m: np.ndarray, rays: RayGrid, T_cam_obj: np.ndarray, shapes: list) -> np.ndarray:
+    """Depth (h, w) float32 m of boxes and cylinders in front of a background.
+
+    Parameters
+    ----------
+    background_m : (h, w) float, m, 0 = nothing
+    rays : RayGrid
+    T_cam_obj : (m, 4, 4) float64
+    shapes : list of m tuples
+        ``("box", half_extents (3,))`` or ``("cylinder", radius, half_height, axis)``, m.
+    """
+    depth = np.array(background_m, dtype=np.float32, copy=True)
+    for T, shape in zip(T_cam_obj, shapes):
+        if shape[0] == "box":
+            add_box(depth, rays, T, shape[1])
+        else:
+            add_cylinder(depth, rays, T, *shape[1:])
+    return depth
+
+
 def boxes_depth(background_m: np.ndarray, rays: RayGrid, T_cam_obj: np.ndarray, half_extents: np.ndarray) -> np.ndarray:
     """Depth (h, w) float32 m of boxes in front of a background (e.g. :func:`table_depth`).
 

@@ -11,15 +11,17 @@ import dataclasses
 
 import numpy as np
 
-from plausible.pipeline import camera
+from plausible.pipeline import camera, table_region
 from plausible.pipeline.poses import invert_transform, rotation_between
 
 MAX_RANSAC_POINTS = 20000  # valid pixels sampled for the plane search
-MAX_CANDIDATE_PLANES = 4  # planes found one after another (each one's inliers removed)
+MAX_CANDIDATE_PLANES = 6  # planes found one after another (each one's inliers removed; a far, noisy floor may take 3)
 MIN_PLANE_SHARE = 0.03  # a candidate holds at least this share of the sampled points
 OBJECT_BAND_M = (0.01, 0.30)  # points this high above a plane (m) may be objects standing on it
+EDGE_M = 0.05  # points below a plane count against it only this far inside its edges (flying pixels)
 BELOW_M = 0.02  # points this far below a plane, over its extent, mean it holds nothing up
 MIN_UPRIGHT = 0.17  # a support normal points up in the image: -y_cam component >= cos(80 deg)
+MERGE_GAP_M = 0.025  # parallel candidate planes closer than this are one (a box top is 3 cm or more above)
 REFINE_BAND_M = 0.04  # a given table is looked for among the points this close to it ...
 REFINE_MAX_DEG = 8.0  # ... and accepted this far turned from it at most ...
 REFINE_MAX_M = 0.02  # ... and this far from it (the tops of 3 cm boxes lie within the band)
@@ -165,14 +167,20 @@ def candidate_planes(
     return out
 
 
-def support_score(points: np.ndarray, normal: np.ndarray, d: float, inliers: np.ndarray) -> float:
+def support_score(
+    points: np.ndarray, normal: np.ndarray, d: float, inliers: np.ndarray, others: np.ndarray | None = None
+) -> float:
     """How much a plane looks like what the objects stand on.
 
-    Over the plane's extent (the 2-98 % range of its inliers along two in-plane axes), the
-    points just above it (``OBJECT_BAND_M``) count for it and the points more than
-    ``BELOW_M`` below it against it: a table holds objects and hides what is under it; a floor
-    beyond a table holds little within 30 cm (the table top is higher), and the top of a box has
-    the table below it. A plane whose normal does not point up in the image (a wall facing the
+    Over the plane's extent (the convex hull of the connected part of its inliers,
+    :func:`plausible.pipeline.table_region.table_region`: a table turned in the image does not take
+    in the floor past its edges), the points just above it (``OBJECT_BAND_M``, and above three
+    times the plane's own depth noise: a far floor's noise is not objects) count for it and the
+    points 2-30 cm below it, 5 cm or more inside its edges, against it (``BELOW_M``; a floor much
+    farther below, and the mixed depths of flying pixels at its edges, say nothing); points of
+    the other candidate planes (a wall's foot) count for nothing: a table holds objects and hides
+    what is under it; a floor beyond a table holds little within 30 cm (the table top is higher),
+    and the top of a box has the table below it. A plane whose normal does not point up in the image (a wall facing the
     camera) scores nothing.
 
     Parameters
@@ -181,6 +189,8 @@ def support_score(points: np.ndarray, normal: np.ndarray, d: float, inliers: np.
     normal : (3,) float64, unit, toward the camera
     d : float
     inliers : (k,) bool
+    others : (k,) bool, optional
+        The inliers of the other candidate planes: a wall's foot above the floor is no object.
 
     Returns
     -------
@@ -193,13 +203,36 @@ def support_score(points: np.ndarray, normal: np.ndarray, d: float, inliers: np.
     a = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
     a /= np.linalg.norm(a)
     b = np.cross(n, a)
-    uv = np.stack([points @ a, points @ b], axis=1)
-    lo, hi = np.percentile(uv[inliers], 2, axis=0), np.percentile(uv[inliers], 98, axis=0)
-    over = np.all((uv >= lo) & (uv <= hi), axis=1)
     height = points @ n + d
-    above = over & (height > OBJECT_BAND_M[0]) & (height < OBJECT_BAND_M[1])
-    below = over & (height < -BELOW_M)
+    local = np.stack([points @ a, points @ b, height], axis=1)  # a world frame on the plane
+    region = table_region.table_region(local)
+    if region is None:
+        return -np.inf
+    over = region.contains(local, overhang_m=0.0, max_height_m=np.inf)
+    inside = region.contains(local, overhang_m=-EDGE_M, max_height_m=np.inf)  # away from its edges
+    near = np.abs(height[inliers])
+    noise = 1.4826 * float(np.median(near)) if len(near) else 0.0  # the plane's own depth noise
+    if others is not None:
+        over &= ~others
+        inside &= ~others
+    above = over & (height > max(OBJECT_BAND_M[0], 3.0 * noise)) & (height < OBJECT_BAND_M[1])
+    below = inside & (height < -max(BELOW_M, 3.0 * noise)) & (height > -OBJECT_BAND_M[1])
     return float(above.sum() - below.sum()) / len(points)
+
+
+def merge_parallel(planes: list, max_deg: float = 3.0, max_gap_m: float = MERGE_GAP_M) -> list:
+    """Candidate planes with the planes parallel to and within ``max_gap_m`` of an earlier
+    (larger) one merged into it: a far, noisy floor is found as several thin slabs, one plane."""
+    out: list = []
+    cos_max = np.cos(np.deg2rad(max_deg))
+    for n, d, inl in planes:
+        for k, (n0, d0, inl0) in enumerate(out):
+            if n @ n0 > cos_max and abs(d - d0) < max_gap_m:
+                out[k] = (n0, d0, inl0 | inl)
+                break
+        else:
+            out.append((n, d, inl))
+    return out
 
 
 def support_plane(points: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, float]:
@@ -211,10 +244,11 @@ def support_plane(points: np.ndarray, rng: np.random.Generator) -> tuple[np.ndar
     normal : (3,) float64, unit, toward the camera
     d : float, m
     """
-    planes = candidate_planes(points, rng)
+    planes = merge_parallel(candidate_planes(points, rng))
     if not planes:
         raise ValueError("no plane found in the depth image")
-    scores = [support_score(points, n, d, inl) for n, d, inl in planes]
+    any_plane = np.any([inl for _, _, inl in planes], axis=0)
+    scores = [support_score(points, n, d, inl, any_plane & ~inl) for n, d, inl in planes]
     k = int(np.argmax(scores)) if max(scores) > 0 else 0
     return planes[k][0], planes[k][1]
 

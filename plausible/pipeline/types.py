@@ -25,6 +25,38 @@ class ObjectModel:
     restitution: float
     symmetries: tuple = ()  # discrete symmetry transforms, each (4, 4) with t in m
     name: str = ""
+    cylinder_axis: int = -1  # a solid cylinder about this model axis, centred (0, 1, 2); -1: not one
+    # (4, 4) T_model_shape: where the frame these vertices are in (the shape's own: centred, along
+    # its box or cylinder axes) sits in the dataset's model frame; None: they are the same frame
+    T_model_shape: np.ndarray | None = None
+
+    def T_shape_to_model(self, T_x_shape: np.ndarray) -> np.ndarray:
+        """Poses (..., 4, 4) of the shape frame turned into poses of the dataset's model frame."""
+        if self.T_model_shape is None:
+            return np.asarray(T_x_shape)
+        return np.asarray(T_x_shape) @ invert_transform(self.T_model_shape)
+
+    def T_model_to_shape(self, T_x_model: np.ndarray) -> np.ndarray:
+        """Poses (..., 4, 4) of the dataset's model frame turned into poses of the shape frame."""
+        if self.T_model_shape is None:
+            return np.asarray(T_x_model)
+        return np.asarray(T_x_model) @ self.T_model_shape
+
+    @property
+    def ray_shape(self) -> tuple | None:
+        """How :func:`plausible.pipeline.raycast.shapes_depth` draws it exactly (m), or None
+        (a mesh that only a rasteriser draws)."""
+        if self.is_box:
+            return ("box", self.half_extents)
+        if self.cylinder_axis >= 0:
+            h = self.half_extents
+            return (
+                "cylinder",
+                float(h[(self.cylinder_axis + 1) % 3]),
+                float(h[self.cylinder_axis]),
+                self.cylinder_axis,
+            )
+        return None
 
     @property
     def half_extents(self) -> np.ndarray:

@@ -22,6 +22,7 @@ FAILURE_CODES = (
     "empty_segment",
     "meshing_failed",
     "bad_annotation",  # the stroke file's entry is malformed or its id repeats another file's
+    "strokes_too_short",  # every geometric stroke has fewer than 3 points: nothing to outline or scribble
     "bad_image",  # the image's camera, depth or rgb cannot be read
     "error",  # an unexpected exception (a bug): the message says which
 )
@@ -39,6 +40,7 @@ PRINCIPAL_AXES, PRINCIPAL_MOMENTS = "principal_axes", "principal_moments_kg_m2"
 MASS_KG, DENSITY = "mass_kg", "density_kg_m3"
 SYMMETRY_PLANES, N_PLANES_REJECTED = "symmetry_planes", "n_symmetry_planes_rejected"
 SUPPORT_PLANE = "support_plane"
+VIEWS = "views"
 WARNINGS, WALL_TIME_S, CONFIG_DIGEST, SEED = "warnings", "wall_time_s", "config_digest", "seed"
 
 PLANE_TYPE = pa.struct(
@@ -66,7 +68,7 @@ CATALOGUE_SCHEMA = pa.schema(
         pa.field(N_POINTS, pa.int32()),  # points in points/<annotation_id>.ply
         pa.field(POINTS_PATH, pa.string()),  # relative to OUT/catalogue
         pa.field(MESH_PATH, pa.string()),  # relative to OUT/catalogue
-        pa.field(MESH_METHOD, pa.string()),  # "shell" | "inflated" | "carved_hull" | "convex_hull"
+        pa.field(MESH_METHOD, pa.string()),  # "shell" | "inflated" | "carved_hull" | "convex_hull" | "box"
         pa.field(WATERTIGHT, pa.bool_()),
         pa.field(N_VERTICES, pa.int32()),
         pa.field(N_FACES, pa.int32()),
@@ -84,6 +86,7 @@ CATALOGUE_SCHEMA = pa.schema(
         pa.field(SYMMETRY_PLANES, pa.list_(PLANE_TYPE)),  # accepted mirror planes
         pa.field(N_PLANES_REJECTED, pa.int32()),  # symmetry strokes whose plane was not used
         pa.field(SUPPORT_PLANE, pa.list_(pa.float64())),  # 4: (n, offset_mm), n toward the object
+        pa.field(VIEWS, pa.int32()),  # images whose depth the extraction used (1: the annotated one alone)
         pa.field(WARNINGS, pa.list_(pa.string())),
         pa.field(WALL_TIME_S, pa.float64(), nullable=False),  # this annotation's processing time
         pa.field(CONFIG_DIGEST, pa.string(), nullable=False),  # CatalogueConfig.digest()

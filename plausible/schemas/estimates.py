@@ -19,6 +19,7 @@ SCORE, LOGLIK = "score", "loglik"
 SETTLED, ITERATIONS, EVALUATIONS, CONVERGED = "settled", "iterations", "evaluations", "converged"
 TIME_S, LATENCY_S, SEED, PLANE_ESTIMATED = "time_s", "latency_s", "seed", "plane_estimated"
 PLANE_REFINED_DEG, PLANE_REFINED_MM = "plane_refined_deg", "plane_refined_mm"
+MARGIN, CONFIDENCE, EXPLAINED_SHARE = "margin_loglik", "confidence", "explained_share"
 
 ESTIMATES_SCHEMA = pa.schema(
     [
@@ -56,6 +57,14 @@ ESTIMATES_SCHEMA = pa.schema(
         # (null when it stood)
         pa.field(PLANE_REFINED_DEG, pa.float64()),
         pa.field(PLANE_REFINED_MM, pa.float64()),
+        # how sure the instance's place is: the log-likelihood margin of the estimate over the best
+        # scored scene that puts this instance elsewhere (> 2 cm or > 15 deg away), and
+        # 1 / (1 + exp(-margin)) (0.5 = a tie, two places explain the depth equally); null for icp
+        pa.field(MARGIN, pa.float64()),
+        pa.field(CONFIDENCE, pa.float64()),
+        # share of the observed points over the table (above the support plane) within 1 cm of the
+        # estimated objects' surfaces; the same on every row of the image
+        pa.field(EXPLAINED_SHARE, pa.float64()),
     ]
 )
 

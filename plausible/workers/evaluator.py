@@ -42,9 +42,9 @@ class _Prepared:
     T_cam_world: np.ndarray  # (4, 4)
     radii: np.ndarray  # (m,) object half diagonals, m
     scene: object = None  # plausible.workers.rendering.RenderScene (pyrender path)
-    rays: raycast.RayGrid | None = None  # ray-casting path (scenes of boxes) ...
+    rays: raycast.RayGrid | None = None  # ray-casting path (scenes of boxes and cylinders) ...
     background_m: np.ndarray | None = None  # ... (h', w') depth of the table alone
-    half_extents: np.ndarray | None = None  # ... (m, 3) m
+    shapes: list | None = None  # ... ObjectModel.ray_shape of each object
 
 
 class ParticleEvaluator:
@@ -72,10 +72,10 @@ class ParticleEvaluator:
             T_cam_world,
             np.array([0.5 * np.linalg.norm(m.size) for m in ctx.models]),
         )
-        if ctx.likelihood.renderer == "auto" and all(m.is_box for m in ctx.models):
+        if ctx.likelihood.renderer == "auto" and all(m.ray_shape is not None for m in ctx.models):
             prep.rays = raycast.RayGrid.of(intr)
             prep.background_m = raycast.table_depth(prep.rays, T_cam_world, raycast.TABLE_HALF_SIZE_M)
-            prep.half_extents = np.array([m.half_extents for m in ctx.models])
+            prep.shapes = [m.ray_shape for m in ctx.models]
         else:
             import trimesh
 
@@ -92,7 +92,7 @@ class ParticleEvaluator:
     def _draw(renderer, prep: _Prepared, state: np.ndarray) -> np.ndarray:
         T_world_obj = pose7_to_matrix(state)
         if prep.rays is not None:
-            return raycast.boxes_depth(prep.background_m, prep.rays, prep.T_cam_world @ T_world_obj, prep.half_extents)
+            return raycast.shapes_depth(prep.background_m, prep.rays, prep.T_cam_world @ T_world_obj, prep.shapes)
         return renderer.render_depth(prep.scene, T_world_obj)
 
     def render(self, ctx: SceneContext, state: np.ndarray) -> np.ndarray:
@@ -142,7 +142,7 @@ class ParticleEvaluator:
             t1 = time.perf_counter()
             depth = self._draw(self.renderer, prep, state)
             t2 = time.perf_counter()
-            ll = prep.observed.log_likelihood(depth, lk.sigma_m, lk.clip_m, lk.pixel_weight)
+            ll = prep.observed.log_likelihood(depth, lk.sigma_m, lk.clip_m, lk.pixel_weight, lk.occluder_clip_m)
             centres_cam = state[:, :3] @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
             ll += likelihood.out_of_view_log_penalty(
                 centres_cam, prep.radii, ctx.intrinsics, lk.sigma_m, lk.clip_m, lk.pixel_weight

@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import ctypes
+import hashlib
 import importlib
 import os
+import shutil
 import sys
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -16,22 +22,32 @@ from plausible.pipeline.poses import quat_to_matrix
 from plausible.pipeline.raycast import CORNER_SIGNS
 
 
-def _import_pybullet():
-    """pybullet, imported without the build banner it prints on standard error (shown with
-    PLAUSIBLE_VERBOSE=1, which ``--verbose`` sets)."""
+@contextlib.contextmanager
+def _quiet(fds: tuple[int, ...] = (2,)):
+    """Send what C code writes to these file descriptors to /dev/null meanwhile (pybullet's
+    banner, V-HACD's progress); nothing is hidden with PLAUSIBLE_VERBOSE=1 (``--verbose``)."""
     if os.environ.get("PLAUSIBLE_VERBOSE") == "1":
-        return importlib.import_module("pybullet")
+        yield
+        return
+    sys.stdout.flush()
     sys.stderr.flush()
-    saved, devnull = os.dup(2), os.open(os.devnull, os.O_WRONLY)
+    saved, devnull = [os.dup(fd) for fd in fds], os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(devnull, 2)
-        module = importlib.import_module("pybullet")
+        for fd in fds:
+            os.dup2(devnull, fd)
+        yield
         ctypes.CDLL(None).fflush(None)  # what C buffered goes to /dev/null, not after the restore
     finally:
-        os.dup2(saved, 2)
-        os.close(saved)
+        for fd, s in zip(fds, saved):
+            os.dup2(s, fd)
+            os.close(s)
         os.close(devnull)
-    return module
+
+
+def _import_pybullet():
+    """pybullet, imported without the build banner it prints on standard error."""
+    with _quiet():
+        return importlib.import_module("pybullet")
 
 
 pb = _import_pybullet()
@@ -47,10 +63,141 @@ class BodySpec:
     mass_kg: float
     friction: float
     restitution: float
+    collision_obj: str | None = None  # an OBJ of convex parts (V-HACD), m: the shape instead of the hull
 
 
-def body_spec_from_model(model) -> BodySpec:
-    """A :class:`BodySpec` from a ``plausible.pipeline.types.ObjectModel`` (boxes become exact box shapes)."""
+@dataclass(frozen=True)
+class VhacdConfig:
+    """Settings of pybullet's V-HACD convex decomposition (V-HACD's own defaults)."""
+
+    resolution: int = 100_000  # voxels of the decomposition (V-HACD's default): keeps a mug's 3-4 mm wall
+    concavity: float = 0.0025  # largest concavity left in a part (share of the object's size)
+    max_vertices_per_hull: int = 64  # vertices per convex part
+    min_volume_per_hull: float = 0.0001  # adaptive sampling of the parts' hulls
+
+
+@dataclass(frozen=True)
+class ConvexDecomposition:
+    """An object's collision shape as convex parts (model frame, m)."""
+
+    path: Path  # OBJ file of the parts (one ``o`` group each), m, as pybullet loads it
+    parts: tuple  # of (k_i, 3) float64 vertices of each part
+
+
+CONVEX_VOLUME_SLACK = 0.02  # a closed mesh whose hull is at most this much larger is taken as convex
+_DECOMPOSED: dict[str, ConvexDecomposition] = {}  # digest -> decomposition, for this process
+_TEMP_DIR: list[Path] = []  # the process's folder of decompositions made without a cache
+
+
+def mesh_digest(vertices_m: np.ndarray, faces: np.ndarray, config: VhacdConfig = VhacdConfig()) -> str:
+    """16 hex digits naming a mesh and the decomposition settings (cache key)."""
+    h = hashlib.sha1(np.ascontiguousarray(vertices_m, np.float64).round(7).tobytes())
+    h.update(np.ascontiguousarray(faces, np.int64).tobytes())
+    h.update(repr(config).encode())
+    return h.hexdigest()[:16]
+
+
+def read_convex_parts(path: str | os.PathLike) -> tuple:
+    """The parts of a V-HACD OBJ: a tuple of (k_i, 3) float64 vertex arrays (file units)."""
+    parts: list[list] = []
+    for line in Path(path).read_text().splitlines():
+        if line.startswith("o ") or (line.startswith("v ") and not parts):
+            parts.append([])
+        if line.startswith("v "):
+            parts[-1].append([float(x) for x in line.split()[1:4]])
+    return tuple(np.asarray(p, np.float64) for p in parts if len(p) >= 4)
+
+
+def _temp_dir() -> Path:
+    if not _TEMP_DIR:
+        _TEMP_DIR.append(Path(tempfile.mkdtemp(prefix="plausible-collision-")))
+        atexit.register(shutil.rmtree, _TEMP_DIR[0], True)
+    return _TEMP_DIR[0]
+
+
+def convex_decomposition(
+    vertices_m: np.ndarray,
+    faces: np.ndarray,
+    cache_dir: str | os.PathLike | None = None,
+    name: str = "mesh",
+    config: VhacdConfig = VhacdConfig(),
+) -> ConvexDecomposition:
+    """V-HACD convex parts of a (possibly concave) mesh, made once per mesh and settings.
+
+    Parameters
+    ----------
+    vertices_m : (k, 3) float64
+        Model-frame vertices, m.
+    faces : (f, 3) int64
+    cache_dir : path, optional
+        Where decompositions are kept across runs as ``<name>_<digest>.obj`` (a job's
+        ``OUT/cache/collision``, never the dataset); read when present, else written
+        atomically. Without it, a temporary folder of this process holds it.
+    name : str
+        Prefix of the file name (``obj_000003``).
+    config : VhacdConfig
+
+    Returns
+    -------
+    ConvexDecomposition
+    """
+    digest = mesh_digest(vertices_m, faces, config)
+    folder = Path(cache_dir) if cache_dir is not None else _temp_dir()
+    path = folder / f"{name}_{digest}.obj"
+    known = _DECOMPOSED.get(digest)
+    if known is not None and known.path == path and path.is_file():
+        return known
+    if not path.is_file():
+        if known is not None and known.path.is_file():  # made for another cache: copied, not redone
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+            shutil.copyfile(known.path, tmp)
+            os.replace(tmp, path)
+        else:
+            _run_vhacd(vertices_m, faces, path, config)
+    parts = read_convex_parts(path)
+    if not parts:
+        raise ValueError(f"{path}: V-HACD gave no convex part")
+    _DECOMPOSED[digest] = ConvexDecomposition(path, parts)
+    return _DECOMPOSED[digest]
+
+
+def _run_vhacd(vertices_m: np.ndarray, faces: np.ndarray, path: Path, config: VhacdConfig) -> None:
+    """Decompose into ``path`` (atomically: a reader never sees a half-written file)."""
+    import trimesh
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=path.parent, prefix=".vhacd-") as tmp:
+        src, dst = Path(tmp) / "in.obj", Path(tmp) / "out.obj"
+        trimesh.Trimesh(vertices_m, faces, process=False).export(src)
+        client = pb.connect(pb.DIRECT)
+        try:
+            with _quiet((1, 2)):
+                pb.vhacd(
+                    str(src),
+                    str(dst),
+                    str(Path(tmp) / "log.txt"),
+                    resolution=config.resolution,
+                    concavity=config.concavity,
+                    maxNumVerticesPerCH=config.max_vertices_per_hull,
+                    minVolumePerCH=config.min_volume_per_hull,
+                    physicsClientId=client,
+                )
+        finally:
+            pb.disconnect(client)
+        if not dst.is_file():
+            raise ValueError(f"V-HACD wrote no decomposition for {path.name}")
+        os.replace(dst, path)
+
+
+def body_spec_from_model(model, cache_dir: str | os.PathLike | None = None) -> BodySpec:
+    """A :class:`BodySpec` from a ``plausible.pipeline.types.ObjectModel``.
+
+    Boxes become exact box shapes, convex meshes (hull volume within ``CONVEX_VOLUME_SLACK`` of
+    the mesh's) their hull; any other mesh its V-HACD convex parts
+    (:func:`convex_decomposition`, cached in ``cache_dir`` when given), so a mug's cavity
+    stays hollow. ``hull_vertices`` is the parts' vertices (their hull is the object's).
+    """
     if model.is_box:
         return BodySpec(model.half_extents.copy(), None, np.zeros(3), model.mass_kg, model.friction, model.restitution)
     import trimesh
@@ -58,7 +205,12 @@ def body_spec_from_model(model) -> BodySpec:
     mesh = trimesh.Trimesh(model.vertices, model.faces, process=False)
     hull = mesh.convex_hull
     com = np.asarray(mesh.center_mass if mesh.is_watertight else hull.center_mass, dtype=np.float64)
-    return BodySpec(None, np.asarray(hull.vertices, np.float64), com, model.mass_kg, model.friction, model.restitution)
+    dynamics = (model.mass_kg, model.friction, model.restitution)
+    if mesh.is_watertight and hull.volume <= (1.0 + CONVEX_VOLUME_SLACK) * abs(mesh.volume):  # a can, a ball
+        return BodySpec(None, np.asarray(hull.vertices, np.float64), com, *dynamics)
+    dec = convex_decomposition(model.vertices, model.faces, cache_dir, f"obj_{model.obj_id:06d}")
+    points = np.concatenate(dec.parts)
+    return BodySpec(None, points, com, *dynamics, str(dec.path))
 
 
 def _to_xyzw(q_wxyz: np.ndarray) -> list:
@@ -76,6 +228,7 @@ def _spec_key(s: BodySpec) -> tuple:
         float(s.mass_kg),
         float(s.friction),
         float(s.restitution),
+        s.collision_obj,
     )
 
 
@@ -141,6 +294,8 @@ class PhysicsWorld:
         for i, s in enumerate(self.specs):
             if s.half_extents is not None:
                 shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=s.half_extents.tolist(), physicsClientId=c)
+            elif s.collision_obj is not None:  # one convex hull per part of the OBJ: a compound shape
+                shape = pb.createCollisionShape(pb.GEOM_MESH, fileName=s.collision_obj, physicsClientId=c)
             else:
                 shape = pb.createCollisionShape(pb.GEOM_MESH, vertices=s.hull_vertices.tolist(), physicsClientId=c)
             # apart from each other and from the table, so the saved state has no contacts
@@ -264,6 +419,19 @@ class PhysicsWorld:
                 if b in index:
                     depth[index[b]] = max(depth[index[b]], d)
         return depth
+
+    def near_pairs(self, states: np.ndarray, within_m: float = 0.002) -> np.ndarray:
+        """(m, m) bool, symmetric: which bodies come within ``within_m`` of each other at ``states``."""
+        self._pose_static(states)
+        m = len(self.bodies)
+        near = np.zeros((m, m), bool)
+        for i in range(m):
+            for j in range(i + 1, m):
+                c = self.client
+                near[i, j] = near[j, i] = bool(
+                    pb.getClosestPoints(self.bodies[i], self.bodies[j], within_m, physicsClientId=c)
+                )
+        return near
 
     def support_gaps(self, states: np.ndarray, search_m: float = 0.05) -> np.ndarray:
         """Distance (m) from each body down to whatever could hold it up at ``states``: the

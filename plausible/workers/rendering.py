@@ -47,13 +47,18 @@ class RenderScene:
         colors=None,
         znear: float = 0.05,
         zfar: float = 20.0,
+        ambient: float = 0.35,
+        light_intensity: float = 3.0,
+        lights: tuple = (),
     ):
-        self.scene = pyrender.Scene(bg_color=(0.0, 0.0, 0.0, 0.0), ambient_light=(0.35, 0.35, 0.35))
+        self.scene = pyrender.Scene(bg_color=(0.0, 0.0, 0.0, 0.0), ambient_light=(ambient, ambient, ambient))
         # pyrender places pixel centres at half-integers; FORMATS.md puts them at integers.
         cam = pyrender.IntrinsicsCamera(intr.fx, intr.fy, intr.cx + 0.5, intr.cy + 0.5, znear=znear, zfar=zfar)
         self.camera_node = self.scene.add(cam, pose=np.asarray(T_world_cam) @ CV_TO_GL)
-        light = pyrender.DirectionalLight(color=np.ones(3), intensity=3.0)
+        light = pyrender.DirectionalLight(color=np.ones(3), intensity=light_intensity)
         self.scene.add(light, pose=np.asarray(T_world_cam) @ CV_TO_GL)
+        for T_world_light, intensity in lights:  # more directional lights, shining along their -z
+            self.scene.add(pyrender.DirectionalLight(color=np.ones(3), intensity=intensity), pose=T_world_light)
         if with_table:
             mat = pyrender.MetallicRoughnessMaterial(baseColorFactor=(0.55, 0.45, 0.35, 1.0), metallicFactor=0.0)
             self.scene.add(pyrender.Mesh.from_trimesh(table_mesh(), material=mat, smooth=False))
@@ -85,10 +90,15 @@ class Renderer:
         self._renderer = self._pyrender.OffscreenRenderer(self.width, self.height)
 
     def make_scene(
-        self, meshes, intr: Intrinsics, T_world_cam: np.ndarray, with_table: bool = True, colors=None
+        self, meshes, intr: Intrinsics, T_world_cam: np.ndarray, with_table: bool = True, colors=None, **lighting
     ) -> RenderScene:
-        """A scene of ``meshes`` (trimesh, metres, model frame) seen with ``intr`` from ``T_world_cam``."""
-        return RenderScene(self._pyrender, meshes, intr, T_world_cam, with_table, colors)
+        """A scene of ``meshes`` (trimesh, metres, model frame) seen with ``intr`` from ``T_world_cam``.
+
+        ``lighting``: :class:`RenderScene`'s ``ambient`` (0-1), ``light_intensity`` of the light
+        at the camera, and ``lights``, more directional lights as ``(T_world_light (4, 4),
+        intensity)`` pairs shining along their -z.
+        """
+        return RenderScene(self._pyrender, meshes, intr, T_world_cam, with_table, colors, **lighting)
 
     def _fit(self, scene: RenderScene) -> None:
         # One context serves scenes of any size: the framebuffer follows the scene's camera.
@@ -102,11 +112,15 @@ class Renderer:
         scene.set_poses(T_world_obj)
         return self._renderer.render(scene.scene, flags=self._pyrender.RenderFlags.DEPTH_ONLY)
 
-    def render_rgbd(self, scene: RenderScene, T_world_obj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Colour (h, w, 3) uint8 and depth (h, w) float32 metres of the objects at ``T_world_obj``."""
+    def render_rgbd(
+        self, scene: RenderScene, T_world_obj: np.ndarray, shadows: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Colour (h, w, 3) uint8 and depth (h, w) float32 metres of the objects at ``T_world_obj``
+        (``shadows``: the directional lights cast shadows)."""
         self._fit(scene)
         scene.set_poses(T_world_obj)
-        color, depth = self._renderer.render(scene.scene)
+        flags = self._pyrender.RenderFlags.SHADOWS_DIRECTIONAL if shadows else self._pyrender.RenderFlags.NONE
+        color, depth = self._renderer.render(scene.scene, flags=flags)
         return color[..., :3].copy(), depth
 
     def close(self) -> None:

@@ -20,12 +20,14 @@ def test_round_trip(tmp_path):
     a = strokes_io.Annotation(
         "000001_000000_00",
         (
-            strokes_io.Stroke("geometric", np.array([[1.5, 2.25], [3.0, 4.0]])),
+            strokes_io.Stroke("geometric", np.array([[1.5, 2.25], [3.0, 4.0], [5.0, 1.0]])),
             strokes_io.Stroke("symmetry", np.array([[5.0, 6.0], [7.0, 8.0], [9.0, 9.5]])),
         ),
         obj_id=3,
     )
-    b = strokes_io.Annotation("000001_000000_01", (strokes_io.Stroke("geometric", np.array([[0.0, 0.0]])),))
+    b = strokes_io.Annotation(
+        "000001_000000_01", (strokes_io.Stroke("geometric", np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])),)
+    )
     path = strokes_io.strokes_path(tmp_path, 1, 0)
     strokes_io.save_strokes(path, strokes_io.StrokeFile(1, 0, (a, b)))
     sf = strokes_io.load_strokes(path)
@@ -55,7 +57,7 @@ def test_bad_files_name_the_file_and_the_problem(tmp_path, content, message):
 
 
 def test_a_bad_annotation_is_a_problem_and_the_others_survive(tmp_path):
-    good = {"annotation_id": "a0", "strokes": [{"kind": "geometric", "points": [[1, 2], [3, 4]]}]}
+    good = {"annotation_id": "a0", "strokes": [{"kind": "geometric", "points": [[1, 2], [3, 4], [5, 3]]}]}
     bad_kind = {"annotation_id": "a1", "obj_id": 4, "strokes": [{"kind": "outline", "points": [[1, 2]]}]}
     bad_point = {"annotation_id": "a2", "strokes": [{"kind": "geometric", "points": [[1, 2], [3]]}]}
     no_id = {"strokes": []}
@@ -77,3 +79,18 @@ def test_missing_file(tmp_path):
     with pytest.raises(DatasetError, match="file not found"):
         strokes_io.load_strokes(tmp_path / "strokes" / "000001" / "000000.json")
     assert strokes_io.list_stroke_files(tmp_path) == []
+
+
+@pytest.mark.parametrize("points", [[[1, 2]], [[1, 2], [3, 4]]])
+def test_an_annotation_of_a_one_or_two_point_geometric_stroke_is_strokes_too_short(tmp_path, points):
+    short = {"annotation_id": "s", "strokes": [{"kind": "geometric", "points": points}]}
+    # a short stroke beside one of 3 points is kept: the annotation still outlines its object
+    mixed = {"annotation_id": "m", "strokes": [short["strokes"][0], {"kind": "geometric", "points": [[0, 0]] * 3}]}
+    path = _file(tmp_path, {"scene_id": 1, "im_id": 0, "annotations": [short, mixed]})
+    sf = strokes_io.load_strokes(path)
+    assert [a.annotation_id for a in sf.annotations] == ["m"]
+    (p,) = sf.problems
+    assert p.code == "strokes_too_short" and p.annotation_id == "s"
+    assert str(path) in p.message and f"have {len(points)} point(s)" in p.message
+    with pytest.raises(DatasetError, match="strokes_too_short"):
+        strokes_io.load_strokes(path, strict=True)

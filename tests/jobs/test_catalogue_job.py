@@ -23,6 +23,7 @@ BAD = {
     "bad_nodepth": "no_depth_under_strokes",
     "bad_degenerate": "degenerate_hull",
     "bad_kind": "bad_annotation",
+    "bad_short": "strokes_too_short",
 }
 
 
@@ -49,7 +50,7 @@ def dataset(tmp_path_factory):
     S_ = lambda kind, pts: {"kind": kind, "points": np.asarray(pts, float).tolist()}  # noqa: E731
     raw["annotations"] += [
         {"annotation_id": "bad_nogeo", "strokes": [S_("symmetry", [on_object, on_object + 20])]},
-        {"annotation_id": "bad_offimage", "strokes": [S_("geometric", [[400, 300], [420, 310]])]},
+        {"annotation_id": "bad_offimage", "strokes": [S_("geometric", [[400, 300], [420, 310], [430, 330]])]},
         {"annotation_id": "bad_nodepth", "strokes": [S_("geometric", [[8, 8], [20, 8], [20, 20], [8, 20]])]},
         {
             "annotation_id": "bad_degenerate",
@@ -57,6 +58,7 @@ def dataset(tmp_path_factory):
             "strokes": [S_("geometric", [on_object] * 10)],
         },
         {"annotation_id": "bad_kind", "strokes": [S_("outline", [[1, 2], [3, 4]])]},
+        {"annotation_id": "bad_short", "strokes": [S_("geometric", [on_object, on_object + 5])]},
     ]
     path.write_text(json.dumps(raw))
     cams = bop_io.load_scene_camera(root / "test" / f"{sf.scene_id:06d}" / "scene_camera.json")

@@ -63,16 +63,21 @@ def test_touching_and_stacked_within_2cm(job_out, cuboid_dataset):
 
 def test_outputs_follow_the_formats(job_out, cuboid_dataset):
     out, summary = job_out
+    # FORMATS.md: OUT/estimates/ is a Parquet dataset read whole, its files holding many images
     files = sorted((out / "estimates").glob("*.parquet"))
-    assert [f.name for f in files] == [f"00000{s}_000000.parquet" for s in (1, 2, 3, 4)]
-    for f in files:
-        table = pq.read_table(f)
-        assert table.schema.equals(S.ESTIMATES_SCHEMA)
-        S.validate(table)
-        rows = table.to_pylist()
-        assert all(r[S.STATUS] == "ok" and r[S.SETTLED] for r in rows)
-        R = np.array(rows[0][S.R_M2C]).reshape(3, 3)
+    assert len(files) == 1
+    table = pq.read_table(out / "estimates")
+    assert table.schema.equals(S.ESTIMATES_SCHEMA)
+    S.validate(table)
+    rows = table.to_pylist()
+    assert sorted({(r[S.SCENE_ID], r[S.IM_ID]) for r in rows}) == [(s, 0) for s in (1, 2, 3, 4)]
+    assert all(r[S.STATUS] == "ok" and r[S.SETTLED] for r in rows)
+    for r in rows:
+        R = np.array(r[S.R_M2C]).reshape(3, 3)
         assert np.allclose(R @ R.T, np.eye(3), atol=1e-6)
+    manifest = [json.loads(line) for line in (out / "manifest.jsonl").read_text().splitlines()]
+    assert manifest[0]["kind"] == "run" and manifest[0]["method"] == "pipf"
+    assert [m["estimates"] for m in manifest[1:]] == [files[0].name]
     csv_path = results_io.bop_csv_path(out, "pipf", cuboid_dataset.name, "test")
     lines = csv_path.read_text().splitlines()
     assert lines[0] == "scene_id,im_id,obj_id,score,R,t,time"
@@ -141,9 +146,8 @@ def test_bad_inputs_get_error_rows_and_the_rest_finish(ray_local, cuboid_dataset
     summary = estimate_poses.run(str(ds), str(out), cfg, workers=2, progress=False)
     assert summary["counts"] == {"ok": 1, "error": 3, "skipped": 0}
     reasons = {}
-    for f in (out / "estimates").glob("*.parquet"):
-        rows = results_io.load_estimates(f)
-        reasons[f.stem] = rows[0][S.REASON] if rows[0][S.STATUS] == "error" else "ok"
+    for (scene, im), rows in results_io.estimates_by_image(out).items():
+        reasons[f"{scene:06d}_{im:06d}"] = rows[0][S.REASON] if rows[0][S.STATUS] == "error" else "ok"
     assert reasons["000002_000000"] == "ok"
     assert "000001/depth/000000.png" in reasons["000001_000000"] and "PNG" in reasons["000001_000000"]
     assert "scene_camera.json" in reasons["000003_000000"] and "no camera" in reasons["000003_000000"]

@@ -90,3 +90,9 @@ def test_without_a_world_pose_the_support_plane_comes_from_the_depth(ds, tmp_pat
     n, d = im.support_plane_cam
     assert im.plane_estimated
     assert np.degrees(np.arccos(np.clip(n @ truth[0], -1, 1))) < 2.0 and abs(d - truth[1]) < 0.01
+
+
+def test_the_close_profile_rejects_the_realistic_shape_families(capsys):
+    with pytest.raises(SystemExit):
+        main(["--out", "/tmp/never", "--profile", "close", "--kinds", "box,hex_prism"])
+    assert "hex_prism" in capsys.readouterr().err

@@ -32,3 +32,26 @@ def test_nearer_boxes_hide_farther_ones_and_the_table_is_a_plane():
     assert np.isclose(depth, 1.0).sum() > 0.5 * depth.size  # the rest is table
     behind = make_transform(np.eye(3), np.array([0.0, 0.0, -0.5]))
     assert np.array_equal(raycast.boxes_depth(table, rays, behind[None], np.array([[0.05] * 3])), table)
+
+
+def test_cylinder_ray_cast_matches_the_analytic_top_and_silhouette():
+    import numpy as np
+
+    from plausible.pipeline import camera, raycast
+
+    intr = camera.Intrinsics.from_K(np.array([[500.0, 0, 99.5], [0, 500.0, 99.5], [0, 0, 1]]), 200, 200)
+    rays = raycast.RayGrid.of(intr)
+    T = np.eye(4)
+    T[2, 3] = 1.0  # 1 m in front of the camera, axis along the optical axis (z)
+    depth = raycast.shapes_depth(np.zeros((200, 200)), rays, T[None], [("cylinder", 0.05, 0.1, 2)])
+    assert np.isclose(depth[100, 100], 0.9, atol=1e-6)  # the near cap
+    hit = depth > 0
+    # the cap's image is a disc of radius f r / z = 500 * 0.05 / 0.9 px
+    r_px = np.sqrt(hit.sum() / np.pi)
+    assert abs(r_px - 500 * 0.05 / 0.9) < 0.5
+    # turned so the axis is vertical in the image: the side faces the camera at 0.95 m
+    T2 = T.copy()
+    T2[:3, :3] = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+    side = raycast.shapes_depth(np.zeros((200, 200)), rays, T2[None], [("cylinder", 0.05, 0.1, 2)])
+    assert np.isclose(side[100, 100], 0.95, atol=1e-6)
+    assert side[100, 100 + 20] > side[100, 100]  # the side curves away

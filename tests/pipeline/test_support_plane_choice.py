@@ -79,3 +79,28 @@ def test_a_given_frame_off_the_observed_table_is_moved_onto_it():
     assert abs(n_true @ origin + (-n_true @ invert_transform(T_world_cam)[:3, 3])) < 1e-3
     far = make_transform(rpy_to_matrix(np.radians([20.0, 0.0, 0.0])), np.zeros(3)) @ T_world_cam
     assert support_plane.refine_world_frame(depth, intr, far, rng) is None  # too far off: not the table
+
+
+def test_a_far_noisy_floor_turned_table_and_flying_pixels_do_not_win():
+    """The failures of real captures: a floor 2.5 m away, noisy enough to be found as several thin
+    slabs; a wall whose foot stands on it; the table turned in the image; mixed depths along its edge."""
+    rng = np.random.default_rng(4)
+    pts_world = []
+    n_f = 40000
+    floor = np.c_[rng.uniform(-3, 3, n_f), rng.uniform(-1, 4, n_f), rng.normal(-0.75, 0.012, n_f)]
+    c, s = np.cos(0.6), np.sin(0.6)
+    local = floor[:, :2] @ np.array([[c, s], [-s, c]])
+    floor = floor[~((np.abs(local[:, 0]) < 0.45) & (np.abs(local[:, 1]) < 0.3))]
+    table_local = np.c_[rng.uniform(-0.45, 0.45, 6000), rng.uniform(-0.3, 0.3, 6000)]
+    table = np.c_[table_local @ np.array([[c, -s], [s, c]]).T, rng.normal(0, 0.002, 6000)]
+    edge = table[np.abs(np.abs(table_local[:, 1]) - 0.3) < 0.01][:300]
+    flying = edge - np.c_[np.zeros((len(edge), 2)), rng.uniform(0.02, 0.3, len(edge))]
+    box = np.c_[rng.uniform(-0.06, 0.06, 1500), rng.uniform(-0.04, 0.04, 1500), np.full(1500, 0.06)]
+    wall = np.c_[rng.uniform(-3, 3, 15000), np.full(15000, 4.0), rng.uniform(-0.75, 1.5, 15000)]
+    pts_world = np.concatenate([floor, table, flying, box, wall])
+    R_wc = rpy_to_matrix(np.array([-np.pi / 2 - np.radians(40), 0.0, 0.0]))
+    eye = np.array([0.0, -1.3 * np.cos(np.radians(40)), 1.3 * np.sin(np.radians(40))])
+    cam = (pts_world - eye) @ R_wc
+    cam = cam[cam[:, 2] > 0.1]
+    n, d = support_plane.support_plane(cam, np.random.default_rng(5))
+    assert abs(_height_of_table(n, d, R_wc, eye)) < 0.01

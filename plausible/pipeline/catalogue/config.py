@@ -148,6 +148,37 @@ class MeshConfig:
 
 
 @dataclass(frozen=True)
+class BoxPriorConfig:
+    """A box seen from one side is still a box (``pipeline/catalogue/box_prior.py``)."""
+
+    enabled: bool = True
+    top_band_m: float = 0.01  # selected points this close below the top are the top face ...
+    min_top_cover: float = 0.85  # ... which covers this share of the footprint's rectangle (a disc: 0.785)
+    tolerance_m: float = 0.008  # a selected point this close to the box's surface is explained by it ...
+    min_inliers: float = 0.85  # ... and at least this share must be
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    """Several views of a scene fused (``workers/fusion.py``, ``pipeline/catalogue/fused.py``)."""
+
+    views: int = 1  # images of the scene whose depth is fused (1: the annotated image alone, the default)
+    voxel_m: float = 0.003  # TSDF voxel size
+    sdf_trunc_m: float = 0.009  # TSDF truncation distance: twice the depth noise at 1.5 m; a thin plate's faces
+    #                             closer than this erode each other (0.016 lost 1.5 % on the tuning scenes)
+    max_depth_m: float = 3.0  # readings farther than this are not integrated
+    grow_radius_m: float = 0.008  # fused points closer than this connect, and join the selected points
+    reach_m: float = 0.3  # fused points farther than this from the selected points' bounding sphere: not it
+    min_height_m: float = 0.003  # readings lower than this above the table are not integrated
+    reflect: bool = False  # with a fused surface, still reflect through the symmetry strokes' planes
+    closure: bool = True  # ... and add mesh samples where the cloud has holes (under the object)
+
+    def __post_init__(self):
+        if int(self.views) < 1:
+            raise ValueError(f"fusion.views must be at least 1, not {self.views!r}")
+
+
+@dataclass(frozen=True)
 class CatalogueConfig:
     """Everything that changes what the catalogue job computes."""
 
@@ -158,6 +189,8 @@ class CatalogueConfig:
     mls: MLSConfig = field(default_factory=MLSConfig)
     mesh: MeshConfig = field(default_factory=MeshConfig)
     closure: ClosureConfig = field(default_factory=ClosureConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    box: BoxPriorConfig = field(default_factory=BoxPriorConfig)
     output_voxel_m: float = 0.0015  # voxel downsampling of the saved completed cloud
 
     def to_dict(self) -> dict:

@@ -24,7 +24,9 @@ from scipy.spatial import cKDTree
 
 from plausible.pipeline import aabb_tree, camera
 from plausible.pipeline.catalogue import (
+    box_prior,
     free_space,
+    fused,
     meshing,
     mls,
     reflection,
@@ -120,7 +122,7 @@ class Extraction:
 class _State:
     """What the stages of :func:`extract_object` read and pass on, camera frame, metres (``uv``: image px).
 
-    The first seven attributes are the inputs of :func:`extract_object`; each other one is empty (``None``,
+    The first eight attributes are the inputs of :func:`extract_object`; each other one is empty (``None``,
     ``[]``) until the stage that sets it has run (see the stages' docstrings, in ``STAGES`` order).
     """
 
@@ -131,6 +133,7 @@ class _State:
     plane_d: float
     cfg: CatalogueConfig
     rng: np.random.Generator
+    fused_cam: np.ndarray | None = None  # (f, 3) m: the surface fused from several views, or None
     depth_m: np.ndarray = field(init=False)  # (h, w) float64 m, 0 = no reading
     warnings: list[str] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
@@ -145,6 +148,7 @@ class _State:
     geometric_pts: np.ndarray | None = None  # (g, 3) m: their 3D points
     hull: selection.Hull | None = None
     segment: np.ndarray | None = None  # (s, 3) m: the selected, cleaned observed points
+    box: box_prior.Box | None = None  # the box the segment shows, when it shows one
     fitted: list = field(default_factory=list)  # (stroke index, SymmetryPlane) per fitted symmetry stroke
     completed: np.ndarray | None = None  # (s + r, 3) m: segment and its accepted reflections
     source: np.ndarray | None = None  # (s + r,) int: 0 observed, > 0 reflected
@@ -281,7 +285,8 @@ def _select_segment(st: _State) -> None:
     Reads ``crop``, ``hull``, ``geometric`` and ``plane``. Sets ``segment`` ((s, 3) m, camera frame): the
     points within ``selection.epsilon_m`` of a geometric stroke or in the hull, more than
     ``selection.plane_clearance_m`` above the plane, voxel-downsampled to ``reflection.voxel_m``, small
-    components dropped (:func:`_large_components`).
+    components dropped (:func:`_large_components`); with ``fused_cam``, grown over the fused surface
+    (:func:`plausible.pipeline.catalogue.fused.grow_segment`).
 
     Raises
     ------
@@ -299,6 +304,11 @@ def _select_segment(st: _State) -> None:
     seg, _ = voxel_downsample(seg, st.cfg.reflection.voxel_m)
     if len(seg):
         seg = seg[_large_components(seg, st.geometric, st.intr, sc)]
+    if st.fused_cam is not None and len(seg):
+        fc = st.cfg.fusion
+        seg = fused.grow_segment(
+            seg, st.fused_cam, st.plane, sc.plane_clearance_m, fc.grow_radius_m, fc.reach_m, st.cfg.reflection.voxel_m
+        )
     if len(seg) < sc.min_segment_points:
         raise ExtractionError(
             "empty_segment",
@@ -321,13 +331,29 @@ def _large_components(seg: np.ndarray, geometric: list, intr: camera.Intrinsics,
     return selection.keep_large_components(seg, sc.component_radius_m, sc.min_component_fraction, protected)
 
 
+def _fit_box(st: _State) -> None:
+    """Take the object for a box when the segment shows one (``box.enabled``).
+
+    Reads ``segment``, ``plane``. Sets ``box`` (:func:`plausible.pipeline.catalogue.box_prior.fit_box`, camera
+    frame), or leaves it None. A box replaces the symmetry planes, the footprint and the inflated solid.
+    """
+    bc = st.cfg.box
+    if bc.enabled:
+        st.box = box_prior.fit_box(
+            st.segment, st.plane, bc.top_band_m, bc.min_top_cover, bc.tolerance_m, bc.min_inliers
+        )
+
+
 def _fit_symmetry_planes(st: _State) -> None:
     """Fit (and refine) a mirror plane to each symmetry stroke.
 
     Reads ``lifted``, ``segment``, ``plane``, ``depth_m``. Sets ``fitted``: (stroke index, SymmetryPlane,
     camera frame) per symmetry stroke that gave a plane; appends a warning for each that did not. Normals are
     estimated on the segment with ``reflection.normal_neighbours`` neighbours, oriented toward the camera.
+    None with a fused surface (``fused_cam``), unless ``fusion.reflect``: the other views saw the far side.
     """
+    if (st.fused_cam is not None and not st.cfg.fusion.reflect) or st.box is not None:
+        return
     seg = st.segment
     seg_normals = mls.estimate_normals(seg, st.cfg.reflection.normal_neighbours, viewpoint=np.zeros(3))
     seg_tree = cKDTree(seg)
@@ -415,7 +441,7 @@ def _add_contact_footprint(st: _State) -> None:
     spc, rc = st.cfg.support, st.cfg.reflection
     n_plane, d_plane = st.plane
     support_pts = np.zeros((0, 3))
-    if spc.enabled:
+    if spc.enabled and st.box is None:
         nrm = mls.estimate_normals(st.completed, spc.normal_neighbours)
         support_pts = support_completion.contact_footprint(
             st.completed,
@@ -463,12 +489,19 @@ def _back_guess(st: _State) -> np.ndarray:
 
     Reads ``points``, ``segment``, ``plane``, ``accepted``, ``depth_m``: the cloud mirrored through its
     silhouette rim's plane (``closure.rim_reflection``, with at most ``closure.rim_max_planes`` accepted
-    planes) and the resting point below its centroid (``support.resting_point``), outside free space.
+    planes; not with a fused surface, which saw the far side) and the resting point below its centroid
+    (``support.resting_point``, and always with a fused surface: its open shell is closed by the hull),
+    outside free space.
     """
     cfg, spc = st.cfg, st.cfg.support
     n_plane, d_plane = st.plane
     guess = np.zeros((0, 3))
-    if cfg.closure.enabled and cfg.closure.rim_reflection and len(st.accepted) <= cfg.closure.rim_max_planes:
+    if (
+        cfg.closure.enabled
+        and st.fused_cam is None
+        and cfg.closure.rim_reflection
+        and len(st.accepted) <= cfg.closure.rim_max_planes
+    ):
         guess = rim_prior.back_guess(
             st.points,
             st.segment,
@@ -478,7 +511,7 @@ def _back_guess(st: _State) -> np.ndarray:
             cfg.closure.gap_m,
             cfg.mesh.free_space_margin_m,
         )
-    if spc.enabled and spc.resting_point:
+    if spc.enabled and (spc.resting_point or st.fused_cam is not None):
         rest = support_completion.resting_point(st.points, n_plane, d_plane, spc.contact_height_m)
         rest = rest[~free_space.in_free_space(rest, st.depth_m, st.intr, cfg.reflection.free_space_margin_m)]
         guess = np.concatenate([guess, rest])
@@ -488,7 +521,8 @@ def _back_guess(st: _State) -> np.ndarray:
 def _close_mesh(st: _State) -> None:
     """Make the closed mesh (inflated silhouette or hull, rim prior, resting point) and its properties.
 
-    Reads ``points``, ``segment``, ``plane``, ``accepted``, ``depth_m``. Sets ``mesh`` (vertices (v, 3) m,
+    Reads ``points``, ``segment``, ``plane``, ``accepted``, ``depth_m``; with a fused surface an open shell
+    is closed by the carved hull (the inflated silhouette is one view's). Sets ``mesh`` (vertices (v, 3) m,
     camera frame; faces (f, 3) int64; method) and ``properties`` (mass from ``mesh.density_kg_m3``).
 
     Raises
@@ -497,9 +531,14 @@ def _close_mesh(st: _State) -> None:
         ``meshing_failed``.
     """
     cfg = st.cfg
+    if st.box is not None:
+        verts, faces = st.box.mesh()
+        st.properties = mesh_properties(verts, faces, cfg.mesh.density_kg_m3)
+        st.mesh = (verts, faces, "box")
+        return
     guess = _back_guess(st)
     inflation = None
-    if cfg.mesh.solid == "inflated":
+    if cfg.mesh.solid == "inflated" and st.fused_cam is None:
         maps = rim_prior.inflation_maps(st.segment, st.intr, cfg.reflection.voxel_m, cfg.mesh.cavity_depth_m)
         inflation = (maps, st.plane) if maps is not None else None
     try:
@@ -523,12 +562,13 @@ def _add_closure(st: _State) -> None:
     Reads ``mesh``, ``points``, ``normals``, ``point_labels``, ``rng`` (its only use: the samples). Sets
     ``closure`` ((c, 3) m, camera frame: samples farther than ``closure.gap_m`` from ``points``,
     voxel-downsampled to ``output_voxel_m``; none when disabled) and appends them, their face normals and
-    SOURCE_CLOSURE to ``points``, ``normals`` and ``point_labels``. The mesh gets area / ``closure.spacing_m``^2
+    SOURCE_CLOSURE to ``points``, ``normals`` and ``point_labels``; none with a fused surface unless
+    ``fusion.closure``. The mesh gets area / ``closure.spacing_m``^2
     samples, clipped to [``closure.min_samples``, ``closure.max_samples``].
     """
     cc = st.cfg.closure
     st.closure = np.zeros((0, 3))
-    if not cc.enabled:
+    if not cc.enabled or (st.fused_cam is not None and not st.cfg.fusion.closure):
         return
     verts, faces, _ = st.mesh
     tri = verts[faces]
@@ -537,6 +577,8 @@ def _add_closure(st: _State) -> None:
     n_samples = int(min(cc.max_samples, max(cc.min_samples, area / cc.spacing_m**2)))
     samples, face_idx = sample_surface_with_faces(verts, faces, n_samples, st.rng)
     far = cKDTree(st.points).query(samples)[0] > cc.gap_m
+    if st.box is not None:  # the box's faces, but where the camera sees through them (a sorter's holes)
+        far &= ~free_space.in_free_space(samples, st.depth_m, st.intr, st.cfg.mesh.free_space_margin_m)
     st.closure, _ = voxel_downsample(samples[far], st.cfg.output_voxel_m)
     cn = fn[face_idx[far]]
     cn /= np.maximum(np.linalg.norm(cn, axis=1, keepdims=True), 1e-30)  # 1e-30: no division by zero
@@ -556,6 +598,7 @@ STAGES: tuple[tuple[str, Callable[[_State], None]], ...] = (
     ("strokes", _lift_strokes),
     ("selection", _build_hull),
     ("selection", _select_segment),
+    ("selection", _fit_box),
     ("reflection", _fit_symmetry_planes),
     ("reflection", _reflect),
     ("support", _add_contact_footprint),
@@ -573,6 +616,7 @@ def extract_object(
     plane_d: float,
     cfg: CatalogueConfig,
     rng: np.random.Generator,
+    fused_cam: np.ndarray | None = None,
 ) -> Extraction:
     """Extract one object from its strokes (runs ``STAGES`` in order).
 
@@ -588,13 +632,17 @@ def extract_object(
     cfg : CatalogueConfig
     rng : numpy.random.Generator
         Drives the sampling of the mesh surface for the closure points.
+    fused_cam : (f, 3) float64, m, optional
+        The scene's surface fused from several views (:mod:`plausible.workers.fusion`), in this image's
+        camera frame: the selected points grow over it (:func:`plausible.pipeline.catalogue.fused.grow_segment`).
+        None (the default): this image's depth alone.
 
     Raises
     ------
     ExtractionError
     """
     t0 = time.perf_counter()
-    st = _State(stroke_list, cloud_cam, intr, plane_normal_cam, plane_d, cfg, rng)
+    st = _State(stroke_list, cloud_cam, intr, plane_normal_cam, plane_d, cfg, rng, fused_cam)
     for key, stage in STAGES:
         t = time.perf_counter()
         stage(st)

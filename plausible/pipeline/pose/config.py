@@ -50,6 +50,10 @@ class LikelihoodConfig:
     sigma_m: float = 0.01  # per-pixel standard deviation of the log-likelihood -SSD / (2 sigma^2)
     clip_m: float = 0.05  # per-pixel difference is clipped here: one wrong pixel costs at most (5 cm)^2
     pixel_weight: float = 0.05  # multiplies -SSD/(2 sigma^2); neighbouring pixels are far from independent
+    occluder_clip_m: float = 0.02  # a reading nearer than the render (an unlisted occluder or distractor, or
+    #                                nothing rendered there) costs at most this (likelihood.robust_differences):
+    #                                a listed box is not pulled onto an unlisted one; 0.05 (= clip_m) is the
+    #                                paper's symmetric clipped SSD
     renderer: str = "auto"  # "auto": scenes of boxes are ray cast exactly (pipeline.raycast), others
     #                         rasterised by pyrender; "pyrender": always pyrender
 
@@ -79,6 +83,8 @@ class FilterConfig:
     hidden_prob: float = 0.2  # a placement puts the object beneath the observed surface (a hidden support)
     tilt_prob: float = 0.25  # a placement or flip tilts the object 15-60 degrees (it may lean on a neighbour)
     surface_prob: float = 0.5  # a placement lays a face on the plane of the observed points around it
+    segment_prob: float = 0.3  # a placement lays the object with a face on an observed planar patch of
+    #                            about that face's size (pose.segments), patches others leave free first
     explain_tol_m: float = 0.01  # an observed point within this of an object is explained by it
     above_plane_m: float = 0.01  # observed points this far above the support plane seed initial particles
     refine_iterations: int = 12  # after the filter: pattern-search iterations on the best scene (0 = off) ...

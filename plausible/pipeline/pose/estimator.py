@@ -60,3 +60,7 @@ class Estimator(Protocol):
 
     def estimate(self) -> tuple[np.ndarray, float]:
         """The most likely scene (m, 7) seen so far and its log-likelihood."""
+
+    def margins(self) -> np.ndarray:
+        """(m,) log-likelihood margin of each object's place in the estimate over the best scored
+        scene that puts it elsewhere (NaN where the method scored no alternatives)."""

@@ -217,3 +217,7 @@ class RegistrationEstimator:
         if self._best is None:
             raise RuntimeError("the registration has not been scored yet")
         return self._best[0].copy(), self._best[1]
+
+    def margins(self) -> np.ndarray:
+        """(m,) NaN: one hypothesis was scored, so there is nothing to compare the estimate with."""
+        return np.full(len(self._hypothesis[0]), np.nan)

@@ -85,13 +85,58 @@ class ObservedDepth:
         index = np.flatnonzero(flat > 0)
         return cls(index, flat[index], tuple(np.shape(observed_m)))
 
-    def log_likelihood(self, rendered_m: np.ndarray, sigma_m: float, clip_m: float, pixel_weight: float = 1.0) -> float:
-        """``-pixel_weight * SSD / (2 sigma^2)`` of a render (h, w) float, m, 0 = nothing there."""
+    def log_likelihood(
+        self,
+        rendered_m: np.ndarray,
+        sigma_m: float,
+        clip_m: float,
+        pixel_weight: float = 1.0,
+        occluder_clip_m: float | None = None,
+    ) -> float:
+        """``-pixel_weight * SSD / (2 sigma^2)`` of a render (h, w) float, m, 0 = nothing there.
+
+        With ``occluder_clip_m`` (< ``clip_m``), the robust pixel model of
+        :func:`robust_differences`: a pixel observed nearer than the render costs at most
+        ``occluder_clip_m``; None (or ``clip_m``) is the paper's clipped SSD.
+        """
         r = np.asarray(rendered_m, dtype=np.float32).reshape(-1)[self.index]
-        d = np.where(r > 0, r - self.values_m, np.float32(clip_m))
-        d = np.minimum(np.abs(d), np.float32(clip_m))
+        if occluder_clip_m is None or occluder_clip_m >= clip_m:
+            d = np.where(r > 0, r - self.values_m, np.float32(clip_m))
+            d = np.minimum(np.abs(d), np.float32(clip_m))
+        else:
+            d = robust_differences(r, self.values_m, clip_m, occluder_clip_m)
         ssd = float(np.dot(d, d))
         return -pixel_weight * ssd / (2.0 * sigma_m * sigma_m)
+
+
+def robust_differences(
+    rendered_m: np.ndarray, observed_m: np.ndarray, clip_m: float, occluder_clip_m: float
+) -> np.ndarray:
+    """Per-pixel differences (m) of a pixel model with an explicit outlier term for occluders.
+
+    A reading nearer the camera than the rendered scene (or where nothing is rendered) may
+    belong to something the scene does not list (a distractor, an occluder, a hand): as in
+    3DP3's mixture of a Gaussian and a uniform outlier term, its cost saturates early, at
+    ``occluder_clip_m``. A reading farther than the render means the camera sees through where
+    the scene puts matter: that saturates only at ``clip_m``. A listed object is therefore not
+    worth moving onto an unlisted one: covering the unlisted one gains little, leaving its own
+    place costs as much, and any part of it hanging in free space costs the full amount.
+
+    Parameters
+    ----------
+    rendered_m, observed_m : (k,) float32
+        Rendered (0 = nothing there) and observed depth of the compared pixels (m).
+    clip_m, occluder_clip_m : float
+        Saturation of rendered-nearer and of observed-nearer differences (m).
+
+    Returns
+    -------
+    (k,) float32
+        Absolute differences, saturated; their squares summed are the SSD.
+    """
+    occ = np.float32(occluder_clip_m)
+    d = np.where(rendered_m > 0, rendered_m - observed_m, occ)
+    return np.where(d > 0, np.minimum(d, occ), np.minimum(-d, np.float32(clip_m)))
 
 
 def out_of_view_log_penalty(

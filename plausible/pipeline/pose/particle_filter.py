@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from plausible.pipeline import seeding
-from plausible.pipeline.pose import diffusion, proposals, refinement, resampling
+from plausible.pipeline import seeding, symmetry
+from plausible.pipeline.pose import ambiguity, diffusion, proposals, refinement, resampling, segments
 from plausible.pipeline.pose.config import FilterConfig
 from plausible.pipeline.pose.estimator import IterationRecord
 from plausible.pipeline.pose.scores import ShardResult
@@ -41,6 +41,12 @@ class ParticleFilter:
     seed : numpy.random.SeedSequence
         The image's seed (see :func:`plausible.pipeline.seeding.image_seed`); particle ``i`` of
         iteration ``t`` draws from its own stream ``(t, i)``.
+    patches : segments.FacePatches, optional
+        Planar patches of the observed surface: placements on the ones matching an object's
+        faces (``FilterConfig.segment_prob``).
+    symmetries : list of (s, 3, 3) float64, optional
+        Each object's symmetry rotations (:func:`plausible.pipeline.symmetry.object_symmetries`),
+        for telling distinct hypotheses apart; default: those of its bounding box.
     """
 
     def __init__(
@@ -50,6 +56,8 @@ class ParticleFilter:
         half_extents: np.ndarray,
         seed: np.random.SeedSequence,
         camera_world: np.ndarray | None = None,
+        patches: segments.FacePatches | None = None,
+        symmetries: list | None = None,
     ):
         self.config = config
         self.seed = seed
@@ -60,6 +68,10 @@ class ParticleFilter:
         if len(self.points) == 0:
             raise ValueError("no observed points above the support plane")
         cfg = config
+        self.patches = patches if patches is not None and len(patches) and cfg.segment_prob > 0 else None
+        self.matches = (
+            None if self.patches is None else [segments.face_matches(self.patches, h) for h in self.half_extents]
+        )
         self._initial = np.stack(
             [
                 proposals.propose_scene(
@@ -71,6 +83,7 @@ class ParticleFilter:
                     cfg.tilt_prob,
                     cfg.surface_prob,
                     self.camera_world,
+                    **self._segment_kwargs(),
                 )
                 for i in range(cfg.n_particles * cfg.initial_factor)
             ]
@@ -86,6 +99,16 @@ class ParticleFilter:
         self.refine_done = config.refine_iterations <= 0
         self._refine_steps = (config.refine_step_m, config.refine_step_rad)
         self._refine_count = 0
+        # the best distinct scenes scored, for the estimate's per-object margins
+        if symmetries is None:
+            symmetries = [symmetry.box_symmetries(2.0 * h) for h in self.half_extents]
+        self.archive = ambiguity.HypothesisArchive(symmetries)
+
+    def _segment_kwargs(self) -> dict:
+        """The patch-placement arguments of the proposal functions (none without patches)."""
+        if self.patches is None:
+            return {}
+        return {"patches": self.patches, "matches": self.matches, "segment_prob": self.config.segment_prob}
 
     @property
     def n_particles(self) -> int:
@@ -131,6 +154,7 @@ class ParticleFilter:
                             cfg.tilt_prob,
                             cfg.surface_prob,
                             self.camera_world,
+                            **self._segment_kwargs(),
                         ),
                     ]
                 )
@@ -184,6 +208,7 @@ class ParticleFilter:
                     cfg.swap_prob,
                     cfg.surface_prob,
                     self.camera_world,
+                    **self._segment_kwargs(),
                 )
                 for i, j in enumerate(idx)
             ]
@@ -215,6 +240,7 @@ class ParticleFilter:
         particles, loglik, settled = scores.states, scores.loglik, scores.settled
         best_states, best_loglik, best_settled = scores.best_states, scores.best_loglik, scores.best_settled
         self.n_evaluations += int(scores.evaluations)
+        self.archive.add(best_states, best_loglik)
         k = int(np.argmax(best_loglik))
         previous_best = self.best_loglik
         if best_loglik[k] > self.best_loglik:
@@ -261,3 +287,8 @@ class ParticleFilter:
         if self.best_state is None:
             raise RuntimeError("no particle has been scored yet")
         return self.best_state.copy(), self.best_loglik
+
+    def margins(self) -> np.ndarray:
+        """(m,) float64 log-likelihood margin of each object's place in the estimate over the best
+        scored scene that puts it elsewhere (:mod:`plausible.pipeline.pose.ambiguity`)."""
+        return self.archive.margins(*self.estimate())

@@ -13,12 +13,19 @@ generator):
 - *swap*: exchange the horizontal positions of two objects (two boxes each in the other's
   place is another deep optimum);
 - *diffusion*: the annealed Gaussian of :mod:`plausible.pipeline.pose.diffusion`.
+
+A placement may also come from the planar patches of the observed surface
+(:mod:`plausible.pipeline.pose.segments`, ``segment_prob``): the object lying with one of its
+faces on a patch of about that face's size, oriented by the patch's sides, preferring patches
+the particle's other objects do not yet explain. Drawn per particle, these try different
+assignments of models to what the depth shows.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from plausible.pipeline.pose import segments
 from plausible.pipeline.pose.initialization import face_down_rotations, world_aabb_half_extents
 from plausible.pipeline.poses import matrix_to_quat, quat_multiply, quat_normalize, quat_to_matrix, rotvec_to_quat
 
@@ -130,6 +137,9 @@ def place_object(
     tilt_prob: float = 0.0,
     surface_prob: float = 0.0,
     camera_world: np.ndarray | None = None,
+    patches: segments.FacePatches | None = None,
+    matches: tuple[np.ndarray, np.ndarray] | None = None,
+    segment_prob: float = 0.0,
 ) -> np.ndarray:
     """A placement move for one object.
 
@@ -153,6 +163,9 @@ def place_object(
         (:func:`surface_aligned_pose`), when it is not a hidden placement.
     camera_world : (3,) float64, optional
         Camera centre, for the surface-aligned start.
+    patches, matches, segment_prob :
+        With ``segment_prob``, a placement on a matching planar patch (:func:`segment_pose`),
+        when it is not a hidden placement and the object has matches.
 
     Returns
     -------
@@ -163,6 +176,10 @@ def place_object(
     """
     candidates = np.flatnonzero(free)
     hidden = len(candidates) == 0 or rng.random() < hidden_prob
+    if not hidden and patches is not None and matches is not None and rng.random() < segment_prob:
+        pose = segment_pose(patches, matches, half_extent, others, others_half, rng)
+        if pose is not None:
+            return pose, False
     q = random_resting_rotation(rng, 0.0 if hidden else tilt_prob)
     aabb = world_aabb_half_extents(half_extent, quat_to_matrix(q))
     if hidden or len(candidates) == 0:
@@ -185,6 +202,50 @@ def place_object(
     if hidden:  # it stays on the table; whatever it overlaps is lifted onto it (lift_onto)
         return np.concatenate([centre, q]), True
     return _above_others(np.concatenate([centre, q]), half_extent, others, others_half, clearance_m), False
+
+
+def free_match_weights(
+    patches: segments.FacePatches, matches: tuple[np.ndarray, np.ndarray], others: np.ndarray, others_half: np.ndarray
+) -> np.ndarray:
+    """(q,) the likelihoods of an object's (patch, face) matches, 20 times lower for the patches
+    whose centre the other objects ``others`` (j, 7) with ``others_half`` (j, 3) already explain."""
+    pairs, weights = matches
+    w = np.array(weights, dtype=np.float64)
+    for s, h in zip(others, others_half):
+        w[box_distances(patches.centres[pairs[:, 0]], s, h) < 0.01] *= 0.05
+    return w
+
+
+def segment_pose(
+    patches: segments.FacePatches,
+    matches: tuple[np.ndarray, np.ndarray],
+    half_extent: np.ndarray,
+    others: np.ndarray,
+    others_half: np.ndarray,
+    rng: np.random.Generator,
+    clearance_m: float = 0.002,
+) -> np.ndarray | None:
+    """A placement on an observed planar patch matching one of the object's faces, or None.
+
+    Parameters
+    ----------
+    patches : segments.FacePatches
+    matches : ((q, 2) int64, (q,) float64)
+        This object's (patch, face) pairs and their likelihoods (:func:`segments.face_matches`).
+    half_extent : (3,) float64
+    others : (j, 7) float64, others_half : (j, 3) float64
+        The particle's other objects: a patch they already cover is 20 times less likely.
+    """
+    pairs, _ = matches
+    if len(pairs) == 0:
+        return None
+    w = free_match_weights(patches, matches, others, others_half)
+    k = int(rng.choice(len(pairs), p=w / w.sum()))
+    faces = segments.box_faces(half_extent)
+    pose = segments.face_placement(patches, int(pairs[k, 0]), faces[pairs[k, 1]], half_extent, rng)
+    aabb = world_aabb_half_extents(half_extent, quat_to_matrix(pose[3:]))
+    pose[2] = max(pose[2], aabb[2] + clearance_m)
+    return _above_others(pose, half_extent, others, others_half, clearance_m)
 
 
 def _above_others(
@@ -222,9 +283,13 @@ def propose_scene(
     tilt_prob: float = 0.0,
     surface_prob: float = 0.0,
     camera_world: np.ndarray | None = None,
+    patches: segments.FacePatches | None = None,
+    matches: list | None = None,
+    segment_prob: float = 0.0,
 ) -> np.ndarray:
     """An initial scene hypothesis (m, 7): objects placed one by one, in random order, each on
-    observed points the ones before it leave unexplained."""
+    observed points the ones before it leave unexplained (``matches``: each object's patch
+    matches, see :func:`place_object`)."""
     m = len(half_extents)
     states = np.zeros((m, 7))
     placed: list[int] = []
@@ -241,6 +306,9 @@ def propose_scene(
             tilt_prob=tilt_prob,
             surface_prob=surface_prob,
             camera_world=camera_world,
+            patches=patches,
+            matches=None if matches is None else matches[j],
+            segment_prob=segment_prob,
         )
         placed.append(int(j))
         if hidden:
@@ -265,6 +333,9 @@ def perturb_scene(
     swap_prob: float = 0.0,
     surface_prob: float = 0.0,
     camera_world: np.ndarray | None = None,
+    patches: segments.FacePatches | None = None,
+    matches: list | None = None,
+    segment_prob: float = 0.0,
 ) -> np.ndarray:
     """Move a scene hypothesis (m, 7): with ``swap_prob`` two objects swap places; otherwise
     each object moves with ``move_fraction`` (at least one does): it is re-placed
@@ -299,6 +370,9 @@ def perturb_scene(
                 tilt_prob=tilt_prob,
                 surface_prob=surface_prob,
                 camera_world=camera_world,
+                patches=patches,
+                matches=None if matches is None else matches[j],
+                segment_prob=segment_prob,
             )
             if hidden:
                 out = lift_onto(out, half_extents, j)

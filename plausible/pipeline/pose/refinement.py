@@ -47,9 +47,13 @@ def global_moves(
     tilt_prob: float,
     surface_prob: float,
     camera_world: np.ndarray | None,
+    patches=None,
+    matches: list | None = None,
+    segment_prob: float = 0.0,
 ) -> np.ndarray:
-    """Candidate scenes (k, m, 7): per object, ``placements`` re-placements and two quarter
-    turns; per pair of objects, a swap of their horizontal positions."""
+    """Candidate scenes (k, m, 7): per object, ``placements`` re-placements (on matching planar
+    patches with ``segment_prob``) and two quarter turns; per pair of objects, a swap of their
+    horizontal positions."""
     from plausible.pipeline.pose import proposals
 
     state = np.asarray(state, dtype=np.float64)
@@ -71,12 +75,17 @@ def global_moves(
                 tilt_prob=tilt_prob,
                 surface_prob=surface_prob,
                 camera_world=camera_world,
+                patches=patches,
+                matches=None if matches is None else matches[j],
+                segment_prob=segment_prob,
             )
             out.append(proposals.lift_onto(cand, half_extents, j) if hidden else cand)
         for sign in (1.0, -1.0):
             cand = state.copy()
             cand[j, 3:7] = proposals.quarter_turn(state[j, 3:7], sign)
             out.append(cand)
+        if patches is not None and matches is not None:
+            out += _patch_candidates(state, j, half_extents, patches, matches[j], rng)
     for a in range(m):
         for b in range(a + 1, m):
             cand = state.copy()
@@ -99,6 +108,33 @@ def global_moves(
             cand[k, 2] = cand[j, 2] + aabb[2] + ak[2] + 0.002
             out.append(cand)
     return np.array(out)
+
+
+PATCH_CANDIDATES = 4  # per object, the best-matching (patch, face) placements tried in each global round
+
+
+def _patch_candidates(
+    state: np.ndarray, j: int, half_extents: np.ndarray, patches, matches: tuple, rng: np.random.Generator
+) -> list[np.ndarray]:
+    """Scenes with object ``j`` on each of its ``PATCH_CANDIDATES`` best-matching free patches
+    (:mod:`plausible.pipeline.pose.segments`): the assignments and the turns about a face normal
+    (a near-square box's two in-plane orders are two faces) the random moves rarely try."""
+    from plausible.pipeline.pose import proposals, segments
+
+    pairs, _ = matches
+    if len(pairs) == 0:
+        return []
+    others = [i for i in range(len(state)) if i != j]
+    w = proposals.free_match_weights(patches, matches, state[others], half_extents[others])
+    faces = segments.box_faces(half_extents[j])
+    out = []
+    for k in np.argsort(-w)[:PATCH_CANDIDATES]:
+        cand = state.copy()
+        cand[j] = segments.face_placement(patches, int(pairs[k, 0]), faces[pairs[k, 1]], half_extents[j], rng)
+        aabb = world_aabb_half_extents(half_extents[j], quat_to_matrix(cand[j, 3:7]))
+        cand[j, 2] = max(cand[j, 2], aabb[2] + 0.002)
+        out.append(cand)
+    return out
 
 
 def rest_flat(q: np.ndarray) -> np.ndarray:

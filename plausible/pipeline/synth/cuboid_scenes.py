@@ -1,7 +1,15 @@
 """Cuboid scenes in the paper's Table I categories: the box models, initial layouts, and the test that a
-settled scene is what its category asks for. Pure sampling; the generator job settles and renders."""
+settled scene is what its category asks for. Pure sampling; the generator job settles and renders.
+
+Two model sets: the ``tabletop`` profile's eight boxes (:data:`BOXES_MM`, ids 1-8) and the
+``realistic`` profile's, which adds near-square boxes (sides 5-10 % apart, :data:`EXTRA_BOXES_MM`)
+and cylinders (cans, :data:`CYLINDERS_MM`). :class:`ModelPools` says which models each category
+draws from.
+"""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -23,9 +31,65 @@ BOXES_MM = {
 }
 
 
+# The realistic profile's extra boxes (mm): near-square, two sides 7 % apart, so that a turn by
+# 90 degrees about the third axis nearly fits the depth too.
+EXTRA_BOXES_MM = {
+    9: ("box_nearsquare", 105.0, 98.0, 60.0),
+    10: ("box_nearsquare_flat", 150.0, 140.0, 45.0),
+}
+
+# Cylinders (mm): obj_id -> (name, diameter, height); the axis is the model's z.
+CYLINDERS_MM = {
+    11: ("can", 66.0, 122.0),
+    12: ("tin", 84.0, 100.0),
+}
+
+
 def box_size_m(obj_id: int) -> np.ndarray:
-    """(3,) size of a box model in metres."""
-    return np.array(BOXES_MM[obj_id][1:]) / 1000.0
+    """(3,) size of a box model in metres (either profile's boxes)."""
+    return np.array({**BOXES_MM, **EXTRA_BOXES_MM}[obj_id][1:]) / 1000.0
+
+
+def is_cylinder(obj_id: int) -> bool:
+    """Whether ``obj_id`` is one of :data:`CYLINDERS_MM`."""
+    return obj_id in CYLINDERS_MM
+
+
+def cylinder_dims_m(obj_id: int) -> tuple[float, float]:
+    """(radius, height) of a cylinder model, m."""
+    _, diameter, height = CYLINDERS_MM[obj_id]
+    return diameter / 2000.0, height / 1000.0
+
+
+def model_size_m(obj_id: int) -> np.ndarray:
+    """(3,) bounding-box size (m) of any model of either profile, in its box-aligned frame."""
+    if is_cylinder(obj_id):
+        r, h = cylinder_dims_m(obj_id)
+        return np.array([2 * r, 2 * r, h])
+    return box_size_m(obj_id)
+
+
+@dataclass(frozen=True)
+class ModelPools:
+    """The box models each category draws from (the defaults are the ``tabletop`` profile's)."""
+
+    touching_pair: tuple = (1, 2, 3, 4)  # the two boxes side by side
+    touching_third: tuple = (1, 2, 3, 5)  # the optional third box against the other side
+    stacked_large_top: tuple = (1, 3, 5)  # boxes stacked on the large box 4
+    stacked_medium_top: tuple = (3, 5)  # boxes stacked on box 1
+    slant_support: tuple = (1, 4)  # the box the slab leans on
+    clutter: tuple = (1, 2, 3, 4, 5, 7, 8)  # boxes dropped together
+
+
+TABLETOP_POOLS = ModelPools()
+REALISTIC_POOLS = ModelPools(
+    touching_pair=(1, 2, 3, 4, 9, 10),
+    touching_third=(1, 2, 3, 5, 9),
+    stacked_large_top=(1, 3, 5, 9),
+    stacked_medium_top=(3, 5),
+    slant_support=(1, 4, 9),
+    clutter=(1, 2, 3, 4, 5, 7, 8, 9, 10),
+)
 
 
 def _yaw(yaw: float) -> np.ndarray:
@@ -38,14 +102,16 @@ def _pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.concatenate([t, matrix_to_quat(R)])
 
 
-def initial_layout(category: str, rng: np.random.Generator) -> tuple[list[int], np.ndarray, list[str]]:
+def initial_layout(
+    category: str, rng: np.random.Generator, pools: ModelPools = TABLETOP_POOLS
+) -> tuple[list[int], np.ndarray, list[str]]:
     """Object ids, initial world poses (m, 7) before settling, and each instance's role, of a scene of
-    ``category``, centred on the world origin (the table)."""
+    ``category``, centred on the world origin, drawing its boxes from ``pools``."""
     yaw0 = rng.uniform(0, 2 * np.pi)
     R0 = _yaw(yaw0)
     ex, ey = R0[:, 0], R0[:, 1]
     if category == "touching":
-        a, b = rng.choice([1, 2, 3, 4], size=2, replace=False)
+        a, b = rng.choice(list(pools.touching_pair), size=2, replace=False)
         sa, sb = box_size_m(a), box_size_m(b)
         off = rng.uniform(-0.3, 0.3) * min(sa[1], sb[1])
         pa = np.array([0.0, 0.0, sa[2] / 2])
@@ -54,13 +120,17 @@ def initial_layout(category: str, rng: np.random.Generator) -> tuple[list[int], 
         ids, poses = [a, b], [_pose(R0, pa), _pose(R0 @ _yaw(rng.uniform(-0.1, 0.1)), pb)]
         roles = ["touching", "touching"]
         if rng.random() < 0.5:  # a third box against the other side
-            c = int(rng.choice([x for x in (1, 2, 3, 5) if x not in (a, b)]))
+            c = int(rng.choice([x for x in pools.touching_third if x not in (a, b)]))
             sc = box_size_m(c)
             pc = pa - ex * (sa[0] / 2 + sc[0] / 2 + 0.001)
             pc[2] = sc[2] / 2
             ids.append(c), poses.append(_pose(R0, pc)), roles.append("touching")
     elif category == "stacked":
-        a, b = (4, int(rng.choice([1, 3, 5]))) if rng.random() < 0.5 else (1, int(rng.choice([3, 5])))
+        a, b = (
+            (4, int(rng.choice(list(pools.stacked_large_top))))
+            if rng.random() < 0.5
+            else (1, int(rng.choice(list(pools.stacked_medium_top))))
+        )
         sa, sb = box_size_m(a), box_size_m(b)
         pa = np.array([0.0, 0.0, sa[2] / 2])
         slack = (sa[:2] - sb[:2]) / 2
@@ -68,7 +138,7 @@ def initial_layout(category: str, rng: np.random.Generator) -> tuple[list[int], 
         pb[2] = sa[2] + sb[2] / 2 + 0.001
         ids, poses, roles = [a, b], [_pose(R0, pa), _pose(R0 @ _yaw(rng.uniform(-0.4, 0.4)), pb)], ["bottom", "top"]
     elif category == "slant":
-        a, b = int(rng.choice([1, 4])), 8
+        a, b = int(rng.choice(list(pools.slant_support))), 8
         sa, sb = box_size_m(a), box_size_m(b)
         H = sa[2]
         phi = np.deg2rad(rng.uniform(25.0, 40.0))  # lean of the slab's long axis from vertical
@@ -93,7 +163,7 @@ def initial_layout(category: str, rng: np.random.Generator) -> tuple[list[int], 
         roles = ["hidden support", "occluder"]
     elif category == "clutter":
         k = int(rng.integers(4, 7))
-        ids = [int(i) for i in rng.choice([1, 2, 3, 4, 5, 7, 8], size=k, replace=False)]
+        ids = [int(i) for i in rng.choice(list(pools.clutter), size=k, replace=False)]
         poses, roles = [], []
         for j, i in enumerate(ids):
             s = box_size_m(i)

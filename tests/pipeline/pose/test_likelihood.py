@@ -37,3 +37,17 @@ def test_out_of_view_penalty_charges_only_objects_outside_the_window():
     out = likelihood.out_of_view_log_penalty(np.array([[2.0, 0.0, 1.0]]), np.array([0.05]), intr, 0.01, 0.05)
     assert out < half < 0.0
     assert np.isclose(out, -(10 * 10) * 0.05**2 / (2 * 0.01**2))
+
+
+def test_robust_pixel_model_saturates_occluders_early_and_free_space_late():
+    from plausible.pipeline.pose.likelihood import ObservedDepth, robust_differences
+
+    observed = np.array([1.0, 1.0, 1.0, 1.0], np.float32)
+    rendered = np.array([1.0, 1.2, 0.8, 0.0], np.float32)  # agree, occluder, free space, nothing rendered
+    d = robust_differences(rendered, observed, 0.05, 0.02)
+    assert np.allclose(d, [0.0, 0.02, 0.05, 0.02])
+    obs = ObservedDepth.of(observed.reshape(2, 2))
+    ssd = obs.log_likelihood(rendered.reshape(2, 2), 0.01, 0.05)
+    same = obs.log_likelihood(rendered.reshape(2, 2), 0.01, 0.05, occluder_clip_m=0.05)
+    robust = obs.log_likelihood(rendered.reshape(2, 2), 0.01, 0.05, occluder_clip_m=0.02)
+    assert same == ssd and robust > ssd

@@ -1,0 +1,245 @@
+"""Measurement on held-out realistic clutter: issue 13's "Done when", with and without extrinsics.
+
+    python -m bench.bench_clutter --out out/bench-clutter [--seed 1000] [--scenes-per-category 5]
+        [--workers 2] [--particles N --iterations T] [--method pipf] [--reuse]
+
+Generates a realistic set (``plausible generate cuboids --profile realistic``: finite table,
+floor, walls, distractors, cans, imprecise extrinsics, sensor artefacts) of every Table I
+category, and its copy without ``cam_R_w2c``/``cam_t_w2c``; runs ``plausible estimate`` on both
+and the evaluation (``plausible evaluate``) of each; prints one table per setting and writes
+them to ``OUT/bench_clutter.md``:
+
+per category, the visible objects' mean position error (cm) and symmetric rotation error (deg),
+the hidden supports' errors, the visible objects' share within 1 cm and 5 deg, the displacement
+of the estimated scene in 1 s of simulation (mm, mean and worst), the share of above-table depth
+explained within 1 cm and the mean confidence (where the run's rows give them), how far the
+table the estimator worked on is from the true one (deg between the normals, mm at the objects)
+and the time per image (s), each beside the issue's goal.
+
+Seeds 1000-1999 are the measurement seeds: measure on them, never tune on them (tune on seeds
+below 1000). ``--reuse`` keeps the datasets and estimates already in OUT (the estimation job
+skips images done) and only evaluates again.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from plausible.datasets.dataset import Dataset
+from plausible.jobs import evaluate_poses
+from plausible.jobs.synth_cuboids import MEASUREMENT_SEEDS, GeneratorConfig, generate, strip_extrinsics
+from plausible.pipeline.synth.cuboid_scenes import CATEGORIES
+
+GOALS = {"visible_cm": 1.0, "visible_deg": 5.0, "hidden_cm": 2.0, "displacement_mm": 5.0}
+SETTINGS = {"with": "with extrinsics (cam_R_w2c given, a few degrees off)", "without": "without extrinsics"}
+
+
+def datasets(out: Path, seed: int, scenes: int, reuse: bool, axes: bool = False) -> dict[str, Path]:
+    """The held-out set and its copy without extrinsics, generated unless ``reuse`` finds them
+    (``axes``: every model's frame turned against its box's axes)."""
+    name = f"clutter{seed}" + ("axes" if axes else "")
+    with_ext, without_ext = out / "data" / name, out / "data" / f"{name}noext"
+    config = GeneratorConfig(scenes_per_category=scenes, seed=seed, profile="realistic", random_model_axes=axes)
+    info = with_ext / "dataset_info.json"
+    same = False
+    if reuse and info.exists():
+        gen = json.loads(info.read_text()).get("generator", {})
+        want = {"seed": seed, "scenes_per_category": scenes, "profile": "realistic", "random_model_axes": axes}
+        same = all(gen.get(k) == v for k, v in want.items())
+    if not same:
+        print(f"generating {with_ext} (seed {seed}, {scenes} scenes per category)", file=sys.stderr)
+        generate(with_ext, config, progress=False)
+    if not same or not (without_ext / "dataset_info.json").exists():
+        strip_extrinsics(with_ext, without_ext)
+    return {"with": with_ext, "without": without_ext}
+
+
+def estimate(dataset: Path, out: Path, args) -> float:
+    """``plausible estimate`` on ``dataset`` into ``out`` (a subprocess: the command users run);
+    returns its wall time (s). Exit status 3 (some images failed) is a result, not an error."""
+    cmd = [sys.executable, "-m", "plausible", "estimate", "--dataset", str(dataset), "--out", str(out)]
+    cmd += ["--method", args.method, "--seed", str(args.run_seed), "--recordings", "none", "--no-progress"]
+    for flag in ("workers", "particles", "iterations"):
+        if getattr(args, flag) is not None:
+            cmd += [f"--{flag}", str(getattr(args, flag))]
+    print(" ".join(cmd), file=sys.stderr)
+    t0 = time.perf_counter()
+    rc = subprocess.run(cmd, env={**os.environ, "PYOPENGL_PLATFORM": "egl"}).returncode
+    if rc not in (0, 3):
+        raise SystemExit(f"plausible estimate exited with {rc} on {dataset}")
+    return time.perf_counter() - t0
+
+
+def _mean(xs) -> float:
+    return float(np.mean(xs)) if len(xs) else float("nan")
+
+
+def row_columns(run: Path) -> dict[tuple[int, int], dict]:
+    """Per image, the estimate rows' ``explained_share`` (one value per image) and mean
+    ``confidence``, where the run's schema has them (``plausible.io.read_estimates``)."""
+    from plausible.io import read_estimates
+
+    table = read_estimates(run)
+    names = set(table.column_names)
+    out: dict = {}
+    for r in table.to_pylist():
+        d = out.setdefault((r["scene_id"], r["im_id"]), {"explained": [], "confidence": []})
+        for key, col in (("explained", "explained_share"), ("confidence", "confidence")):
+            if col in names and r.get(col) is not None:
+                d[key].append(float(r[col]))
+    return {k: {n: (float(np.mean(v)) if v else float("nan")) for n, v in d.items()} for k, d in out.items()}
+
+
+def table_errors(dataset: Path, run: Path) -> dict[tuple[int, int], dict]:
+    """Per image, how far the table the estimator worked on is from the true one (the truth in
+    ``dataset_info.json``): the angle (deg) between their normals and the height (mm) of the
+    objects' centre over the estimator's table minus over the true one."""
+    ds = Dataset(dataset)
+    scenes = json.loads((dataset / "dataset_info.json").read_text()).get("scenes", {})
+    settings = evaluate_poses.run_settings(run)
+    out = {}
+    for key in ds.image_keys():
+        cam = scenes.get(str(key.scene_id), {}).get("camera")
+        if cam is None:
+            continue
+        rec = evaluate_poses.load_image_with_frame(ds, key, settings)
+        R_true = np.reshape(cam["cam_R_w2c_true"], (3, 3))
+        t_true = np.array(cam["cam_t_w2c_true"]) / 1000.0
+        T_cam_world = np.linalg.inv(rec.T_world_cam)
+        cos = np.clip(R_true[:, 2] @ T_cam_world[:3, 2], -1.0, 1.0)
+        centre = np.mean([g.t_m2c_m for g in rec.gt], axis=0)  # camera frame
+        h_true = R_true[:, 2] @ (centre - t_true)
+        h_est = (rec.T_world_cam[:3, :3] @ centre + rec.T_world_cam[:3, 3])[2]
+        out[(key.scene_id, key.im_id)] = {
+            "table_deg": float(np.degrees(np.arccos(cos))),
+            "table_mm": (h_est - h_true) * 1000,
+        }
+    return out
+
+
+def category_rows(report: dict, per_image: dict | None = None) -> list[dict]:
+    """Per category (and all): the figures of the table, from an evaluation report and the
+    :func:`row_columns` of its run."""
+    per_image = per_image or {}
+    rows = []
+    for cat in [c for c in CATEGORIES if c in report["by_category"]] + ["ALL"]:
+        inst = [x for x in report["instances"] if cat == "ALL" or x["category"] == cat]
+        imgs = [x for x in report["images"] if cat == "ALL" or x["category"] == cat]
+        vis = [x for x in inst if x["role"] != "hidden support"]
+        hid = [x for x in inst if x["role"] == "hidden support"]
+        disp = [x["max_displacement_mm"] for x in imgs if "max_displacement_mm" in x]
+        extra = [per_image.get((x["scene_id"], x["im_id"]), {}) for x in imgs]
+        expl = [e["explained"] for e in extra if e.get("explained", float("nan")) == e.get("explained")]
+        conf = [e["confidence"] for e in extra if e.get("confidence", float("nan")) == e.get("confidence")]
+        tdeg = [e["table_deg"] for e in extra if "table_deg" in e]
+        tmm = [abs(e["table_mm"]) for e in extra if "table_mm" in e]
+        rows.append(
+            {
+                "category": cat,
+                "images": len(imgs),
+                "visible": len(vis),
+                "visible_cm": _mean([x["position_error_cm"] for x in vis]),
+                "visible_deg": _mean([x["rotation_error_deg"] for x in vis]),
+                "hidden_cm": _mean([x["position_error_cm"] for x in hid]),
+                "hidden_deg": _mean([x["rotation_error_deg"] for x in hid]),
+                "within": _mean([(x["position_error_cm"] < 1.0) and (x["rotation_error_deg"] < 5.0) for x in vis]),
+                "disp_mm": _mean(disp),
+                "disp_max_mm": float(np.max(disp)) if disp else float("nan"),
+                "explained": _mean(expl),
+                "confidence": _mean(conf),
+                "table_deg": _mean(tdeg),
+                "table_mm": _mean(tmm),
+                "time_s": _mean([x["time_s"] for x in imgs]),
+            }
+        )
+    return rows
+
+
+def _f(x: float, fmt: str) -> str:
+    return "-" if x != x else format(x, fmt)  # NaN: no such objects
+
+
+def _mark(x: float, goal: float) -> str:
+    return "" if x != x else (" ok" if x <= goal else " X")
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """The table of one setting, goals marked (ok / X)."""
+    head = (
+        "| category | images | visible | visible pos. cm (<= 1) | rot. deg (<= 5) | hidden pos. cm (<= 2) "
+        "| hidden rot. deg | within 1 cm & 5 deg | displacement 1 s mm, mean / max (<= 5) | explained within 1 cm "
+        "| confidence | table off, deg / mm | s / image |"
+    )
+    lines = [head, "|" + "---|" * 13]
+    for r in rows:
+        lines.append(
+            f"| {r['category']} | {r['images']} | {r['visible']} "
+            f"| {_f(r['visible_cm'], '.2f')}{_mark(r['visible_cm'], GOALS['visible_cm'])} "
+            f"| {_f(r['visible_deg'], '.1f')}{_mark(r['visible_deg'], GOALS['visible_deg'])} "
+            f"| {_f(r['hidden_cm'], '.2f')}{_mark(r['hidden_cm'], GOALS['hidden_cm'])} "
+            f"| {_f(r['hidden_deg'], '.1f')} | {_f(r['within'], '.0%')} "
+            f"| {_f(r['disp_mm'], '.1f')} / {_f(r['disp_max_mm'], '.1f')}"
+            f"{_mark(r['disp_max_mm'], GOALS['displacement_mm'])} "
+            f"| {_f(r['explained'], '.0%')} | {_f(r['confidence'], '.2f')} "
+            f"| {_f(r['table_deg'], '.1f')} / {_f(r['table_mm'], '.0f')} | {_f(r['time_s'], '.1f')} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Generate (or reuse), estimate with and without extrinsics, evaluate, print and write the tables."""
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default="out/bench-clutter", help="where the data, runs and bench_clutter.md go")
+    ap.add_argument("--seed", type=int, default=1000, help="the held-out set's generator seed (1000-1999)")
+    ap.add_argument("--scenes-per-category", type=int, default=5, help="scenes of each category (>= 5 to measure)")
+    ap.add_argument("--method", default="pipf")
+    ap.add_argument("--run-seed", type=int, default=0, help="the estimator's seed")
+    ap.add_argument("--workers", type=int, default=None, help="Ray workers of plausible estimate")
+    ap.add_argument("--particles", type=int, default=None, help="passed to plausible estimate (default: its own)")
+    ap.add_argument("--iterations", type=int, default=None, help="passed to plausible estimate (default: its own)")
+    ap.add_argument("--settings", default="with,without", help="which of with,without to run")
+    ap.add_argument("--reuse", action="store_true", help="keep the datasets and estimates already in OUT")
+    ap.add_argument(
+        "--random-model-axes", action="store_true", help="models' frames turned arbitrarily against the boxes' axes"
+    )
+    args = ap.parse_args(argv)
+    if args.seed not in MEASUREMENT_SEEDS:
+        print(f"warning: seed {args.seed} is not a measurement seed (1000-1999)", file=sys.stderr)
+    if args.scenes_per_category < 5:
+        print("warning: fewer than 5 scenes per category is a check, not a measurement", file=sys.stderr)
+    out = Path(args.out)
+    data = datasets(out, args.seed, args.scenes_per_category, args.reuse, args.random_model_axes)
+    budget = f"particles {args.particles or 'default'}, iterations {args.iterations or 'default'}"
+    parts = [
+        f"# Realistic clutter, seed {args.seed}, {args.scenes_per_category} scenes per category",
+        f"\nmethod {args.method}, {budget}, run seed {args.run_seed}; dataset {data['with']}",
+    ]
+    for setting in [s.strip() for s in args.settings.split(",") if s.strip()]:
+        run = out / (setting + ("-axes" if args.random_model_axes else ""))
+        if not args.reuse and run.exists():
+            shutil.rmtree(run)  # a run's estimates of another set would be skipped, not redone
+        wall = estimate(data[setting], run, args)
+        report = evaluate_poses.evaluate(str(data[setting]), str(run), args.method)
+        per_image = row_columns(run)
+        for k, v in table_errors(data[setting], run).items():
+            per_image.setdefault(k, {}).update(v)
+        table = markdown_table(category_rows(report, per_image))
+        parts.append(f"\n## {SETTINGS[setting]}\n\nwall time of the estimation job: {wall:.0f} s\n\n{table}")
+        print(f"\n{SETTINGS[setting]}\n{table}")
+    path = out / "bench_clutter.md"
+    path.write_text("\n".join(parts) + "\n")
+    print(f"\nwrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
