@@ -73,6 +73,22 @@ class ModelCache:
     def __init__(self, dataset: Dataset):
         self.dataset = dataset
         self._models: dict[int, ObjectModel] = {}
+        self._rests: dict[int, tuple | None] = {}
+
+    def rests(self, obj_id: int) -> tuple | None:
+        """The stable resting rotations (n, 3, 3) and probabilities (n,) of a model that is
+        neither a box nor a cylinder (:func:`plausible.jobs.model_geometry.stable_poses`), None
+        for those (they rest on their faces)."""
+        if obj_id not in self._rests:
+            m = self.get(obj_id)
+            if m.ray_shape is not None:
+                self._rests[obj_id] = None
+            else:
+                from plausible.jobs.model_geometry import stable_poses
+
+                R, _, p = stable_poses(m.vertices, m.faces)
+                self._rests[obj_id] = (R, p) if len(R) else None
+        return self._rests[obj_id]
 
     def get(self, obj_id: int) -> ObjectModel:
         """The model of ``obj_id`` (raises DatasetError naming the file when unknown)."""
@@ -126,9 +142,10 @@ def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, mode
     t0 = time.perf_counter()
     seed = seeding.image_seed(config.seed, key.scene_id, key.im_id)
     record = framed_image(dataset, key, config.seed, config.refine_given_plane)
-    instance_models = []
+    instance_models, rests = [], []
     for obj_id, count in record.targets:
         instance_models += [models.get(obj_id)] * int(count)
+        rests += [models.rests(obj_id)] * int(count)
     if not instance_models:
         raise DatasetError(f"{dataset.scene_dir(key.scene_id)}: image {key.im_id} lists no objects")
     cloud_cam = camera.organized_cloud(record.depth_m, record.intrinsics)
@@ -159,7 +176,7 @@ def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, mode
     else:
         patches = observed_patches(record, valid, points_world, above) if config.filter.segment_prob > 0 else None
         syms = [symmetry.object_symmetries(m) for m in instance_models]
-        estimator = ParticleFilter(config.filter, pts, half, seed, record.T_world_cam[:3, 3], patches, syms)
+        estimator = ParticleFilter(config.filter, pts, half, seed, record.T_world_cam[:3, 3], patches, syms, rests)
     job = ImageJob(key, record, instance_models, ctx, estimator, pts, t0)
     job.timings["driver_s"] += time.perf_counter() - t0
     return job

@@ -47,6 +47,9 @@ class ParticleFilter:
     symmetries : list of (s, 3, 3) float64, optional
         Each object's symmetry rotations (:func:`plausible.pipeline.symmetry.object_symmetries`),
         for telling distinct hypotheses apart; default: those of its bounding box.
+    rests : list, optional
+        Per object, None (a box: it rests on its faces) or its stable resting rotations and their
+        probabilities, ((n, 3, 3), (n,)) float64: the orientations placements and flips draw.
     """
 
     def __init__(
@@ -58,8 +61,10 @@ class ParticleFilter:
         camera_world: np.ndarray | None = None,
         patches: segments.FacePatches | None = None,
         symmetries: list | None = None,
+        rests: list | None = None,
     ):
         self.config = config
+        self.rests = rests if rests is not None and any(r is not None for r in rests) else None
         self.seed = seed
         self.iteration = 0
         self.points = np.asarray(points_world, dtype=np.float64)
@@ -105,10 +110,12 @@ class ParticleFilter:
         self.archive = ambiguity.HypothesisArchive(symmetries)
 
     def _segment_kwargs(self) -> dict:
-        """The patch-placement arguments of the proposal functions (none without patches)."""
+        """The evidence arguments of the proposal functions: patch placements (none without
+        patches) and the objects' resting rotations (none when every object is a box)."""
+        out = {} if self.rests is None else {"rests": self.rests}
         if self.patches is None:
-            return {}
-        return {"patches": self.patches, "matches": self.matches, "segment_prob": self.config.segment_prob}
+            return out
+        return {**out, "patches": self.patches, "matches": self.matches, "segment_prob": self.config.segment_prob}
 
     @property
     def n_particles(self) -> int:

@@ -61,13 +61,21 @@ def explained(points: np.ndarray, states: np.ndarray, half_extents: np.ndarray, 
     return mask
 
 
-def random_resting_rotation(rng: np.random.Generator, tilt_prob: float = 0.0) -> np.ndarray:
-    """Quaternion (4,) of a random face-down rotation with a uniform yaw; with ``tilt_prob``,
-    tilted 15-60 degrees about a random horizontal axis (an object leaning on another)."""
+def random_resting_rotation(
+    rng: np.random.Generator, tilt_prob: float = 0.0, rests: tuple[np.ndarray, np.ndarray] | None = None
+) -> np.ndarray:
+    """Quaternion (4,) of a random resting rotation with a uniform yaw: face-down for a box, or
+    one of ``rests`` (the model's stable poses: (n, 3, 3) rotations and (n,) probabilities) for
+    any other shape; with ``tilt_prob``, tilted 15-60 degrees about a random horizontal axis (an
+    object leaning on another)."""
     yaw = rng.uniform(0.0, 2.0 * np.pi)
     c, s = np.cos(yaw), np.sin(yaw)
     Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    q = matrix_to_quat(Rz @ _FACES[rng.integers(0, 6)])
+    if rests is None:
+        q = matrix_to_quat(Rz @ _FACES[rng.integers(0, 6)])
+    else:
+        R, p = rests
+        q = matrix_to_quat(Rz @ R[rng.choice(len(R), p=np.asarray(p, float) / np.sum(p))])
     if rng.random() < tilt_prob:
         a = rng.uniform(0.0, 2.0 * np.pi)
         tilt = rotvec_to_quat(np.array([np.cos(a), np.sin(a), 0.0]) * np.deg2rad(rng.uniform(15.0, 60.0)))
@@ -140,6 +148,7 @@ def place_object(
     patches: segments.FacePatches | None = None,
     matches: tuple[np.ndarray, np.ndarray] | None = None,
     segment_prob: float = 0.0,
+    rests: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """A placement move for one object.
 
@@ -166,6 +175,9 @@ def place_object(
     patches, matches, segment_prob :
         With ``segment_prob``, a placement on a matching planar patch (:func:`segment_pose`),
         when it is not a hidden placement and the object has matches.
+    rests : ((n, 3, 3), (n,)) float64, optional
+        The object's stable resting rotations and their probabilities (a shape that is not a
+        box); None: its box's faces.
 
     Returns
     -------
@@ -180,7 +192,7 @@ def place_object(
         pose = segment_pose(patches, matches, half_extent, others, others_half, rng)
         if pose is not None:
             return pose, False
-    q = random_resting_rotation(rng, 0.0 if hidden else tilt_prob)
+    q = random_resting_rotation(rng, 0.0 if hidden else tilt_prob, rests)
     aabb = world_aabb_half_extents(half_extent, quat_to_matrix(q))
     if hidden or len(candidates) == 0:
         candidates = np.arange(len(points))
@@ -286,6 +298,7 @@ def propose_scene(
     patches: segments.FacePatches | None = None,
     matches: list | None = None,
     segment_prob: float = 0.0,
+    rests: list | None = None,
 ) -> np.ndarray:
     """An initial scene hypothesis (m, 7): objects placed one by one, in random order, each on
     observed points the ones before it leave unexplained (``matches``: each object's patch
@@ -309,6 +322,7 @@ def propose_scene(
             patches=patches,
             matches=None if matches is None else matches[j],
             segment_prob=segment_prob,
+            rests=None if rests is None else rests[j],
         )
         placed.append(int(j))
         if hidden:
@@ -336,6 +350,7 @@ def perturb_scene(
     patches: segments.FacePatches | None = None,
     matches: list | None = None,
     segment_prob: float = 0.0,
+    rests: list | None = None,
 ) -> np.ndarray:
     """Move a scene hypothesis (m, 7): with ``swap_prob`` two objects swap places; otherwise
     each object moves with ``move_fraction`` (at least one does): it is re-placed
@@ -373,11 +388,12 @@ def perturb_scene(
                 patches=patches,
                 matches=None if matches is None else matches[j],
                 segment_prob=segment_prob,
+                rests=None if rests is None else rests[j],
             )
             if hidden:
                 out = lift_onto(out, half_extents, j)
         elif u < jump_prob + flip_prob:
-            out[j, 3:7] = random_resting_rotation(rng, tilt_prob)
+            out[j, 3:7] = random_resting_rotation(rng, tilt_prob, None if rests is None else rests[j])
             aabb = world_aabb_half_extents(half_extents[j], quat_to_matrix(out[j, 3:7]))
             out[j, 2] = max(out[j, 2], aabb[2] + 0.002)
         elif u < jump_prob + flip_prob + turn_prob:

@@ -50,6 +50,7 @@ def global_moves(
     patches=None,
     matches: list | None = None,
     segment_prob: float = 0.0,
+    rests: list | None = None,
 ) -> np.ndarray:
     """Candidate scenes (k, m, 7): per object, ``placements`` re-placements (on matching planar
     patches with ``segment_prob``) and two quarter turns; per pair of objects, a swap of their
@@ -78,6 +79,7 @@ def global_moves(
                 patches=patches,
                 matches=None if matches is None else matches[j],
                 segment_prob=segment_prob,
+                rests=None if rests is None else rests[j],
             )
             out.append(proposals.lift_onto(cand, half_extents, j) if hidden else cand)
         for sign in (1.0, -1.0):
@@ -98,7 +100,7 @@ def global_moves(
             if j == k:
                 continue
             cand = state.copy()
-            q = proposals.random_resting_rotation(rng)
+            q = proposals.random_resting_rotation(rng, 0.0, None if rests is None else rests[j])
             aabb = world_aabb_half_extents(half_extents[j], quat_to_matrix(q))
             cand[j, :2] = state[k, :2] + rng.normal(0.0, 0.005, 2)
             cand[j, 2] = aabb[2] + 0.002

@@ -75,3 +75,22 @@ def test_surface_aligned_pose_lays_a_face_on_the_points():
         # centre half a size behind the surface
         assert np.isclose(abs((pose[:3] - pts.mean(0)) @ R_plane[:, 2]), half[normal_axis], atol=1e-6)
     assert proposals.surface_aligned_pose(pts[:3], half, None, rng) is None
+
+
+def test_resting_rotations_of_a_non_box_model_are_drawn_with_a_random_yaw():
+    from plausible.pipeline.pose.proposals import random_resting_rotation
+    from plausible.pipeline.poses import quat_to_matrix, rpy_to_matrix
+
+    on_side = rpy_to_matrix(np.array([np.pi / 2, 0.0, 0.0]))  # a mug lying on its side
+    upright = np.eye(3)
+    rests = (np.stack([on_side, upright]), np.array([0.0, 1.0]))  # only upright is ever drawn
+    rng = np.random.default_rng(0)
+    yaws = []
+    for _ in range(50):
+        R = quat_to_matrix(random_resting_rotation(rng, 0.0, rests))
+        assert np.allclose(R[2], upright[2], atol=1e-9)  # the model's up stays up: only the yaw varies
+        yaws.append(np.arctan2(R[1, 0], R[0, 0]))
+    assert np.std(yaws) > 1.0
+    rests_side = (np.stack([on_side]), np.array([1.0]))
+    R = quat_to_matrix(random_resting_rotation(rng, 0.0, rests_side))
+    assert np.allclose(R[2], on_side[2], atol=1e-9)
