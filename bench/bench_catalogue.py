@@ -85,9 +85,11 @@ def main(argv: list[str] | None = None) -> int:
     for name, o, cfg in runs:
         s = build_catalogue.run(str(ds), str(o), cfg, workers=args.workers, seed=args.seed, progress=False)
         evals[name] = ev = eval_catalogue.run(str(ds), str(o))
+        per = s["timings"]["wall_s_per_processed_annotation"]
+        timing = f"{per:.2f} s per annotation" if per is not None else "all already done: no timing"
         print(
             f"\n## {name}: {s['counts']['processed']} annotations processed in {s['timings']['wall_s']:.1f} s "
-            f"with {args.workers} workers ({s['timings']['wall_s_per_processed_annotation']:.2f} s per annotation)\n"
+            f"with {args.workers} workers ({timing})\n"
         )
         print(eval_catalogue.markdown(ev))
     if len(evals) > 1:
