@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from plausible.datasets import atomic, models_io, results_io
-from plausible.datasets.dataset import Dataset
+from plausible.datasets.dataset import Dataset, in_shape_frame
 from plausible.jobs import estimation
 from plausible.pipeline.evaluation import pose_errors
 from plausible.pipeline.pose.config import PhysicsConfig
@@ -114,7 +114,7 @@ def evaluate(
             # physics in each shape's own frame: a box model turned against its sides is still an exact box
             for e in est:
                 if e["obj_id"] not in shape_models:
-                    shape_models[e["obj_id"]] = ds.load_shape_model(e["obj_id"])
+                    shape_models[e["obj_id"]] = in_shape_frame(models[e["obj_id"]])
             shapes = [shape_models[e["obj_id"]] for e in est]
             states = np.stack(
                 [

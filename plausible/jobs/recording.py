@@ -371,8 +371,9 @@ def write_image_recording(
     half = np.array([m.half_extents for m in job.models])
     labels = [f"obj {m.obj_id}" for m in job.models]
     T_cam_est = np.asarray(result.T_cam_obj).reshape(-1, 4, 4)
-    gt_T = [job_model(job, g.obj_id).T_model_to_shape(g.T_cam_obj) for g in record.gt]  # the shapes' frames
-    gt_half = [job_model(job, g.obj_id).half_extents for g in record.gt]
+    gt_models = [job_model(job, g.obj_id) for g in record.gt]
+    gt_T = [m.T_model_to_shape(g.T_cam_obj) for m, g in zip(gt_models, record.gt)]  # the shapes' frames
+    gt_half = [m.half_extents for m in gt_models]
 
     # Framing: the 3D eye on the estimate and ground-truth boxes, the 2D views on their pixels.
     corners_cam = np.concatenate(

@@ -88,7 +88,7 @@ class ParticleFilter:
                     cfg.tilt_prob,
                     cfg.surface_prob,
                     self.camera_world,
-                    **self._segment_kwargs(),
+                    **self._evidence_kwargs(),
                 )
                 for i in range(cfg.n_particles * cfg.initial_factor)
             ]
@@ -109,7 +109,7 @@ class ParticleFilter:
             symmetries = [symmetry.box_symmetries(2.0 * h) for h in self.half_extents]
         self.archive = ambiguity.HypothesisArchive(symmetries)
 
-    def _segment_kwargs(self) -> dict:
+    def _evidence_kwargs(self) -> dict:
         """The evidence arguments of the proposal functions: patch placements (none without
         patches) and the objects' resting rotations (none when every object is a box)."""
         out = {} if self.rests is None else {"rests": self.rests}
@@ -161,7 +161,7 @@ class ParticleFilter:
                             cfg.tilt_prob,
                             cfg.surface_prob,
                             self.camera_world,
-                            **self._segment_kwargs(),
+                            **self._evidence_kwargs(),
                         ),
                     ]
                 )
@@ -215,7 +215,7 @@ class ParticleFilter:
                     cfg.swap_prob,
                     cfg.surface_prob,
                     self.camera_world,
-                    **self._segment_kwargs(),
+                    **self._evidence_kwargs(),
                 )
                 for i, j in enumerate(idx)
             ]

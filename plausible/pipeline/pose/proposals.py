@@ -286,6 +286,23 @@ def lift_onto(states: np.ndarray, half_extents: np.ndarray, j: int, clearance_m:
     return out
 
 
+def object_evidence(
+    j: int,
+    patches: segments.FacePatches | None,
+    matches: list | None,
+    segment_prob: float,
+    rests: list | None,
+) -> dict:
+    """The keyword arguments of :func:`place_object` for object ``j`` of a scene, from the
+    scene-wide evidence: the patches, object ``j``'s own matches and resting rotations."""
+    return {
+        "patches": patches,
+        "matches": None if matches is None else matches[j],
+        "segment_prob": segment_prob,
+        "rests": None if rests is None else rests[j],
+    }
+
+
 def propose_scene(
     points: np.ndarray,
     half_extents: np.ndarray,
@@ -319,10 +336,7 @@ def propose_scene(
             tilt_prob=tilt_prob,
             surface_prob=surface_prob,
             camera_world=camera_world,
-            patches=patches,
-            matches=None if matches is None else matches[j],
-            segment_prob=segment_prob,
-            rests=None if rests is None else rests[j],
+            **object_evidence(j, patches, matches, segment_prob, rests),
         )
         placed.append(int(j))
         if hidden:
@@ -385,10 +399,7 @@ def perturb_scene(
                 tilt_prob=tilt_prob,
                 surface_prob=surface_prob,
                 camera_world=camera_world,
-                patches=patches,
-                matches=None if matches is None else matches[j],
-                segment_prob=segment_prob,
-                rests=None if rests is None else rests[j],
+                **object_evidence(j, patches, matches, segment_prob, rests),
             )
             if hidden:
                 out = lift_onto(out, half_extents, j)

@@ -76,10 +76,7 @@ def global_moves(
                 tilt_prob=tilt_prob,
                 surface_prob=surface_prob,
                 camera_world=camera_world,
-                patches=patches,
-                matches=None if matches is None else matches[j],
-                segment_prob=segment_prob,
-                rests=None if rests is None else rests[j],
+                **proposals.object_evidence(j, patches, matches, segment_prob, rests),
             )
             out.append(proposals.lift_onto(cand, half_extents, j) if hidden else cand)
         for sign in (1.0, -1.0):
