@@ -56,7 +56,7 @@ $(STAMP): requirements.txt requirements-nodeps.txt pyproject.toml | system-deps
 
 sample-data: $(SAMPLE)/dataset_info.json ## build the small embedded sample dataset (one scene per category)
 
-$(SAMPLE)/dataset_info.json: $(STAMP) plausible/jobs/synth_cuboids.py
+$(SAMPLE)/dataset_info.json: $(STAMP) plausible/jobs/generate/cuboids.py
 	$(PLAUSIBLE) generate cuboids --out $(SAMPLE) --scenes-per-category 1 --seed $(SEED)
 
 dataset: $(STAMP) ## generate realistic cuboid scenes: DATASET=dir (default data/cuboids) SCENES per category, ARGS='--profile tabletop --no-extrinsics --random-model-axes'
@@ -121,8 +121,8 @@ clean: ## remove outputs and generated data (keeps .venv)
 
 # --- catalogue
 # Stroke-annotated objects -> completed clouds, closed meshes and their properties
-# (OUT/catalogue/). Jobs: plausible/jobs/build_catalogue.py, plausible/jobs/eval_catalogue.py;
-# generator: plausible/jobs/synth_strokes.py.
+# (OUT/catalogue/). Jobs: plausible/jobs/catalogue/job.py, plausible/jobs/evaluate/catalogue.py;
+# generator: plausible/jobs/generate/strokes.py.
 CAT_DATA := data/strokes
 ANNOTATIONS ?= 50
 
@@ -144,7 +144,7 @@ bench-catalogue: $(STAMP) ## generate ANNOTATIONS annotations (PROFILE=realistic
 	$(PY) -m bench.bench_catalogue --annotations $(ANNOTATIONS) --seed $(SEED) $(if $(WORKERS),--workers $(WORKERS)) \
 	  $(if $(PROFILE),--profile $(PROFILE)) $(if $(VIEWS),--views $(VIEWS)) $(ARGS)
 
-# --- the stroke-drawing page (plausible/jobs/annotate/): people annotate, the catalogue job extracts
+# --- the stroke-drawing page (plausible/jobs/catalogue/annotate/): people annotate, the catalogue job extracts
 PORT ?= 8765
 BROWSER_PACKAGES := chromium chromium-driver
 
@@ -164,7 +164,7 @@ browser-deps: ## install Debian's chromium and chromedriver for the page's brows
 	fi
 
 # --- the whole path: stroke capture -> catalogue -> models -> poses in mesh clutter -> errors
-# Jobs: plausible/jobs/catalogue_to_models.py, plausible/jobs/synth_meshes.py. The capture set's
+# Jobs: plausible/jobs/catalogue/to_models.py, plausible/jobs/generate/meshes.py. The capture set's
 # obj_ids must be the clutter set's (the defaults below are), else MAPPING='{"<annotation_id>": obj_id}' file.
 PIPE_DATA := data/pipeline
 PIPE_STROKE_KINDS := duck,mug,teddy,bunny,lego,cylinder,box
@@ -204,4 +204,4 @@ run-pipeline: $(STAMP) ## catalogue from CAPTURE=strokes_dataset, its meshes as 
 	$(MAKE) --no-print-directory eval DATASET=$(PIPE_DATASET) OUT=$(PIPE_OUT)
 	@echo "== true meshes ($(PIPE_OUT)/true_models)"
 	$(MAKE) --no-print-directory eval DATASET=$(PIPE_DATASET) OUT=$(PIPE_OUT)/true_models
-	$(PY) -m plausible.jobs.pipeline_gap $(PIPE_OUT) --dataset $(PIPE_DATASET) --method $(METHOD) --split $(SPLIT)
+	$(PY) -m plausible.jobs.evaluate.model_gap $(PIPE_OUT) --dataset $(PIPE_DATASET) --method $(METHOD) --split $(SPLIT)

@@ -18,8 +18,9 @@ import sys
 import time
 from pathlib import Path
 
-from plausible.jobs import build_catalogue, eval_catalogue
-from plausible.jobs.synth_strokes import PROFILES, generate
+from plausible.jobs.catalogue import job as build_catalogue
+from plausible.jobs.evaluate import catalogue as eval_catalogue
+from plausible.jobs.generate.strokes import PROFILES, generate
 
 
 def side_by_side(evals: dict[str, dict]) -> str:

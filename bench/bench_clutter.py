@@ -35,8 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from plausible.datasets.dataset import Dataset
-from plausible.jobs import evaluate_poses
-from plausible.jobs.synth_cuboids import MEASUREMENT_SEEDS, GeneratorConfig, generate, strip_extrinsics
+from plausible.jobs.evaluate import poses as evaluate_poses
+from plausible.jobs.generate.cuboids import MEASUREMENT_SEEDS, GeneratorConfig, generate, strip_extrinsics
 from plausible.pipeline.synth.cuboid_scenes import CATEGORIES
 
 GOALS = {"visible_cm": 1.0, "visible_deg": 5.0, "hidden_cm": 2.0, "displacement_mm": 5.0}

@@ -4,7 +4,7 @@
 
 A stub stands in for the estimator: synthetic finished images (``--objects`` instances,
 ``--iterations`` trace rows each) go through the job's own commit path
-(:func:`plausible.jobs.estimate_poses._consume`: estimate and trace rows, batched Parquet files,
+(:func:`plausible.jobs.estimate.job._consume`: estimate and trace rows, batched Parquet files,
 manifest lines), then the BOP CSV is written from the committed files, then a resume opens OUT
 and reads its manifest to decide what to skip. Each size runs in a fresh process, so its peak
 memory (``ru_maxrss``, less the process's after the imports) is its own. The goal: time and
@@ -29,7 +29,7 @@ import numpy as np
 def _stub_result(scene: int, models: list, n_iterations: int, rng: np.random.Generator):
     """A finished image as the estimator would hand it over: the fields the rows are built from
     (``models``: real ObjectModels, one per instance)."""
-    from plausible.jobs.estimation import ImageResult
+    from plausible.jobs.estimate.steps import ImageResult
     from plausible.pipeline.pose.estimator import IterationRecord
     from plausible.pipeline.types import ImageKey
 
@@ -61,7 +61,7 @@ def measure(n: int, n_objects: int, n_iterations: int, out: Path, models_from: s
     """One size, in this process: commit, CSV, resume; seconds and peak memory above the imports."""
     from plausible.datasets import output_store, results_io
     from plausible.datasets.dataset import Dataset
-    from plausible.jobs import estimate_poses
+    from plausible.jobs.estimate import job as estimate_poses
 
     ds = Dataset(models_from)
     models = [ds.load_model(obj_id) for obj_id in sorted(ds.models_info)[:n_objects]]

@@ -12,8 +12,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from plausible.jobs import estimate_poses
-from plausible.jobs.synth_cuboids import GeneratorConfig, generate
+from plausible.jobs.estimate import job as estimate_poses
+from plausible.jobs.generate.cuboids import GeneratorConfig, generate
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -120,11 +120,11 @@ def peer_camera(width: int, height: int):
 
     Returns
     -------
-    intr : plausible.pipeline.camera.Intrinsics
+    intr : plausible.pipeline.geometry.camera.Intrinsics
     T_world_cam : (4, 4) float64
         OpenCV camera looking at the table centre, image up toward +z.
     """
-    from plausible.pipeline.camera import Intrinsics
+    from plausible.pipeline.geometry.camera import Intrinsics
     from plausible.pipeline.synth.views import look_at
 
     f_px = 0.5 * width / math.tan(math.radians(CAM_HFOV_DEG) / 2.0)
@@ -176,7 +176,7 @@ def sample_poses(rng: np.random.Generator, models: tuple) -> np.ndarray:
     (m, 7) float64
         World poses (x, y, z, qw, qx, qy, qz).
     """
-    from plausible.pipeline.poses import quat_to_matrix
+    from plausible.pipeline.geometry.transforms import quat_to_matrix
 
     while True:
         poses, centres_world, radii_m = [], [], []
@@ -213,7 +213,7 @@ def box_corners_world(states: np.ndarray, models: tuple) -> np.ndarray:
     -------
     (..., m, 8, 3) float64
     """
-    from plausible.pipeline.poses import quat_to_matrix
+    from plausible.pipeline.geometry.transforms import quat_to_matrix
 
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
     corners_obj = signs[None] * np.stack([m.half_extents for m in models])[:, None, :]  # (m, 8, 3)

@@ -22,22 +22,28 @@ import sys
 
 # command -> (module with main(argv, prog), one-line description)
 COMMANDS = {
-    "estimate": ("plausible.jobs.estimate_poses", "estimate the poses of a BOP dataset's target objects"),
+    "estimate": ("plausible.jobs.estimate.job", "estimate the poses of a BOP dataset's target objects"),
     "evaluate": (
-        "plausible.jobs.evaluate_poses",
+        "plausible.jobs.evaluate.poses",
         "evaluate a run's BOP CSV: errors per category and role, plausibility",
     ),
-    "report": ("plausible.jobs.report", "Table I beside the paper's, with plots, for every method of a comparison"),
-    "catalogue": ("plausible.jobs.build_catalogue", "build the object catalogue from stroke annotations"),
-    "evaluate-catalogue": ("plausible.jobs.eval_catalogue", "score a catalogue against the dataset's true meshes"),
-    "annotate": ("plausible.jobs.annotate.launcher", "serve the stroke-drawing page to annotate a dataset's objects"),
+    "report": (
+        "plausible.jobs.evaluate.report",
+        "Table I beside the paper's, with plots, for every method of a comparison",
+    ),
+    "catalogue": ("plausible.jobs.catalogue.job", "build the object catalogue from stroke annotations"),
+    "evaluate-catalogue": ("plausible.jobs.evaluate.catalogue", "score a catalogue against the dataset's true meshes"),
+    "annotate": (
+        "plausible.jobs.catalogue.annotate.launcher",
+        "serve the stroke-drawing page to annotate a dataset's objects",
+    ),
     "catalogue-to-models": (
-        "plausible.jobs.catalogue_to_models",
+        "plausible.jobs.catalogue.to_models",
         "write a catalogue's meshes as a BOP models/ folder (model frames, symmetries, physics)",
     ),
-    "generate cuboids": ("plausible.jobs.synth_cuboids", "generate box scenes in the paper's Table I categories"),
-    "generate strokes": ("plausible.jobs.synth_strokes", "generate stroke-annotated scenes of varied objects"),
-    "generate meshes": ("plausible.jobs.synth_meshes", "generate cluttered scenes of meshes (stacked, leaning)"),
+    "generate cuboids": ("plausible.jobs.generate.cuboids", "generate box scenes in the paper's Table I categories"),
+    "generate strokes": ("plausible.jobs.generate.strokes", "generate stroke-annotated scenes of varied objects"),
+    "generate meshes": ("plausible.jobs.generate.meshes", "generate cluttered scenes of meshes (stacked, leaning)"),
 }
 
 

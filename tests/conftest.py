@@ -16,7 +16,7 @@ def ray_local():
     """A local Ray with 2 CPUs, shared by every test that needs Ray."""
     import ray
 
-    from plausible.jobs.session import start_ray
+    from plausible.jobs.common.session import start_ray
 
     start_ray(None, 2)
     yield ray
@@ -26,7 +26,7 @@ def ray_local():
 @pytest.fixture(scope="session")
 def cuboid_dataset(tmp_path_factory) -> Path:
     """A generated dataset (seed 0): scenes 1-2 touching, 3-4 stacked."""
-    from plausible.jobs.synth_cuboids import GeneratorConfig, generate
+    from plausible.jobs.generate.cuboids import GeneratorConfig, generate
 
     out = tmp_path_factory.mktemp("data") / "cuboids"
     return generate(

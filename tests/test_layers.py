@@ -37,15 +37,31 @@ def _lint_with_import(tmp_path: Path, module: str, line: str) -> subprocess.Comp
 
 
 def test_a_pipeline_module_importing_pybullet_breaks_the_contracts(tmp_path):
-    r = _lint_with_import(tmp_path, "pipeline/poses.py", "import pybullet")
+    r = _lint_with_import(tmp_path, "pipeline/geometry/transforms.py", "import pybullet")
     assert r.returncode != 0
     assert "pipeline is numpy and scipy" in r.stdout and "BROKEN" in r.stdout
-    assert "plausible.pipeline.poses -> pybullet" in r.stdout
+    assert "plausible.pipeline.geometry.transforms -> pybullet" in r.stdout
 
 
 def test_a_dataset_reader_importing_a_job_breaks_the_layers(tmp_path):
-    r = _lint_with_import(tmp_path, "datasets/bop_io.py", "from plausible.jobs import recording")
+    r = _lint_with_import(tmp_path, "datasets/bop_io.py", "from plausible.jobs.estimate import recording")
     assert r.returncode != 0 and "layers" in r.stdout and "BROKEN" in r.stdout
+
+
+def test_a_wing_reaching_into_another_breaks_the_independence(tmp_path):
+    r = _lint_with_import(tmp_path, "jobs/evaluate/report.py", "from plausible.jobs.estimate import job")
+    assert r.returncode != 0 and "wings are independent" in r.stdout and "BROKEN" in r.stdout
+    assert "plausible.jobs.evaluate.report -> plausible.jobs.estimate.job" in r.stdout
+
+
+def test_common_importing_a_wing_breaks_the_layers(tmp_path):
+    r = _lint_with_import(tmp_path, "jobs/common/session.py", "from plausible.jobs.catalogue import worker")
+    assert r.returncode != 0 and "stand on jobs.common" in r.stdout and "BROKEN" in r.stdout
+
+
+def test_the_geometry_kit_importing_a_concept_breaks_the_contracts(tmp_path):
+    r = _lint_with_import(tmp_path, "pipeline/geometry/camera.py", "from plausible.pipeline.pose import config")
+    assert r.returncode != 0 and "geometry kit" in r.stdout and "BROKEN" in r.stdout
 
 
 def test_the_readme_layout_names_every_sub_package():

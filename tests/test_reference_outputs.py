@@ -121,12 +121,12 @@ def compute_outputs(tmp: Path) -> dict:
     """Every output the reference pins, computed in ``tmp``."""
     from plausible.datasets import results_io
     from plausible.datasets.stroke_dataset import StrokeDataset
-    from plausible.jobs import estimate_poses
-    from plausible.jobs.build_catalogue import collect_items
-    from plausible.jobs.catalogue_worker import CatalogueWorker
-    from plausible.jobs.synth_cuboids import GeneratorConfig, generate
-    from plausible.jobs.synth_strokes import StrokeGeneratorConfig
-    from plausible.jobs.synth_strokes import generate as generate_strokes
+    from plausible.jobs.catalogue.job import collect_items
+    from plausible.jobs.catalogue.worker import CatalogueWorker
+    from plausible.jobs.estimate import job as estimate_poses
+    from plausible.jobs.generate.cuboids import GeneratorConfig, generate
+    from plausible.jobs.generate.strokes import StrokeGeneratorConfig
+    from plausible.jobs.generate.strokes import generate as generate_strokes
     from plausible.pipeline.catalogue.config import CatalogueConfig
 
     out: dict = {"estimates": {}, "catalogue": {}}
@@ -204,15 +204,15 @@ def compare_cuboids(got: dict, ref: dict) -> list[str]:
 
 def _symmetries(root: Path) -> dict:
     from plausible.datasets.dataset import Dataset
-    from plausible.pipeline import symmetry
+    from plausible.pipeline.geometry import symmetry
 
     ds = Dataset(str(root), "test")
     return {i: symmetry.object_symmetries(ds.load_shape_model(i)) for i in ds.models_info}
 
 
 def _pose_off(what: str, got: list, ref: list, syms: np.ndarray, t_mm: float, R_deg: float) -> list[str]:
-    from plausible.pipeline import symmetry
-    from plausible.pipeline.poses import geodesic_angle
+    from plausible.pipeline.geometry import symmetry
+    from plausible.pipeline.geometry.transforms import geodesic_angle
 
     R_got, R_ref = np.reshape(got[3:12], (3, 3)), np.reshape(ref[3:12], (3, 3))
     angle = np.degrees(geodesic_angle(R_got, symmetry.closest_symmetric_rotation(R_got, R_ref, syms)))

@@ -11,8 +11,8 @@ import numpy as np
 
 from plausible.datasets import bop_io
 from plausible.datasets.bop_io import DatasetError
-from plausible.pipeline import camera
-from plausible.pipeline.poses import invert_transform
+from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry.transforms import invert_transform
 from plausible.pipeline.types import ImageKey, ImageRecord, ObjectModel
 
 DEFAULT_FRICTION = 0.5  # FORMATS.md defaults for absent models_physics.json entries

@@ -15,7 +15,7 @@ import numpy as np
 from plausible.datasets import bop_io, strokes_io
 from plausible.datasets.bop_io import DatasetError
 from plausible.datasets.dataset import Dataset
-from plausible.pipeline import camera
+from plausible.pipeline.geometry import camera
 from plausible.pipeline.types import ImageKey
 
 

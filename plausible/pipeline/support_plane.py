@@ -11,8 +11,9 @@ import dataclasses
 
 import numpy as np
 
-from plausible.pipeline import camera, table_region
-from plausible.pipeline.poses import invert_transform, rotation_between
+from plausible.pipeline import table_region
+from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry.transforms import invert_transform, rotation_between
 
 MAX_RANSAC_POINTS = 20000  # valid pixels sampled for the plane search
 MAX_CANDIDATE_PLANES = 6  # planes found one after another (each one's inliers removed; a far, noisy floor may take 3)

@@ -6,8 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from plausible.pipeline import camera
-from plausible.pipeline.poses import invert_transform
+from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry.transforms import invert_transform
 
 
 @dataclass(frozen=True)
@@ -44,7 +44,7 @@ class ObjectModel:
 
     @property
     def ray_shape(self) -> tuple | None:
-        """How :func:`plausible.pipeline.raycast.shapes_depth` draws it exactly (m), or None
+        """How :func:`plausible.pipeline.geometry.raycast.shapes_depth` draws it exactly (m), or None
         (a mesh that only a rasteriser draws)."""
         if self.is_box:
             return ("box", self.half_extents)

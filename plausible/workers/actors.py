@@ -14,7 +14,7 @@ ACTOR_RESTARTS = -1  # a dead actor is restarted (wherever the cluster has room)
 
 
 # max_task_retries=0: a call whose actor died fails at once and the driver resubmits it to a live
-# actor (plausible.jobs.ray_driver); waiting for the restart could wait for a node that is gone.
+# actor (plausible.jobs.estimate.ray_driver); waiting for the restart could wait for a node that is gone.
 @ray.remote(num_cpus=1, max_restarts=ACTOR_RESTARTS, max_task_retries=0)
 class EvaluatorActor(ParticleEvaluator):
     """A :class:`plausible.workers.evaluator.ParticleEvaluator` in its own process."""

@@ -8,11 +8,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plausible.pipeline import camera, raycast
+from plausible.pipeline.geometry import camera, raycast
+from plausible.pipeline.geometry.transforms import pose7_to_matrix
 from plausible.pipeline.pose import likelihood, mcmc
 from plausible.pipeline.pose.config import LikelihoodConfig, PhysicsConfig
 from plausible.pipeline.pose.scores import ShardResult
-from plausible.pipeline.poses import pose7_to_matrix
 from plausible.workers.physics import PhysicsWorld, body_spec_from_model
 from plausible.workers.rendering import Renderer
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plausible.pipeline import camera
+from plausible.pipeline.geometry import camera
 
 
 @dataclass(frozen=True)

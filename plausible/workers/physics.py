@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
+from plausible.pipeline.geometry.raycast import CORNER_SIGNS
+from plausible.pipeline.geometry.transforms import quat_to_matrix
 from plausible.pipeline.pose.config import PhysicsConfig
 from plausible.pipeline.pose.settling import drop_to_support, topple_isolated_boxes
-from plausible.pipeline.poses import quat_to_matrix
-from plausible.pipeline.raycast import CORNER_SIGNS
 
 
 @contextlib.contextmanager

@@ -6,8 +6,8 @@ import os
 
 import numpy as np
 
-from plausible.pipeline.camera import Intrinsics
-from plausible.pipeline.raycast import TABLE_HALF_SIZE_M
+from plausible.pipeline.geometry.camera import Intrinsics
+from plausible.pipeline.geometry.raycast import TABLE_HALF_SIZE_M
 
 # OpenCV camera (x right, y down, z forward) -> OpenGL camera (x right, y up, z backward).
 CV_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])

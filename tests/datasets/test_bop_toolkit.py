@@ -150,8 +150,8 @@ def test_unsanitised_names_are_what_the_toolkit_rejects(name):
 @pytest.fixture(scope="module")
 def run_on_my_boxes(tmp_path_factory):
     """A small cuboid dataset in a folder named ``my_boxes-1`` and a pose-job run on it."""
-    from plausible.jobs import estimate_poses
-    from plausible.jobs.synth_cuboids import GeneratorConfig, generate
+    from plausible.jobs.estimate import job as estimate_poses
+    from plausible.jobs.generate.cuboids import GeneratorConfig, generate
 
     base = tmp_path_factory.mktemp("bop")
     ds = generate(base / "my_boxes-1", GeneratorConfig(scenes_per_category=1, categories=("touching",)), progress=False)
@@ -255,7 +255,7 @@ def test_scene_gt_info_agrees_with_the_masks(run_on_my_boxes):
 
 
 def test_the_stroke_generator_writes_the_same_bop_files(tmp_path):
-    from plausible.jobs.synth_strokes import StrokeGeneratorConfig, generate
+    from plausible.jobs.generate.strokes import StrokeGeneratorConfig, generate
 
     cfg = StrokeGeneratorConfig(
         annotations=1, kinds=("box", "cylinder"), objects_per_scene=(1, 2), width=320, height=240, min_pixels=150
@@ -272,8 +272,8 @@ def test_the_stroke_generator_writes_the_same_bop_files(tmp_path):
 def test_an_object_cut_by_the_image_border_counts_its_whole_silhouette():
     import trimesh
 
-    from plausible.jobs import synth_cuboids as sc
-    from plausible.pipeline import camera
+    from plausible.jobs.generate import cuboids as sc
+    from plausible.pipeline.geometry import camera
     from plausible.pipeline.synth.views import look_at
     from plausible.workers.rendering import Renderer
 

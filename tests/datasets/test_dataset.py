@@ -7,7 +7,7 @@ import pytest
 from plausible.datasets.bop_io import DatasetError
 from plausible.datasets.dataset import Dataset
 from plausible.pipeline import support_plane
-from plausible.pipeline.poses import transform_points
+from plausible.pipeline.geometry.transforms import transform_points
 from plausible.pipeline.types import ImageKey
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import trimesh
 
 from plausible.datasets.dataset import _mesh_cylinder_axis, in_shape_frame
-from plausible.pipeline.poses import rpy_to_matrix
+from plausible.pipeline.geometry.transforms import rpy_to_matrix
 from plausible.pipeline.types import ObjectModel
 
 

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from plausible.datasets import strokes_io
-from plausible.jobs.synth_strokes import StrokeGeneratorConfig, generate
+from plausible.jobs.generate.strokes import StrokeGeneratorConfig, generate
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
@@ -68,8 +68,8 @@ def server(dataset):
     """The application under uvicorn in a thread; yields the page's URL."""
     import uvicorn
 
-    from plausible.jobs.annotate.launcher import bind, page_url
-    from plausible.jobs.annotate.server import AnnotateConfig, create_app
+    from plausible.jobs.catalogue.annotate.launcher import bind, page_url
+    from plausible.jobs.catalogue.annotate.server import AnnotateConfig, create_app
 
     root, _ = dataset
     app = create_app(AnnotateConfig(str(root), str(root), TOKEN))

@@ -20,10 +20,10 @@ import pytest
 from fastapi.testclient import TestClient
 
 from plausible.datasets import catalogue_io, strokes_io
-from plausible.jobs import build_catalogue
-from plausible.jobs.annotate import store
-from plausible.jobs.annotate.server import TOKEN_HEADER, AnnotateConfig, create_app
-from plausible.jobs.synth_strokes import StrokeGeneratorConfig, generate
+from plausible.jobs.catalogue import job as build_catalogue
+from plausible.jobs.catalogue.annotate import store
+from plausible.jobs.catalogue.annotate.server import TOKEN_HEADER, AnnotateConfig, create_app
+from plausible.jobs.generate.strokes import StrokeGeneratorConfig, generate
 
 TOKEN = "test-token-abc"
 LIMIT = 64 * 1024

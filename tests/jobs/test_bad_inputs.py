@@ -16,7 +16,7 @@ from PIL import Image
 from plausible.datasets import results_io
 from plausible.datasets.bop_io import DatasetError
 from plausible.datasets.dataset import Dataset
-from plausible.jobs import estimate_poses
+from plausible.jobs.estimate import job as estimate_poses
 from plausible.pipeline.types import ImageKey
 from plausible.schemas import estimates as S
 

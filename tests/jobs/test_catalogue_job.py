@@ -10,9 +10,10 @@ import pytest
 
 from plausible.datasets import bop_io, catalogue_io, strokes_io
 from plausible.datasets.stroke_dataset import StrokeDataset
-from plausible.jobs import build_catalogue, eval_catalogue
-from plausible.jobs.catalogue_worker import CatalogueWorker
-from plausible.jobs.synth_strokes import StrokeGeneratorConfig, generate
+from plausible.jobs.catalogue import job as build_catalogue
+from plausible.jobs.catalogue.worker import CatalogueWorker
+from plausible.jobs.evaluate import catalogue as eval_catalogue
+from plausible.jobs.generate.strokes import StrokeGeneratorConfig, generate
 from plausible.pipeline.catalogue.config import CatalogueConfig
 from plausible.schemas import catalogue as S
 
@@ -136,7 +137,7 @@ def test_results_do_not_depend_on_the_worker(first_run, dataset, tmp_path):
 def test_meshes_work_in_pybullet_and_pyrender(first_run):
     import pybullet as p
 
-    from plausible.pipeline import camera
+    from plausible.pipeline.geometry import camera
     from plausible.workers.rendering import Renderer
 
     out, _ = first_run

@@ -9,10 +9,10 @@ import pytest
 
 from plausible.datasets import bop_io, catalogue_io, strokes_io
 from plausible.datasets.stroke_dataset import StrokeDataset
-from plausible.jobs import eval_catalogue
-from plausible.jobs.build_catalogue import collect_items
-from plausible.jobs.catalogue_worker import CatalogueWorker
-from plausible.jobs.synth_strokes import PROFILES, generate
+from plausible.jobs.catalogue.job import collect_items
+from plausible.jobs.catalogue.worker import CatalogueWorker
+from plausible.jobs.evaluate import catalogue as eval_catalogue
+from plausible.jobs.generate.strokes import PROFILES, generate
 from plausible.pipeline.catalogue.config import CatalogueConfig, FusionConfig
 from plausible.schemas import catalogue as S
 

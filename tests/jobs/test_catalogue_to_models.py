@@ -8,7 +8,7 @@ import trimesh
 
 from plausible import cli
 from plausible.datasets import bop_io, catalogue_io, models_io
-from plausible.pipeline.poses import make_transform, rpy_to_matrix
+from plausible.pipeline.geometry.transforms import make_transform, rpy_to_matrix
 from plausible.schemas import catalogue as S
 
 BOX_M = (0.09, 0.06, 0.04)

@@ -15,7 +15,7 @@ import pytest
 
 from plausible.datasets import output_store, results_io
 from plausible.datasets.output_store import OutputError, OutputStore
-from plausible.jobs import estimate_poses
+from plausible.jobs.estimate import job as estimate_poses
 from plausible.schemas import estimates as S
 
 HEADER = {"method": "pipf", "seed": 0, "config_digest": "abc", "dataset": "d", "split": "test"}
@@ -26,7 +26,7 @@ ARGS = ["--serial", "--limit", "1", "--particles", "2", "--iterations", "1", "--
 KILLER = """
 import os, sys
 from plausible.datasets import output_store
-from plausible.jobs import estimate_poses
+from plausible.jobs.estimate import job as estimate_poses
 def crash(step):
     if step == sys.argv[1]:
         os._exit(9)

@@ -13,9 +13,9 @@ import pyarrow.parquet as pq
 import pytest
 
 from plausible.datasets import bop_io, results_io
-from plausible.jobs import estimate_poses
-from plausible.pipeline.poses import geodesic_angle
-from plausible.pipeline.symmetry import box_symmetries, closest_symmetric_rotation
+from plausible.jobs.estimate import job as estimate_poses
+from plausible.pipeline.geometry.symmetry import box_symmetries, closest_symmetric_rotation
+from plausible.pipeline.geometry.transforms import geodesic_angle
 from plausible.schemas import estimates as S
 
 RERUN = Path(sys.executable).parent / "rerun"

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from plausible.datasets import bop_io, results_io
-from plausible.jobs import evaluate_poses
-from plausible.pipeline.poses import rpy_to_matrix
+from plausible.jobs.evaluate import poses as evaluate_poses
+from plausible.pipeline.geometry.transforms import rpy_to_matrix
 from plausible.schemas import estimates as S
 
 

@@ -10,8 +10,9 @@ import signal
 import pytest
 
 from plausible.datasets import results_io
-from plausible.jobs import estimate_poses, ray_driver
-from plausible.jobs.session import start_ray
+from plausible.jobs.common.session import start_ray
+from plausible.jobs.estimate import job as estimate_poses
+from plausible.jobs.estimate import ray_driver
 from plausible.schemas import estimates as S
 
 # 2 shards of 8 particles per iteration. The plain PF: the driver's fault handling is the same for

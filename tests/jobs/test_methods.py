@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 
 from plausible.datasets import bop_io, results_io
-from plausible.jobs import estimate_poses, evaluate_poses, report
+from plausible.jobs.estimate import job as estimate_poses
+from plausible.jobs.evaluate import poses as evaluate_poses
+from plausible.jobs.evaluate import report
 from plausible.schemas import estimates as S
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from plausible.jobs import model_geometry
+from plausible.jobs.common import model_geometry
 
 
 def test_a_box_rests_most_often_on_its_largest_face():

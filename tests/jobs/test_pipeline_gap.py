@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from plausible.jobs import pipeline_gap
+from plausible.jobs.evaluate import model_gap as pipeline_gap
 
 
 def _eval(pos: float, n: int = 2) -> dict:
@@ -20,7 +20,7 @@ def test_the_gap_table_subtracts_the_true_errors():
 def test_registration_recovers_a_frame_turned_and_moved_and_maps_the_estimates():
     import trimesh
 
-    from plausible.pipeline.poses import make_transform, rpy_to_matrix
+    from plausible.pipeline.geometry.transforms import make_transform, rpy_to_matrix
     from plausible.pipeline.types import ObjectModel
 
     mesh = trimesh.creation.box((0.1, 0.06, 0.03))

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from plausible.io import read_estimates
-from plausible.jobs import estimate_poses
-from plausible.jobs.synth_cuboids import GeneratorConfig, generate
-from plausible.pipeline.poses import invert_transform, make_transform
+from plausible.jobs.estimate import job as estimate_poses
+from plausible.jobs.generate.cuboids import GeneratorConfig, generate
+from plausible.pipeline.geometry.transforms import invert_transform, make_transform
 from plausible.schemas import estimates as S
 
 

@@ -16,8 +16,10 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from plausible.jobs import catalogue_recording, estimate_poses, recording
-from plausible.pipeline import raycast
+from plausible.jobs.catalogue import recording as catalogue_recording
+from plausible.jobs.estimate import job as estimate_poses
+from plausible.jobs.estimate import recording
+from plausible.pipeline.geometry import raycast
 
 RERUN = Path(sys.executable).parent / "rerun"
 
@@ -224,9 +226,9 @@ def test_rendered_depth_of_the_ground_truth_matches_the_observed_depth(pose_run)
 def catalogue_recordings(tmp_path_factory):
     """The catalogue worker in process on 2 generated annotations of one image, with the
     recording it writes."""
-    from plausible.jobs.build_catalogue import collect_items
-    from plausible.jobs.catalogue_worker import CatalogueWorker
-    from plausible.jobs.synth_strokes import StrokeGeneratorConfig, generate
+    from plausible.jobs.catalogue.job import collect_items
+    from plausible.jobs.catalogue.worker import CatalogueWorker
+    from plausible.jobs.generate.strokes import StrokeGeneratorConfig, generate
     from plausible.pipeline.catalogue.config import CatalogueConfig
 
     root = generate(

@@ -4,7 +4,8 @@ depth comparison, the plots, and the whole report from a tiny real run."""
 import numpy as np
 import pytest
 
-from plausible.jobs import estimate_poses, report
+from plausible.jobs.estimate import job as estimate_poses
+from plausible.jobs.evaluate import report
 from plausible.pipeline.evaluation import pose_errors
 
 

@@ -1,8 +1,8 @@
-"""Which Ray cluster the jobs join: only one they are given (``plausible.jobs.session``)."""
+"""Which Ray cluster the jobs join: only one they are given (``plausible.jobs.common.session``)."""
 
 import pytest
 
-from plausible.jobs import session
+from plausible.jobs.common import session
 from plausible.pipeline.config_overrides import ConfigError
 
 

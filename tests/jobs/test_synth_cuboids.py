@@ -5,10 +5,10 @@ import pytest
 
 from plausible.datasets import bop_io
 from plausible.datasets.dataset import Dataset
-from plausible.jobs.synth_cuboids import GeneratorConfig, _spec, generate, main, strip_extrinsics
-from plausible.pipeline import camera
+from plausible.jobs.generate.cuboids import GeneratorConfig, _spec, generate, main, strip_extrinsics
+from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry.transforms import geodesic_angle, invert_transform, matrix_to_pose7
 from plausible.pipeline.pose.config import PhysicsConfig
-from plausible.pipeline.poses import geodesic_angle, invert_transform, matrix_to_pose7
 from plausible.pipeline.types import ImageKey
 from plausible.workers.physics import PhysicsWorld, body_spec_from_model
 

@@ -7,9 +7,9 @@ import pytest
 
 from plausible.datasets import bop_io, models_io
 from plausible.datasets.dataset import Dataset
-from plausible.jobs import synth_meshes
+from plausible.jobs.generate import meshes as synth_meshes
+from plausible.pipeline.geometry.transforms import matrix_to_pose7
 from plausible.pipeline.pose.config import PhysicsConfig
-from plausible.pipeline.poses import matrix_to_pose7
 from plausible.pipeline.synth.mesh_scenes import MeshSceneConfig
 from plausible.pipeline.types import ImageKey
 

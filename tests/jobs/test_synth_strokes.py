@@ -5,9 +5,9 @@ import pytest
 
 from plausible.datasets import bop_io, strokes_io
 from plausible.datasets.stroke_dataset import StrokeDataset
-from plausible.jobs.synth_strokes import StrokeGeneratorConfig, generate, main
-from plausible.pipeline import mesh as pipeline_mesh
+from plausible.jobs.generate.strokes import StrokeGeneratorConfig, generate, main
 from plausible.pipeline import support_plane
+from plausible.pipeline.geometry import mesh as pipeline_mesh
 from plausible.pipeline.types import ImageKey
 
 CFG = StrokeGeneratorConfig(

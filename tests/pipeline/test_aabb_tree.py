@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from plausible.pipeline import aabb_tree
+from plausible.pipeline.geometry import aabb_tree
 
 
 def _brute(q, a, b):

@@ -1,6 +1,6 @@
 import numpy as np
 
-from plausible.pipeline import camera
+from plausible.pipeline.geometry import camera
 
 
 def test_project_backproject_roundtrip():

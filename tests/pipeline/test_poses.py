@@ -1,6 +1,6 @@
 import numpy as np
 
-from plausible.pipeline import poses
+from plausible.pipeline.geometry import transforms as poses
 
 
 def _random_quats(rng, n):

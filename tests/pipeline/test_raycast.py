@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from plausible.pipeline import raycast
-from plausible.pipeline.camera import Intrinsics
-from plausible.pipeline.poses import make_transform, rpy_to_matrix
+from plausible.pipeline.geometry import raycast
+from plausible.pipeline.geometry.camera import Intrinsics
+from plausible.pipeline.geometry.transforms import make_transform, rpy_to_matrix
 
 INTR = Intrinsics(100.0, 100.0, 31.5, 23.5, 64, 48)
 
@@ -37,7 +37,7 @@ def test_nearer_boxes_hide_farther_ones_and_the_table_is_a_plane():
 def test_cylinder_ray_cast_matches_the_analytic_top_and_silhouette():
     import numpy as np
 
-    from plausible.pipeline import camera, raycast
+    from plausible.pipeline.geometry import camera, raycast
 
     intr = camera.Intrinsics.from_K(np.array([[500.0, 0, 99.5], [0, 500.0, 99.5], [0, 0, 1]]), 200, 200)
     rays = raycast.RayGrid.of(intr)

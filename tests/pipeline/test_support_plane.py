@@ -1,7 +1,7 @@
 import numpy as np
 
 from plausible.pipeline import support_plane
-from plausible.pipeline.poses import transform_points
+from plausible.pipeline.geometry.transforms import transform_points
 
 
 def test_ransac_recovers_plane_despite_outliers():

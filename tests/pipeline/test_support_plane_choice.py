@@ -3,7 +3,7 @@
 import numpy as np
 
 from plausible.pipeline import support_plane
-from plausible.pipeline.poses import rpy_to_matrix
+from plausible.pipeline.geometry.transforms import rpy_to_matrix
 
 
 def _scene(rng, floor_points=30000, wall=False):
@@ -52,14 +52,14 @@ def test_a_wall_facing_the_camera_is_not_a_support():
 
 def _plane_depth(intr, T_cam_world):
     """Depth (h, w) of the world plane z = 0 seen with ``T_cam_world``."""
-    from plausible.pipeline import raycast
+    from plausible.pipeline.geometry import raycast
 
     return raycast.table_depth(raycast.RayGrid.of(intr), T_cam_world, 2.0).astype(np.float32)
 
 
 def test_a_given_frame_off_the_observed_table_is_moved_onto_it():
-    from plausible.pipeline.camera import Intrinsics
-    from plausible.pipeline.poses import invert_transform, make_transform
+    from plausible.pipeline.geometry.camera import Intrinsics
+    from plausible.pipeline.geometry.transforms import invert_transform, make_transform
     from plausible.pipeline.synth.views import look_at
 
     intr = Intrinsics(300.0, 300.0, 159.5, 119.5, 320, 240)

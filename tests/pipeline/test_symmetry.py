@@ -1,7 +1,7 @@
 import numpy as np
 
-from plausible.pipeline import symmetry
-from plausible.pipeline.poses import geodesic_angle, rpy_to_matrix
+from plausible.pipeline.geometry import symmetry
+from plausible.pipeline.geometry.transforms import geodesic_angle, rpy_to_matrix
 
 
 def test_box_symmetry_group_sizes():

@@ -3,7 +3,7 @@ lies on the ball, in the annotated camera's frame, and covers what the first vie
 
 import numpy as np
 
-from plausible.pipeline import camera
+from plausible.pipeline.geometry import camera
 from plausible.pipeline.synth.views import look_at
 from plausible.workers.fusion import above_table, fuse_views
 

@@ -1,7 +1,7 @@
 import numpy as np
 
+from plausible.pipeline.geometry.transforms import quat_to_matrix
 from plausible.pipeline.pose.config import PhysicsConfig
-from plausible.pipeline.poses import quat_to_matrix
 from plausible.workers.physics import BodySpec, PhysicsWorld
 
 

@@ -5,8 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from plausible.pipeline.geometry.transforms import matrix_to_quat, quat_to_matrix, rpy_to_matrix
 from plausible.pipeline.pose.config import PhysicsConfig
-from plausible.pipeline.poses import matrix_to_quat, quat_to_matrix, rpy_to_matrix
 from plausible.pipeline.types import ObjectModel
 
 BALL_RADIUS_M = 0.012

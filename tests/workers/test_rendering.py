@@ -1,8 +1,8 @@
 import numpy as np
 import trimesh
 
-from plausible.pipeline import camera
-from plausible.pipeline.poses import make_transform
+from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry.transforms import make_transform
 from plausible.workers.rendering import Renderer
 
 
@@ -32,9 +32,9 @@ def test_ray_casting_draws_what_pyrender_rasterises():
     """The evaluator ray casts scenes of boxes (pipeline.raycast); pyrender, which the generators and
     other shapes use, must see the same scene: same silhouettes, depths within its sub-pixel sample
     offset (llvmpipe reads the depth of multisample 0, not of the pixel centre)."""
-    from plausible.pipeline import raycast
-    from plausible.pipeline.poses import invert_transform, rpy_to_matrix
-    from plausible.pipeline.raycast import TABLE_HALF_SIZE_M
+    from plausible.pipeline.geometry import raycast
+    from plausible.pipeline.geometry.raycast import TABLE_HALF_SIZE_M
+    from plausible.pipeline.geometry.transforms import invert_transform, rpy_to_matrix
     from plausible.pipeline.synth.views import look_at
 
     intr = camera.Intrinsics(300.0, 300.0, 159.5, 119.5, 320, 240)

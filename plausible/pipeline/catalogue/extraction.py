@@ -10,7 +10,7 @@ The completed cloud keeps, per point, where it came from (``SOURCE_*``): observe
 through a symmetry plane, added on the support footprint, or closure. The paper's algorithm
 is observed + reflected (with ``support.enabled = closure.enabled = False``,
 ``selection.hull_view_extension = selection.hull_back_extension_m = 0`` and
-``reflection.refine = False``: ``plausible.jobs.build_catalogue.paper_config``).
+``reflection.refine = False``: ``plausible.jobs.catalogue.job.paper_config``).
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from plausible.pipeline import aabb_tree, camera
 from plausible.pipeline.catalogue import (
     box_prior,
     free_space,
@@ -36,9 +35,10 @@ from plausible.pipeline.catalogue import (
     support_completion,
 )
 from plausible.pipeline.catalogue.config import CatalogueConfig
-from plausible.pipeline.mesh import MeshingError, MeshProperties, mesh_properties
-from plausible.pipeline.sampling import sample_surface_with_faces
-from plausible.pipeline.voxel_grid import voxel_downsample
+from plausible.pipeline.geometry import aabb_tree, camera
+from plausible.pipeline.geometry.mesh import MeshingError, MeshProperties, mesh_properties
+from plausible.pipeline.geometry.sampling import sample_surface_with_faces
+from plausible.pipeline.geometry.voxel_grid import voxel_downsample
 
 GEOMETRIC, SYMMETRY = "geometric", "symmetry"
 # Where each point of the completed cloud comes from (the ``source`` property of points PLYs).
@@ -625,7 +625,7 @@ def extract_object(
     stroke_list : list of (kind, (k, 2) float64 px)
         The annotation's strokes, ``kind`` in {"geometric", "symmetry"}.
     cloud_cam : (h, w, 3) float64, m
-        Organised cloud of the image (:func:`plausible.pipeline.camera.organized_cloud`), NaN = no reading.
+        Organised cloud of the image (:func:`plausible.pipeline.geometry.camera.organized_cloud`), NaN = no reading.
     intr : Intrinsics
     plane_normal_cam, plane_d : (3,) float64, float (m)
         Support plane in the camera frame, normal pointing toward the objects (world +z).

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from plausible.pipeline import camera
+from plausible.pipeline.geometry import camera
 
 
 def observed_depth(points_cam: np.ndarray, depth_m: np.ndarray, intr: camera.Intrinsics) -> np.ndarray:

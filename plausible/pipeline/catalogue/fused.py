@@ -14,7 +14,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from plausible.pipeline.voxel_grid import voxel_downsample
+from plausible.pipeline.geometry.voxel_grid import voxel_downsample
 
 
 def grow_segment(

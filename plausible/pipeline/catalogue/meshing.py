@@ -10,7 +10,7 @@ cases minus what the camera saw through, directly or mirrored through the accept
 planes (free-space carving with the observed depth). The convex hull fills every concavity
 hidden from the camera (between a teddy's limbs, under a mug's handle); the interval solid
 keeps what the silhouette keeps apart. The occupancy is smoothed and iso-surfaced by
-marching tetrahedra (:mod:`plausible.pipeline.mesh`); the grid is padded with empty voxels, so
+marching tetrahedra (:mod:`plausible.pipeline.geometry.mesh`); the grid is padded with empty voxels, so
 the surface never touches its border.
 """
 
@@ -20,11 +20,11 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import ConvexHull, QhullError
 
-from plausible.pipeline import camera
 from plausible.pipeline.catalogue.config import MeshConfig
 from plausible.pipeline.catalogue.free_space import above_seen_table, in_free_space
 from plausible.pipeline.catalogue.reflection import reflect
-from plausible.pipeline.mesh import (
+from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry.mesh import (
     MeshingError,
     is_watertight,
     largest_shell,
@@ -32,7 +32,7 @@ from plausible.pipeline.mesh import (
     signed_volume,
     vertex_normals,
 )
-from plausible.pipeline.voxel_grid import Grid, make_grid, occupancy, shell_solid, voxel_downsample
+from plausible.pipeline.geometry.voxel_grid import Grid, make_grid, occupancy, shell_solid, voxel_downsample
 
 
 # --------------------------------------------------------------------------- solids

@@ -36,10 +36,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plausible.pipeline import camera
 from plausible.pipeline.catalogue.config import ReflectionConfig
 from plausible.pipeline.catalogue.free_space import in_free_space, observed_depth
-from plausible.pipeline.voxel_grid import voxel_downsample
+from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry.voxel_grid import voxel_downsample
 
 
 class DegenerateStrokeError(ValueError):

@@ -25,9 +25,9 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-from plausible.pipeline import camera
 from plausible.pipeline.catalogue.free_space import in_free_space
 from plausible.pipeline.catalogue.reflection import reflect
+from plausible.pipeline.geometry import camera
 
 
 def rim_points(points_cam: np.ndarray, intr: camera.Intrinsics) -> np.ndarray:

@@ -17,7 +17,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-from plausible.pipeline import aabb_tree
+from plausible.pipeline.geometry import aabb_tree
 
 
 class DegenerateHullError(ValueError):

@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-from plausible.pipeline import camera
 from plausible.pipeline.catalogue.free_space import on_observed_surface
+from plausible.pipeline.geometry import camera
 
 
 def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

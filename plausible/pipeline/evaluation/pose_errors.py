@@ -11,9 +11,9 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
+from plausible.pipeline.geometry.symmetry import closest_symmetric_rotation
+from plausible.pipeline.geometry.transforms import geodesic_angle, make_transform, matrix_to_rpy
 from plausible.pipeline.pose.icp import box_surface_points
-from plausible.pipeline.poses import geodesic_angle, make_transform, matrix_to_rpy
-from plausible.pipeline.symmetry import closest_symmetric_rotation
 
 CONTINUOUS_STEPS = 72  # turns about a continuous symmetry axis tried for MSSD (5 deg apart)
 MSSD_POINTS = 2000  # model points MSSD is taken over at most

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from plausible.pipeline.poses import quat_to_matrix
+from plausible.pipeline.geometry.transforms import quat_to_matrix
 
 POS_TOL_M = 0.02  # an object at least this far from its place in the estimate is "elsewhere" ...
 ROT_TOL_RAD = np.deg2rad(15.0)  # ... or turned at least this much (modulo its symmetries)

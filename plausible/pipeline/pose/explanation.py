@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from plausible.pipeline.poses import quat_to_matrix
+from plausible.pipeline.geometry.transforms import quat_to_matrix
 
 EXPLAINED_TOL_M = 0.01  # a point within this of an estimated object's surface is explained
 

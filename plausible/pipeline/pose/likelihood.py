@@ -154,7 +154,7 @@ def out_of_view_log_penalty(
         Object centres in the camera frame (m).
     radii_m : (m,) float64
         Object radii (half diagonals, m).
-    intr : plausible.pipeline.camera.Intrinsics
+    intr : plausible.pipeline.geometry.camera.Intrinsics
         The window's intrinsics.
 
     Returns

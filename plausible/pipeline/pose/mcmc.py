@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from plausible.pipeline.poses import quat_multiply, quat_normalize, rotvec_to_quat
+from plausible.pipeline.geometry.transforms import quat_multiply, quat_normalize, rotvec_to_quat
 
 
 def single_site_proposal(

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from plausible.pipeline import seeding, symmetry
+from plausible.pipeline import seeding
+from plausible.pipeline.geometry import symmetry
 from plausible.pipeline.pose import ambiguity, diffusion, proposals, refinement, resampling, segments
 from plausible.pipeline.pose.config import FilterConfig
 from plausible.pipeline.pose.estimator import IterationRecord
@@ -45,7 +46,7 @@ class ParticleFilter:
         Planar patches of the observed surface: placements on the ones matching an object's
         faces (``FilterConfig.segment_prob``).
     symmetries : list of (s, 3, 3) float64, optional
-        Each object's symmetry rotations (:func:`plausible.pipeline.symmetry.object_symmetries`),
+        Each object's symmetry rotations (:func:`plausible.pipeline.geometry.symmetry.object_symmetries`),
         for telling distinct hypotheses apart; default: those of its bounding box.
     rests : list, optional
         Per object, None (a box: it rests on its faces) or its stable resting rotations and their

@@ -25,9 +25,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from plausible.pipeline.geometry.transforms import (
+    matrix_to_quat,
+    quat_multiply,
+    quat_normalize,
+    quat_to_matrix,
+    rotvec_to_quat,
+)
 from plausible.pipeline.pose import segments
 from plausible.pipeline.pose.initialization import face_down_rotations, world_aabb_half_extents
-from plausible.pipeline.poses import matrix_to_quat, quat_multiply, quat_normalize, quat_to_matrix, rotvec_to_quat
 
 _FACES = face_down_rotations()
 

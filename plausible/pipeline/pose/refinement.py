@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from plausible.pipeline.geometry.transforms import quat_multiply, quat_normalize, quat_to_matrix, rotvec_to_quat
 from plausible.pipeline.pose.initialization import world_aabb_half_extents
-from plausible.pipeline.poses import quat_multiply, quat_normalize, quat_to_matrix, rotvec_to_quat
 
 
 def local_moves(state: np.ndarray, step_pos_m: float, step_rot_rad: float) -> np.ndarray:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from plausible.pipeline.poses import matrix_to_quat
+from plausible.pipeline.geometry.transforms import matrix_to_quat
 
 NORMAL_STEP_PX = 3  # normals from the points this many pixels left/right and up/down
 CREASE_DEG = 20.0  # a pixel whose normal turns more than this within INTERIOR_PX is near an edge

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from plausible.pipeline.poses import matrix_to_quat, quat_to_matrix, rotation_between
+from plausible.pipeline.geometry.transforms import matrix_to_quat, quat_to_matrix, rotation_between
 
 DEFAULT_CLEARANCE_M = 0.0005  # objects are lowered to this far above what they will land on
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plausible.pipeline.poses import matrix_to_quat, quat_to_matrix, rpy_to_matrix
+from plausible.pipeline.geometry.transforms import matrix_to_quat, quat_to_matrix, rpy_to_matrix
 
 CATEGORIES = ("touching", "stacked", "slant", "occluded", "clutter")
 

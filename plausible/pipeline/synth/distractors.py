@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plausible.pipeline.poses import make_transform
+from plausible.pipeline.geometry.transforms import make_transform
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 Pure sampling in the world frame (z up, the table the plane z = 0, metres). Each object is
 given by its :class:`ObjectShape` (hull vertices and the rotation that stands it upright); the
-generator (:mod:`plausible.jobs.synth_meshes`) builds the bodies, lets pybullet settle the
+generator (:mod:`plausible.jobs.generate.meshes`) builds the bodies, lets pybullet settle the
 layout and keeps the scenes that came to rest.
 """
 
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plausible.pipeline.poses import make_transform, quat_to_matrix, rotvec_to_quat, rpy_to_matrix
+from plausible.pipeline.geometry.transforms import make_transform, quat_to_matrix, rotvec_to_quat, rpy_to_matrix
 
 RELATIONS = ("apart", "touching", "stacked", "leaning")
 

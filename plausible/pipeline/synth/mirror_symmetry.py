@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from plausible.pipeline.sampling import sample_surface
+from plausible.pipeline.geometry.sampling import sample_surface
 
 
 @dataclass(frozen=True)

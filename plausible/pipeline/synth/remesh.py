@@ -5,9 +5,15 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
-from plausible.pipeline.mesh import MeshingError, is_watertight, largest_shell, marching_tetrahedra, vertex_normals
-from plausible.pipeline.sampling import sample_surface
-from plausible.pipeline.voxel_grid import make_grid, occupancy, shell_solid
+from plausible.pipeline.geometry.mesh import (
+    MeshingError,
+    is_watertight,
+    largest_shell,
+    marching_tetrahedra,
+    vertex_normals,
+)
+from plausible.pipeline.geometry.sampling import sample_surface
+from plausible.pipeline.geometry.voxel_grid import make_grid, occupancy, shell_solid
 
 
 def remesh_closed(

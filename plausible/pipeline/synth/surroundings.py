@@ -3,7 +3,7 @@ some scenes, and a camera placed (and its extrinsics reported) as a person would
 
 Pure sampling, in the world frame of FORMATS.md (z up, the table top is the plane z = 0, metres).
 The generators build meshes of the :class:`Slab` boxes and render them; this module never
-renders. The cuboid generator (:mod:`plausible.jobs.synth_cuboids`) uses it, and so can any
+renders. The cuboid generator (:mod:`plausible.jobs.generate.cuboids`) uses it, and so can any
 other generator that needs a realistic camera and surroundings:
 
     table = sample_table(rng, footprint_xy)
@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plausible.pipeline import camera
-from plausible.pipeline.camera import Intrinsics
-from plausible.pipeline.poses import invert_transform, make_transform, quat_to_matrix, rotvec_to_quat
+from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry.camera import Intrinsics
+from plausible.pipeline.geometry.transforms import invert_transform, make_transform, quat_to_matrix, rotvec_to_quat
 from plausible.pipeline.synth.views import look_at
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from plausible.pipeline.poses import make_transform
+from plausible.pipeline.geometry.transforms import make_transform
 
 
 def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:

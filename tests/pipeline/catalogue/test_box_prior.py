@@ -4,7 +4,7 @@ standing cylinder's, whose top is a disc, give none."""
 import numpy as np
 
 from plausible.pipeline.catalogue.box_prior import fit_box
-from plausible.pipeline.mesh import is_watertight, signed_volume
+from plausible.pipeline.geometry.mesh import is_watertight, signed_volume
 
 PLANE = (np.array([0.0, 0.0, 1.0]), 0.0)  # the table z = 0, z up
 ARGS = (0.01, 0.85, 0.008, 0.85)

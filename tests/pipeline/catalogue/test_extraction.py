@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from plausible.pipeline import camera, mesh
 from plausible.pipeline.catalogue import extraction as se
 from plausible.pipeline.catalogue.config import CatalogueConfig
+from plausible.pipeline.geometry import camera, mesh
 
 INTR = camera.Intrinsics(500.0, 500.0, 99.5, 99.5, 200, 200)
 

@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from plausible.pipeline import camera
 from plausible.pipeline.catalogue.free_space import above_seen_table, in_free_space, on_observed_surface
+from plausible.pipeline.geometry import camera
 
 INTR = camera.Intrinsics(500.0, 500.0, 49.5, 49.5, 100, 100)
 

@@ -5,9 +5,9 @@ import pytest
 import trimesh
 from scipy import ndimage
 
-from plausible.pipeline import mesh
 from plausible.pipeline.catalogue import meshing
 from plausible.pipeline.catalogue.config import MeshConfig
+from plausible.pipeline.geometry import mesh
 from plausible.pipeline.synth.remesh import remesh_closed
 
 
@@ -80,8 +80,8 @@ def _front_half(pts, z=0.5):
 
 
 def test_an_open_shell_with_inflation_closes_to_the_whole_ball():
-    from plausible.pipeline import camera
     from plausible.pipeline.catalogue import rim_prior
+    from plausible.pipeline.geometry import camera
 
     intr = camera.Intrinsics(600.0, 600.0, 99.5, 99.5, 200, 200)
     cap = _front_half(_sphere_points())
@@ -96,8 +96,8 @@ def test_an_open_shell_with_inflation_closes_to_the_whole_ball():
 
 
 def test_inflation_leaves_the_gap_between_two_balls_that_the_hull_fills():
-    from plausible.pipeline import camera
     from plausible.pipeline.catalogue import rim_prior
+    from plausible.pipeline.geometry import camera
 
     intr = camera.Intrinsics(600.0, 600.0, 99.5, 99.5, 200, 200)
     cap = _front_half(0.6 * _sphere_points())

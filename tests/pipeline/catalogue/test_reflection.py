@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from plausible.pipeline import camera
 from plausible.pipeline.catalogue import reflection
 from plausible.pipeline.catalogue.config import ReflectionConfig
 from plausible.pipeline.catalogue.free_space import in_free_space
+from plausible.pipeline.geometry import camera
 
 CFG = ReflectionConfig()
 

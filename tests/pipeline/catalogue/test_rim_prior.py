@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from plausible.pipeline import camera
 from plausible.pipeline.catalogue import rim_prior
+from plausible.pipeline.geometry import camera
 
 INTR = camera.Intrinsics(600.0, 600.0, 99.5, 99.5, 200, 200)
 
@@ -73,7 +73,7 @@ def test_an_arm_is_as_thick_as_it_is_wide_not_as_the_body_it_joins():
 
 
 def test_a_sparse_segment_still_fills_its_region():
-    from plausible.pipeline.voxel_grid import voxel_downsample
+    from plausible.pipeline.geometry.voxel_grid import voxel_downsample
 
     close = camera.Intrinsics(900.0, 900.0, 99.5, 99.5, 200, 200)
     front, c = _visible_ball(0.04, 0.3)

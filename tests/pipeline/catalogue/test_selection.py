@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from plausible.pipeline import aabb_tree
 from plausible.pipeline.catalogue import selection
+from plausible.pipeline.geometry import aabb_tree
 
 CUBE = np.array([[x, y, z] for x in (0, 0.1) for y in (0, 0.1) for z in (0.5, 0.6)], float)
 

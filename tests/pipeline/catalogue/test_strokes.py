@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from plausible.pipeline import camera
 from plausible.pipeline.catalogue import strokes
 from plausible.pipeline.catalogue.config import StrokeConfig
+from plausible.pipeline.geometry import camera
 
 INTR = camera.Intrinsics(500.0, 500.0, 79.5, 59.5, 160, 120)
 

@@ -58,7 +58,7 @@ def _in_l(x, y):
 
 
 def test_the_table_seen_between_an_objects_parts_is_not_under_it():
-    from plausible.pipeline import camera
+    from plausible.pipeline.geometry import camera
 
     intr = camera.Intrinsics(600.0, 600.0, 99.5, 99.5, 200, 200)
     # Camera looking straight down at a table 0.5 m away; an L-shaped block 5 cm tall on it.

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from plausible.pipeline.evaluation import pose_errors
-from plausible.pipeline.poses import geodesic_angle, rpy_to_matrix
+from plausible.pipeline.geometry.transforms import geodesic_angle, rpy_to_matrix
 from plausible.pipeline.types import ObjectModel
 
 R_CAN, H_CAN = 0.03, 0.12

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from plausible.pipeline.evaluation import pose_errors
-from plausible.pipeline.poses import rpy_to_matrix
-from plausible.pipeline.symmetry import box_symmetries
+from plausible.pipeline.geometry.symmetry import box_symmetries
+from plausible.pipeline.geometry.transforms import rpy_to_matrix
 from plausible.pipeline.types import ObjectModel
 
 

@@ -5,7 +5,7 @@ import pytest
 import trimesh
 
 from plausible.pipeline.evaluation import shape_similarity as ss
-from plausible.pipeline.sampling import sample_surface
+from plausible.pipeline.geometry.sampling import sample_surface
 
 
 def test_surface_samples_are_on_the_mesh_and_spread_by_area():

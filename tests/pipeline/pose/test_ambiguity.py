@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from plausible.pipeline import symmetry
+from plausible.pipeline.geometry import symmetry
+from plausible.pipeline.geometry.transforms import rotvec_to_quat
 from plausible.pipeline.pose import ambiguity
-from plausible.pipeline.poses import rotvec_to_quat
 
 HALF = np.array([[0.05, 0.04, 0.03], [0.06, 0.03, 0.02]])
 SYMS = [symmetry.box_symmetries(2 * h) for h in HALF]

@@ -28,7 +28,7 @@ def test_log_likelihood_orders_hypotheses_and_batches():
 
 
 def test_out_of_view_penalty_charges_only_objects_outside_the_window():
-    from plausible.pipeline.camera import Intrinsics
+    from plausible.pipeline.geometry.camera import Intrinsics
 
     intr = Intrinsics(100.0, 100.0, 50.0, 50.0, 100, 100)
     inside = likelihood.out_of_view_log_penalty(np.array([[0.0, 0.0, 1.0]]), np.array([0.05]), intr, 0.01, 0.05)

@@ -74,8 +74,8 @@ def test_refinement_polishes_the_estimate_and_halves_its_steps():
 
 
 def test_rest_flat_makes_the_nearest_axis_vertical():
+    from plausible.pipeline.geometry.transforms import matrix_to_quat, quat_to_matrix, rpy_to_matrix
     from plausible.pipeline.pose.refinement import rest_flat
-    from plausible.pipeline.poses import matrix_to_quat, quat_to_matrix, rpy_to_matrix
 
     q = matrix_to_quat(rpy_to_matrix(np.array([0.2, -0.1, 0.7])))
     R = quat_to_matrix(rest_flat(q))

@@ -1,8 +1,8 @@
 import numpy as np
 
+from plausible.pipeline.geometry.transforms import quat_to_matrix
 from plausible.pipeline.pose import proposals
 from plausible.pipeline.pose.initialization import world_aabb_half_extents
-from plausible.pipeline.poses import quat_to_matrix
 
 
 def test_box_distance_inside_and_outside():
@@ -60,7 +60,7 @@ def test_lift_onto_puts_overlapping_objects_on_top():
 
 
 def test_surface_aligned_pose_lays_a_face_on_the_points():
-    from plausible.pipeline.poses import rpy_to_matrix
+    from plausible.pipeline.geometry.transforms import rpy_to_matrix
 
     rng = np.random.default_rng(3)
     R_plane = rpy_to_matrix(np.array([0.5, 0.0, 0.3]))  # a tilted plane
@@ -78,8 +78,8 @@ def test_surface_aligned_pose_lays_a_face_on_the_points():
 
 
 def test_resting_rotations_of_a_non_box_model_are_drawn_with_a_random_yaw():
+    from plausible.pipeline.geometry.transforms import quat_to_matrix, rpy_to_matrix
     from plausible.pipeline.pose.proposals import random_resting_rotation
-    from plausible.pipeline.poses import quat_to_matrix, rpy_to_matrix
 
     on_side = rpy_to_matrix(np.array([np.pi / 2, 0.0, 0.0]))  # a mug lying on its side
     upright = np.eye(3)

@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from plausible.pipeline import camera, raycast, symmetry
+from plausible.pipeline.geometry import camera, raycast, symmetry
+from plausible.pipeline.geometry.transforms import invert_transform, make_transform, pose7_to_matrix, rpy_to_matrix
 from plausible.pipeline.pose import segments
-from plausible.pipeline.poses import invert_transform, make_transform, pose7_to_matrix, rpy_to_matrix
 from plausible.pipeline.synth.views import look_at
 
 INTR = camera.Intrinsics.from_K(np.array([[572.4, 0, 319.5], [0, 573.6, 239.5], [0, 0, 1]]), 640, 480)

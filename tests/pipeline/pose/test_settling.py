@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
+from plausible.pipeline.geometry.transforms import matrix_to_quat, quat_to_matrix, rpy_to_matrix
 from plausible.pipeline.pose import settling
-from plausible.pipeline.poses import matrix_to_quat, quat_to_matrix, rpy_to_matrix
 
 H = np.array([0.05, 0.04, 0.03])
 CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float) * H

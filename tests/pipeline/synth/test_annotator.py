@@ -3,7 +3,7 @@
 import numpy as np
 from scipy import ndimage
 
-from plausible.pipeline import camera
+from plausible.pipeline.geometry import camera
 from plausible.pipeline.synth import annotator
 
 INTR = camera.Intrinsics(400.0, 400.0, 99.5, 99.5, 200, 200)

@@ -1,6 +1,6 @@
 import numpy as np
 
-from plausible.pipeline.poses import make_transform, quat_to_matrix
+from plausible.pipeline.geometry.transforms import make_transform, quat_to_matrix
 from plausible.pipeline.synth import distractors as di
 
 SHAPES = [di.Shape("box", (0.1, 0.06, 0.04)), di.Shape("cylinder", (0.03, 0.12)), di.Shape("sphere", (0.04,))]

@@ -4,7 +4,7 @@ import itertools
 
 import numpy as np
 
-from plausible.pipeline.raycast import CORNER_SIGNS
+from plausible.pipeline.geometry.raycast import CORNER_SIGNS
 from plausible.pipeline.synth import mesh_scenes
 
 

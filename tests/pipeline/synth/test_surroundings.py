@@ -1,7 +1,7 @@
 import numpy as np
 
-from plausible.pipeline import camera
-from plausible.pipeline.poses import geodesic_angle
+from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry.transforms import geodesic_angle
 from plausible.pipeline.synth import surroundings as su
 
 

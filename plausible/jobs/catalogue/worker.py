@@ -1,0 +1,206 @@
+"""One catalogue worker: extracts annotated objects end to end and writes their files.
+
+A plain class (the job wraps it in ``ray.remote``): it owns the dataset reader and a small
+cache of the last loaded image, calls :func:`plausible.pipeline.catalogue.extraction.extract_object`, writes
+the points and mesh PLYs atomically and returns the annotation's catalogue row. It keeps what
+the image's Rerun recording needs until :meth:`record` writes it.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+
+import numpy as np
+
+from plausible.datasets import catalogue_io
+from plausible.datasets.bop_io import MM_PER_M, DatasetError
+from plausible.datasets.stroke_dataset import StrokeDataset
+from plausible.pipeline import seeding, support_plane
+from plausible.pipeline.catalogue.config import CatalogueConfig
+from plausible.pipeline.catalogue.extraction import ExtractionError, extract_object
+from plausible.pipeline.geometry import mesh
+from plausible.pipeline.types import ImageKey
+from plausible.schemas import catalogue as S
+
+
+def failure_row(item: dict, code: str, reason: str, digest: str, seed: int, wall_s: float = 0.0) -> dict:
+    """The catalogue row of an annotation that failed."""
+    strokes = item.get("strokes") or []
+    return {
+        S.ANNOTATION_ID: item["annotation_id"],
+        S.SCENE_ID: item["scene_id"],
+        S.IM_ID: item["im_id"],
+        S.OBJ_ID: item.get("obj_id"),
+        S.STATUS: S.STATUS_FAILED,
+        S.FAILURE: code,
+        S.REASON: reason,
+        S.N_GEOMETRIC: sum(k == "geometric" for k, _ in strokes),
+        S.N_SYMMETRY: sum(k == "symmetry" for k, _ in strokes),
+        S.WARNINGS: [],
+        S.WALL_TIME_S: float(wall_s),
+        S.CONFIG_DIGEST: digest,
+        S.SEED: int(seed),
+    }
+
+
+class CatalogueWorker:
+    """Processes annotations of one dataset into ``OUT/catalogue``.
+
+    Parameters
+    ----------
+    dataset_root : str
+    split : str
+    out_dir : str
+        The job's OUT directory.
+    config : dict
+        ``CatalogueConfig.to_dict()``.
+    seed : int
+        The run's seed.
+    keep_for_recording : bool
+        Keep what each annotation's recording shows until :meth:`record` (False: keep nothing).
+    """
+
+    def __init__(
+        self, dataset_root: str, split: str, out_dir: str, config: dict, seed: int, keep_for_recording: bool = True
+    ):
+        self.dataset = StrokeDataset(dataset_root, split)
+        self.out = catalogue_io.catalogue_dir(out_dir)
+        self.out_dir = out_dir
+        self.cfg = CatalogueConfig.from_dict(config)
+        self.digest = self.cfg.digest()
+        self.seed = int(seed)
+        self._image = None  # (ImageKey, StrokeImage, cloud) of the last image
+        self._fused = None  # (fused points (f, 3) m or None, views) of the last image, once asked for
+        self._kept: dict[str, dict] = {}  # annotation_id -> what the recording shows
+        self.keep = bool(keep_for_recording)
+
+    def _load(self, key: ImageKey):
+        if self._image is None or self._image[0] != key:
+            im = self.dataset.load_stroke_image(key)
+            im = support_plane.resolve_world_frame(im, seeding.image_rng(self.seed, key.scene_id, key.im_id))
+            self._image = (key, im, im.organized_cloud())
+            self._fused = None
+        return self._image[1], self._image[2]
+
+    def _fused_surface(self, key: ImageKey, im):
+        """The scene's surface fused from up to ``fusion.views`` images (the annotated one first), in the
+        annotated camera's frame: ``(points (f, 3) m or None, views used)``; None when only one view is there
+        (or the annotated image has no known pose)."""
+        fc = self.cfg.fusion
+        if fc.views <= 1 or im.plane_estimated or im.T_world_cam is None:
+            return None, 1
+        if self._fused is None:
+            from plausible.workers.fusion import fuse_views
+
+            others = [i for i in self.dataset.posed_views(key.scene_id) if i != key.im_id][: fc.views - 1]
+            records = [im] + [self.dataset.load_image(ImageKey(key.scene_id, i), require_targets=False) for i in others]
+            if len(records) < 2:
+                self._fused = (None, 1)
+            else:
+                surface = fuse_views(
+                    [r.depth_m for r in records],
+                    [r.intrinsics for r in records],
+                    [np.linalg.inv(r.T_world_cam) for r in records],
+                    im.T_world_cam,
+                    fc.voxel_m,
+                    fc.sdf_trunc_m,
+                    fc.max_depth_m,
+                    fc.min_height_m,
+                )
+                self._fused = (surface.points_cam, surface.views)
+        return self._fused
+
+    def process(self, item: dict) -> dict:
+        """Extract one annotation and write its PLYs; return its catalogue row (never raises).
+
+        ``item``: ``annotation_id``, ``scene_id``, ``im_id``, ``obj_id``, ``index`` (position in
+        its stroke file), ``strokes`` (list of (kind, [[u, v], ...])) and ``problem`` (a reader
+        message, or None).
+        """
+        t0 = time.perf_counter()
+        aid = item["annotation_id"]
+        if item.get("problem"):
+            code = item.get("problem_code") or "bad_annotation"
+            return failure_row(item, code, item["problem"], self.digest, self.seed)
+        key = ImageKey(item["scene_id"], item["im_id"])
+        try:
+            im, cloud = self._load(key)
+            fused_cam, n_views = self._fused_surface(key, im)
+        except (DatasetError, ValueError) as e:
+            return failure_row(item, "bad_image", str(e), self.digest, self.seed, time.perf_counter() - t0)
+        strokes = [(k, np.asarray(p, np.float64).reshape(-1, 2)) for k, p in item["strokes"]]
+        rng = seeding.annotation_rng(self.seed, key.scene_id, key.im_id, item.get("index", 0))
+        n, d = im.support_plane_cam
+        try:
+            ex = extract_object(strokes, cloud, im.intrinsics, n, d, self.cfg, rng, fused_cam=fused_cam)
+        except ExtractionError as e:
+            if self.keep:
+                self._kept[aid] = {"strokes_uv": strokes, "failure": f"{e.code}: {e}"}
+            return failure_row(item, e.code, str(e), self.digest, self.seed, time.perf_counter() - t0)
+        except Exception as e:  # a bug: recorded, the job goes on
+            msg = f"{type(e).__name__}: {e} ({traceback.format_exc(limit=-1).strip().splitlines()[0]})"
+            return failure_row(item, "error", msg, self.digest, self.seed, time.perf_counter() - t0)
+        pts_rel, mesh_rel = catalogue_io.points_relpath(aid), catalogue_io.mesh_relpath(aid)
+        catalogue_io.save_points(self.out / pts_rel, ex.points_cam, ex.normals_cam, source=ex.points_source)
+        catalogue_io.save_mesh(self.out / mesh_rel, ex.mesh_vertices, ex.mesh_faces)
+        p = ex.properties
+        mm = MM_PER_M
+        row = {
+            S.ANNOTATION_ID: aid,
+            S.SCENE_ID: key.scene_id,
+            S.IM_ID: key.im_id,
+            S.OBJ_ID: item.get("obj_id"),
+            S.STATUS: S.STATUS_OK,
+            S.FAILURE: None,
+            S.REASON: None,
+            S.N_GEOMETRIC: sum(k == "geometric" for k, _ in strokes),
+            S.N_SYMMETRY: sum(k == "symmetry" for k, _ in strokes),
+            S.N_SEGMENT: len(ex.segment_cam),
+            S.N_REFLECTED: len(ex.reflected_cam),
+            S.N_SUPPORT: len(ex.support_cam),
+            S.N_POINTS: len(ex.points_cam),
+            S.POINTS_PATH: pts_rel,
+            S.MESH_PATH: mesh_rel,
+            S.MESH_METHOD: ex.mesh_method,
+            S.WATERTIGHT: bool(mesh.is_watertight(ex.mesh_faces)),
+            S.N_VERTICES: len(ex.mesh_vertices),
+            S.N_FACES: len(ex.mesh_faces),
+            S.BBOX_MIN_MM: (p.bbox_min_m * mm).tolist(),
+            S.BBOX_SIZE_MM: (p.bbox_size_m * mm).tolist(),
+            S.OBB_SIZE_MM: (p.obb_size_m * mm).tolist(),
+            S.VOLUME_MM3: p.volume_m3 * mm**3,
+            S.CENTROID_MM: (p.centroid_m * mm).tolist(),
+            S.PRINCIPAL_AXES: p.principal_axes.reshape(-1).tolist(),
+            S.PRINCIPAL_MOMENTS: p.principal_moments_kg_m2.tolist(),
+            S.MASS_KG: p.mass_kg,
+            S.DENSITY: self.cfg.mesh.density_kg_m3,
+            S.SYMMETRY_PLANES: [
+                {"normal": pl.normal.tolist(), "offset_mm": pl.d * mm, "straight": pl.straight} for pl in ex.planes
+            ],
+            S.N_PLANES_REJECTED: sum(k == "symmetry" for k, _ in strokes) - len(ex.planes),
+            S.SUPPORT_PLANE: ex.support_plane[0].tolist() + [ex.support_plane[1] * mm],
+            S.VIEWS: n_views,
+            S.WARNINGS: list(ex.warnings),
+            S.WALL_TIME_S: time.perf_counter() - t0,
+            S.CONFIG_DIGEST: self.digest,
+            S.SEED: self.seed,
+        }
+        if self.keep:
+            self._kept[aid] = {"strokes_uv": strokes, "extraction": ex}
+        return row
+
+    def record(self, scene_id: int, im_id: int, *rows: dict) -> str | None:
+        """Write the image's Rerun recording from what :meth:`process` kept (``rows``: the image's
+        catalogue rows); returns its path, or None when the image cannot be read."""
+        from plausible.jobs.catalogue import recording as catalogue_recording
+
+        key = ImageKey(scene_id, im_id)
+        try:
+            im, cloud = self._load(key)
+        except (DatasetError, ValueError):
+            return None
+        kept = {r[S.ANNOTATION_ID]: self._kept.pop(r[S.ANNOTATION_ID], {}) for r in rows}
+        path = catalogue_io.recording_path(self.out_dir, scene_id, im_id)
+        catalogue_recording.write_image_recording(path, key, im, cloud, rows, kept)
+        return str(path)

@@ -1,0 +1,532 @@
+"""The pose-estimation job: PI-PF over every target image of a BOP dataset, on Ray or serially.
+
+    plausible estimate --dataset DATASET --out OUT [--workers N] [--method pipf]
+
+Writes ``OUT/estimates/`` (a Parquet dataset, many images per file), ``OUT/traces/``,
+``OUT/recordings/<scene>_<im>.rrd`` (``--recordings``), commits each batch of images in
+``OUT/manifest.jsonl`` (:mod:`plausible.datasets.output_store`), writes
+``OUT/bop/<method>_<dataset>-<split>.csv`` from the committed estimates and ``OUT/run.json`` at
+the end. A rerun of the same method, seed and configuration skips the images committed and
+retries those that failed; another run's OUT is refused. ``--ray-address`` (or a concrete
+``RAY_ADDRESS``) uses a running Ray cluster instead of starting a local one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from plausible.datasets import atomic, output_store, results_io
+from plausible.datasets.bop_io import DatasetError
+from plausible.datasets.dataset import Dataset
+from plausible.datasets.models_io import with_models
+from plausible.jobs.common import session
+from plausible.jobs.common.config_file import apply_config_file
+from plausible.jobs.common.console import add_verbosity, configure
+from plausible.jobs.common.session import package_versions, start_ray
+from plausible.jobs.estimate import recording
+from plausible.jobs.estimate import steps as estimation
+from plausible.pipeline import seeding
+from plausible.pipeline.config_overrides import ConfigError
+from plausible.pipeline.geometry.transforms import matrix_to_pose7, matrix_to_rpy, pose7_to_matrix, quat_to_matrix
+from plausible.pipeline.pose import ambiguity
+from plausible.pipeline.pose.config import EstimatorConfig, FilterConfig
+from plausible.pipeline.pose.methods import METHODS
+from plausible.pipeline.types import ImageKey
+from plausible.schemas import estimates as S
+
+log = logging.getLogger(__name__)
+
+MCPF_STEPS = 2  # PI-MCPF: MH moves per particle per iteration
+MCMC_CHAINS = 4  # PI-MCMC: independent chains
+
+
+EXIT_OK = 0  # every image estimated (or already done)
+EXIT_USAGE = 2  # bad arguments, dataset or configuration: nothing was estimated
+EXIT_SOME_FAILED = 3  # some images failed (their error rows say why); the others are written
+EXIT_ALL_FAILED = 4  # every image to do failed
+
+
+def exit_code(counts: dict) -> int:
+    """The job's exit status from its ``ok`` / ``error`` / ``skipped`` counts."""
+    if not counts["error"]:
+        return EXIT_OK
+    return EXIT_SOME_FAILED if counts["ok"] or counts["skipped"] else EXIT_ALL_FAILED
+
+
+def build_config(
+    method: str, seed: int, particles: int | None, iterations: int | None, base: EstimatorConfig = EstimatorConfig()
+) -> EstimatorConfig:
+    """The run's configuration: ``base`` (the defaults, or a ``--config`` file's), then the budget,
+    then the method.
+
+    Every method but ``icp`` spends the same budget, ``particles x (iterations + 1)``
+    particle evaluations (when it does not converge earlier): PI-MCPF runs
+    ``particles / (1 + MCPF_STEPS)`` particles, PI-MCMC ``MCMC_CHAINS`` chains of
+    ``particles / MCMC_CHAINS`` evaluations per iteration.
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose from {sorted(METHODS)}")
+    if particles is not None and particles < 1:
+        raise ConfigError(f"--particles {particles}: need at least 1 particle per iteration")
+    if iterations is not None and iterations < 0:
+        raise ConfigError(f"--iterations {iterations}: cannot be negative")
+    f = base.filter
+    n = particles if particles is not None else f.n_particles
+    T = iterations if iterations is not None else f.max_iterations
+    f = replace(f, n_particles=n, max_iterations=T, min_iterations=min(f.min_iterations, T))
+    if method == "pf":
+        f = replace(f, project=False)
+    elif method == "pimcpf":
+        f = replace(f, n_particles=max(2, round(n / (1 + MCPF_STEPS))), mcmc_steps=MCPF_STEPS)
+    elif method == "pimcmc":
+        chains = min(MCMC_CHAINS, n)
+        f = replace(f, n_particles=chains, mcmc_steps=max(1, n // chains - 1), resample=False)
+    elif method == "icp":
+        f = replace(f, n_particles=1, max_iterations=0, min_iterations=0, project=False)
+    return replace(base, method=method, seed=seed, filter=f)
+
+
+def result_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list[dict]:
+    """The estimates rows of one image (one per instance; one error row on failure)."""
+    base = {
+        S.SCENE_ID: result.key.scene_id,
+        S.IM_ID: result.key.im_id,
+        S.METHOD: config.method,
+        S.TIME_S: float(result.work_s),
+        S.LATENCY_S: float(result.wall_s),
+        S.SEED: int(config.seed),
+    }
+    if result.status != S.STATUS_OK:
+        return [{**base, S.STATUS: S.STATUS_ERROR, S.REASON: result.reason}]
+    job = result.job
+    n_pixels = max(int(np.count_nonzero(job.context.observed_depth_m)), 1)
+    score = float(np.exp(result.loglik / n_pixels))
+    rows, seen = [], {}
+    margins = np.full(len(job.models), np.nan) if result.margins is None else np.asarray(result.margins, float)
+    for model, state_shape, T_shape, margin in zip(job.models, result.states_world, result.T_cam_obj, margins):
+        inst = seen.get(model.obj_id, 0)
+        seen[model.obj_id] = inst + 1
+        T = model.T_shape_to_model(T_shape)  # the dataset's model frame, at the file boundary
+        state = matrix_to_pose7(model.T_shape_to_model(pose7_to_matrix(state_shape)))
+        rpy = matrix_to_rpy(quat_to_matrix(state[3:7]))
+        rows.append(
+            {
+                **base,
+                S.STATUS: S.STATUS_OK,
+                S.REASON: "",
+                S.OBJ_ID: model.obj_id,
+                S.INSTANCE: inst,
+                S.R_M2C: T[:3, :3].reshape(-1).tolist(),
+                S.T_M2C_MM: (T[:3, 3] * 1000.0).tolist(),
+                S.X_M: float(state[0]),
+                S.Y_M: float(state[1]),
+                S.Z_M: float(state[2]),
+                S.ROLL: float(rpy[0]),
+                S.PITCH: float(rpy[1]),
+                S.YAW: float(rpy[2]),
+                S.QUAT_WXYZ: state[3:7].tolist(),
+                S.SCORE: score,
+                S.LOGLIK: float(result.loglik),
+                S.SETTLED: bool(job.estimator.best_settled),
+                S.ITERATIONS: int(job.estimator.iteration),
+                S.EVALUATIONS: int(job.estimator.n_evaluations),
+                S.CONVERGED: bool(job.estimator.converged),
+                S.PLANE_ESTIMATED: bool(job.record.plane_estimated),
+                S.PLANE_REFINED_DEG: None if job.record.plane_refined is None else job.record.plane_refined[0],
+                S.PLANE_REFINED_MM: None if job.record.plane_refined is None else 1000 * job.record.plane_refined[1],
+                S.MARGIN: None if np.isnan(margin) else float(margin),
+                S.CONFIDENCE: None if np.isnan(margin) else float(ambiguity.confidence(margin)),
+                S.EXPLAINED_SHARE: None if np.isnan(result.explained_share) else float(result.explained_share),
+            }
+        )
+    return rows
+
+
+def trace_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list[dict]:
+    """Per-iteration convergence rows of a finished image (plausible.schemas.traces)."""
+    from plausible.schemas import traces as TR
+
+    rows = []
+    for it in result.job.estimator.history:
+        rows.append(
+            {
+                TR.SCENE_ID: result.key.scene_id,
+                TR.IM_ID: result.key.im_id,
+                TR.METHOD: config.method,
+                TR.ITERATION: it.iteration,
+                TR.EVALUATIONS: int(it.evaluations),
+                TR.BEST_LOGLIK: float(it.best_loglik),
+                TR.ITER_BEST_LOGLIK: float(np.max(it.loglik)),
+                TR.ITER_MEAN_LOGLIK: float(np.mean(it.loglik)),
+                TR.BEST_STATE: it.best_state.reshape(-1).tolist(),
+                TR.BETA: float(it.beta),
+                TR.ESS: float(it.ess),
+                TR.SIGMA_POS: float(it.sigma_pos_m),
+                TR.SIGMA_ROT: float(it.sigma_rot_rad),
+            }
+        )
+    return rows
+
+
+RECORD_ALL_UP_TO = 1000  # runs of at most this many images record every image by default ...
+DEFAULT_SAMPLE = 100  # ... larger ones this many, chosen by the seed
+FLUSH_IMAGES = 500  # estimates files hold up to this many images ...
+FLUSH_S = 60.0  # ... or what finished within this many seconds
+
+
+def validate_arguments(
+    workers: int | None,
+    in_flight: int | None,
+    limit: int | None,
+    recordings: str | None = None,
+    flush_images: int = FLUSH_IMAGES,
+    flush_s: float = FLUSH_S,
+) -> None:
+    """Refuse (ConfigError) arguments that would fail later: before any work is started."""
+    counts = (("--workers", workers), ("--in-flight", in_flight), ("--limit", limit), ("--flush-images", flush_images))
+    for name, value in counts:
+        if value is not None and value < 1:
+            raise ConfigError(f"{name} {value}: must be a positive integer")
+    if not flush_s > 0:
+        raise ConfigError(f"--flush-seconds {flush_s}: must be positive")
+    if recordings is not None:
+        parse_recordings(recordings)
+
+
+def parse_recordings(text: str) -> tuple[str, int]:
+    """``--recordings``: ``all``, ``failed`` (images whose estimate did not settle or converge),
+    ``sample:N`` (N images chosen by the seed) or ``none``; returns ``(mode, N)``."""
+    mode, _, n = text.partition(":")
+    if mode in ("all", "failed", "none") and not n:
+        return mode, 0
+    if mode == "sample" and n.isdigit() and int(n) > 0:
+        return mode, int(n)
+    raise ConfigError(f"--recordings {text}: choose all, failed, none or sample:N (N a positive integer)")
+
+
+def recording_selection(text: str | None, keys: list[ImageKey], seed: int) -> tuple[str, set]:
+    """The recording mode and, for ``sample:N``, the images it records (the same on a resume):
+    the default is ``all`` up to ``RECORD_ALL_UP_TO`` images, else ``sample:DEFAULT_SAMPLE``."""
+    if text is None:
+        text = "all" if len(keys) <= RECORD_ALL_UP_TO else f"sample:{DEFAULT_SAMPLE}"
+    mode, n = parse_recordings(text)
+    if mode != "sample":
+        return mode, set()
+
+    def rank(k: ImageKey) -> tuple:
+        return int(seeding.image_seed(seed, k.scene_id, k.im_id).generate_state(1)[0]), k.scene_id, k.im_id
+
+    ranked = sorted(keys, key=rank)
+    return mode, set(ranked[:n])
+
+
+def wants_recording(mode: str, sample: set, result: estimation.ImageResult) -> bool:
+    """Whether an ``ok`` result is recorded under the selection."""
+    if result.status != S.STATUS_OK or mode == "none":
+        return False
+    if mode == "failed":
+        return not (result.job.estimator.best_settled and result.job.estimator.converged)
+    return mode == "all" or result.key in sample
+
+
+class LocalRecorder:
+    """Recordings written in this process (the serial path)."""
+
+    def __init__(self, dataset: Dataset):
+        self.dataset = dataset
+
+    def record(self, path: Path, recording_id: str, result: estimation.ImageResult) -> None:
+        """Write the recording of ``result`` into ``path`` now."""
+        recording.write_image_recording(
+            path, recording_id, result.job, result, dataset_root=self.dataset.root, split=self.dataset.split
+        )
+
+    def flush(self) -> None:
+        """Nothing outstanding: every recording is written when asked for."""
+
+
+class RunTotals:
+    """What the summary needs of the finished images: counts and sums, not the images."""
+
+    def __init__(self, skipped: int):
+        self.counts = {"ok": 0, "error": 0, "skipped": skipped}
+        self.timing = {"physics_s": 0.0, "render_s": 0.0, "likelihood_s": 0.0, "driver_s": 0.0}
+        self.wall_s = self.work_s = 0.0
+        self.evaluations = 0
+
+    def add(self, result: estimation.ImageResult) -> None:
+        """Count one finished image."""
+        self.counts[result.status] += 1
+        if result.status != S.STATUS_OK:
+            log.warning("error %s: %s", result.key.name, result.reason)
+            return
+        for k in self.timing:
+            self.timing[k] += result.job.timings[k]
+        self.wall_s += result.wall_s
+        self.work_s += result.work_s
+        self.evaluations += result.job.estimator.n_evaluations
+
+
+def _store_header(config: EstimatorConfig, dataset: Dataset) -> dict:
+    return {
+        "method": config.method,
+        "seed": int(config.seed),
+        "config_digest": output_store.config_digest(config.to_dict()),
+        "dataset": dataset.name,
+        "split": dataset.split,
+    }
+
+
+def _start_workers(dataset, todo, config, serial, workers, in_flight, ray_address, on_iteration):
+    """``(results iterator, recorder, number of workers, closers)`` of the serial or the Ray path."""
+    if serial:
+        from plausible.workers.evaluator import ParticleEvaluator
+
+        evaluator = ParticleEvaluator(config.physics)
+        results = estimation.run_serial(dataset, todo, config, evaluator, on_iteration)
+        return results, LocalRecorder(dataset), 1, [evaluator.close]
+    import ray
+
+    start_ray(ray_address, workers)
+    from plausible.jobs.estimate import ray_driver
+    from plausible.workers.actors import EvaluatorActor
+
+    n_workers = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+    pool = ray_driver.ActorPool(lambda: EvaluatorActor.remote(config.physics), n_workers)
+    in_flight = in_flight or ray_driver.default_in_flight(config.filter.n_particles, n_workers)
+    driver = ray_driver.RayDriver(dataset, config, pool, in_flight)
+    recorder = ray_driver.RayRecorder(dataset, config, max_pending=in_flight)
+    return driver.run(todo, on_iteration), recorder, n_workers, [pool.close]
+
+
+def run(
+    dataset_dir: str,
+    out_dir: str,
+    config: EstimatorConfig,
+    split: str = "test",
+    workers: int | None = None,
+    in_flight: int | None = None,
+    serial: bool = False,
+    ray_address: str | None = None,
+    limit: int | None = None,
+    progress: bool = True,
+    recordings: str | None = None,
+    flush_images: int = FLUSH_IMAGES,
+    flush_s: float = FLUSH_S,
+    models_dir: str | None = None,
+    on_iteration: Callable | None = None,
+) -> dict:
+    """Run the job; returns the summary that is also written to ``run.json``.
+
+    ``on_iteration(job)`` is called on the driver after each iteration of each image.
+
+    ``models_dir``: a models folder (``plausible catalogue-to-models``) replacing the dataset's.
+
+    Raises ConfigError (bad arguments), DatasetError (bad dataset) or
+    :class:`plausible.datasets.output_store.OutputError` (OUT not usable) before any work.
+    """
+    t_run = time.perf_counter()
+    validate_arguments(workers, in_flight, limit, recordings, flush_images, flush_s)
+    out = Path(out_dir)
+    dataset = with_models(Dataset(dataset_dir, split), models_dir)
+    keys = dataset.image_keys()[:limit]
+    rec_mode, rec_sample = recording_selection(recordings, keys, config.seed)
+    csv_path = results_io.bop_csv_path(out, config.method, dataset.name, split)
+    with output_store.OutputStore(out, _store_header(config, dataset), flush_images, flush_s) as store:
+        store.release_failed((k.scene_id, k.im_id) for k in keys)  # failed images are retried
+        done = store.committed()
+        todo = [k for k in keys if (k.scene_id, k.im_id) not in done]
+        if done and not csv_path.exists():
+            results_io.rebuild_bop_csv(out, csv_path)
+        totals = RunTotals(skipped=len(keys) - len(todo))
+        results, recorder, n_workers, closers = _start_workers(
+            dataset, todo, config, serial, workers, in_flight, ray_address, on_iteration
+        )
+        t_compute = time.perf_counter()  # the workers are up: from here on, images are estimated
+        try:
+            _consume(results, store, recorder, totals, config, dataset, (rec_mode, rec_sample), progress, len(todo))
+        finally:
+            for close in closers:
+                close()
+        results_io.rebuild_bop_csv(out, csv_path)
+        summary = _summary(dataset, config, n_workers, serial, totals, t_run, t_compute, csv_path.relative_to(out))
+        summary["recordings"] = rec_mode if rec_mode != "sample" else f"sample:{len(rec_sample)}"
+        atomic.write_json(out / "run.json", summary)
+    return summary
+
+
+def _consume(results, store, recorder, totals, config, dataset, selection, progress, n_todo) -> None:
+    """Commit the results as they come: rows buffered, recordings written, batches committed."""
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_todo, desc=f"{config.method} {dataset.name}", unit="img", file=sys.stderr)
+
+    def write_recordings() -> None:
+        recorder.flush()
+        output_store.crash_point("recording")
+
+    for result in results:
+        key = result.key
+        ok = result.status == S.STATUS_OK
+        if wants_recording(*selection, result):
+            name = f"{dataset.name}-{dataset.split}-{key.name}-{config.method}-seed{config.seed}"
+            recorder.record(recording.recording_path(store.out, key.scene_id, key.im_id), name, result)
+        store.add(
+            (key.scene_id, key.im_id),
+            result.status,
+            result_rows(result, config),
+            trace_rows(result, config) if ok else [],
+        )
+        totals.add(result)
+        if store.due():
+            store.commit(before=write_recordings)
+        if bar:
+            bar.update(1)
+            bar.set_postfix(ok=totals.counts["ok"], error=totals.counts["error"])
+    store.commit(before=write_recordings)
+    if bar:
+        bar.close()
+
+
+def _summary(dataset, config, n_workers, serial, totals, t_run, t_compute, csv_rel) -> dict:
+    """The ``run.json`` of a finished run."""
+    wall = time.perf_counter() - t_run
+    compute = time.perf_counter() - t_compute
+    timing, n_ok, evaluations = totals.timing, totals.counts["ok"], totals.evaluations
+    worker_s = timing["physics_s"] + timing["render_s"] + timing["likelihood_s"]
+    return {
+        "dataset": str(dataset.root.resolve()),
+        "dataset_name": dataset.name,
+        "split": dataset.split,
+        "method": config.method,
+        "seed": config.seed,
+        "config_digest": output_store.config_digest(config.to_dict()),
+        "workers": n_workers,
+        "serial": serial,
+        "config": config.to_dict(),
+        "versions": package_versions(),
+        "counts": totals.counts,
+        "timings": {
+            "wall_s": wall,
+            # latency: one image from start to estimate, waits for the others in flight included
+            "image_wall_s_mean": totals.wall_s / n_ok if n_ok else None,
+            # work: the seconds spent on one image (the BOP CSV's time)
+            "image_work_s_mean": totals.work_s / n_ok if n_ok else None,
+            # throughput: images finished per second of the run, once the workers are up
+            "images_per_s": n_ok / compute if compute > 0 and n_ok else None,
+            "evaluations": evaluations,
+            "evaluations_per_s": evaluations / wall if wall > 0 and evaluations else None,
+            "compute_wall_s": compute,  # from the workers being ready to the last result
+            "compute_evaluations_per_s": evaluations / compute if compute > 0 and evaluations else None,
+            "worker_busy_share": worker_s / (compute * n_workers) if compute > 0 and evaluations else None,
+            "worker_split_s": timing,
+        },
+        "outputs": {
+            "estimates": "estimates/",
+            "bop_csv": str(csv_rel),
+            "recordings": "recordings/",
+            "traces": "traces/",
+            "manifest": output_store.MANIFEST,
+        },
+    }
+
+
+def main(argv: list[str] | None = None, prog: str = "plausible estimate") -> int:
+    """Command line of the job."""
+    ap = argparse.ArgumentParser(
+        prog=prog, description=__doc__.split("\n\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
+    )
+    ap.add_argument("--dataset", required=True, help="BOP-format dataset directory (FORMATS.md)")
+    ap.add_argument("--out", required=True, help="output directory")
+    ap.add_argument("--split", default="test", help="the dataset's split folder")
+    ap.add_argument("--models", default=None, help="a models folder used instead of the dataset's (a catalogue's)")
+    ap.add_argument(
+        "--method", default="pipf", choices=sorted(METHODS), help="; ".join(f"{k}: {v}" for k, v in METHODS.items())
+    )
+    ap.add_argument("--seed", type=int, default=0, help="the run's seed (per-image streams derive from it)")
+    ap.add_argument("--workers", type=int, default=None, help="Ray actors (default: the CPUs Ray sees)")
+    ap.add_argument("--in-flight", type=int, default=None, help="images under way at once (default: 2 x workers)")
+    ap.add_argument(
+        "--particles", type=int, default=None, help=f"particles per iteration (default {FilterConfig.n_particles})"
+    )
+    ap.add_argument(
+        "--iterations", type=int, default=None, help=f"max iterations (default {FilterConfig.max_iterations})"
+    )
+    ap.add_argument(
+        "--config",
+        default=None,
+        help="JSON file of overrides of the filter, physics and likelihood configuration, nested as in "
+        'run.json\'s "config" (unknown fields are errors); --method, --seed, --particles and '
+        "--iterations apply after it",
+    )
+    ap.add_argument("--limit", type=int, default=None, help="only the first N images")
+    ap.add_argument("--serial", action="store_true", help="no Ray: the in-process reference path")
+    ap.add_argument(
+        "--ray-address",
+        default=None,
+        help="a running Ray cluster: host:6379, ray://host:10001, or 'auto' (the last one started on this "
+        "machine); default $RAY_ADDRESS when it names one, else a new local Ray",
+    )
+    ap.add_argument(
+        "--recordings",
+        default=None,
+        help=f"which images get a Rerun recording: all, failed (not settled or not converged), sample:N or "
+        f"none (default: all up to {RECORD_ALL_UP_TO} images, else sample:{DEFAULT_SAMPLE})",
+    )
+    ap.add_argument(
+        "--flush-images", type=int, default=FLUSH_IMAGES, help="commit the estimates every this many images ..."
+    )
+    ap.add_argument("--flush-seconds", type=float, default=FLUSH_S, help="... or every this many seconds")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_verbosity(ap)
+    args = ap.parse_args(argv)
+    show_progress = configure(args)
+    try:
+        base = apply_config_file(EstimatorConfig(), args.config)
+        config = build_config(args.method, args.seed, args.particles, args.iterations, base)
+        ray_address = None if args.serial else session.resolve_address(args.ray_address)
+        summary = run(
+            args.dataset,
+            args.out,
+            config,
+            split=args.split,
+            workers=args.workers,
+            in_flight=args.in_flight,
+            serial=args.serial,
+            ray_address=ray_address,
+            limit=args.limit,
+            progress=show_progress and not args.no_progress,
+            recordings=args.recordings,
+            flush_images=args.flush_images,
+            flush_s=args.flush_seconds,
+            models_dir=args.models,
+        )
+    except (DatasetError, ConfigError, output_store.OutputError) as e:
+        log.error("error: %s", e)
+        return EXIT_USAGE
+    c, t = summary["counts"], summary["timings"]
+    rates = ""
+    if t["images_per_s"]:
+        rates = (
+            f": {1 / t['images_per_s']:.1f} s/image throughput, {t['image_wall_s_mean']:.1f} s latency, "
+            f"{t['image_work_s_mean']:.1f} s of work per image"
+        )
+    log.info(
+        f"done: {c['ok']} ok, {c['error']} failed, {c['skipped']} skipped (already done) in {t['wall_s']:.1f} s"
+        f"{rates}; outputs in {args.out}"
+    )
+    return exit_code(c)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

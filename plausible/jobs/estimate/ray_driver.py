@@ -1,0 +1,366 @@
+"""The distributed estimation driver: images prepared by Ray tasks, particles sharded over an actor
+group per image, an actor pool that survives dead actors and lost nodes.
+
+- **Preparation near the actors.** :func:`prepare_task` loads an image, frames it and sets up its
+  filter on a worker node; the driver receives the filter and the compared window (small), never
+  the depth image. :func:`record_task` writes an image's recording the same way and returns its
+  bytes.
+- **Work spread.** Each image gets a group of actors sized by its particle count
+  (:func:`group_size`); as many images are in flight as keep every actor busy; the number of
+  prepared images waiting is bounded as well (back-pressure on the object store).
+- **Faults.** Actors restart (``max_restarts``); a shard whose actor died is resubmitted to a live
+  one at once, the dead actor leaves the pool and comes back when its restart answers a ping,
+  or is replaced when it cannot restart. Preparation and recording tasks are retried by Ray
+  (``max_retries``). Every particle carries its own seed, so the estimates do not depend on
+  which actor scored which particle: a run with faults gives the rows of a run without.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+import tempfile
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import ray
+from ray.exceptions import ObjectLostError, RayActorError
+
+from plausible.datasets.dataset import Dataset
+from plausible.jobs.common import world_frame
+from plausible.jobs.estimate import steps as estimation
+from plausible.pipeline.pose.config import EstimatorConfig
+from plausible.pipeline.pose.scores import ShardResult
+from plausible.pipeline.types import ImageKey
+
+log = logging.getLogger(__name__)
+
+PARTICLES_PER_SHARD = 8  # the fewest particles worth a task of their own
+MAX_SHARD_ATTEMPTS = 8  # a shard whose actors died this many times fails its image
+TASK_RETRIES = 3  # Ray's retries of a preparation or recording task lost with its node
+WAIT_LOG_S = 60.0  # say so when nothing has come back for this long
+LOST = (RayActorError, ObjectLostError)  # a shard failed by its actor or node, not by its particles
+
+
+# --------------------------------------------------------------------------- tasks
+_DATASETS: dict = {}  # per worker process: dataset ref -> (Dataset, ModelCache)
+
+
+def _dataset(box: list) -> tuple[Dataset, estimation.ModelCache]:
+    """The run's Dataset (``box``: its ObjectRef, in a list so Ray passes the ref) and a model
+    cache, once per worker process."""
+    key = box[0].hex()
+    if key not in _DATASETS:
+        if len(_DATASETS) >= 4:
+            _DATASETS.clear()
+        ds = ray.get(box[0])
+        _DATASETS[key] = (ds, estimation.ModelCache(ds))
+    return _DATASETS[key]
+
+
+@ray.remote(num_cpus=0, max_retries=TASK_RETRIES)
+def prepare_task(box: list, key: ImageKey, config: EstimatorConfig):
+    """An image's :class:`estimation.ImageJob` without its depth image (the driver needs only the
+    filter, the compared window and the world frame), or its error :class:`estimation.ImageResult`."""
+    t0 = time.perf_counter()
+    try:
+        ds, models = _dataset(box)
+        job = estimation.prepare_image(ds, key, config, models)
+    except Exception as e:  # the image's error row, as the serial path gives it
+        return estimation.error_result(key, e, t0)
+    job.record = dataclasses.replace(job.record, depth_m=None)
+    return job
+
+
+@ray.remote(num_cpus=0, max_retries=TASK_RETRIES)
+def record_task(box: list, result: estimation.ImageResult, config: EstimatorConfig, recording_id: str):
+    """The bytes of a finished image's ``.rrd`` (the image is framed again, with the same seeds)."""
+    from plausible.jobs.estimate import recording
+
+    ds, _ = _dataset(box)
+    job = result.job
+    job.record = world_frame.framed_image(ds, job.key, config.seed, config.refine_given_plane)
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "image.rrd"
+        recording.write_image_recording(path, recording_id, job, result, dataset_root=ds.root, split=ds.split)
+        return path.read_bytes()
+
+
+def group_size(n_particles: int, n_actors: int) -> int:
+    """Actors one image's iteration is sharded over: one per ``PARTICLES_PER_SHARD`` particles."""
+    return max(1, min(n_actors, math.ceil(n_particles / PARTICLES_PER_SHARD)))
+
+
+def default_in_flight(n_particles: int, n_actors: int) -> int:
+    """Images under way at once: two per actor group, so the actors work while the driver resamples."""
+    return 2 * max(1, math.ceil(n_actors / group_size(n_particles, n_actors)))
+
+
+# --------------------------------------------------------------------------- the pool
+class ActorPool:
+    """``n`` evaluator actors; the ones believed dead are out of the pool until a ping answers.
+
+    Parameters
+    ----------
+    make_actor : callable
+        Starts one actor (with its restart options).
+    n : int
+    """
+
+    def __init__(self, make_actor: Callable, n: int):
+        self._make = make_actor
+        self.actors = [make_actor() for _ in range(n)]
+        self.placement = dict(enumerate(ray.get([a.where.remote() for a in self.actors])))  # (pid, node id)
+        self.live = list(range(n))
+        self.probes: dict = {}  # where() ObjectRef -> actor index
+        self.losses = 0  # tasks failed by a dead actor
+        self._next = 0
+
+    def take(self, k: int) -> list[int]:
+        """``k`` live actors (fewer when fewer live), the next ones in turn."""
+        if not self.live:
+            return []
+        k = min(k, len(self.live))
+        start = self._next % len(self.live)
+        self._next += k
+        return [self.live[(start + j) % len(self.live)] for j in range(k)]
+
+    def lost(self, i: int) -> None:
+        """Actor ``i`` failed a task: out of the pool, pinged until its restart answers."""
+        self.losses += 1
+        if i in self.live:
+            self.live.remove(i)
+            log.warning("actor %d lost; its work goes to the %d others", i, len(self.live))
+            self.probes[self.actors[i].where.remote()] = i
+
+    def answered(self, ref) -> None:
+        """A probe came back: the actor rejoins, or is replaced when it died for good."""
+        i = self.probes.pop(ref)
+        try:
+            self.placement[i] = ray.get(ref)
+        except RayActorError:
+            self.actors[i] = self._make()
+            self.probes[self.actors[i].where.remote()] = i
+            return
+        if i not in self.live:
+            self.live.append(i)
+            log.info("actor %d back; %d in the pool", i, len(self.live))
+
+    def close(self) -> None:
+        """Stop every actor."""
+        for a in self.actors:
+            ray.kill(a)
+
+
+# --------------------------------------------------------------------------- the driver
+@dataclass
+class _Image:
+    job: estimation.ImageJob
+    ctx_ref: object
+    group: list[int]
+    particles: object = None
+    moves: dict | None = None
+    bounds: list | None = None
+    results: list | None = None
+    missing: int = 0
+
+
+@dataclass
+class _Shard:
+    slot: int
+    index: int
+    actor: int
+    attempts: int
+
+
+class RayDriver:
+    """The state of a distributed run: only the images in flight.
+
+    Parameters
+    ----------
+    dataset : Dataset
+        Sent to the tasks once (its root: a path every node can read).
+    config : EstimatorConfig
+    pool : ActorPool
+    in_flight : int
+        Images under way at once; as many more are prepared ahead.
+    """
+
+    def __init__(self, dataset: Dataset, config: EstimatorConfig, pool: ActorPool, in_flight: int):
+        self.box = [ray.put(dataset)]
+        self.config, self.pool, self.in_flight = config, pool, in_flight
+        self.project = config.filter.project
+        self.group = group_size(config.filter.n_particles, len(pool.actors))
+        self.prepared: deque = deque()  # (key, t_submitted, ObjectRef)
+        self.active: dict[int, _Image] = {}
+        self.pending: dict = {}  # shard ObjectRef -> _Shard
+        self.orphans: list[_Shard] = []  # shards waiting for a live actor
+        self._slot = 0
+
+    def run(self, keys: Iterable[ImageKey], on_iteration: Callable | None = None) -> Iterator[estimation.ImageResult]:
+        """Every image's result, in the order they finish."""
+        keys = iter(keys)
+        exhausted = False
+        while True:
+            while not exhausted and len(self.prepared) + len(self.active) < 2 * self.in_flight:
+                key = next(keys, None)
+                if key is None:
+                    exhausted = True
+                    break
+                ref = prepare_task.remote(self.box, key, self.config)
+                self.prepared.append((key, time.perf_counter(), ref))
+            self._resubmit_orphans()
+            waitable = list(self.pending) + list(self.pool.probes)
+            if len(self.active) < self.in_flight:
+                waitable += [ref for _, _, ref in self.prepared]
+            if not waitable:
+                return
+            ready, _ = ray.wait(waitable, num_returns=1, timeout=WAIT_LOG_S)
+            if not ready:
+                log.warning("nothing back for %.0f s (%d shards out, %d actors live)", WAIT_LOG_S,
+                            len(self.pending), len(self.pool.live))  # fmt: skip
+                continue
+            ready, _ = ray.wait(waitable, num_returns=len(waitable), timeout=0)
+            ready = set(ready)
+            for ref in [r for r in self.pool.probes if r in ready]:
+                self.pool.answered(ref)
+            yield from self._start_prepared(ready)
+            yield from self._take_shards([r for r in ready if r in self.pending], on_iteration)
+
+    # ------------------------------------------------------------ images
+    def _start_prepared(self, ready: set) -> Iterator[estimation.ImageResult]:
+        for item in [p for p in self.prepared if p[2] in ready]:
+            if len(self.active) >= self.in_flight:
+                return
+            self.prepared.remove(item)
+            key, t_submitted, ref = item
+            try:
+                job = ray.get(ref)
+            except Exception as e:  # the task itself failed (its retries spent)
+                yield estimation.error_result(key, e, t_submitted)
+                continue
+            if isinstance(job, estimation.ImageResult):
+                yield job
+                continue
+            job.t_start = t_submitted  # latency on the driver's clock, preparation included
+            slot, self._slot = self._slot, self._slot + 1
+            self.active[slot] = _Image(job, ray.put(job.context), self.pool.take(self.group))
+            self._submit_iteration(slot)
+
+    def _submit_iteration(self, slot: int) -> None:
+        im = self.active[slot]
+        im.particles, im.moves = estimation._proposals(im.job)
+        im.group = [a for a in im.group if a in self.pool.live] or self.pool.take(self.group)
+        n_shards = max(1, min(len(im.group) or 1, math.ceil(len(im.particles) / PARTICLES_PER_SHARD)))
+        im.bounds = estimation.shard_bounds(len(im.particles), n_shards)
+        im.results, im.missing = [None] * len(im.bounds), len(im.bounds)
+        for i in range(len(im.bounds)):
+            actor = im.group[i % len(im.group)] if im.group else None
+            self._submit_shard(_Shard(slot, i, actor, 0))
+
+    def _submit_shard(self, shard: _Shard) -> None:
+        if shard.actor is None or shard.actor not in self.pool.live:
+            live = self.pool.take(1)
+            if not live:
+                self.orphans.append(shard)
+                return
+            shard.actor = live[0]
+        im = self.active[shard.slot]
+        a, b = im.bounds[shard.index]
+        ref = self.pool.actors[shard.actor].evaluate.remote(
+            im.ctx_ref, im.particles[a:b], self.project, estimation.shard_moves(im.moves, a, b)
+        )
+        self.pending[ref] = shard
+
+    def _resubmit_orphans(self) -> None:
+        if self.orphans and self.pool.live:
+            orphans, self.orphans = self.orphans, []
+            for shard in orphans:
+                self._submit_shard(shard)
+
+    def _take_shards(self, refs: list, on_iteration: Callable | None) -> Iterator[estimation.ImageResult]:
+        outcomes = _get_all(refs)
+        finished = []
+        for ref, outcome in zip(refs, outcomes):
+            shard = self.pending.pop(ref)
+            if shard.slot not in self.active:
+                continue  # its image already failed
+            if isinstance(outcome, LOST) and shard.attempts + 1 < MAX_SHARD_ATTEMPTS:
+                self.pool.lost(shard.actor)
+                self._submit_shard(_Shard(shard.slot, shard.index, None, shard.attempts + 1))
+                continue
+            im = self.active[shard.slot]
+            im.results[shard.index] = outcome
+            im.missing -= 1
+            if im.missing == 0:
+                finished.append(shard.slot)
+        for slot in finished:
+            yield from self._finish_iteration(slot, on_iteration)
+
+    def _finish_iteration(self, slot: int, on_iteration: Callable | None) -> Iterator[estimation.ImageResult]:
+        im = self.active[slot]
+        try:
+            errors = [r for r in im.results if isinstance(r, Exception)]
+            if errors:
+                raise errors[0]
+            estimation.apply_results(im.job, ShardResult.concat(im.results))
+            if on_iteration:
+                on_iteration(im.job)
+            if im.job.estimator.done:
+                del self.active[slot]
+                yield estimation.finish_image(im.job)
+            else:
+                self._submit_iteration(slot)
+        except Exception as e:
+            self.active.pop(slot, None)
+            yield estimation.error_result(im.job.key, e, im.job.t_start)
+
+
+def _get_all(refs: list) -> list:
+    """``ray.get`` of several refs at once; a failed task's exception is returned in its place."""
+    try:
+        return ray.get(refs)
+    except Exception:
+        out = []
+        for ref in refs:  # only on failure: find which ones raised
+            try:
+                out.append(ray.get(ref))
+            except Exception as e:
+                out.append(e)
+        return out
+
+
+# --------------------------------------------------------------------------- recordings
+class RayRecorder:
+    """Recordings written by :func:`record_task`; their bytes land in OUT on the driver, at most
+    ``max_pending`` outstanding at once (back-pressure)."""
+
+    def __init__(self, dataset: Dataset, config: EstimatorConfig, max_pending: int):
+        self.box, self.config = [ray.put(dataset)], config
+        self.max_pending = max(1, max_pending)
+        self.pending: dict = {}  # ObjectRef -> destination path
+
+    def record(self, path: Path, recording_id: str, result: estimation.ImageResult) -> None:
+        """Start the recording of ``result`` into ``path``."""
+        ref = record_task.remote(self.box, result, self.config, recording_id)
+        self.pending[ref] = Path(path)
+        if len(self.pending) > self.max_pending:
+            self._write(ray.wait(list(self.pending), num_returns=len(self.pending) - self.max_pending)[0])
+
+    def flush(self) -> None:
+        """Write every outstanding recording (before its images are committed)."""
+        self._write(list(self.pending))
+
+    def _write(self, refs: list) -> None:
+        from plausible.datasets import atomic
+
+        for ref, data in zip(refs, _get_all(refs)):
+            path = self.pending.pop(ref)
+            if isinstance(data, Exception):
+                log.warning("%s: recording failed (%s)", path, data)
+                continue
+            atomic.write_bytes(path, data)

@@ -1,0 +1,468 @@
+"""Rerun recordings of the pose-estimation job: one ``.rrd`` per image, written atomically.
+
+Each recording carries its own blueprint (panels collapsed, the time bar following the last
+iteration), so it opens ready to read:
+
+* left, large: the 3D scene (``world``), its eye framed on the objects from about the camera's
+  side: the observed point cloud (in the image's colours when the dataset has RGB, finer around
+  the objects), the estimate's boxes (red, each labelled ``obj <id>`` above its top face), the
+  ground-truth boxes when known (green, no labels), and on the ``iteration`` timeline the
+  scored particles (blue in the filter, violet in the refinement, no labels) and the
+  iteration's best scene (orange); the camera frustum with the RGB on its image plane is just
+  behind the eye (zoom out);
+* right, top: the RGB image (the observed depth when there is none) with the estimate's box
+  edges projected with the intrinsics and its labels, zoomed on the objects;
+* right, middle: observed depth, the estimate's rendered depth (ray cast, same colour range)
+  and their residual (rendered - observed; blue = rendered nearer, red = rendered farther,
+  white = agree, saturating at 3 cm; grey = one of them has no depth), same zoom; the rendered
+  views exist only when every model is a box;
+* right, bottom: one log-likelihood plot (best so far as a line, iteration best as dots,
+  iteration mean as a line, a diamond where the refinement starts; its initial range shows the
+  first two in full) beside the phase log (one entry per phase change: ``filter``,
+  ``refinement``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from plausible.datasets import atomic
+from plausible.jobs.common.rerun_views import (
+    LABEL_COLOR,
+    cloud_pixels,
+    eye_on,
+    image_bounds,
+    log_camera,
+)
+from plausible.pipeline.geometry import camera, raycast
+from plausible.pipeline.types import ObjectModel
+
+APPLICATION_ID = "plausible"
+RESIDUAL_RANGE_M = 0.03  # the residual's colour scale saturates at +-3 cm
+
+ESTIMATE_COLOR = [255, 50, 50]
+GT_COLOR = [40, 230, 90]
+ITERATION_BEST_COLOR = [255, 170, 0]
+PARTICLE_COLORS = {"filter": [90, 140, 255, 45], "refinement": [200, 110, 255, 70]}
+MEAN_COLOR = [90, 140, 255]
+CLOUD_COLOR = [150, 150, 150]
+PHASE_TEXT = {
+    "filter": "filter",
+    "refinement": "refinement",
+}
+
+# Corner k of a box has signs raycast.CORNER_SIGNS[k] (x slowest, z fastest); _OUTLINE visits all 12
+# edges in one polyline (four of them twice), so each box is one strip with one label.
+_OUTLINE = [0, 2, 6, 4, 0, 1, 3, 7, 5, 1, 3, 2, 6, 7, 5, 4]
+
+# Entity paths (the blueprint and the tests name them).
+CAMERA = "world/camera"
+IMAGE = f"{CAMERA}/image"  # RGB, when the dataset has it
+OUTLINE = f"{CAMERA}/estimate_outline"
+OUTLINE_LABELS = f"{CAMERA}/estimate_labels"
+DEPTH = f"{CAMERA}/depth"
+RENDERED = f"{CAMERA}/rendered_depth"
+RESIDUAL = f"{CAMERA}/residual"
+CLOUD = "world/observed_cloud"
+GROUND_TRUTH = "world/ground_truth"
+ESTIMATE = "world/estimate"
+ESTIMATE_LABELS = "world/estimate/labels"
+PARTICLES = "world/particles"
+ITERATION_BEST = "world/iteration_best"
+LOGLIK = "loglik"
+PHASE = "phase"
+
+
+def recording_path(out_dir: str | os.PathLike, scene_id: int, im_id: int) -> Path:
+    """``OUT/recordings/<scene_id:06d>_<im_id:06d>.rrd``."""
+    return Path(out_dir) / "recordings" / f"{scene_id:06d}_{im_id:06d}.rrd"
+
+
+def _xyzw(q_wxyz: np.ndarray) -> np.ndarray:
+    # the project's quaternions are (w, x, y, z); rerun's are (x, y, z, w)
+    q = np.asarray(q_wxyz, dtype=np.float64).reshape(-1, 4)
+    return q[:, [1, 2, 3, 0]]
+
+
+def _boxes(states: np.ndarray, half_extents: np.ndarray, color, labels=None, radius=None) -> rr.Boxes3D:
+    states = np.asarray(states).reshape(-1, 7)
+    return rr.Boxes3D(
+        centers=states[:, :3],
+        half_sizes=np.asarray(half_extents).reshape(-1, 3),
+        quaternions=[rr.Quaternion(xyzw=q) for q in _xyzw(states[:, 3:])],
+        colors=color,
+        radii=radius,
+        labels=labels,
+        show_labels=labels is not None,
+        fill_mode="MajorWireframe",
+    )
+
+
+def box_corners(T: np.ndarray, half_extents: np.ndarray) -> np.ndarray:
+    """(8, 3) corners of the box of half sizes ``half_extents`` centred on frame ``T`` (4, 4)."""
+    return (raycast.CORNER_SIGNS * np.asarray(half_extents, np.float64)) @ T[:3, :3].T + T[:3, 3]
+
+
+def box_outlines_uv(T_cam_obj: np.ndarray, half_extents: np.ndarray, intr: camera.Intrinsics) -> list:
+    """Per box, its 12 edges projected into the image as one (16, 2) polyline, or None when a
+    corner is behind the camera."""
+    out = []
+    for T, h in zip(np.asarray(T_cam_obj).reshape(-1, 4, 4), np.asarray(half_extents).reshape(-1, 3)):
+        c = box_corners(T, h)
+        out.append(None if np.any(c[:, 2] <= 1e-3) else camera.project(c[_OUTLINE], intr))
+    return out
+
+
+def top_centres(T_cam_obj: np.ndarray, half_extents: np.ndarray, up_cam: np.ndarray, lift_m: float = 0.004):
+    """(m, 3) camera-frame centres of each box's upward face (the face whose normal is closest to
+    ``up_cam``, the world's +z in the camera frame), lifted by ``lift_m``: where labels go."""
+    up = np.asarray(up_cam, np.float64) / np.linalg.norm(up_cam)
+    out = []
+    for T, h in zip(np.asarray(T_cam_obj).reshape(-1, 4, 4), np.asarray(half_extents).reshape(-1, 3)):
+        dots = T[:3, :3].T @ up
+        k = int(np.argmax(np.abs(dots)))
+        out.append(T[:3, 3] + np.sign(dots[k]) * h[k] * T[:3, k] + lift_m * up)
+    return np.array(out).reshape(-1, 3)
+
+
+def load_dataset_rgb(dataset_root, split: str, key, shape: tuple[int, int]) -> np.ndarray | None:
+    """``DATASET/<split>/<scene:06d>/rgb/<im:06d>.png`` (or ``.jpg``), None when the dataset has
+    none, it cannot be read, or it is not ``shape`` (h, w) like the depth."""
+    from plausible.datasets import bop_io
+
+    rgb_dir = Path(dataset_root) / split / f"{key.scene_id:06d}" / "rgb"
+    for ext in (".png", ".jpg", ".jpeg"):
+        path = rgb_dir / f"{key.im_id:06d}{ext}"
+        if path.is_file():
+            try:
+                rgb = bop_io.load_rgb(path)
+            except bop_io.DatasetError:
+                return None
+            return rgb if rgb.shape[:2] == tuple(shape) else None
+    return None
+
+
+def rendered_depth(job, result) -> np.ndarray | None:
+    """Depth (h, w) float32 m of the estimate on the table at the image's full resolution, by ray
+    casting; None unless every model is a box or a cylinder."""
+
+    if not all(m.ray_shape is not None for m in job.models):
+        return None
+    record = job.record
+    rays = raycast.RayGrid.of(record.intrinsics)
+    background = raycast.table_depth(rays, record.T_cam_world, half_size_m=raycast.TABLE_HALF_SIZE_M)
+    return raycast.shapes_depth(background, rays, np.asarray(result.T_cam_obj), [m.ray_shape for m in job.models])
+
+
+def residual_image(rendered_m: np.ndarray, observed_m: np.ndarray, range_m: float = RESIDUAL_RANGE_M) -> np.ndarray:
+    """(h, w, 3) uint8 diverging colouring of ``rendered - observed``: blue where the rendering is
+    nearer, red where it is farther, white where they agree (saturating at ``range_m``); grey
+    where one of the two has no depth, black where neither has."""
+    r, o = np.asarray(rendered_m, np.float64), np.asarray(observed_m, np.float64)
+    has_r, has_o = r > 0, o > 0
+    s = np.clip((r - o) / range_m, -1.0, 1.0)[..., None]
+    white = np.array([255.0, 255.0, 255.0])
+    red, blue = np.array([200.0, 20.0, 30.0]), np.array([30.0, 70.0, 210.0])
+    col = np.where(s >= 0, white + s * (red - white), white - s * (blue - white))
+    col[~(has_r & has_o)] = 110.0
+    col[~has_r & ~has_o] = 0.0
+    return col.astype(np.uint8)
+
+
+def _depth_range(depth_m: np.ndarray, bounds: tuple | None) -> list[float] | None:
+    """Colour range of the depth views: the valid depths inside the zoomed window, 2 cm wider."""
+    window = depth_m
+    if bounds is not None:
+        u0, u1, v0, v1 = bounds
+        window = depth_m[max(int(v0), 0) : int(v1) + 1, max(int(u0), 0) : int(u1) + 1]
+    d = window[window > 0]
+    if len(d) == 0:
+        d = depth_m[depth_m > 0]
+    if len(d) == 0:
+        return None
+    return [float(np.percentile(d, 1)) - 0.02, float(np.percentile(d, 99)) + 0.02]
+
+
+def blueprint(
+    *,
+    has_rgb: bool,
+    has_rendered: bool,
+    eye: rrb.EyeControls3D | None,
+    bounds: tuple | None,
+    loglik_range: tuple | None = None,
+    residual_range_m: float = RESIDUAL_RANGE_M,
+) -> rrb.Blueprint:
+    """The layout of a pose recording (see the module's docstring); ``bounds``: ``(u0, u1, v0, v1)``
+    pixels the 2D views show, None for the whole image; ``loglik_range``: the plot's initial
+    vertical range, None for all the data."""
+    if bounds is not None:
+        bounds = rrb.VisualBounds2D(x_range=bounds[:2], y_range=bounds[2:])
+    scene = rrb.Spatial3DView(
+        name="scene: estimate (red), ground truth (green), particles",
+        origin="world",
+        # depth images under the pinhole would be drawn as dense clouds: only the RGB goes in the frustum
+        contents=["+ world/**", f"- {DEPTH}", f"- {RENDERED}", f"- {RESIDUAL}"],
+        eye_controls=eye,
+        line_grid=rrb.LineGrid3D(visible=True, spacing=0.1, color=[255, 255, 255, 40]),
+    )
+    image = rrb.Spatial2DView(
+        name="RGB + estimate" if has_rgb else "observed depth + estimate",
+        origin=CAMERA,
+        contents=[f"+ {IMAGE if has_rgb else DEPTH}", f"+ {OUTLINE}", f"+ {OUTLINE_LABELS}"],
+        visual_bounds=bounds,
+    )
+    depth_views = [
+        rrb.Spatial2DView(name="observed depth", origin=CAMERA, contents=[f"+ {DEPTH}"], visual_bounds=bounds)
+    ]
+    if has_rendered:
+        depth_views += [
+            rrb.Spatial2DView(name="rendered depth", origin=CAMERA, contents=[f"+ {RENDERED}"], visual_bounds=bounds),
+            rrb.Spatial2DView(
+                name=f"residual ±{residual_range_m * 100:.0f} cm",
+                origin=CAMERA,
+                contents=[f"+ {RESIDUAL}"],
+                visual_bounds=bounds,
+            ),
+        ]
+    plots = rrb.Horizontal(
+        rrb.TimeSeriesView(
+            name="log-likelihood per iteration",
+            origin=LOGLIK,
+            plot_legend=rrb.PlotLegend(corner="RightBottom"),
+            axis_y=rrb.ScalarAxis(range=loglik_range) if loglik_range is not None else None,
+        ),
+        rrb.TextLogView(
+            name="phase",
+            origin=PHASE,
+            columns=rrb.TextLogColumns(timeline_columns=["iteration"], text_log_columns=["Body"]),
+        ),
+        column_shares=[2, 1],
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            scene,
+            rrb.Vertical(image, rrb.Horizontal(*depth_views), plots, row_shares=[5, 3, 4]),
+            column_shares=[3, 2],
+        ),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline="iteration", play_state="Following"),
+        auto_views=False,
+    )
+
+
+def write_image_recording(
+    path: str | os.PathLike,
+    recording_id: str,
+    job,
+    result,
+    *,
+    rgb: np.ndarray | None = None,
+    dataset_root: str | os.PathLike | None = None,
+    split: str = "test",
+) -> None:
+    """Write the recording of one finished image (layout: the module's docstring).
+
+    Parameters
+    ----------
+    path : path
+        ``OUT/recordings/<scene_id:06d>_<im_id:06d>.rrd``.
+    recording_id : str
+    job : estimation.ImageJob
+    result : estimation.ImageResult
+        An ``ok`` result of ``job``.
+    rgb : (h, w, 3) uint8, optional
+        The image's colour; else read from ``dataset_root`` when given and the dataset has it.
+    dataset_root : path, optional
+        The BOP dataset directory, for ``<split>/<scene>/rgb/<im>.png``.
+    split : str
+    """
+    from plausible.pipeline.geometry.transforms import matrix_to_pose7
+
+    record = job.record
+    intr = record.intrinsics
+    T = record.T_world_cam
+    depth = np.asarray(record.depth_m, np.float32)
+    shape = depth.shape
+    if rgb is not None and np.asarray(rgb).shape[:2] != shape:
+        rgb = None
+    if rgb is None and dataset_root is not None:
+        rgb = load_dataset_rgb(dataset_root, split, record.key, shape)
+    half = np.array([m.half_extents for m in job.models])
+    labels = [f"obj {m.obj_id}" for m in job.models]
+    T_cam_est = np.asarray(result.T_cam_obj).reshape(-1, 4, 4)
+    gt_models = [job_model(job, g.obj_id) for g in record.gt]
+    gt_T = [m.T_model_to_shape(g.T_cam_obj) for m, g in zip(gt_models, record.gt)]  # the shapes' frames
+    gt_half = [m.half_extents for m in gt_models]
+
+    # Framing: the 3D eye on the estimate and ground-truth boxes, the 2D views on their pixels.
+    corners_cam = np.concatenate(
+        [box_corners(Tc, h) for Tc, h in zip(list(T_cam_est) + gt_T, list(half) + gt_half)]
+        + [np.asarray(job.points_world) @ record.T_cam_world[:3, :3].T + record.T_cam_world[:3, 3]]
+    )
+    eye = eye_on(corners_cam @ T[:3, :3].T + T[:3, 3], T[:3, 3])
+    in_front = corners_cam[corners_cam[:, 2] > 1e-3]
+    bounds = image_bounds(camera.project(in_front, intr), intr) if len(in_front) else None
+    cam_dist = float(np.linalg.norm(T[:3, 3] - np.mean(corners_cam @ T[:3, :3].T + T[:3, 3], axis=0)))
+
+    rendered = rendered_depth(job, result)
+    valid = depth > 0
+    depth_range = _depth_range(depth, bounds)
+
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+    with atomic.atomic_path(path) as tmp:
+        rec.save(str(tmp))
+        rec.send_blueprint(
+            blueprint(
+                has_rgb=rgb is not None,
+                has_rendered=rendered is not None,
+                eye=eye,
+                bounds=bounds,
+                loglik_range=loglik_range(job.estimator.history),
+            ),
+            make_active=True,
+            make_default=True,
+        )
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        log_camera(rec, CAMERA, CAMERA, T, intr, max(0.15 * cam_dist, 0.03))
+        depth_img = rr.DepthImage(depth, meter=1.0, depth_range=depth_range)
+        if rgb is not None:
+            rec.log(IMAGE, rr.Image(rgb), static=True)
+        rec.log(DEPTH, depth_img, static=True)
+        outlines = box_outlines_uv(T_cam_est, half, intr)
+        tops_cam = top_centres(T_cam_est, half, record.T_cam_world[:3, 2])
+        shown = [i for i, o in enumerate(outlines) if o is not None]
+        if shown:
+            rec.log(
+                OUTLINE,
+                rr.LineStrips2D(
+                    [outlines[i] for i in shown],
+                    colors=ESTIMATE_COLOR,
+                    radii=rr.Radius.ui_points(1.5),
+                    draw_order=10.0,
+                ),
+                static=True,
+            )
+            rec.log(
+                OUTLINE_LABELS,
+                rr.Points2D(
+                    camera.project(tops_cam[shown], intr),
+                    colors=LABEL_COLOR,
+                    radii=rr.Radius.ui_points(2.5),
+                    labels=[labels[i] for i in shown],
+                    show_labels=True,
+                    draw_order=11.0,
+                ),
+                static=True,
+            )
+        if rendered is not None:
+            rec.log(RENDERED, rr.DepthImage(rendered, meter=1.0, depth_range=depth_range), static=True)
+            rec.log(RESIDUAL, rr.Image(residual_image(rendered, depth)), static=True)
+
+        pix = cloud_pixels(valid, bounds)
+        cloud = camera.organized_cloud(depth, intr).reshape(-1, 3)[pix]
+        colors = np.asarray(rgb).reshape(-1, 3)[pix] if rgb is not None else CLOUD_COLOR
+        rec.log(
+            CLOUD,
+            rr.Points3D(cloud @ T[:3, :3].T + T[:3, 3], colors=colors, radii=0.0008),
+            static=True,
+        )
+        if record.gt:
+            gt_states = np.stack([matrix_to_pose7(T @ g) for g in gt_T])
+            rec.log(GROUND_TRUTH, _boxes(gt_states, np.array(gt_half), GT_COLOR, radius=0.0012), static=True)
+        rec.log(ESTIMATE, _boxes(result.states_world, half, ESTIMATE_COLOR, radius=0.0018), static=True)
+        rec.log(
+            ESTIMATE_LABELS,
+            rr.Points3D(
+                tops_cam @ T[:3, :3].T + T[:3, 3],
+                colors=LABEL_COLOR,
+                radii=rr.Radius.ui_points(2.5),
+                labels=labels,
+                show_labels=True,
+            ),
+            static=True,
+        )
+
+        n_pixels = max(int(np.count_nonzero(job.context.observed_depth_m)), 1)
+        # only the particle filter has phases; other estimators (ICP) are named by what they do
+        phase_text = PHASE_TEXT if hasattr(job.estimator, "refining") else {"filter": "registration"}
+        _log_history(rec, job.estimator.history, half, n_pixels, phase_text)
+        rec.flush()
+        rec.disconnect()
+
+
+def loglik_range(history: list, margin: float = 0.08) -> tuple | None:
+    """The plot's vertical range: the best and iteration-best series in full (the iteration mean
+    of the first, spread-out iterations may fall below it)."""
+    values = [v for it in history for v in (it.best_loglik, float(np.max(it.loglik))) if np.isfinite(v)]
+    if not values:
+        return None
+    lo, hi = min(values), max(values)
+    pad = max(margin * (hi - lo), 1.0)
+    return lo - pad, hi + pad
+
+
+def _log_history(
+    rec: rr.RecordingStream, history: list, half: np.ndarray, n_pixels: int, phase_text: dict = PHASE_TEXT
+) -> None:
+    """The ``iteration`` timeline: particles, the iteration's best scene, the log-likelihood
+    series and the phase (a log entry and a plot marker where it changes)."""
+    rec.log(
+        f"{LOGLIK}/best_so_far", rr.SeriesLines(colors=ESTIMATE_COLOR, names="best so far", widths=2.5), static=True
+    )
+    rec.log(
+        f"{LOGLIK}/iteration_best",
+        rr.SeriesPoints(colors=ITERATION_BEST_COLOR, names="iteration best", markers="Circle", marker_sizes=3.0),
+        static=True,
+    )
+    rec.log(
+        f"{LOGLIK}/iteration_mean", rr.SeriesLines(colors=MEAN_COLOR, names="iteration mean", widths=1.5), static=True
+    )
+    rec.log(
+        f"{LOGLIK}/refinement_starts",
+        rr.SeriesPoints(
+            colors=PARTICLE_COLORS["refinement"][:3], names="refinement starts", markers="Diamond", marker_sizes=6.0
+        ),
+        static=True,
+    )
+    phase = None
+    for it in history:
+        rec.set_time("iteration", sequence=it.iteration)
+        it_phase = getattr(it, "phase", "filter")
+        if it_phase != phase:
+            rec.log(
+                PHASE,
+                rr.TextLog(
+                    phase_text.get(it_phase, it_phase),
+                    level=rr.TextLogLevel.INFO if it_phase == "filter" else rr.TextLogLevel.WARN,
+                ),
+            )
+            if phase is not None and it_phase == "refinement":
+                rec.log(f"{LOGLIK}/refinement_starts", rr.Scalars(it.best_loglik))
+            phase = it_phase
+        n = it.particles.shape[0]
+        color = PARTICLE_COLORS.get(it_phase, PARTICLE_COLORS["filter"])
+        rec.log(PARTICLES, _boxes(it.particles.reshape(-1, 7), np.tile(half, (n, 1)), color, radius=0.0004))
+        best = it.particles[int(np.argmax(it.loglik))]
+        rec.log(ITERATION_BEST, _boxes(best, half, ITERATION_BEST_COLOR, radius=0.0008))
+        rec.log(f"{LOGLIK}/best_so_far", rr.Scalars(it.best_loglik))
+        rec.log(f"{LOGLIK}/iteration_best", rr.Scalars(float(np.max(it.loglik))))
+        rec.log(f"{LOGLIK}/iteration_mean", rr.Scalars(float(np.mean(it.loglik))))
+        rec.log("stats/best_loglik_per_pixel", rr.Scalars(it.best_loglik / n_pixels))
+
+
+_UNKNOWN = ObjectModel(0, np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.full(3, 0.02), 0.035, True, 0.0, 0.0, 0.0)
+
+
+def job_model(job, obj_id: int) -> ObjectModel:
+    """``obj_id``'s model among the image's (ground truth may list objects in another order, or
+    objects the targets do not: those are drawn as 2 cm cubes)."""
+    for m in job.models:
+        if m.obj_id == obj_id:
+            return m
+    return _UNKNOWN

@@ -1,0 +1,253 @@
+"""Per-image estimation state and the serial (reference) driver; the Ray driver
+(:mod:`plausible.jobs.estimate.ray_driver`) runs the same steps.
+
+An image goes through :func:`prepare_image` (load, world frame, compared window, initial
+particles), then iterations of its :class:`plausible.pipeline.pose.particle_filter.ParticleFilter`, each
+scored by :class:`plausible.workers.evaluator.ParticleEvaluator`, then :func:`finish_image`. Both
+drivers use exactly these steps, so they give the same estimates from the same seed.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from plausible.datasets.bop_io import DatasetError
+from plausible.datasets.dataset import Dataset
+from plausible.jobs.common.world_frame import framed_image
+from plausible.pipeline import seeding, table_region
+from plausible.pipeline.geometry import camera, symmetry
+from plausible.pipeline.geometry.transforms import pose7_to_matrix, transform_points
+from plausible.pipeline.pose import explanation, segments
+from plausible.pipeline.pose.config import EstimatorConfig
+from plausible.pipeline.pose.estimator import Estimator
+from plausible.pipeline.pose.icp import RegistrationEstimator
+from plausible.pipeline.pose.particle_filter import ParticleFilter
+from plausible.pipeline.pose.scores import ShardResult
+from plausible.pipeline.seeding import Stream
+from plausible.pipeline.types import ImageKey, ImageRecord, ObjectModel
+from plausible.workers.evaluator import SceneContext
+
+MAX_PROPOSAL_POINTS = 3000  # observed points kept for proposals and recordings
+
+
+@dataclass
+class ImageJob:
+    """One image in flight: its data, its filter and its running timings."""
+
+    key: ImageKey
+    record: ImageRecord
+    models: list  # ObjectModel per instance, particle order
+    context: SceneContext
+    estimator: Estimator  # the method's: a ParticleFilter or the ICP RegistrationEstimator
+    points_world: np.ndarray  # (k, 3) observed points above the plane (subsampled), for recordings
+    t_start: float
+    timings: dict = field(
+        default_factory=lambda: {"physics_s": 0.0, "render_s": 0.0, "likelihood_s": 0.0, "driver_s": 0.0}
+    )
+
+
+@dataclass
+class ImageResult:
+    """The outcome of one image: an estimate, or an error with its reason."""
+
+    key: ImageKey
+    status: str  # "ok" or "error"
+    reason: str = ""
+    job: ImageJob | None = None
+    states_world: np.ndarray | None = None  # (m, 7) estimate
+    T_cam_obj: np.ndarray | None = None  # (m, 4, 4)
+    loglik: float = float("nan")
+    margins: np.ndarray | None = None  # (m,) log-likelihood margin of each object's place (ambiguity)
+    explained_share: float = float("nan")  # share of the observed points on the table the estimate explains
+    wall_s: float = 0.0  # latency: from starting the image to its result, waits for other images included
+    work_s: float = 0.0  # the image's own work: worker seconds on its particles plus the driver's
+
+
+class ModelCache:
+    """Object models of a dataset, loaded once each, in their shapes' own frames
+    (:meth:`plausible.datasets.dataset.Dataset.load_shape_model`)."""
+
+    def __init__(self, dataset: Dataset):
+        self.dataset = dataset
+        self._models: dict[int, ObjectModel] = {}
+        self._rests: dict[int, tuple | None] = {}
+
+    def rests(self, obj_id: int) -> tuple | None:
+        """The stable resting rotations (n, 3, 3) and probabilities (n,) of a model that is
+        neither a box nor a cylinder (:func:`plausible.jobs.common.model_geometry.stable_poses`), None
+        for those (they rest on their faces)."""
+        if obj_id not in self._rests:
+            m = self.get(obj_id)
+            if m.ray_shape is not None:
+                self._rests[obj_id] = None
+            else:
+                from plausible.jobs.common.model_geometry import stable_poses
+
+                R, _, p = stable_poses(m.vertices, m.faces)
+                self._rests[obj_id] = (R, p) if len(R) else None
+        return self._rests[obj_id]
+
+    def get(self, obj_id: int) -> ObjectModel:
+        """The model of ``obj_id`` (raises DatasetError naming the file when unknown)."""
+        if obj_id not in self._models:
+            self._models[obj_id] = self.dataset.load_shape_model(obj_id)
+        return self._models[obj_id]
+
+
+def compared_window(record: ImageRecord, points_cam: np.ndarray, cfg) -> tuple[np.ndarray, camera.Intrinsics]:
+    """The observed depth the likelihood compares: the objects' window, block-median downsampled.
+
+    Returns
+    -------
+    depth_m : (h', w') float32
+    intrinsics : camera.Intrinsics of that window
+    """
+    intr = record.intrinsics
+    uv = camera.project(points_cam, intr)
+    u0, v0, w, h = camera.region_of_interest(uv, intr.width, intr.height, cfg.roi_margin_px)
+    factor = 1
+    while (w // factor) * (h // factor) > cfg.max_pixels:
+        factor += 1
+    crop = record.depth_m[v0 : v0 + h, u0 : u0 + w]
+    return camera.downsample_depth(crop, factor), intr.cropped(u0, v0, w, h).downsampled(factor)
+
+
+def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, models: ModelCache) -> ImageJob:
+    """Load an image and set up its filter. Raises DatasetError (naming the file) on bad input."""
+    t0 = time.perf_counter()
+    seed = seeding.image_seed(config.seed, key.scene_id, key.im_id)
+    record = framed_image(dataset, key, config.seed, config.refine_given_plane)
+    instance_models, rests = [], []
+    for obj_id, count in record.targets:
+        instance_models += [models.get(obj_id)] * int(count)
+        rests += [models.rests(obj_id)] * int(count)
+    if not instance_models:
+        raise DatasetError(f"{dataset.scene_dir(key.scene_id)}: image {key.im_id} lists no objects")
+    cloud_cam = camera.organized_cloud(record.depth_m, record.intrinsics)
+    valid = np.isfinite(cloud_cam[..., 2])
+    points_cam = cloud_cam[valid]
+    points_world = transform_points(record.T_world_cam, points_cam)
+    above = table_region.on_table(points_world, config.filter.above_plane_m)
+    if np.count_nonzero(above) < 20:
+        raise DatasetError(
+            f"{dataset.scene_dir(key.scene_id)}: image {key.im_id} shows nothing above the support plane"
+        )
+    depth_win, intr_win = compared_window(record, points_cam[above], config.likelihood)
+    ctx = SceneContext(
+        key=f"{key.name}-{config.seed}",
+        models=tuple(instance_models),
+        observed_depth_m=depth_win,
+        intrinsics=intr_win,
+        T_world_cam=record.T_world_cam,
+        likelihood=config.likelihood,
+        physics=config.physics,
+    )
+    half = np.array([m.half_extents for m in instance_models])
+    pts = points_world[above]
+    if len(pts) > MAX_PROPOSAL_POINTS:
+        pts = pts[seeding.stream(seed, Stream.SUBSAMPLE).choice(len(pts), MAX_PROPOSAL_POINTS, replace=False)]
+    if config.method == "icp":
+        estimator = RegistrationEstimator(pts, half, seed, record.T_world_cam[:3, 3])
+    else:
+        patches = observed_patches(record, valid, points_world, above) if config.filter.segment_prob > 0 else None
+        syms = [symmetry.object_symmetries(m) for m in instance_models]
+        estimator = ParticleFilter(config.filter, pts, half, seed, record.T_world_cam[:3, 3], patches, syms, rests)
+    job = ImageJob(key, record, instance_models, ctx, estimator, pts, t0)
+    job.timings["driver_s"] += time.perf_counter() - t0
+    return job
+
+
+def observed_patches(
+    record: ImageRecord, valid: np.ndarray, points_world: np.ndarray, on_table: np.ndarray
+) -> segments.FacePatches:
+    """The planar patches of what the image shows on the table (:mod:`plausible.pipeline.pose.segments`).
+
+    ``valid`` (h, w) bool marks the pixels with a reading, ``points_world`` (k, 3) their points in
+    that order and ``on_table`` (k,) bool the ones over the table."""
+    cloud_world = np.full(valid.shape + (3,), np.nan)
+    cloud_world[valid] = points_world
+    mask = np.zeros(valid.shape, bool)
+    mask[valid] = on_table
+    return segments.face_patches(cloud_world, mask, record.T_world_cam[:3, 3])
+
+
+def shard_bounds(n: int, n_shards: int) -> list[tuple[int, int]]:
+    """Split ``range(n)`` into at most ``n_shards`` contiguous, nearly equal, non-empty pieces."""
+    n_shards = max(1, min(n_shards, n))
+    edges = np.linspace(0, n, n_shards + 1).round().astype(int)
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:]) if b > a]
+
+
+def shard_moves(moves: dict | None, a: int, b: int) -> dict | None:
+    """The MH-move request of particles ``a:b`` (their seeds travel with them)."""
+    return None if moves is None else {**moves, "seeds": moves["seeds"][a:b]}
+
+
+def apply_results(job: ImageJob, scores: ShardResult) -> None:
+    """Hand an iteration's scores (its shards concatenated) to the image's estimator."""
+    t0 = time.perf_counter()
+    for k in ("physics_s", "render_s", "likelihood_s"):
+        job.timings[k] += getattr(scores, k)
+    job.estimator.update(scores)
+    job.timings["accepted"] = job.timings.get("accepted", 0) + scores.accepted
+    job.timings["driver_s"] += time.perf_counter() - t0
+
+
+def finish_image(job: ImageJob) -> ImageResult:
+    """The estimate of a finished image: the most likely particle, in world and camera frames."""
+    state, loglik = job.estimator.estimate()
+    T_cam_obj = job.record.T_cam_world @ pose7_to_matrix(state)
+    shapes = [m.ray_shape if m.ray_shape is not None else m.half_extents for m in job.models]
+    share = explanation.explained_share(job.points_world, state, shapes)
+    work_s = sum(job.timings[k] for k in ("physics_s", "render_s", "likelihood_s", "driver_s"))
+    return ImageResult(
+        job.key,
+        "ok",
+        job=job,
+        states_world=state,
+        T_cam_obj=T_cam_obj,
+        loglik=loglik,
+        margins=job.estimator.margins(),
+        explained_share=share,
+        wall_s=time.perf_counter() - job.t_start,
+        work_s=work_s,
+    )
+
+
+def error_result(key: ImageKey, err: Exception, t_start: float) -> ImageResult:
+    """An error row's result: the reason names the file and the problem where the error does."""
+    reason = str(err) if isinstance(err, DatasetError) else f"{type(err).__name__}: {err}"
+    elapsed = time.perf_counter() - t_start
+    return ImageResult(key, "error", reason=reason, wall_s=elapsed, work_s=elapsed)
+
+
+def _proposals(job: ImageJob) -> tuple[np.ndarray, dict | None]:
+    t0 = time.perf_counter()
+    p = job.estimator.proposals()
+    moves = job.estimator.move_request()
+    job.timings["driver_s"] += time.perf_counter() - t0
+    return p, moves
+
+
+def run_serial(
+    dataset: Dataset, keys: Iterable[ImageKey], config: EstimatorConfig, evaluator, on_iteration: Callable | None = None
+) -> Iterator[ImageResult]:
+    """The reference path: every image, every particle, in this process, one after another."""
+    models = ModelCache(dataset)
+    project = config.filter.project
+    for key in keys:
+        t0 = time.perf_counter()
+        try:
+            job = prepare_image(dataset, key, config, models)
+            while not job.estimator.done:
+                particles, moves = _proposals(job)
+                apply_results(job, evaluator.evaluate(job.context, particles, project, moves))
+                if on_iteration:
+                    on_iteration(job)
+            yield finish_image(job)
+        except Exception as e:  # one bad image never stops the run
+            yield error_result(key, e, t0)

@@ -1,0 +1,753 @@
+"""Synthetic BOP datasets of cuboid scenes in the paper's Table I categories, physically settled.
+
+Categories: ``touching`` (boxes side by side, in contact), ``stacked`` (a box on another),
+``slant`` (a box leaning on another), ``occluded`` (a small box completely hidden beneath a
+large box resting on it) and ``clutter`` (4 to 6 boxes dropped together). Ground truth is
+what pybullet settles the scene to; depth and colour are rendered with pyrender at 640x480.
+Besides what the pose job reads, the dataset holds what the BOP toolkit's evaluation reads:
+``camera.json``, ``models_eval/``, the instance masks ``mask/`` and ``mask_visib/`` and
+``scene_gt_info.json``.
+
+Two profiles. ``realistic`` (the command's default): a finite table with the floor beyond it
+and a wall in some scenes (:mod:`plausible.pipeline.synth.surroundings`), the camera 0.7-1.5 m
+away at 35-70 deg, extrinsics written a few degrees and about a centimetre off (the truth in
+``dataset_info.json``), unlisted distractors and listed cans beside the boxes
+(:mod:`plausible.pipeline.synth.distractors`), near-square boxes, and a sensor's artefacts
+(:func:`plausible.pipeline.synth.depth_noise.apply_sensor_noise`). ``tabletop``: the boxes on
+an endless table seen from 0.75-1.0 m with exact extrinsics and Kinect-like noise (the
+behaviour the reference outputs pin).
+
+Run ``plausible generate cuboids --out DIR`` (``--help`` for options).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from plausible.datasets import atomic, bop_io
+from plausible.datasets.bop_io import CameraRecord, GtInstance
+from plausible.pipeline import seeding
+from plausible.pipeline.geometry import camera, symmetry
+from plausible.pipeline.geometry.transforms import (
+    invert_transform,
+    make_transform,
+    matrix_to_pose7,
+    pose7_to_matrix,
+    quat_to_matrix,
+    rotvec_to_quat,
+)
+from plausible.pipeline.pose.config import PhysicsConfig
+from plausible.pipeline.synth import depth_noise, distractors, surroundings
+from plausible.pipeline.synth.cuboid_scenes import (
+    BOXES_MM,
+    CATEGORIES,
+    CYLINDERS_MM,
+    EXTRA_BOXES_MM,
+    REALISTIC_POOLS,
+    acceptable,
+    box_size_m,
+    cylinder_dims_m,
+    initial_layout,
+    is_cylinder,
+    tilt_deg,
+)
+from plausible.pipeline.synth.depth_noise import SensorNoise
+from plausible.pipeline.synth.distractors import DistractorConfig, Shape
+from plausible.pipeline.synth.surroundings import CameraConfig, ExtrinsicsError, SurroundingsConfig
+from plausible.pipeline.synth.views import look_at
+from plausible.workers.physics import BodySpec, PhysicsWorld
+from plausible.workers.rendering import Renderer
+
+PROFILES = ("realistic", "tabletop")
+DENSITY_KG_M3 = 400.0
+FRICTION = 0.6
+WIDTH, HEIGHT = 640, 480
+K_DEFAULT = np.array([[572.4, 0.0, 319.5], [0.0, 573.6, 239.5], [0.0, 0.0, 1.0]])
+DEPTH_SCALE = 0.1  # stored value = depth_mm / 0.1
+MEASUREMENT_SEEDS = range(1000, 2000)  # held out for measurements (bench/bench_clutter.py): never tune on them
+
+
+@dataclass(frozen=True)
+class RealisticConfig:
+    """The ``realistic`` profile's draws: surroundings, camera, extrinsics error, companions, sensor."""
+
+    surroundings: SurroundingsConfig = field(default_factory=SurroundingsConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    extrinsics_error: ExtrinsicsError = field(default_factory=ExtrinsicsError)
+    distractors: DistractorConfig = field(default_factory=DistractorConfig)
+    sensor: SensorNoise = field(default_factory=SensorNoise)
+    can_probability: float = 0.4  # touching, slant and clutter scenes get a listed can or tin
+    can_categories: tuple = ("touching", "slant", "clutter")
+    can_touching_probability: float = 0.6  # ... in contact with a box
+    contact_m: float = 0.003  # a companion nearer than this to a listed object touches it
+    border_margin_px: int = 4  # listed objects stay this far inside the image
+    min_floor_fraction: float = 0.04  # camera draws showing less floor than this are retried (a few times)
+    rgb_noise: float = 3.0  # sigma of the colour image's noise (of 255)
+
+
+@dataclass(frozen=True)
+class GeneratorConfig:
+    """Options of the generator."""
+
+    scenes_per_category: int = 5
+    categories: tuple = CATEGORIES
+    seed: int = 0
+    settle_time_s: float = 3.0  # settling simulation of the generated scenes
+    camera_distance_m: tuple = (0.75, 1.0)  # tabletop: range of camera-to-scene distances
+    camera_elevation_deg: tuple = (50.0, 65.0)  # tabletop: range of camera elevations above the table
+    profile: str = "tabletop"  # "realistic" or "tabletop" (the command line's default is realistic)
+    extrinsics: bool = True  # write cam_R_w2c / cam_t_w2c (realistic: perturbed; the truth in dataset_info)
+    random_model_axes: bool = False  # models' frames turned arbitrarily against the boxes' axes
+    realistic: RealisticConfig = field(default_factory=RealisticConfig)
+
+
+def _spec(obj_id: int) -> BodySpec:
+    size = box_size_m(obj_id)
+    return BodySpec(size / 2, None, np.zeros(3), float(np.prod(size) * DENSITY_KG_M3), FRICTION, 0.0)
+
+
+def _visibility(renderer: Renderer, meshes, intr, T_world_cam, T_world_obj, full_depth) -> tuple[list, list]:
+    """Per object: the visible fraction and (silhouette, visible mask), the object rendered alone
+    against the full scene's clean depth."""
+    fracs, masks = [], []
+    for mesh, T in zip(meshes, T_world_obj):
+        scene = renderer.make_scene([mesh], intr, T_world_cam, with_table=False)
+        alone = renderer.render_depth(scene, T[None])
+        mask = alone > 0
+        vis = mask & (np.abs(full_depth - alone) < 1e-3)
+        n_all, n_vis = int(mask.sum()), int(vis.sum())
+        fracs.append(n_vis / n_all if n_all else 0.0)
+        masks.append((mask, vis))
+    return fracs, masks
+
+
+def _cut_by_border(mask: np.ndarray) -> bool:
+    """Whether a silhouette may go on beyond the image border: it reaches the border, or it is
+    not in the image at all."""
+    return bool(not mask.any() or mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
+
+
+def whole_silhouette(renderer: Renderer, mesh, intr, T_world_cam, T_world_obj) -> tuple[np.ndarray, tuple[int, int]]:
+    """The whole silhouette of an object that the image border cuts, on a canvas three times the
+    image's size with the image in its middle (as the BOP toolkit's ``scripts/calc_gt_info.py``),
+    and the canvas position of the image's top-left pixel."""
+    big = camera.Intrinsics(
+        intr.fx, intr.fy, intr.cx + intr.width, intr.cy + intr.height, 3 * intr.width, 3 * intr.height
+    )
+    alone = renderer.render_depth(renderer.make_scene([mesh], big, T_world_cam, with_table=False), T_world_obj[None])
+    return alone > 0, (int(intr.width), int(intr.height))
+
+
+def image_gt_info(renderer: Renderer, meshes, intr, T_world_cam, T_world_obj, masks, depth_valid) -> list[dict]:
+    """``scene_gt_info.json`` entries of one image (see :func:`plausible.datasets.bop_io.gt_info_entry`):
+    ``masks`` holds each object's (silhouette, visible mask) in the image; an object the image
+    border may cut is rendered again on a larger canvas (:func:`whole_silhouette`)."""
+    out = []
+    for mesh, T, (sil, vis) in zip(meshes, T_world_obj, masks):
+        full, offset = None, (0, 0)
+        if _cut_by_border(sil):
+            full, offset = whole_silhouette(renderer, mesh, intr, T_world_cam, T)
+        out.append(bop_io.gt_info_entry(sil, vis, depth_valid, full, offset))
+    return out
+
+
+def random_model_axes(seed: int, obj_ids) -> dict[int, np.ndarray]:
+    """Per model, the rotation ``R_model_box`` (3, 3) of its model frame against the box's own axes
+    (uniform over rotations, drawn from ``seed``): the mesh is written turned by it."""
+    rng = np.random.default_rng(seeding.stream(np.random.SeedSequence([int(seed), 0, 0]), 99))
+    out = {}
+    for obj_id in obj_ids:
+        q = rng.normal(size=4)
+        out[int(obj_id)] = quat_to_matrix(q / np.linalg.norm(q))
+    return out
+
+
+def model_ids(profile: str) -> list[int]:
+    """The obj_ids a profile writes into ``models/``."""
+    if profile == "tabletop":
+        return list(BOXES_MM)
+    return list(BOXES_MM) + list(EXTRA_BOXES_MM) + list(CYLINDERS_MM)
+
+
+def model_mesh(obj_id: int):
+    """The model's mesh (trimesh, metres) in its box-aligned frame: a box, or a cylinder along z."""
+    import trimesh
+
+    if is_cylinder(obj_id):
+        r, h = cylinder_dims_m(obj_id)
+        return trimesh.creation.cylinder(radius=r, height=h, sections=48)
+    return trimesh.creation.box(box_size_m(obj_id))
+
+
+def _name(obj_id: int) -> str:
+    return {**BOXES_MM, **EXTRA_BOXES_MM, **CYLINDERS_MM}[obj_id][0]
+
+
+def _sym4(R: np.ndarray) -> list:
+    T = np.eye(4)
+    T[:3, :3] = R
+    return T.reshape(-1).tolist()
+
+
+def _model_symmetries(obj_id: int, R_mb: np.ndarray) -> dict:
+    """``symmetries_discrete`` (and a cylinder's ``symmetries_continuous``) in the model frame."""
+    if is_cylinder(obj_id):
+        flip = R_mb @ np.diag([1.0, -1.0, -1.0]) @ R_mb.T  # upside down
+        return {
+            "symmetries_discrete": [_sym4(flip)],
+            "symmetries_continuous": [{"axis": (R_mb @ [0.0, 0.0, 1.0]).tolist(), "offset": [0.0, 0.0, 0.0]}],
+        }
+    syms = [R_mb @ R @ R_mb.T for R in symmetry.box_symmetries(box_size_m(obj_id))[1:]]
+    return {"symmetries_discrete": [_sym4(R) for R in syms]}
+
+
+def write_models(root: Path, obj_ids=None, axes: dict | None = None) -> None:
+    """``models/``: PLYs (mm, centred), models_info.json with symmetries, models_physics.json.
+
+    ``obj_ids`` default to the tabletop boxes; ``axes`` (obj_id -> ``R_model_box``) turns a
+    model's mesh (and its symmetries) against the box's axes.
+    """
+    info, phys = {}, {}
+    for obj_id in list(BOXES_MM) if obj_ids is None else obj_ids:
+        R_mb = np.eye(3) if axes is None else axes[obj_id]
+        mesh = model_mesh(obj_id)
+        if is_cylinder(obj_id):
+            r, h = cylinder_dims_m(obj_id)
+            volume = float(np.pi * r * r * h)
+        else:
+            volume = float(np.prod(box_size_m(obj_id)))
+        if axes is not None:
+            mesh.apply_transform(make_transform(R_mb, np.zeros(3)))
+        bop_io.save_mesh(bop_io.model_path(root, obj_id), mesh)
+        lo, hi = mesh.bounds * 1000.0
+        size = hi - lo
+        entry = {
+            "diameter": float(np.max(np.linalg.norm(mesh.vertices[:, None] - mesh.vertices[None], axis=-1)) * 1000.0),
+            "min_x": float(lo[0]),
+            "min_y": float(lo[1]),
+            "min_z": float(lo[2]),
+            "size_x": float(size[0]),
+            "size_y": float(size[1]),
+            "size_z": float(size[2]),
+        }
+        if obj_ids is None:  # the tabletop profile's files, exactly as they always were
+            size_mm = np.array(BOXES_MM[obj_id][1:])
+            entry = {"diameter": float(np.linalg.norm(size_mm))}
+            entry.update({f"min_{a}": -size_mm[i] / 2 for i, a in enumerate("xyz")})
+            entry.update({f"size_{a}": size_mm[i] for i, a in enumerate("xyz")})
+        info[obj_id] = {**entry, **_model_symmetries(obj_id, R_mb)}
+        phys[obj_id] = {
+            "name": _name(obj_id),
+            "mass_kg": float(volume * DENSITY_KG_M3),
+            "friction": FRICTION,
+            "restitution": 0.0,
+        }
+    bop_io.save_models_info(root / "models" / "models_info.json", info)
+    bop_io.save_models_physics(root / "models" / "models_physics.json", phys)
+
+
+def _write_image(
+    sdir: Path,
+    renderer: Renderer,
+    intr,
+    T_world_cam: np.ndarray,
+    T_world_cam_written: np.ndarray | None,
+    ids: list[int],
+    meshes: list,
+    T_world_obj: np.ndarray,
+    masks: list,
+    noisy: np.ndarray,
+    rgb: np.ndarray,
+    T_box_model: list[np.ndarray],
+) -> None:
+    """One image's files: depth, rgb, scene_camera (``T_world_cam_written``, None: no extrinsics),
+    scene_gt (the true camera; ``T_box_model`` the model frames in the boxes'), masks, gt_info."""
+    depth_path = sdir / "depth" / "000000.png"
+    bop_io.save_depth(depth_path, noisy, DEPTH_SCALE)
+    bop_io.save_rgb(sdir / "rgb" / "000000.png", rgb)
+    if T_world_cam_written is None:
+        cam = CameraRecord(K_DEFAULT, DEPTH_SCALE)
+    else:
+        T_cw = invert_transform(T_world_cam_written)
+        cam = CameraRecord(K_DEFAULT, DEPTH_SCALE, T_cw[:3, :3], T_cw[:3, 3])
+    bop_io.save_scene_camera(sdir / "scene_camera.json", {0: cam})
+    T_cam_world = invert_transform(T_world_cam)
+    gts = []
+    for i, T, T_bm in zip(ids, T_world_obj, T_box_model):
+        T_co = T_cam_world @ T @ T_bm
+        gts.append(GtInstance(i, T_co[:3, :3], T_co[:3, 3]))
+    bop_io.save_scene_gt(sdir / "scene_gt.json", {0: gts})
+    for k, (sil, vis) in enumerate(masks):
+        bop_io.save_mask(bop_io.mask_path(sdir, 0, k), sil)
+        bop_io.save_mask(bop_io.mask_path(sdir, 0, k, visib=True), vis)
+    depth_valid = bop_io.load_depth(depth_path, DEPTH_SCALE) > 0  # the stored image's readings
+    bop_io.save_scene_gt_info(
+        sdir / "scene_gt_info.json",
+        {0: image_gt_info(renderer, meshes, intr, T_world_cam, T_world_obj, masks, depth_valid)},
+    )
+
+
+def _tabletop_scene(category, rng, world, renderer, intr, meshes_by_id, config) -> dict:
+    """One tabletop scene, drawn and settled as the generator always has (the reference outputs)."""
+    for attempt in range(200):  # noqa: B007 (reported after the loop)
+        ids, poses, roles = initial_layout(category, rng)
+        world.set_bodies([_spec(i) for i in ids])
+        settled_states, ok, _ = world.project(poses)
+        moved = float(np.max(np.linalg.norm(settled_states[:, :3] - poses[:, :3], axis=1)))
+        centre = np.mean(settled_states[:, :3], axis=0)
+        centre[2] = 0.03
+        az = rng.uniform(0, 2 * np.pi)
+        el = np.deg2rad(rng.uniform(*config.camera_elevation_deg))
+        dist = rng.uniform(*config.camera_distance_m)
+        eye = centre + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+        T_world_cam = look_at(eye, centre)
+        T_world_obj = pose7_to_matrix(settled_states)
+        meshes = [meshes_by_id[i] for i in ids]
+        scene = renderer.make_scene(meshes, intr, T_world_cam)
+        clean = renderer.render_depth(scene, T_world_obj)
+        visib, masks = _visibility(renderer, meshes, intr, T_world_cam, T_world_obj, clean)
+        if ok and acceptable(category, ids, settled_states, moved, visib):
+            break
+    else:
+        raise RuntimeError(f"could not generate a valid '{category}' scene")
+    colors = [tuple(rng.uniform(0.2, 0.9, 3)) for _ in ids]
+    rgb, _ = renderer.render_rgbd(renderer.make_scene(meshes, intr, T_world_cam, colors=colors), T_world_obj)
+    noisy = depth_noise.apply_depth_noise(clean, rng)
+    return {
+        "ids": ids,
+        "roles": roles,
+        "meshes": meshes,
+        "T_world_obj": T_world_obj,
+        "T_world_cam": T_world_cam,
+        "T_world_cam_given": T_world_cam,
+        "masks": masks,
+        "noisy": noisy,
+        "rgb": rgb,
+        "attempts": attempt + 1,
+        "meta": {},
+    }
+
+
+def shape_mesh(shape: Shape):
+    """The trimesh (metres, centred) of a :class:`~plausible.pipeline.synth.distractors.Shape`
+    (a sphere as an icosphere of 320 faces)."""
+    import trimesh
+
+    if shape.kind == "box":
+        return trimesh.creation.box(shape.dims_m)
+    if shape.kind == "cylinder":
+        return trimesh.creation.cylinder(radius=shape.dims_m[0], height=shape.dims_m[1], sections=40)
+    return trimesh.creation.icosphere(subdivisions=2, radius=shape.dims_m[0])
+
+
+def shape_body(mesh, shape: Shape) -> BodySpec:
+    """A pybullet body for a shape and its ``mesh``: an exact box, else the mesh's convex hull
+    (400 kg/m^3, friction 0.6)."""
+    mass = float(mesh.volume) * DENSITY_KG_M3
+    if shape.kind == "box":
+        return BodySpec(np.asarray(shape.dims_m) / 2, None, np.zeros(3), mass, FRICTION, 0.0)
+    return BodySpec(None, np.asarray(mesh.convex_hull.vertices, np.float64), np.zeros(3), mass, FRICTION, 0.0)
+
+
+def _target_shape(obj_id: int) -> Shape:
+    if is_cylinder(obj_id):
+        return Shape("cylinder", cylinder_dims_m(obj_id))
+    return Shape("box", tuple(box_size_m(obj_id)))
+
+
+def _companions(category: str, rng: np.random.Generator, cfg: RealisticConfig) -> list[tuple[Shape, bool, int]]:
+    """What joins the settled boxes, listed ones first: (shape, touching, obj_id), obj_id 0 for an
+    unlisted distractor."""
+    out = []
+    if category in cfg.can_categories and rng.random() < cfg.can_probability:
+        can = int(rng.choice(list(CYLINDERS_MM)))
+        out.append((_target_shape(can), bool(rng.random() < cfg.can_touching_probability), can))
+    dc = cfg.distractors
+    if rng.random() < dc.probability:
+        for _ in range(2 if rng.random() < dc.two_probability else 1):
+            out.append((distractors.sample_distractor(rng, dc), bool(rng.random() < dc.touching_probability), 0))
+    return out
+
+
+def _visible_roles(roles: list[str]) -> list[float]:
+    """Stand-in visible fractions for :func:`acceptable` before anything is rendered."""
+    return [0.0 if r == "hidden support" else 1.0 for r in roles]
+
+
+def _settle_boxes(category: str, rng, world: PhysicsWorld):
+    """The category's boxes drawn and settled: (ids, roles, states (m, 7), moved m), or None when
+    they fail the category's checks."""
+    ids, poses, roles = initial_layout(category, rng, REALISTIC_POOLS)
+    world.set_bodies([_spec(i) for i in ids])
+    states, ok, _ = world.project(poses)
+    moved = float(np.max(np.linalg.norm(states[:, :3] - poses[:, :3], axis=1)))
+    if not ok or not acceptable(category, ids, states, moved, _visible_roles(roles)):
+        return None
+    return ids, roles, states, moved
+
+
+def _companion_meta(k: int, obj_id: int, everything: list, n_listed: int, contact_m: float) -> dict:
+    """``dataset_info.json``'s record of companion ``k`` of ``everything`` ((shape, T_world) pairs)."""
+    shape, T = everything[k]
+    listed = [everything[j] for j in range(n_listed) if j != k]
+    return {
+        "obj_id": int(obj_id),
+        "kind": shape.kind,
+        "dims_mm": [round(x * 1000.0, 2) for x in shape.dims_m],
+        "T_world": T.reshape(-1).tolist(),
+        "touching": bool(distractors.min_distance(shape, T, listed) < contact_m),
+    }
+
+
+def contacts_hold(category: str, shapes: list[Shape], T_world: np.ndarray, contact_m: float = 0.003) -> bool:
+    """The contacts a category is about, after settling: in ``touching`` every box within
+    ``contact_m`` of another, in ``slant`` the leaning slab (second) of its support (first)."""
+    pairs = list(zip(shapes, T_world))
+    if category == "touching":
+        return all(
+            distractors.min_distance(*pairs[k], [p for j, p in enumerate(pairs) if j != k]) < contact_m
+            for k in range(len(pairs))
+        )
+    if category == "slant":
+        return distractors.min_distance(*pairs[1], [pairs[0]]) < contact_m
+    return True
+
+
+def _settle_realistic(category, rng, world: PhysicsWorld, cfg: RealisticConfig):
+    """Draw and settle the boxes, then the companions beside them, all together; None when a draw
+    fails. Returns (listed ids, roles, every shape (listed first), their meshes, their settled
+    poses (k, 4, 4), the companions' metadata)."""
+    got = _settle_boxes(category, rng, world)
+    if got is None:
+        return None
+    ids, roles, first, moved = got
+    n = len(ids)
+    comps = _companions(category, rng, cfg)
+    placed = list(zip([_target_shape(i) for i in ids], pose7_to_matrix(first)))
+    for shape, touching, _ in comps:
+        T = distractors.place_beside(rng, shape, placed, touching, cfg.distractors)
+        if T is None:
+            return None
+        placed.append((shape, T))
+    shapes = [s for s, _ in placed]
+    comp_ids = [oid for _, _, oid in comps]
+    meshes = [model_mesh(i) for i in ids] + [
+        model_mesh(i) if i else shape_mesh(s) for s, (_, _, i) in zip(shapes[n:], comps)
+    ]
+    start = np.concatenate([first, np.array([matrix_to_pose7(T) for _, T in placed[n:]]).reshape(-1, 7)])
+    world.set_bodies([_spec(i) for i in ids] + [shape_body(m, s) for m, s in zip(meshes[n:], shapes[n:])])
+    final, ok, _ = world.project(start)
+    drift = np.linalg.norm(final[:, :3] - start[:, :3], axis=1)
+    if not ok or drift[:n].max() > 0.004 or drift.max() > 0.02:
+        return None
+    upright = all(tilt_deg(q) <= 3.0 for q in final[n:, 3:])
+    if not upright or not acceptable(category, ids, final[:n], moved, _visible_roles(roles)):
+        return None
+    T_final = pose7_to_matrix(final)
+    if not contacts_hold(category, shapes[:n], T_final[:n], cfg.contact_m):
+        return None
+    n_listed = n + sum(1 for i in comp_ids if i)
+    everything = list(zip(shapes, T_final))
+    meta = [_companion_meta(n + k, i, everything, n_listed, cfg.contact_m) for k, i in enumerate(comp_ids)]
+    all_ids = ids + [i for i in comp_ids if i]
+    return all_ids, roles + ["can"] * (n_listed - n), shapes, meshes, T_final, meta
+
+
+def _realistic_view(rng, table, shapes, T_world_obj, intr, cfg: RealisticConfig):
+    """A camera pose that keeps the listed objects in view and, when a few tries allow, shows the floor."""
+    points = np.concatenate([distractors.surface_points(s, T, 0.02) for s, T in zip(shapes, T_world_obj)])
+    centre = np.mean(T_world_obj[: len(shapes), :3, 3], axis=0)
+    return surroundings.sample_view(
+        rng, centre, points, intr, table, cfg.camera, cfg.border_margin_px, cfg.min_floor_fraction
+    )
+
+
+def realistic_rgb(renderer, intr, T_world_cam, meshes, colors, T_all, rng, sigma: float) -> np.ndarray:
+    """The colour image (h, w, 3) uint8 of ``meshes`` (trimesh, m) at ``T_all`` (k, 4, 4) in their
+    ``colors`` (k RGB in [0, 1]): a room's light from above (tilted at random) casting shadows, a
+    weaker one at the camera, ambient light, and sensor noise of ``sigma`` (of 255)."""
+    tilt = rng.normal(size=3) * np.array([0.35, 0.35, 0.0])
+    T_light = make_transform(quat_to_matrix(rotvec_to_quat(tilt)), np.zeros(3))  # shines down, along -z
+    scene = renderer.make_scene(
+        meshes,
+        intr,
+        T_world_cam,
+        with_table=False,
+        colors=colors,
+        ambient=0.12,
+        light_intensity=0.6,
+        lights=((T_light, float(rng.uniform(1.0, 1.8))),),
+    )
+    rgb, _ = renderer.render_rgbd(scene, T_all, shadows=True)
+    noisy = rgb.astype(np.float64) + rng.normal(0.0, sigma, rgb.shape)
+    return np.clip(np.round(noisy), 0, 255).astype(np.uint8)
+
+
+def _draw_realistic(category, rng, world, renderer, intr, cfg: RealisticConfig) -> dict | None:
+    """One try: settled objects, table, camera, surroundings and the clean depth; None when the
+    try fails (a category check, no view, a listed object hidden that should show or the reverse)."""
+    import trimesh
+
+    got = _settle_realistic(category, rng, world, cfg)
+    if got is None:
+        return None
+    ids, roles, every_shape, meshes, T_all, companions = got
+    footprint = np.concatenate([distractors.surface_points(s, T, 0.01)[:, :2] for s, T in zip(every_shape, T_all)])
+    table = surroundings.sample_table(rng, footprint, cfg.surroundings)
+    T_world_cam = _realistic_view(rng, table, every_shape[: len(ids)], T_all, intr, cfg)
+    if T_world_cam is None:
+        return None
+    slabs = surroundings.surroundings_slabs(rng, table, T_world_cam, cfg.surroundings)
+    all_meshes = meshes + [trimesh.creation.box(s.size_m) for s in slabs]
+    T_scene = np.concatenate([T_all, np.stack([s.T_world for s in slabs])])
+    clean = renderer.render_depth(renderer.make_scene(all_meshes, intr, T_world_cam, with_table=False), T_scene)
+    visib, masks = _visibility(renderer, meshes[: len(ids)], intr, T_world_cam, T_all[: len(ids)], clean)
+    if not all((v == 0.0) if r == "hidden support" else (v > 0.1) for v, r in zip(visib, roles)):
+        return None
+    return {
+        "ids": ids,
+        "roles": roles,
+        "meshes": meshes,
+        "all_meshes": all_meshes,
+        "T_all": T_all,
+        "T_scene": T_scene,
+        "slabs": slabs,
+        "table": table,
+        "T_world_cam": T_world_cam,
+        "clean": clean,
+        "masks": masks,
+        "companions": companions,
+    }
+
+
+def _realistic_meta(d: dict, T_world_cam: np.ndarray, extrinsics_error: dict, intr) -> dict:
+    """``dataset_info.json``'s record of a realistic scene: camera (the true extrinsics and the
+    written ones' error), surroundings, companions."""
+    T_cw = invert_transform(T_world_cam)
+    eye, centre = T_world_cam[:3, 3], np.mean(d["T_all"][: len(d["ids"]), :3, 3], axis=0)
+    dist = float(np.linalg.norm(eye - centre))
+    table, slabs = d["table"], d["slabs"]
+    return {
+        "camera": {
+            "distance_m": dist,
+            "elevation_deg": float(np.rad2deg(np.arcsin((eye[2] - centre[2]) / dist))),
+            "cam_R_w2c_true": T_cw[:3, :3].reshape(-1).tolist(),
+            "cam_t_w2c_true": (T_cw[:3, 3] * 1000.0).tolist(),
+            "extrinsics_error": extrinsics_error,
+            "floor_fraction": surroundings.floor_fraction(T_world_cam, intr, table),
+        },
+        "surroundings": {
+            "table_size_m": table.size_m.tolist(),
+            "table_centre_xy_m": table.centre_xy_m.tolist(),
+            "table_yaw_rad": float(table.yaw_rad),
+            "floor_z_m": float(next(s.T_world[2, 3] + s.size_m[2] / 2 for s in slabs if s.kind == "floor")),
+            "legs": any(s.kind == "leg" for s in slabs),
+            "wall": any(s.kind == "wall" for s in slabs),
+        },
+        "companions": d["companions"],
+    }
+
+
+def _realistic_scene(category, seq, world, renderer, intr, config: GeneratorConfig) -> dict:
+    """One realistic scene: objects settled, surroundings, camera, rendering, sensor noise, and the
+    imprecise extrinsics to write."""
+    cfg = config.realistic
+    rng = seeding.stream(seq, 0)
+    for attempt in range(300):  # noqa: B007 (reported after the loop)
+        d = _draw_realistic(category, rng, world, renderer, intr, cfg)
+        if d is not None:
+            break
+    else:
+        raise RuntimeError(f"could not generate a valid '{category}' scene")
+    T_world_cam, n = d["T_world_cam"], len(d["ids"])
+    colors = [tuple(rng.uniform(0.15, 0.9, 3)) for _ in d["meshes"]] + [s.color for s in d["slabs"]]
+    rgb = realistic_rgb(renderer, intr, T_world_cam, d["all_meshes"], colors, d["T_scene"], rng, cfg.rgb_noise)
+    noisy = depth_noise.apply_sensor_noise(d["clean"], K_DEFAULT, rng, cfg.sensor)
+    T_given, err = surroundings.perturb_extrinsics(rng, T_world_cam, cfg.extrinsics_error)
+    return {
+        "ids": d["ids"],
+        "roles": d["roles"],
+        "meshes": d["meshes"][:n],
+        "T_world_obj": d["T_all"][:n],
+        "T_world_cam": T_world_cam,
+        "T_world_cam_given": T_given,
+        "masks": d["masks"],
+        "noisy": noisy,
+        "rgb": rgb,
+        "attempts": attempt + 1,
+        "meta": _realistic_meta(d, T_world_cam, err, intr),
+    }
+
+
+def generate(out: str | Path, config: GeneratorConfig = GeneratorConfig(), progress: bool = True) -> Path:
+    """Write a dataset to ``out`` (replaced if it exists) and return its path.
+
+    The dataset is built in a temporary folder beside ``out`` and renamed into place, so an
+    interrupted run leaves no half-written dataset.
+    """
+    import trimesh
+
+    if config.profile not in PROFILES:
+        raise ValueError(f"unknown profile {config.profile!r}; choose from {PROFILES}")
+    out = Path(out)
+    realistic = config.profile == "realistic"
+    ids_written = model_ids(config.profile)
+    axes = random_model_axes(config.seed, ids_written) if config.random_model_axes else None
+    with atomic.atomic_dir(out) as tmp:
+        write_models(tmp, ids_written if (realistic or axes) else None, axes)
+        bop_io.save_models_eval(tmp)
+        bop_io.save_camera_json(tmp / "camera.json", bop_io.DatasetCamera(K_DEFAULT, WIDTH, HEIGHT, DEPTH_SCALE))
+        meshes_by_id = {i: trimesh.creation.box(box_size_m(i)) for i in BOXES_MM}
+        phys_cfg = PhysicsConfig.plain(max_time_s=config.settle_time_s, rest_linear_m_s=0.002, rest_angular_rad_s=0.01)
+        world = PhysicsWorld(phys_cfg)
+        renderer = Renderer(WIDTH, HEIGHT)
+        intr = camera.Intrinsics.from_K(K_DEFAULT, WIDTH, HEIGHT)
+        targets, scene_meta = [], {}
+        scene_id = 0
+        for category in config.categories:
+            for _ in range(config.scenes_per_category):
+                scene_id += 1
+                try:
+                    if realistic:
+                        seq = seeding.image_seed(config.seed, scene_id, 0)
+                        s = _realistic_scene(category, seq, world, renderer, intr, config)
+                    else:
+                        rng = np.random.default_rng([config.seed, scene_id])
+                        s = _tabletop_scene(category, rng, world, renderer, intr, meshes_by_id, config)
+                except RuntimeError as e:
+                    raise RuntimeError(f"{e} (scene {scene_id})") from None
+                T_box_model = [np.eye(4) if axes is None else make_transform(axes[i].T, np.zeros(3)) for i in s["ids"]]
+                _write_image(
+                    tmp / "test" / f"{scene_id:06d}",
+                    renderer,
+                    intr,
+                    s["T_world_cam"],
+                    s["T_world_cam_given"] if config.extrinsics else None,
+                    s["ids"],
+                    s["meshes"],
+                    s["T_world_obj"],
+                    s["masks"],
+                    s["noisy"],
+                    s["rgb"],
+                    T_box_model,
+                )
+                for i in s["ids"]:
+                    targets.append({"scene_id": scene_id, "im_id": 0, "obj_id": i, "inst_count": 1})
+                scene_meta[str(scene_id)] = {
+                    "category": category,
+                    "roles": s["roles"],
+                    "obj_ids": s["ids"],
+                    **s["meta"],
+                }
+                if progress:
+                    print(
+                        f"scene {scene_id:6d} {category:9s} objects {s['ids']} (attempts {s['attempts']})",
+                        file=sys.stderr,
+                    )
+        world.close()
+        renderer.close()
+        bop_io.save_targets(tmp / "test_targets_bop19.json", targets)
+        atomic.write_json(tmp / "dataset_info.json", _dataset_info(out.name, config, scene_meta))
+    return out
+
+
+def _dataset_info(name: str, config: GeneratorConfig, scene_meta: dict) -> dict:
+    if config.profile == "tabletop":
+        description = (
+            "plausible synthetic cuboid scenes (Table I categories), physically settled, Kinect-like depth noise"
+        )
+    else:
+        description = (
+            "plausible synthetic cuboid scenes (Table I categories), physically settled, on a finite table "
+            "with floor and walls, imprecise extrinsics, distractors and cans, sensor artefacts"
+        )
+    return {
+        "name": name,
+        "description": description,
+        "generator": {
+            "seed": config.seed,
+            "scenes_per_category": config.scenes_per_category,
+            "categories": list(config.categories),
+            "profile": config.profile,
+            "extrinsics": config.extrinsics,
+            "random_model_axes": config.random_model_axes,
+        },
+        "scenes": scene_meta,
+    }
+
+
+def strip_extrinsics(src: str | Path, dst: str | Path) -> Path:
+    """A copy of the dataset ``src`` at ``dst`` (replaced) whose ``scene_camera.json`` files have no
+    ``cam_R_w2c``/``cam_t_w2c``: the same scenes, for the estimator to find the table itself."""
+    src, dst = Path(src), Path(dst)
+    with atomic.atomic_dir(dst) as tmp:
+        shutil.copytree(src, tmp, dirs_exist_ok=True)
+        for path in sorted(tmp.glob("*/*/scene_camera.json")):
+            cams = bop_io.load_scene_camera(path)
+            bop_io.save_scene_camera(path, {k: CameraRecord(c.K, c.depth_scale) for k, c in cams.items()})
+        info_path = tmp / "dataset_info.json"
+        if info_path.exists():
+            info = json.loads(info_path.read_text())
+            info["name"] = dst.name
+            info.setdefault("generator", {})["extrinsics"] = False
+            atomic.write_json(info_path, info)
+    return dst
+
+
+def main(argv: list[str] | None = None, prog: str = "plausible generate cuboids") -> int:
+    """Command line: ``plausible generate cuboids --out DIR [--profile realistic|tabletop] ...``."""
+    ap = argparse.ArgumentParser(
+        prog=prog, description=__doc__.split("\n\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
+    )
+    ap.add_argument("--out", required=True, help="dataset directory to write (replaced if present)")
+    ap.add_argument(
+        "--scenes-per-category", type=int, default=GeneratorConfig.scenes_per_category, help="scenes of each category"
+    )
+    ap.add_argument(
+        "--categories", default=",".join(CATEGORIES), help="comma-separated subset of " + ",".join(CATEGORIES)
+    )
+    ap.add_argument("--seed", type=int, default=0, help="the seed of random draws (per-scene streams derive from it)")
+    ap.add_argument(
+        "--profile",
+        choices=PROFILES,
+        default="realistic",
+        help="realistic: finite table, floor, walls, distractors, cans, imprecise extrinsics, sensor artefacts; "
+        "tabletop: boxes on an endless table, exact extrinsics (the reference outputs)",
+    )
+    ap.add_argument(
+        "--no-extrinsics", action="store_true", help="write no cam_R_w2c/cam_t_w2c: the estimator finds the table"
+    )
+    ap.add_argument(
+        "--random-model-axes",
+        action="store_true",
+        help="turn each model's frame arbitrarily against its box's axes (meshes in models/ rotated)",
+    )
+    args = ap.parse_args(argv)
+    cats = tuple(c.strip() for c in args.categories.split(",") if c.strip())
+    bad = [c for c in cats if c not in CATEGORIES]
+    if bad:
+        ap.error(f"unknown categories {bad}; choose from {list(CATEGORIES)}")
+    if args.seed in MEASUREMENT_SEEDS:
+        print(f"note: seed {args.seed} is a measurement seed (1000-1999): do not tune on it", file=sys.stderr)
+    config = GeneratorConfig(
+        scenes_per_category=args.scenes_per_category,
+        categories=cats,
+        seed=args.seed,
+        profile=args.profile,
+        extrinsics=not args.no_extrinsics,
+        random_model_axes=args.random_model_axes,
+    )
+    path = generate(args.out, config)
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
