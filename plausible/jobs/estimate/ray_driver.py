@@ -28,10 +28,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import ray
-from ray.exceptions import ObjectLostError, RayActorError
 
 from plausible.datasets.dataset import Dataset
 from plausible.jobs.common import world_frame
+from plausible.jobs.common.scheduler import LOST, ActorPool
+from plausible.jobs.common.scheduler import get_all as _get_all
 from plausible.jobs.estimate import steps as estimation
 from plausible.pipeline.pose.config import EstimatorConfig
 from plausible.pipeline.pose.scores import ShardResult
@@ -43,7 +44,6 @@ PARTICLES_PER_SHARD = 8  # the fewest particles worth a task of their own
 MAX_SHARD_ATTEMPTS = 8  # a shard whose actors died this many times fails its image
 TASK_RETRIES = 3  # Ray's retries of a preparation or recording task lost with its node
 WAIT_LOG_S = 60.0  # say so when nothing has come back for this long
-LOST = (RayActorError, ObjectLostError)  # a shard failed by its actor or node, not by its particles
 
 
 # --------------------------------------------------------------------------- tasks
@@ -98,62 +98,6 @@ def group_size(n_particles: int, n_actors: int) -> int:
 def default_in_flight(n_particles: int, n_actors: int) -> int:
     """Images under way at once: two per actor group, so the actors work while the driver resamples."""
     return 2 * max(1, math.ceil(n_actors / group_size(n_particles, n_actors)))
-
-
-# --------------------------------------------------------------------------- the pool
-class ActorPool:
-    """``n`` evaluator actors; the ones believed dead are out of the pool until a ping answers.
-
-    Parameters
-    ----------
-    make_actor : callable
-        Starts one actor (with its restart options).
-    n : int
-    """
-
-    def __init__(self, make_actor: Callable, n: int):
-        self._make = make_actor
-        self.actors = [make_actor() for _ in range(n)]
-        self.placement = dict(enumerate(ray.get([a.where.remote() for a in self.actors])))  # (pid, node id)
-        self.live = list(range(n))
-        self.probes: dict = {}  # where() ObjectRef -> actor index
-        self.losses = 0  # tasks failed by a dead actor
-        self._next = 0
-
-    def take(self, k: int) -> list[int]:
-        """``k`` live actors (fewer when fewer live), the next ones in turn."""
-        if not self.live:
-            return []
-        k = min(k, len(self.live))
-        start = self._next % len(self.live)
-        self._next += k
-        return [self.live[(start + j) % len(self.live)] for j in range(k)]
-
-    def lost(self, i: int) -> None:
-        """Actor ``i`` failed a task: out of the pool, pinged until its restart answers."""
-        self.losses += 1
-        if i in self.live:
-            self.live.remove(i)
-            log.warning("actor %d lost; its work goes to the %d others", i, len(self.live))
-            self.probes[self.actors[i].where.remote()] = i
-
-    def answered(self, ref) -> None:
-        """A probe came back: the actor rejoins, or is replaced when it died for good."""
-        i = self.probes.pop(ref)
-        try:
-            self.placement[i] = ray.get(ref)
-        except RayActorError:
-            self.actors[i] = self._make()
-            self.probes[self.actors[i].where.remote()] = i
-            return
-        if i not in self.live:
-            self.live.append(i)
-            log.info("actor %d back; %d in the pool", i, len(self.live))
-
-    def close(self) -> None:
-        """Stop every actor."""
-        for a in self.actors:
-            ray.kill(a)
 
 
 # --------------------------------------------------------------------------- the driver
@@ -318,20 +262,6 @@ class RayDriver:
         except Exception as e:
             self.active.pop(slot, None)
             yield estimation.error_result(im.job.key, e, im.job.t_start)
-
-
-def _get_all(refs: list) -> list:
-    """``ray.get`` of several refs at once; a failed task's exception is returned in its place."""
-    try:
-        return ray.get(refs)
-    except Exception:
-        out = []
-        for ref in refs:  # only on failure: find which ones raised
-            try:
-                out.append(ray.get(ref))
-            except Exception as e:
-                out.append(e)
-        return out
 
 
 # --------------------------------------------------------------------------- recordings
