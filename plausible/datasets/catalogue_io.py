@@ -2,11 +2,17 @@
 
 Each reader is paired with its writer. On disk lengths are mm (camera frame of the annotated
 image); in memory metres. Rows are plain dicts keyed by :mod:`plausible.schemas.catalogue` field names.
+
+While a job runs, the rows committed since ``catalogue.parquet`` was last written are in its
+journal (:class:`CatalogueWriter`), one JSON line each; the journal is gone when the job ends,
+and a killed job's is replayed by the next (:func:`read_journal`).
 """
 
 from __future__ import annotations
 
+import json
 import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,6 +43,11 @@ def points_relpath(annotation_id: str) -> str:
 def mesh_relpath(annotation_id: str) -> str:
     """``meshes/<annotation_id>.ply`` (relative to ``OUT/catalogue``)."""
     return f"meshes/{annotation_id}.ply"
+
+
+def journal_path(out_dir: str | os.PathLike) -> Path:
+    """``OUT/catalogue/catalogue.journal.jsonl``: rows committed since ``catalogue.parquet`` was written."""
+    return catalogue_dir(out_dir) / "catalogue.journal.jsonl"
 
 
 def recording_path(out_dir: str | os.PathLike, scene_id: int, im_id: int) -> Path:
@@ -73,6 +84,76 @@ def load_catalogue(path: str | os.PathLike) -> list[dict]:
     except S.SchemaError as e:
         raise DatasetError(f"{path}: {e}") from e
     return table.to_pylist()
+
+
+def canonical_row(row: dict) -> dict:
+    """``row`` validated and as ``catalogue.parquet`` gives it back (plain Python values, every field)."""
+    return rows_to_table([row]).to_pylist()[0]
+
+
+def read_journal(path: str | os.PathLike) -> list[dict]:
+    """The rows of a journal, oldest first ([] when there is none); a line that does not parse (the
+    torn last line of a killed job) is left out."""
+    path = Path(path)
+    if not path.is_file():
+        return []
+    rows = []
+    for line in path.read_text(encoding="utf-8").splitlines():
+        try:
+            rows.append(canonical_row(json.loads(line)))
+        except (ValueError, TypeError, KeyError, pa.ArrowException, S.SchemaError):
+            continue
+    return rows
+
+
+class CatalogueWriter:
+    """``catalogue.parquet`` and its journal, committing rows one by one.
+
+    A row is committed when its line is in the journal (its PLYs were written before, atomically):
+    a killed job leaves whole annotations, and the next one reads them back from
+    ``catalogue.parquet`` and the journal. ``catalogue.parquet`` is rewritten (atomically, the
+    journal emptied after) at most every ``save_every_s`` and by :meth:`close`, which removes the
+    journal.
+
+    Parameters
+    ----------
+    out_dir : path
+        The job's OUT.
+    rows : dict
+        ``annotation_id -> row`` already in the catalogue (written at once).
+    save_every_s : float
+    """
+
+    def __init__(self, out_dir: str | os.PathLike, rows: dict[str, dict], save_every_s: float):
+        self.path, self.journal = catalogue_path(out_dir), journal_path(out_dir)
+        self.rows = dict(rows)
+        self.save_every_s = save_every_s
+        self.journal.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.journal, "w", encoding="utf-8")  # noqa: SIM115 (held for the run)
+        self.save()
+
+    def commit(self, row: dict) -> None:
+        """Commit one annotation's row (its files already written)."""
+        row = canonical_row(row)
+        self._file.write(json.dumps(row) + "\n")
+        self._file.flush()
+        self.rows[row[S.ANNOTATION_ID]] = row
+        if time.perf_counter() - self._saved > self.save_every_s:
+            self.save()
+
+    def save(self) -> None:
+        """Rewrite ``catalogue.parquet`` from every committed row, then empty the journal."""
+        save_catalogue(self.path, list(self.rows.values()))
+        self._file.seek(0)
+        self._file.truncate()
+        self._file.flush()
+        self._saved = time.perf_counter()
+
+    def close(self) -> None:
+        """Write ``catalogue.parquet`` a last time and remove the journal."""
+        self.save()
+        self._file.close()
+        self.journal.unlink(missing_ok=True)
 
 
 # --------------------------------------------------------------------------- point clouds

@@ -5,11 +5,15 @@ Each annotation becomes one row of ``catalogue.parquet``: an ok row with its fil
 (``points/<annotation_id>.ply``, ``meshes/<annotation_id>.ply``, mm, source camera frame) and
 properties, or a failed row with its code and reason (no geometric stroke, strokes off the
 image, no depth under the strokes, a degenerate hull, a malformed annotation, an unreadable
-image, ...) while the rest go on. Files are written atomically and ``catalogue.parquet`` is
-rewritten as results come in, so an interrupted run leaves a consistent catalogue; a rerun
-with the same configuration and seed skips the images whose annotations are all done. One
-Rerun recording per annotated image goes to ``OUT/catalogue/recordings/``, and ``run.json``
-records what ran.
+image, ...) while the rest go on. The annotations run on a pool of restarting actors
+(:mod:`plausible.jobs.common.scheduler`): a call lost with its actor or node goes to another.
+Each annotation is committed as it comes back: its PLYs are written atomically, then its row
+goes to the journal beside ``catalogue.parquet``, which is rewritten every few seconds and at
+the end (:class:`plausible.datasets.catalogue_io.CatalogueWriter`); so a killed run leaves whole
+annotations, and a rerun with the same configuration and seed skips them (with recordings, an
+image is redone whole unless all of its annotations and its recording are there). One Rerun
+recording per annotated image goes to ``OUT/catalogue/recordings/``, and ``run.json`` records
+what ran.
 
 Run ``plausible catalogue --dataset DIR --out DIR`` (``--help`` for options).
 """
@@ -19,9 +23,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import os
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -36,7 +43,13 @@ from plausible.pipeline.catalogue.config import CatalogueConfig, ClosureConfig, 
 from plausible.pipeline.config_overrides import ConfigError
 from plausible.schemas import catalogue as S
 
+if TYPE_CHECKING:  # the scheduler imports Ray: only when there is work
+    from plausible.jobs.common.scheduler import ActorPool, Task, TaskScheduler
+
 SAVE_EVERY_S = 10.0  # catalogue.parquet is rewritten at most this often while results come in
+IN_FLIGHT_PER_ACTOR = 4  # calls out per actor (back-pressure; an image's annotations go out together)
+ACTOR_RESTARTS = -1  # a dead worker is restarted (wherever the cluster has room), without limit
+WORKER_FAILED = "worker failed"  # the reason of a row whose worker died too often (a rerun tries it again)
 EXIT_OK = 0  # every annotation extracted (or already done)
 EXIT_USAGE = 2  # bad arguments, dataset or configuration: nothing was extracted
 EXIT_SOME_FAILED = 3  # some annotations failed (their rows give the code and reason); the others are written
@@ -116,11 +129,57 @@ def collect_items(dataset: StrokeDataset) -> tuple[list[dict], list[dict]]:
 
 
 def _is_done(row: dict | None, out_cat: Path, digest: str, seed: int) -> bool:
+    """Whether a committed row stands: same configuration and seed, its files there, and not failed
+    by a lost worker (that annotation is tried again)."""
     if row is None or row[S.CONFIG_DIGEST] != digest or row[S.SEED] != seed:
         return False
     if row[S.STATUS] == S.STATUS_OK:
         return (out_cat / row[S.POINTS_PATH]).is_file() and (out_cat / row[S.MESH_PATH]).is_file()
-    return True
+    return not (row[S.FAILURE] == "error" and (row[S.REASON] or "").startswith(WORKER_FAILED))
+
+
+def committed_rows(out_dir: str | os.PathLike) -> dict[str, dict]:
+    """``annotation_id -> row`` of what earlier runs committed: ``catalogue.parquet``, then the
+    journal a killed run left ({} with a warning when ``catalogue.parquet`` is unreadable)."""
+    rows = {}
+    cat_path = catalogue_io.catalogue_path(out_dir)
+    if cat_path.exists():
+        try:
+            rows = {r[S.ANNOTATION_ID]: r for r in catalogue_io.load_catalogue(cat_path)}
+        except DatasetError as e:
+            log.warning("warning: %s; recomputing everything", e)
+            return {}
+    rows.update({r[S.ANNOTATION_ID]: r for r in catalogue_io.read_journal(catalogue_io.journal_path(out_dir))})
+    return rows
+
+
+def plan(
+    items: list[dict], previous: dict[str, dict], out_dir: str, digest: str, seed: int, recordings: bool
+) -> tuple[dict[str, dict], list[tuple[tuple, list[dict]]]]:
+    """What a run keeps and what it extracts.
+
+    Returns
+    -------
+    kept : dict
+        ``annotation_id -> row`` of the committed annotations that stand (:func:`_is_done`).
+    todo : list of ((scene_id, im_id), items)
+        Per image, in image order, the annotations to extract: those not kept; with recordings,
+        every annotation of an image that has one to extract or lacks its recording (the
+        recording shows them all).
+    """
+    out_cat = catalogue_io.catalogue_dir(out_dir)
+    by_image: dict[tuple, list[dict]] = {}
+    for it in items:
+        by_image.setdefault((it["scene_id"], it["im_id"]), []).append(it)
+    kept, todo = {}, []
+    for key, its in sorted(by_image.items()):
+        done = {it["annotation_id"] for it in its if _is_done(previous.get(it["annotation_id"]), out_cat, digest, seed)}
+        if recordings and (len(done) < len(its) or not catalogue_io.recording_path(out_dir, *key).is_file()):
+            done = set()
+        kept.update({aid: previous[aid] for aid in done})
+        if len(done) < len(its):
+            todo.append((key, [it for it in its if it["annotation_id"] not in done]))
+    return kept, todo
 
 
 def run(
@@ -135,124 +194,167 @@ def run(
     progress: bool = True,
 ) -> dict:
     """Run the job; returns the summary that is also written to ``OUT/catalogue/run.json``."""
-    import ray
-
-    from plausible.jobs.catalogue.worker import CatalogueWorker
-
     t_run = time.perf_counter()
     dataset = StrokeDataset(dataset_dir, split)
-    out_cat = catalogue_io.catalogue_dir(out_dir)
-    cat_path = catalogue_io.catalogue_path(out_dir)
     digest = config.digest()
     items, unreadable = collect_items(dataset)
     if limit is not None:
         items = items[:limit]
-    previous = {}
-    if cat_path.exists():
-        try:
-            previous = {r[S.ANNOTATION_ID]: r for r in catalogue_io.load_catalogue(cat_path)}
-        except DatasetError as e:
-            log.warning("warning: %s; recomputing everything", e)
     rows = {u["annotation_id"]: failure_row(u, "bad_annotation", u["problem"], digest, seed) for u in unreadable}
-    by_image: dict[tuple, list[dict]] = {}
-    for it in items:
-        by_image.setdefault((it["scene_id"], it["im_id"]), []).append(it)
-    todo = []
-    for key, its in sorted(by_image.items()):
-        done = all(_is_done(previous.get(it["annotation_id"]), out_cat, digest, seed) for it in its)
-        rec_ok = not recordings or catalogue_io.recording_path(out_dir, *key).is_file()
-        if done and rec_ok:
-            rows.update({it["annotation_id"]: previous[it["annotation_id"]] for it in its})
-        else:
-            todo.append((key, its))
-    n_todo = sum(len(its) for _, its in todo)
-    skipped = len(items) - n_todo
-    catalogue_io.save_catalogue(cat_path, list(rows.values()))
-
-    actors, failed_codes = [], {}
+    kept, todo = plan(items, committed_rows(out_dir), out_dir, digest, seed, recordings)
+    writer = catalogue_io.CatalogueWriter(out_dir, {**rows, **kept}, SAVE_EVERY_S)
     n_workers = max(1, int(workers))
-    bar = None
+    n_todo = sum(len(its) for _, its in todo)
     if todo:
-        start_ray(None, n_workers)
-        Remote = ray.remote(num_cpus=1)(CatalogueWorker)
-        actors = [
-            Remote.options(runtime_env={"env_vars": {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}}).remote(
-                str(dataset.root), split, str(out_dir), config.to_dict(), seed, recordings
-            )
-            for _ in range(n_workers)
-        ]
-        load = [0] * n_workers
-        pending: dict = {}  # ObjectRef -> ("row", item) | ("rec", key)
-        # Whole images to the least loaded actor (it caches the image); submit everything, then gather.
-        for key, its in sorted(todo, key=lambda t: -len(t[1])):
-            a = int(np.argmin(load))
-            load[a] += len(its)
-            refs = [actors[a].process.remote(it) for it in its]
-            pending.update({r: ("row", it) for r, it in zip(refs, its)})
-            if recordings:
-                pending[actors[a].record.remote(key[0], key[1], *refs)] = ("rec", key)
-        if progress:
-            from tqdm import tqdm
+        from plausible.jobs.common.scheduler import TaskScheduler
 
-            bar = tqdm(total=n_todo, desc=f"catalogue {dataset.name}", unit="ann", file=sys.stderr)
-        last_save = time.perf_counter()
-        waiting = list(pending)
-        while waiting:
-            ready, waiting = ray.wait(waiting, num_returns=len(waiting), timeout=1.0)
-            if not ready:
-                continue
-            for ref in ready:
-                what, obj = pending.pop(ref)
-                try:
-                    value = ray.get(ref)
-                except Exception as e:  # the actor died: record the annotation, go on
-                    if what == "rec":
-                        log.warning("warning: recording of %s failed: %s", obj, e)
-                        continue
-                    value = failure_row(obj, "error", f"worker failed: {type(e).__name__}: {e}", digest, seed)
-                if what == "row":
-                    rows[value[S.ANNOTATION_ID]] = value
-                    if value[S.STATUS] == S.STATUS_FAILED:
-                        failed_codes[value[S.FAILURE]] = failed_codes.get(value[S.FAILURE], 0) + 1
-                    if bar:
-                        bar.update(1)
-                        bar.set_postfix(failed=sum(failed_codes.values()))
-            if time.perf_counter() - last_save > SAVE_EVERY_S:
-                catalogue_io.save_catalogue(cat_path, list(rows.values()))
-                last_save = time.perf_counter()
-        if bar:
-            bar.close()
-        for a in actors:
-            ray.kill(a)
-    catalogue_io.save_catalogue(cat_path, list(rows.values()))
-    all_rows = list(rows.values())
-    ok = [r for r in all_rows if r[S.STATUS] == S.STATUS_OK]
+        bar = _progress_bar(progress, n_todo, dataset.name)
+        pool = _start_pool(dataset, out_dir, config, seed, recordings, n_workers)
+        try:
+            scheduler = TaskScheduler(pool, max_in_flight=IN_FLIGHT_PER_ACTOR * n_workers)
+            _Extraction(scheduler, writer, digest, seed, recordings, bar).run(todo)
+        finally:
+            pool.close()
+            if bar:
+                bar.close()
+    writer.close()
+    counts = {"processed": n_todo, "skipped": len(items) - n_todo}
+    wall_s = time.perf_counter() - t_run
+    summary = _summary(dataset, seed, n_workers, config, list(writer.rows.values()), counts, recordings, wall_s)
+    atomic.write_json(catalogue_io.catalogue_dir(out_dir) / "run.json", summary)
+    return summary
+
+
+def _progress_bar(progress: bool, total: int, name: str):
+    """A tqdm bar of annotations on stderr, or None."""
+    if not progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=f"catalogue {name}", unit="ann", file=sys.stderr)
+
+
+def _start_pool(
+    dataset: StrokeDataset, out_dir: str, config: CatalogueConfig, seed: int, recordings: bool, n: int
+) -> ActorPool:
+    """``n`` :class:`CatalogueWorker` actors (restarted when they die; one BLAS thread each) in a pool."""
+    import ray
+
+    from plausible.jobs.catalogue.worker import CatalogueWorker
+    from plausible.jobs.common.scheduler import ActorPool
+
+    start_ray(None, n)
+    remote = ray.remote(num_cpus=1, max_restarts=ACTOR_RESTARTS, max_task_retries=0)(CatalogueWorker)
+    options = {"runtime_env": {"env_vars": {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}}}
+    args = (str(dataset.root), dataset.split, str(out_dir), config.to_dict(), seed, recordings)
+    return ActorPool(lambda: remote.options(**options).remote(*args), n)
+
+
+@dataclass
+class _Image:
+    """An image under way: its annotations and the rows back so far."""
+
+    items: list[dict]
+    rows: dict = field(default_factory=dict)  # annotation_id -> row
+    actor: int | None = None  # the actor of its last row (it holds what the recording shows)
+
+
+class _Extraction:
+    """The driver of a run: whole images to the least loaded actor, each row committed as it comes
+    back, an image's recording asked for once its rows are all in.
+
+    Parameters
+    ----------
+    scheduler : TaskScheduler
+    writer : catalogue_io.CatalogueWriter
+    digest, seed
+        Of the run's configuration (for the rows of annotations whose worker failed).
+    recordings : bool
+    bar : tqdm or None
+    """
+
+    def __init__(self, scheduler: TaskScheduler, writer, digest: str, seed: int, recordings: bool, bar=None):
+        self.scheduler, self.writer, self.bar = scheduler, writer, bar
+        self.digest, self.seed, self.recordings = digest, seed, recordings
+        self.images: dict[tuple, _Image] = {}
+        self.failed = 0
+
+    def run(self, todo: list[tuple[tuple, list[dict]]]) -> None:
+        """Extract ``todo`` (:func:`plan`), the largest images first."""
+        batches = (self._batch(key, its) for key, its in sorted(todo, key=lambda t: -len(t[1])))
+        for task, outcome in self.scheduler.run(batches):
+            if task.method == "process":
+                self._row_back(task, outcome)
+            elif isinstance(outcome, Exception):
+                log.warning("warning: recording of %s failed: %s", task.key, outcome)
+
+    def _batch(self, key: tuple, its: list[dict]) -> list[Task]:
+        from plausible.jobs.common.scheduler import Task
+
+        self.images[key] = _Image(its)
+        return [Task((key, it), "process", (it,)) for it in its]
+
+    def _row_back(self, task: Task, outcome) -> None:
+        key, item = task.key
+        row = outcome
+        if isinstance(outcome, Exception):  # its actor died too often, or the call itself failed
+            reason = f"{WORKER_FAILED}: {type(outcome).__name__}: {outcome}"
+            row = failure_row(item, "error", reason, self.digest, self.seed)
+        self.writer.commit(row)
+        self.failed += row[S.STATUS] == S.STATUS_FAILED
+        if self.bar:
+            self.bar.update(1)
+            self.bar.set_postfix(failed=self.failed)
+        image = self.images[key]
+        image.rows[item["annotation_id"]] = row
+        image.actor = task.actor
+        if len(image.rows) < len(image.items):
+            return
+        del self.images[key]
+        if self.recordings:
+            from plausible.jobs.common.scheduler import Task
+
+            rows = [image.rows[it["annotation_id"]] for it in image.items]
+            self.scheduler.submit(Task(key, "record", (*key, *rows), {"items": image.items}, actor=image.actor))
+
+
+def _summary(
+    dataset: StrokeDataset,
+    seed: int,
+    n_workers: int,
+    config: CatalogueConfig,
+    rows: list[dict],
+    counts: dict,
+    recordings: bool,
+    wall_s: float,
+) -> dict:
+    """The run's ``run.json``: what ran, the counts (``counts``: processed, skipped), timings."""
+    ok = [r for r in rows if r[S.STATUS] == S.STATUS_OK]
     by_code: dict[str, int] = {}
-    for r in all_rows:
+    for r in rows:
         if r[S.STATUS] == S.STATUS_FAILED:
             by_code[r[S.FAILURE]] = by_code.get(r[S.FAILURE], 0) + 1
-    wall = time.perf_counter() - t_run
-    times = [r[S.WALL_TIME_S] for r in all_rows if r[S.WALL_TIME_S] > 0]
-    summary = {
-        "dataset": str(Path(dataset_dir).resolve()),
+    times = [r[S.WALL_TIME_S] for r in rows if r[S.WALL_TIME_S] > 0]
+    n_todo = counts["processed"]
+    return {
+        "dataset": str(dataset.root.resolve()),
         "dataset_name": dataset.name,
-        "split": split,
+        "split": dataset.split,
         "seed": seed,
         "workers": n_workers,
         "config": config.to_dict(),
-        "config_digest": digest,
+        "config_digest": config.digest(),
         "versions": package_versions(),
         "counts": {
-            "annotations": len(all_rows),
+            "annotations": len(rows),
             "ok": len(ok),
-            "failed": len(all_rows) - len(ok),
+            "failed": len(rows) - len(ok),
             "failed_by_code": by_code,
-            "processed": n_todo,
-            "skipped": skipped,
+            **counts,
         },
         "timings": {
-            "wall_s": wall,
-            "wall_s_per_processed_annotation": wall / n_todo if n_todo else None,
+            "wall_s": wall_s,
+            "wall_s_per_processed_annotation": wall_s / n_todo if n_todo else None,
             "annotation_wall_s_mean": float(np.mean(times)) if times else None,
         },
         "outputs": {
@@ -262,8 +364,6 @@ def run(
             "recordings": "recordings/" if recordings else None,
         },
     }
-    atomic.write_json(out_cat / "run.json", summary)
-    return summary
 
 
 def main(argv: list[str] | None = None, prog: str = "plausible catalogue") -> int:

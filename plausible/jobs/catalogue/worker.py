@@ -111,6 +111,14 @@ class CatalogueWorker:
                 self._fused = (surface.points_cam, surface.views)
         return self._fused
 
+    def where(self) -> tuple[int, str]:
+        """``(process id, Ray node id)`` of the actor (its ping in the job's actor pool)."""
+        import os
+
+        import ray
+
+        return os.getpid(), ray.get_runtime_context().get_node_id()
+
     def process(self, item: dict) -> dict:
         """Extract one annotation and write its PLYs; return its catalogue row (never raises).
 
@@ -120,36 +128,50 @@ class CatalogueWorker:
         """
         t0 = time.perf_counter()
         aid = item["annotation_id"]
+        failed, shown = self._extract(item, t0)
+        if self.keep and shown:
+            self._kept[aid] = {k: v for k, v in shown.items() if k != "views"}
+        if failed is not None:
+            return failed
+        ex = shown["extraction"]
+        pts_rel, mesh_rel = catalogue_io.points_relpath(aid), catalogue_io.mesh_relpath(aid)
+        catalogue_io.save_points(self.out / pts_rel, ex.points_cam, ex.normals_cam, source=ex.points_source)
+        catalogue_io.save_mesh(self.out / mesh_rel, ex.mesh_vertices, ex.mesh_faces)
+        return self._ok_row(item, shown, pts_rel, mesh_rel, t0)
+
+    def _extract(self, item: dict, t0: float) -> tuple[dict | None, dict]:
+        """``(failure row or None, what the recording shows)``: ``strokes_uv`` with ``extraction``
+        and ``views`` (the images fused) when it worked, or with ``failure`` when the extraction
+        refused the strokes; nothing for the other failures. Writes nothing."""
         if item.get("problem"):
             code = item.get("problem_code") or "bad_annotation"
-            return failure_row(item, code, item["problem"], self.digest, self.seed)
+            return failure_row(item, code, item["problem"], self.digest, self.seed), {}
         key = ImageKey(item["scene_id"], item["im_id"])
         try:
             im, cloud = self._load(key)
             fused_cam, n_views = self._fused_surface(key, im)
         except (DatasetError, ValueError) as e:
-            return failure_row(item, "bad_image", str(e), self.digest, self.seed, time.perf_counter() - t0)
+            return failure_row(item, "bad_image", str(e), self.digest, self.seed, time.perf_counter() - t0), {}
         strokes = [(k, np.asarray(p, np.float64).reshape(-1, 2)) for k, p in item["strokes"]]
         rng = seeding.annotation_rng(self.seed, key.scene_id, key.im_id, item.get("index", 0))
         n, d = im.support_plane_cam
         try:
             ex = extract_object(strokes, cloud, im.intrinsics, n, d, self.cfg, rng, fused_cam=fused_cam)
         except ExtractionError as e:
-            if self.keep:
-                self._kept[aid] = {"strokes_uv": strokes, "failure": f"{e.code}: {e}"}
-            return failure_row(item, e.code, str(e), self.digest, self.seed, time.perf_counter() - t0)
+            row = failure_row(item, e.code, str(e), self.digest, self.seed, time.perf_counter() - t0)
+            return row, {"strokes_uv": strokes, "failure": f"{e.code}: {e}"}
         except Exception as e:  # a bug: recorded, the job goes on
             msg = f"{type(e).__name__}: {e} ({traceback.format_exc(limit=-1).strip().splitlines()[0]})"
-            return failure_row(item, "error", msg, self.digest, self.seed, time.perf_counter() - t0)
-        pts_rel, mesh_rel = catalogue_io.points_relpath(aid), catalogue_io.mesh_relpath(aid)
-        catalogue_io.save_points(self.out / pts_rel, ex.points_cam, ex.normals_cam, source=ex.points_source)
-        catalogue_io.save_mesh(self.out / mesh_rel, ex.mesh_vertices, ex.mesh_faces)
-        p = ex.properties
-        mm = MM_PER_M
-        row = {
-            S.ANNOTATION_ID: aid,
-            S.SCENE_ID: key.scene_id,
-            S.IM_ID: key.im_id,
+            return failure_row(item, "error", msg, self.digest, self.seed, time.perf_counter() - t0), {}
+        return None, {"strokes_uv": strokes, "extraction": ex, "views": n_views}
+
+    def _ok_row(self, item: dict, shown: dict, pts_rel: str, mesh_rel: str, t0: float) -> dict:
+        """The catalogue row of an extracted annotation (lengths mm, mass kg)."""
+        ex, strokes, p, mm = shown["extraction"], shown["strokes_uv"], shown["extraction"].properties, MM_PER_M
+        return {
+            S.ANNOTATION_ID: item["annotation_id"],
+            S.SCENE_ID: item["scene_id"],
+            S.IM_ID: item["im_id"],
             S.OBJ_ID: item.get("obj_id"),
             S.STATUS: S.STATUS_OK,
             S.FAILURE: None,
@@ -180,19 +202,21 @@ class CatalogueWorker:
             ],
             S.N_PLANES_REJECTED: sum(k == "symmetry" for k, _ in strokes) - len(ex.planes),
             S.SUPPORT_PLANE: ex.support_plane[0].tolist() + [ex.support_plane[1] * mm],
-            S.VIEWS: n_views,
+            S.VIEWS: shown["views"],
             S.WARNINGS: list(ex.warnings),
             S.WALL_TIME_S: time.perf_counter() - t0,
             S.CONFIG_DIGEST: self.digest,
             S.SEED: self.seed,
         }
-        if self.keep:
-            self._kept[aid] = {"strokes_uv": strokes, "extraction": ex}
-        return row
 
-    def record(self, scene_id: int, im_id: int, *rows: dict) -> str | None:
+    def record(self, scene_id: int, im_id: int, *rows: dict, items: list[dict] | None = None) -> str | None:
         """Write the image's Rerun recording from what :meth:`process` kept (``rows``: the image's
-        catalogue rows); returns its path, or None when the image cannot be read."""
+        catalogue rows); returns its path, or None when the image cannot be read.
+
+        ``items``: the rows' work items. An annotation this worker did not process (its actor died,
+        it went to another) is extracted again from its item to be shown, writing nothing; it is
+        shown only when that gives its row's outcome again.
+        """
         from plausible.jobs.catalogue import recording as catalogue_recording
 
         key = ImageKey(scene_id, im_id)
@@ -200,7 +224,19 @@ class CatalogueWorker:
             im, cloud = self._load(key)
         except (DatasetError, ValueError):
             return None
-        kept = {r[S.ANNOTATION_ID]: self._kept.pop(r[S.ANNOTATION_ID], {}) for r in rows}
+        kept = {r[S.ANNOTATION_ID]: self._kept.pop(r[S.ANNOTATION_ID], None) for r in rows}
+        by_id = {it["annotation_id"]: it for it in items or []}
+        for r in rows:
+            aid = r[S.ANNOTATION_ID]
+            if kept[aid] is None:
+                kept[aid] = self._shown_again(by_id[aid], r) if aid in by_id else {}
         path = catalogue_io.recording_path(self.out_dir, scene_id, im_id)
         catalogue_recording.write_image_recording(path, key, im, cloud, rows, kept)
         return str(path)
+
+    def _shown_again(self, item: dict, row: dict) -> dict:
+        """What the recording shows of an annotation processed elsewhere: extracted again ({} when
+        the outcome is not the row's: the row failed for a reason the strokes do not give)."""
+        failed, shown = self._extract(item, time.perf_counter())
+        same = row[S.STATUS] == S.STATUS_OK if failed is None else row[S.FAILURE] == failed[S.FAILURE]
+        return {k: v for k, v in shown.items() if k != "views"} if same else {}
