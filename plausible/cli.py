@@ -11,7 +11,8 @@
     plausible generate strokes --out DIR
     plausible generate meshes --out DIR
 
-``plausible COMMAND --help`` lists a command's options; ``python -m plausible`` is the same.
+``plausible COMMAND --help`` lists a command's options; ``python -m plausible`` is the same. Every
+command shares ``-q/-v`` and one set of exit statuses (:mod:`plausible.jobs.common.cli`).
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ from __future__ import annotations
 import importlib
 import os
 import sys
+
+from plausible.jobs.common.cli import EXIT_CODES, EXIT_OK, EXIT_USAGE
 
 # command -> (module with main(argv, prog), one-line description)
 COMMANDS = {
@@ -61,6 +64,7 @@ def usage() -> str:
         "commands:",
     ]
     lines += [f"  {c:<{width}}  {d}" for c, (_, d) in COMMANDS.items()]
+    lines += ["", "exit status: " + ", ".join(f"{code} {what}" for code, what in EXIT_CODES.items())]
     return "\n".join(lines)
 
 
@@ -72,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
         flags.append(argv.pop(0))
     if not argv or argv[0] in ("-h", "--help", "help"):
         print(usage())
-        return 0
+        return EXIT_OK
     if any(a in ("-v", "--verbose") for a in argv + flags):
         # before the job's modules load: pybullet prints its banner when first imported
         os.environ["PLAUSIBLE_VERBOSE"] = "1"
@@ -80,9 +84,9 @@ def main(argv: list[str] | None = None) -> int:
         name = " ".join(argv[:words])
         if len(argv) >= words and name in COMMANDS:
             module = importlib.import_module(COMMANDS[name][0])
-            return int(module.main(argv[words:] + flags, prog=f"plausible {name}") or 0)
+            return int(module.main(argv[words:] + flags, prog=f"plausible {name}") or EXIT_OK)
     print(f"plausible: unknown command {' '.join(argv[:2])!r}\n\n{usage()}", file=sys.stderr)
-    return 2
+    return EXIT_USAGE
 
 
 if __name__ == "__main__":

@@ -29,27 +29,17 @@ from plausible.datasets import atomic, catalogue_io, strokes_io
 from plausible.datasets.bop_io import DatasetError
 from plausible.datasets.stroke_dataset import StrokeDataset
 from plausible.jobs.catalogue.worker import failure_row
+from plausible.jobs.common import cli
+from plausible.jobs.common.cli import EXIT_ALL_FAILED, EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, exit_code  # noqa: F401 (job.EXIT_*)
 from plausible.jobs.common.config_file import apply_config_file
-from plausible.jobs.common.console import add_verbosity, configure
 from plausible.jobs.common.session import package_versions, start_ray
 from plausible.pipeline.catalogue.config import CatalogueConfig, ClosureConfig, SupportConfig
 from plausible.pipeline.config_overrides import ConfigError
 from plausible.schemas import catalogue as S
 
 SAVE_EVERY_S = 10.0  # catalogue.parquet is rewritten at most this often while results come in
-EXIT_OK = 0  # every annotation extracted (or already done)
-EXIT_USAGE = 2  # bad arguments, dataset or configuration: nothing was extracted
-EXIT_SOME_FAILED = 3  # some annotations failed (their rows give the code and reason); the others are written
-EXIT_ALL_FAILED = 4  # every annotation failed
 
 log = logging.getLogger(__name__)
-
-
-def exit_code(counts: dict) -> int:
-    """The job's exit status from its catalogue counts (``ok``, ``failed``)."""
-    if not counts["failed"]:
-        return EXIT_OK
-    return EXIT_SOME_FAILED if counts["ok"] else EXIT_ALL_FAILED
 
 
 def paper_config() -> CatalogueConfig:
@@ -266,20 +256,16 @@ def run(
     return summary
 
 
-def main(argv: list[str] | None = None, prog: str = "plausible catalogue") -> int:
-    """Command line of the job."""
-    ap = argparse.ArgumentParser(
-        prog=prog, description=__doc__.split("\n\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
-    )
+def build_parser(prog: str = "plausible catalogue") -> argparse.ArgumentParser:
+    """The job's options (``--help``)."""
+    ap = cli.job_parser(prog, __doc__)
     ap.add_argument("--dataset", required=True, help="BOP-format dataset directory with strokes/ (FORMATS.md)")
     ap.add_argument("--out", required=True, help="output directory (the catalogue goes to OUT/catalogue/)")
-    ap.add_argument("--split", default="test", help="the dataset's split folder")
+    cli.add_split(ap)
     ap.add_argument("--workers", type=int, default=2, help="Ray actors")
-    ap.add_argument("--seed", type=int, default=0, help="the run's seed (per-annotation streams derive from it)")
-    ap.add_argument(
-        "--config",
-        default=None,
-        help='JSON file of CatalogueConfig overrides, nested as in run.json\'s "config" (unknown fields are errors)',
+    cli.add_seed(ap, "the run's seed (per-annotation streams derive from it)")
+    cli.add_config(
+        ap, 'JSON file of CatalogueConfig overrides, nested as in run.json\'s "config" (unknown fields are errors)'
     )
     ap.add_argument(
         "--paper",
@@ -296,38 +282,48 @@ def main(argv: list[str] | None = None, prog: str = "plausible catalogue") -> in
     )
     ap.add_argument("--no-recordings", action="store_true", help="no Rerun recordings")
     ap.add_argument("--limit", type=int, default=None, help="only the first N annotations")
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
-    add_verbosity(ap)
-    args = ap.parse_args(argv)
-    show_progress = configure(args)
-    config = paper_config() if args.paper else CatalogueConfig()
-    try:
-        config = apply_config_file(config, args.config)
-        if args.views is not None:
-            if args.views < 1:
-                raise ConfigError(f"--views must be at least 1, not {args.views}")
-            config = dataclasses.replace(config, fusion=dataclasses.replace(config.fusion, views=args.views))
-        summary = run(
-            args.dataset,
-            args.out,
-            config,
-            split=args.split,
-            workers=args.workers,
-            seed=args.seed,
-            recordings=not args.no_recordings,
-            limit=args.limit,
-            progress=show_progress and not args.no_progress,
-        )
-    except (ConfigError, DatasetError) as e:
-        log.error("error: %s", e)
-        return EXIT_USAGE
+    cli.add_no_progress(ap)
+    return ap
+
+
+def config_from_args(args: argparse.Namespace) -> CatalogueConfig:
+    """The run's configuration: the defaults (or the paper's with ``--paper``), then ``--config``,
+    then ``--views``; ConfigError when one is wrong."""
+    config = apply_config_file(paper_config() if args.paper else CatalogueConfig(), args.config)
+    if args.views is None:
+        return config
+    if args.views < 1:
+        raise ConfigError(f"--views must be at least 1, not {args.views}")
+    return dataclasses.replace(config, fusion=dataclasses.replace(config.fusion, views=args.views))
+
+
+def run_from_args(args: argparse.Namespace, progress: bool) -> int:
+    """The job for parsed ``args``: configuration, run, the closing line; the exit status."""
+    summary = run(
+        args.dataset,
+        args.out,
+        config_from_args(args),
+        split=args.split,
+        workers=args.workers,
+        seed=args.seed,
+        recordings=not args.no_recordings,
+        limit=args.limit,
+        progress=progress,
+    )
     c = summary["counts"]
     log.info(
         f"catalogue: {c['annotations']} annotations, {c['ok']} ok, {c['failed']} failed {c['failed_by_code']}, "
         f"{c['processed']} processed, {c['skipped']} skipped, {summary['timings']['wall_s']:.1f} s "
         f"-> {catalogue_io.catalogue_dir(args.out)}"
     )
-    return exit_code(c)
+    # ok and failed count every annotation, the skipped ones (done by an earlier run) included
+    return exit_code({"ok": c["ok"], "failed": c["failed"]})
+
+
+def main(argv: list[str] | None = None, prog: str = "plausible catalogue") -> int:
+    """Command line of the job (:mod:`plausible.jobs.common.cli`): exit 0, 2 (bad arguments,
+    dataset or configuration), 3 (some annotations failed), 4 (all failed), 130 (Ctrl-C)."""
+    return cli.run_main(build_parser(prog), argv, run_from_args)
 
 
 if __name__ == "__main__":

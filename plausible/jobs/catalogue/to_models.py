@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 from pathlib import Path
 
@@ -25,8 +26,10 @@ import numpy as np
 from plausible.datasets import catalogue_io, models_io
 from plausible.datasets.bop_io import MM_PER_M, DatasetError
 from plausible.datasets.dataset import DEFAULT_DENSITY_KG_M3, DEFAULT_FRICTION
-from plausible.jobs.common import model_geometry
+from plausible.jobs.common import cli, model_geometry
 from plausible.schemas import catalogue as S
+
+log = logging.getLogger(__name__)
 
 
 def catalogue_file(catalogue_out: str | Path) -> Path:
@@ -112,32 +115,35 @@ def convert(
     return entries
 
 
-def main(argv: list[str] | None = None, prog: str = "plausible catalogue-to-models") -> int:
-    """Command line."""
-    ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
+def build_parser(prog: str = "plausible catalogue-to-models") -> argparse.ArgumentParser:
+    """The conversion's options (``--help``); ``-q``: no summary lines."""
+    ap = cli.job_parser(prog, __doc__, show_defaults=False)
     ap.add_argument("catalogue_out", help="the catalogue job's OUT (holding catalogue/catalogue.parquet)")
     ap.add_argument("models_out", help="the models folder to write (obj_XXXXXX.ply, models_info.json, ...)")
     ap.add_argument("--mapping", default=None, help='JSON {"<annotation_id>": obj_id}: which annotations, as what')
     ap.add_argument("--density", type=float, default=None, help="kg/m^3 (default: the catalogue's, else 500)")
-    ap.add_argument("-q", "--quiet", action="store_true", help="no summary lines")
-    ap.add_argument("-v", "--verbose", action="store_true", help="(accepted for symmetry with the other commands)")
-    a = ap.parse_args(argv)
-    try:
-        entries = convert(a.catalogue_out, a.models_out, a.mapping, a.density)
-    except DatasetError as e:
-        print(f"{prog}: {e}", file=sys.stderr)
-        return 2
-    if not a.quiet:
-        for e in entries:
-            size = np.ptp(e.vertices_m, axis=0) * MM_PER_M
-            print(
-                f"obj {e.obj_id:3d} <- {e.source['annotation_id']}: {size.round(1).tolist()} mm, "
-                f"{e.mass_kg * 1000:.0f} g, {len(e.symmetries_discrete)} discrete, "
-                f"{len(e.symmetries_continuous)} continuous symmetries",
-                file=sys.stderr,
-            )
-        print(f"wrote {len(entries)} models to {a.models_out}")
-    return 0
+    return ap
+
+
+def run_from_args(args: argparse.Namespace, progress: bool) -> int:
+    """Convert, then (unless ``-q``) one line per model written and where they went."""
+    entries = convert(args.catalogue_out, args.models_out, args.mapping, args.density)
+    for e in entries:
+        size = np.ptp(e.vertices_m, axis=0) * MM_PER_M
+        log.info(
+            f"obj {e.obj_id:3d} <- {e.source['annotation_id']}: {size.round(1).tolist()} mm, "
+            f"{e.mass_kg * 1000:.0f} g, {len(e.symmetries_discrete)} discrete, "
+            f"{len(e.symmetries_continuous)} continuous symmetries"
+        )
+    if not args.quiet:
+        print(f"wrote {len(entries)} models to {args.models_out}")
+    return cli.EXIT_OK
+
+
+def main(argv: list[str] | None = None, prog: str = "plausible catalogue-to-models") -> int:
+    """Command line (:mod:`plausible.jobs.common.cli`): exit 0, or 2 (``<prog>: <why>``) when the
+    catalogue has nothing to convert or cannot be read."""
+    return cli.run_main(build_parser(prog), argv, run_from_args, error_prefix=f"{prog}: ")
 
 
 if __name__ == "__main__":

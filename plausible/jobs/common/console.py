@@ -3,6 +3,8 @@
 Messages go through :mod:`logging` (logger ``plausible``) to standard error: warnings and
 errors always, progress and summaries unless ``--quiet``, debugging detail with
 ``--verbose``, which also lets pybullet's build banner and Ray's start-up messages through.
+Every job's parser gets the two options and :func:`configure` runs once per command, both through
+:mod:`plausible.jobs.common.cli`.
 """
 
 from __future__ import annotations

@@ -24,12 +24,11 @@ from pathlib import Path
 import numpy as np
 
 from plausible.datasets import atomic, output_store, results_io
-from plausible.datasets.bop_io import DatasetError
 from plausible.datasets.dataset import Dataset
 from plausible.datasets.models_io import with_models
-from plausible.jobs.common import session
+from plausible.jobs.common import cli, session
+from plausible.jobs.common.cli import EXIT_ALL_FAILED, EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, exit_code  # noqa: F401 (job.EXIT_*)
 from plausible.jobs.common.config_file import apply_config_file
-from plausible.jobs.common.console import add_verbosity, configure
 from plausible.jobs.common.session import package_versions, start_ray
 from plausible.jobs.estimate import recording
 from plausible.jobs.estimate import steps as estimation
@@ -46,19 +45,6 @@ log = logging.getLogger(__name__)
 
 MCPF_STEPS = 2  # PI-MCPF: MH moves per particle per iteration
 MCMC_CHAINS = 4  # PI-MCMC: independent chains
-
-
-EXIT_OK = 0  # every image estimated (or already done)
-EXIT_USAGE = 2  # bad arguments, dataset or configuration: nothing was estimated
-EXIT_SOME_FAILED = 3  # some images failed (their error rows say why); the others are written
-EXIT_ALL_FAILED = 4  # every image to do failed
-
-
-def exit_code(counts: dict) -> int:
-    """The job's exit status from its ``ok`` / ``error`` / ``skipped`` counts."""
-    if not counts["error"]:
-        return EXIT_OK
-    return EXIT_SOME_FAILED if counts["ok"] or counts["skipped"] else EXIT_ALL_FAILED
 
 
 def build_config(
@@ -441,19 +427,17 @@ def _summary(dataset, config, n_workers, serial, totals, t_run, t_compute, csv_r
     }
 
 
-def main(argv: list[str] | None = None, prog: str = "plausible estimate") -> int:
-    """Command line of the job."""
-    ap = argparse.ArgumentParser(
-        prog=prog, description=__doc__.split("\n\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
-    )
+def build_parser(prog: str = "plausible estimate") -> argparse.ArgumentParser:
+    """The job's options (``--help``)."""
+    ap = cli.job_parser(prog, __doc__)
     ap.add_argument("--dataset", required=True, help="BOP-format dataset directory (FORMATS.md)")
     ap.add_argument("--out", required=True, help="output directory")
-    ap.add_argument("--split", default="test", help="the dataset's split folder")
+    cli.add_split(ap)
     ap.add_argument("--models", default=None, help="a models folder used instead of the dataset's (a catalogue's)")
     ap.add_argument(
         "--method", default="pipf", choices=sorted(METHODS), help="; ".join(f"{k}: {v}" for k, v in METHODS.items())
     )
-    ap.add_argument("--seed", type=int, default=0, help="the run's seed (per-image streams derive from it)")
+    cli.add_seed(ap, "the run's seed (per-image streams derive from it)")
     ap.add_argument("--workers", type=int, default=None, help="Ray actors (default: the CPUs Ray sees)")
     ap.add_argument("--in-flight", type=int, default=None, help="images under way at once (default: 2 x workers)")
     ap.add_argument(
@@ -462,10 +446,9 @@ def main(argv: list[str] | None = None, prog: str = "plausible estimate") -> int
     ap.add_argument(
         "--iterations", type=int, default=None, help=f"max iterations (default {FilterConfig.max_iterations})"
     )
-    ap.add_argument(
-        "--config",
-        default=None,
-        help="JSON file of overrides of the filter, physics and likelihood configuration, nested as in "
+    cli.add_config(
+        ap,
+        "JSON file of overrides of the filter, physics and likelihood configuration, nested as in "
         'run.json\'s "config" (unknown fields are errors); --method, --seed, --particles and '
         "--iterations apply after it",
     )
@@ -487,33 +470,37 @@ def main(argv: list[str] | None = None, prog: str = "plausible estimate") -> int
         "--flush-images", type=int, default=FLUSH_IMAGES, help="commit the estimates every this many images ..."
     )
     ap.add_argument("--flush-seconds", type=float, default=FLUSH_S, help="... or every this many seconds")
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
-    add_verbosity(ap)
-    args = ap.parse_args(argv)
-    show_progress = configure(args)
-    try:
-        base = apply_config_file(EstimatorConfig(), args.config)
-        config = build_config(args.method, args.seed, args.particles, args.iterations, base)
-        ray_address = None if args.serial else session.resolve_address(args.ray_address)
-        summary = run(
-            args.dataset,
-            args.out,
-            config,
-            split=args.split,
-            workers=args.workers,
-            in_flight=args.in_flight,
-            serial=args.serial,
-            ray_address=ray_address,
-            limit=args.limit,
-            progress=show_progress and not args.no_progress,
-            recordings=args.recordings,
-            flush_images=args.flush_images,
-            flush_s=args.flush_seconds,
-            models_dir=args.models,
-        )
-    except (DatasetError, ConfigError, output_store.OutputError) as e:
-        log.error("error: %s", e)
-        return EXIT_USAGE
+    cli.add_no_progress(ap)
+    return ap
+
+
+def run_from_args(args: argparse.Namespace, progress: bool) -> int:
+    """The job for parsed ``args``: configuration, run, the closing line; the exit status."""
+    base = apply_config_file(EstimatorConfig(), args.config)
+    config = build_config(args.method, args.seed, args.particles, args.iterations, base)
+    ray_address = None if args.serial else session.resolve_address(args.ray_address)
+    summary = run(
+        args.dataset,
+        args.out,
+        config,
+        split=args.split,
+        workers=args.workers,
+        in_flight=args.in_flight,
+        serial=args.serial,
+        ray_address=ray_address,
+        limit=args.limit,
+        progress=progress,
+        recordings=args.recordings,
+        flush_images=args.flush_images,
+        flush_s=args.flush_seconds,
+        models_dir=args.models,
+    )
+    log.info(done_line(summary, args.out))
+    return exit_code(summary["counts"])
+
+
+def done_line(summary: dict, out_dir: str) -> str:
+    """The closing line: counts, wall time and, when images were estimated, the rates."""
     c, t = summary["counts"], summary["timings"]
     rates = ""
     if t["images_per_s"]:
@@ -521,11 +508,16 @@ def main(argv: list[str] | None = None, prog: str = "plausible estimate") -> int
             f": {1 / t['images_per_s']:.1f} s/image throughput, {t['image_wall_s_mean']:.1f} s latency, "
             f"{t['image_work_s_mean']:.1f} s of work per image"
         )
-    log.info(
+    return (
         f"done: {c['ok']} ok, {c['error']} failed, {c['skipped']} skipped (already done) in {t['wall_s']:.1f} s"
-        f"{rates}; outputs in {args.out}"
+        f"{rates}; outputs in {out_dir}"
     )
-    return exit_code(c)
+
+
+def main(argv: list[str] | None = None, prog: str = "plausible estimate") -> int:
+    """Command line of the job (:mod:`plausible.jobs.common.cli`): exit 0, 2 (bad arguments,
+    dataset, configuration or OUT), 3 (some images failed), 4 (all failed), 130 (Ctrl-C)."""
+    return cli.run_main(build_parser(prog), argv, run_from_args, errors=(output_store.OutputError,))
 
 
 if __name__ == "__main__":

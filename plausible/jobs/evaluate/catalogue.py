@@ -28,6 +28,7 @@ import numpy as np
 from plausible.datasets import atomic, bop_io, catalogue_io
 from plausible.datasets.bop_io import MM_PER_M, DatasetError
 from plausible.datasets.stroke_dataset import StrokeDataset
+from plausible.jobs.common import cli
 from plausible.pipeline.catalogue.extraction import SOURCE_NAMES, SOURCE_OBSERVED, SOURCE_REFLECTED
 from plausible.pipeline.catalogue.free_space import on_observed_surface
 from plausible.pipeline.evaluation import shape_similarity
@@ -323,25 +324,29 @@ def run(
     return summary
 
 
-def main(argv: list[str] | None = None, prog: str = "plausible evaluate-catalogue") -> int:
-    """Command line of the evaluation."""
-    ap = argparse.ArgumentParser(
-        prog=prog, description=__doc__.split("\n\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
-    )
+def build_parser(prog: str = "plausible evaluate-catalogue") -> argparse.ArgumentParser:
+    """The evaluation's options (``--help``)."""
+    ap = cli.job_parser(prog, __doc__)
     ap.add_argument("--dataset", required=True, help="the dataset the catalogue was built from (with ground truth)")
     ap.add_argument("--out", required=True, help="the catalogue job's output directory")
-    ap.add_argument("--split", default="test", help="the dataset's split folder")
+    cli.add_split(ap)
     ap.add_argument("--tau-mm", type=float, default=5.0, help="F-score threshold (mm)")
     ap.add_argument("--samples", type=int, default=30000, help="samples of each true surface")
-    ap.add_argument("--seed", type=int, default=0, help="the seed of random draws (per-scene streams derive from it)")
-    args = ap.parse_args(argv)
-    try:
-        summary = run(args.dataset, args.out, args.split, args.tau_mm, args.samples, args.seed)
-    except DatasetError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    cli.add_seed(ap, "the seed of random draws (per-scene streams derive from it)")
+    return ap
+
+
+def run_from_args(args: argparse.Namespace, progress: bool) -> int:
+    """Score the catalogue, write ``eval.json`` and ``eval.md``, print the Markdown."""
+    summary = run(args.dataset, args.out, args.split, args.tau_mm, args.samples, args.seed)
     print(markdown(summary), end="")
-    return 0
+    return cli.EXIT_OK
+
+
+def main(argv: list[str] | None = None, prog: str = "plausible evaluate-catalogue") -> int:
+    """Command line of the evaluation (:mod:`plausible.jobs.common.cli`): exit 0, or 2 when the
+    dataset or the catalogue is bad."""
+    return cli.run_main(build_parser(prog), argv, run_from_args)
 
 
 if __name__ == "__main__":

@@ -28,6 +28,7 @@ import numpy as np
 
 from plausible.datasets import atomic, models_io, results_io
 from plausible.datasets.dataset import Dataset
+from plausible.jobs.common import cli
 from plausible.jobs.evaluate import poses as evaluate_poses
 from plausible.pipeline.geometry.transforms import make_transform
 from plausible.schemas import estimates as S
@@ -145,22 +146,26 @@ def gap_table(catalogue: dict, aligned: dict, true: dict) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None, prog: str = "python -m plausible.jobs.evaluate.model_gap") -> int:
-    """Command line."""
-    ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
+def build_parser(prog: str = "python -m plausible.jobs.evaluate.model_gap") -> argparse.ArgumentParser:
+    """The comparison's options (``--help``)."""
+    ap = cli.job_parser(prog, __doc__, show_defaults=False)
     ap.add_argument("out", help="make run-pipeline's OUT")
     ap.add_argument("--dataset", required=True, help="the clutter dataset (its models are the true ones)")
     ap.add_argument("--method", default="pipf", help="the method evaluated")
-    ap.add_argument("--split", default="test", help="the dataset's split folder")
-    a = ap.parse_args(argv)
-    out = Path(a.out)
-    cat = _load(out / "eval" / f"{a.method}.json")
-    true = _load(out / "true_models" / "eval" / f"{a.method}.json")
-    aligned, residual = evaluate_aligned(out, a.dataset, a.method, a.split)
-    names = {i: m.name for i, m in models_io.load_models(Path(a.dataset) / "models").items()}
+    cli.add_split(ap)
+    return ap
+
+
+def run_from_args(args: argparse.Namespace, progress: bool) -> int:
+    """Evaluate the aligned estimates, write ``OUT/pipeline.md`` and print it."""
+    out = Path(args.out)
+    cat = _load(out / "eval" / f"{args.method}.json")
+    true = _load(out / "true_models" / "eval" / f"{args.method}.json")
+    aligned, residual = evaluate_aligned(out, args.dataset, args.method, args.split)
+    names = {i: m.name for i, m in models_io.load_models(Path(args.dataset) / "models").items()}
     fits = ", ".join(f"{names.get(i, i)} {r:.1f}" for i, r in sorted(residual.items()))
     text = (
-        f"# Catalogue meshes against true meshes ({a.method}, {true.get('dataset', '?')})\n\n"
+        f"# Catalogue meshes against true meshes ({args.method}, {true.get('dataset', '?')})\n\n"
         "Errors against the true meshes and their symmetries. cat: the catalogue run as estimated (its "
         "models' frames); aligned: the same estimates moved onto the true models by registering each true "
         "mesh onto its catalogue mesh; true: estimated with the true meshes; gap: aligned - true.\n\n"
@@ -169,7 +174,13 @@ def main(argv: list[str] | None = None, prog: str = "python -m plausible.jobs.ev
     )
     atomic.write_text(out / "pipeline.md", text)
     print(text)
-    return 0
+    return cli.EXIT_OK
+
+
+def main(argv: list[str] | None = None, prog: str = "python -m plausible.jobs.evaluate.model_gap") -> int:
+    """Command line (:mod:`plausible.jobs.common.cli`): exit 0, 2 when the dataset is bad, 1 with
+    a message when an evaluation to compare is missing."""
+    return cli.run_main(build_parser(prog), argv, run_from_args)
 
 
 if __name__ == "__main__":

@@ -33,6 +33,7 @@ import numpy as np
 
 from plausible.datasets import atomic, bop_io
 from plausible.datasets.bop_io import CameraRecord, GtInstance
+from plausible.jobs.common import cli
 from plausible.pipeline import seeding
 from plausible.pipeline.geometry import camera, symmetry
 from plausible.pipeline.geometry.transforms import (
@@ -701,11 +702,9 @@ def strip_extrinsics(src: str | Path, dst: str | Path) -> Path:
     return dst
 
 
-def main(argv: list[str] | None = None, prog: str = "plausible generate cuboids") -> int:
-    """Command line: ``plausible generate cuboids --out DIR [--profile realistic|tabletop] ...``."""
-    ap = argparse.ArgumentParser(
-        prog=prog, description=__doc__.split("\n\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
-    )
+def build_parser(prog: str = "plausible generate cuboids") -> argparse.ArgumentParser:
+    """The generator's options (``--help``)."""
+    ap = cli.job_parser(prog, __doc__)
     ap.add_argument("--out", required=True, help="dataset directory to write (replaced if present)")
     ap.add_argument(
         "--scenes-per-category", type=int, default=GeneratorConfig.scenes_per_category, help="scenes of each category"
@@ -713,7 +712,7 @@ def main(argv: list[str] | None = None, prog: str = "plausible generate cuboids"
     ap.add_argument(
         "--categories", default=",".join(CATEGORIES), help="comma-separated subset of " + ",".join(CATEGORIES)
     )
-    ap.add_argument("--seed", type=int, default=0, help="the seed of random draws (per-scene streams derive from it)")
+    cli.add_seed(ap, "the seed of random draws (per-scene streams derive from it)")
     ap.add_argument(
         "--profile",
         choices=PROFILES,
@@ -729,14 +728,16 @@ def main(argv: list[str] | None = None, prog: str = "plausible generate cuboids"
         action="store_true",
         help="turn each model's frame arbitrarily against its box's axes (meshes in models/ rotated)",
     )
-    args = ap.parse_args(argv)
+    return ap
+
+
+def config_from_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> GeneratorConfig:
+    """The generator's configuration from parsed ``args`` (``ap.error`` on unknown categories)."""
     cats = tuple(c.strip() for c in args.categories.split(",") if c.strip())
     bad = [c for c in cats if c not in CATEGORIES]
     if bad:
         ap.error(f"unknown categories {bad}; choose from {list(CATEGORIES)}")
-    if args.seed in MEASUREMENT_SEEDS:
-        print(f"note: seed {args.seed} is a measurement seed (1000-1999): do not tune on it", file=sys.stderr)
-    config = GeneratorConfig(
+    return GeneratorConfig(
         scenes_per_category=args.scenes_per_category,
         categories=cats,
         seed=args.seed,
@@ -744,9 +745,22 @@ def main(argv: list[str] | None = None, prog: str = "plausible generate cuboids"
         extrinsics=not args.no_extrinsics,
         random_model_axes=args.random_model_axes,
     )
-    path = generate(args.out, config)
+
+
+def run_from_args(ap: argparse.ArgumentParser, args: argparse.Namespace, progress: bool) -> int:
+    """Generate the dataset the arguments describe and say where it is."""
+    config = config_from_args(ap, args)
+    if args.seed in MEASUREMENT_SEEDS:
+        print(f"note: seed {args.seed} is a measurement seed (1000-1999): do not tune on it", file=sys.stderr)
+    path = generate(args.out, config, progress=progress)
     print(f"wrote {path}")
-    return 0
+    return cli.EXIT_OK
+
+
+def main(argv: list[str] | None = None, prog: str = "plausible generate cuboids") -> int:
+    """Command line: ``plausible generate cuboids --out DIR [--profile realistic|tabletop] ...``."""
+    ap = build_parser(prog)
+    return cli.run_main(ap, argv, lambda args, progress: run_from_args(ap, args, progress))
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ import numpy as np
 
 from plausible.datasets import atomic, bop_io, models_io
 from plausible.datasets.bop_io import CameraRecord, GtInstance
-from plausible.jobs.common import model_geometry
+from plausible.jobs.common import cli, model_geometry
 from plausible.pipeline import seeding
 from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.transforms import (
@@ -337,12 +337,10 @@ def generate(out: str | Path, cfg: MeshGeneratorConfig = MeshGeneratorConfig(), 
     return out
 
 
-def main(argv: list[str] | None = None, prog: str = "plausible generate meshes") -> int:
-    """Command line: ``plausible generate meshes --out DIR [--scenes N] [--kinds a,b] [--seed S]``."""
+def build_parser(prog: str = "plausible generate meshes") -> argparse.ArgumentParser:
+    """The generator's options (``--help``)."""
     d = MeshGeneratorConfig()
-    ap = argparse.ArgumentParser(
-        prog=prog, description=__doc__.split("\n\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
-    )
+    ap = cli.job_parser(prog, __doc__)
     ap.add_argument("--out", required=True, help="dataset directory to write (replaced if present)")
     ap.add_argument("--scenes", type=int, default=d.scenes, help="scenes (one image each)")
     ap.add_argument("--kinds", default=",".join(d.kinds), help="comma-separated subset of " + ",".join(ALL_KINDS))
@@ -351,32 +349,46 @@ def main(argv: list[str] | None = None, prog: str = "plausible generate meshes")
     )
     ap.add_argument("--width", type=int, default=d.width, help="image width (px)")
     ap.add_argument("--height", type=int, default=d.height, help="image height (px)")
-    ap.add_argument("--seed", type=int, default=0, help="the seed of random draws (per-scene streams derive from it)")
+    cli.add_seed(ap, "the seed of random draws (per-scene streams derive from it)")
     ap.add_argument("--no-extrinsics", action="store_true", help="write no cam_R_w2c/cam_t_w2c")
-    ap.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
-    ap.add_argument("-v", "--verbose", action="store_true", help="(accepted for symmetry with the other commands)")
-    a = ap.parse_args(argv)
-    kinds = tuple(k.strip() for k in a.kinds.split(",") if k.strip())
+    return ap
+
+
+def config_from_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> MeshGeneratorConfig:
+    """The generator's configuration from parsed ``args`` (``ap.error`` on unknown kinds or a
+    malformed ``--objects``)."""
+    kinds = tuple(k.strip() for k in args.kinds.split(",") if k.strip())
     bad = [k for k in kinds if k not in ALL_KINDS]
     if bad or not kinds:
         ap.error(f"unknown kinds {bad}; choose from {list(ALL_KINDS)}")
     try:
-        lo, hi = (int(x) for x in a.objects.split("-"))
+        lo, hi = (int(x) for x in args.objects.split("-"))
     except ValueError:
         ap.error("--objects must look like 2-6")
     if not 1 <= lo <= hi:
         ap.error("--objects needs 1 <= lo <= hi")
-    cfg = MeshGeneratorConfig(
-        scenes=a.scenes,
+    return MeshGeneratorConfig(
+        scenes=args.scenes,
         kinds=kinds,
-        seed=a.seed,
-        width=a.width,
-        height=a.height,
+        seed=args.seed,
+        width=args.width,
+        height=args.height,
         layout=mesh_scenes.MeshSceneConfig(objects=(lo, hi)),
-        extrinsics=not a.no_extrinsics,
+        extrinsics=not args.no_extrinsics,
     )
-    print(f"wrote {generate(a.out, cfg, progress=not a.quiet)}")
-    return 0
+
+
+def run_from_args(ap: argparse.ArgumentParser, args: argparse.Namespace, progress: bool) -> int:
+    """Generate the dataset the arguments describe and say where it is."""
+    print(f"wrote {generate(args.out, config_from_args(ap, args), progress=progress)}")
+    return cli.EXIT_OK
+
+
+def main(argv: list[str] | None = None, prog: str = "plausible generate meshes") -> int:
+    """Command line: ``plausible generate meshes --out DIR [--scenes N] [--kinds a,b] [--seed S]``
+    (``-q``: no progress lines)."""
+    ap = build_parser(prog)
+    return cli.run_main(ap, argv, lambda args, progress: run_from_args(ap, args, progress))
 
 
 if __name__ == "__main__":

@@ -34,6 +34,7 @@ import numpy as np
 
 from plausible.datasets import atomic, bop_io, strokes_io
 from plausible.datasets.bop_io import CameraRecord, GtInstance
+from plausible.jobs.common import cli
 from plausible.jobs.generate import shapes as synth_shapes
 from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.mesh import is_watertight
@@ -491,11 +492,9 @@ def _range(text: str, name: str, ap) -> tuple[int, int]:
     return lo, hi
 
 
-def main(argv: list[str] | None = None, prog: str = "plausible generate strokes") -> int:
-    """Command line: ``plausible generate strokes --out DIR [--profile realistic] [--annotations N] ...``."""
-    ap = argparse.ArgumentParser(
-        prog=prog, description=__doc__.split("\n\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
-    )
+def build_parser(prog: str = "plausible generate strokes") -> argparse.ArgumentParser:
+    """The generator's options (``--help``)."""
+    ap = cli.job_parser(prog, __doc__)
     ap.add_argument("--out", required=True, help="dataset directory to write (replaced if present)")
     ap.add_argument(
         "--profile",
@@ -513,9 +512,13 @@ def main(argv: list[str] | None = None, prog: str = "plausible generate strokes"
     )
     ap.add_argument("--width", type=int, default=640, help="image width (px)")
     ap.add_argument("--height", type=int, default=480, help="image height (px)")
-    ap.add_argument("--seed", type=int, default=0, help="the seed of random draws (per-scene streams derive from it)")
-    ap.add_argument("--quiet", action="store_true", help="no progress lines")
-    args = ap.parse_args(argv)
+    cli.add_seed(ap, "the seed of random draws (per-scene streams derive from it)")
+    return ap
+
+
+def config_from_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> StrokeGeneratorConfig:
+    """The profile's configuration with the arguments' changes (``ap.error`` on unknown kinds,
+    kinds the profile cannot size, or a malformed range)."""
     d = PROFILES[args.profile]
     kinds = d.kinds if args.kinds is None else tuple(k.strip() for k in args.kinds.split(",") if k.strip())
     bad = [k for k in kinds if k not in ALL_KINDS]
@@ -539,9 +542,21 @@ def main(argv: list[str] | None = None, prog: str = "plausible generate strokes"
         cfg = replace(cfg, images_per_scene=args.images_per_scene, views_per_scene=None)
     if args.views_per_scene:
         cfg = replace(cfg, views_per_scene=_range(args.views_per_scene, "--views-per-scene", ap))
-    path = generate(args.out, cfg, progress=not args.quiet)
+    return cfg
+
+
+def run_from_args(ap: argparse.ArgumentParser, args: argparse.Namespace, progress: bool) -> int:
+    """Generate the dataset the arguments describe and say where it is."""
+    path = generate(args.out, config_from_args(ap, args), progress=progress)
     print(f"wrote {path}")
-    return 0
+    return cli.EXIT_OK
+
+
+def main(argv: list[str] | None = None, prog: str = "plausible generate strokes") -> int:
+    """Command line: ``plausible generate strokes --out DIR [--profile realistic] [--annotations N] ...``
+    (``-q``: no progress lines)."""
+    ap = build_parser(prog)
+    return cli.run_main(ap, argv, lambda args, progress: run_from_args(ap, args, progress))
 
 
 if __name__ == "__main__":

@@ -13,13 +13,11 @@ import socket
 import sys
 from pathlib import Path
 
-from plausible.datasets.bop_io import DatasetError
 from plausible.jobs.catalogue.annotate import store
 from plausible.jobs.catalogue.annotate.server import AnnotateConfig, create_app, new_token
-from plausible.jobs.common.console import add_verbosity, configure
+from plausible.jobs.common import cli
 
 DEFAULT_PORT = 8765
-EXIT_USAGE = 2
 
 log = logging.getLogger(__name__)
 
@@ -41,52 +39,58 @@ def page_url(host: str, port: int, token: str) -> str:
     return f"http://{shown}:{port}/?token={token}"
 
 
-def main(argv: list[str] | None = None, prog: str = "plausible annotate") -> int:
-    """Command line: serve until interrupted."""
-    import uvicorn
-
-    ap = argparse.ArgumentParser(
-        prog=prog, description=__doc__.split("\n\n")[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
-    )
+def build_parser(prog: str = "plausible annotate") -> argparse.ArgumentParser:
+    """The page's options (``--help``)."""
+    ap = cli.job_parser(prog, __doc__)
     ap.add_argument("--dataset", required=True, help="BOP-format dataset with rgb/ and depth/ (FORMATS.md)")
     ap.add_argument("--out", default=None, help="save strokes to OUT/strokes/ instead of DATASET/strokes/")
-    ap.add_argument("--split", default="test", help="the dataset's split folder")
+    cli.add_split(ap)
     ap.add_argument("--host", default="127.0.0.1", help="address to listen on (anything but localhost exposes it)")
     ap.add_argument("--port", type=int, default=DEFAULT_PORT, help="port (0: any free one)")
-    ap.add_argument("--seed", type=int, default=0, help="the catalogue run's seed that 'extract' reproduces")
-    add_verbosity(ap)
-    args = ap.parse_args(argv)
-    configure(args)
+    cli.add_seed(ap, "the catalogue run's seed that 'extract' reproduces")
+    return ap
+
+
+def run_from_args(args: argparse.Namespace, progress: bool) -> int:
+    """Make the session's application, listen, print where strokes go and the URL, serve."""
     dataset = Path(args.dataset)
     out = Path(args.out) if args.out else None
     root = store.choose_strokes_root(dataset, out, out is not None or store.is_writable_dir(dataset))
     if out is None and root != dataset:
         log.warning("warning: %s is read-only: strokes are saved to %s", dataset, root / "strokes")
     token = new_token()
-    cfg = AnnotateConfig(str(dataset), str(root), token, split=args.split, seed=args.seed)
-    try:
-        app = create_app(cfg)
-    except DatasetError as e:
-        log.error("error: %s", e)
-        return EXIT_USAGE
+    app = create_app(AnnotateConfig(str(dataset), str(root), token, split=args.split, seed=args.seed))
     try:
         sock = bind(args.host, args.port)
     except OSError as e:
         log.error("error: cannot listen on %s:%s (%s); try --port 0", args.host, args.port, e.strerror or e)
         app.state.preview.close()
-        return EXIT_USAGE
+        return cli.EXIT_USAGE
     port = sock.getsockname()[1]
     if args.host not in ("127.0.0.1", "localhost", "::1"):
         log.warning("warning: listening on %s: anyone who can reach it and has the token can edit strokes", args.host)
     print(f"annotate {dataset}: strokes saved to {root / 'strokes'}", flush=True)
     print(page_url(args.host, port, token), flush=True)
+    serve(app, sock)
+    return cli.EXIT_OK
+
+
+def serve(app, sock: socket.socket) -> None:
+    """Serve ``app`` on the listening ``sock`` until interrupted; then close the preview and the socket."""
+    import uvicorn
+
     server = uvicorn.Server(uvicorn.Config(app, log_level="warning", access_log=False))
     try:
         server.run(sockets=[sock])
     finally:
         app.state.preview.close()
         sock.close()
-    return 0
+
+
+def main(argv: list[str] | None = None, prog: str = "plausible annotate") -> int:
+    """Command line (:mod:`plausible.jobs.common.cli`): serve until interrupted; exit 0, or 2 when
+    the dataset is bad or the port cannot be had."""
+    return cli.run_main(build_parser(prog), argv, run_from_args)
 
 
 if __name__ == "__main__":
