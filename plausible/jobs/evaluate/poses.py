@@ -22,7 +22,7 @@ import numpy as np
 
 from plausible.datasets import atomic, models_io, results_io
 from plausible.datasets.dataset import Dataset, in_shape_frame
-from plausible.jobs.common import world_frame
+from plausible.jobs.common import cli, world_frame
 from plausible.pipeline.evaluation import pose_errors
 from plausible.pipeline.geometry.transforms import make_transform, matrix_to_pose7
 from plausible.pipeline.pose.config import PhysicsConfig
@@ -52,143 +52,206 @@ def load_image_with_frame(ds: Dataset, key: ImageKey, settings: tuple[int, bool]
 def evaluate(
     dataset_dir: str, out_dir: str, method: str = "pipf", split: str = "test", plausibility: bool = True
 ) -> dict:
-    """Evaluate ``OUT/bop/<method>_<dataset>-<split>.csv`` against the dataset's ground truth."""
+    """Evaluate ``OUT/bop/<method>_<dataset>-<split>.csv`` against the dataset's ground truth.
+
+    Returns the report also written to ``OUT/eval/<method>.json``: ``by_category``,
+    ``by_role`` and ``all`` summaries, and the ``instances`` and ``images`` they summarise.
+    Raises FileNotFoundError naming the CSV when there is none.
+    """
     ds = Dataset(dataset_dir, split)
-    info_path = ds.root / "dataset_info.json"
-    scenes = json.loads(info_path.read_text()).get("scenes", {}) if info_path.exists() else {}
     csv_path = results_io.bop_csv_path(out_dir, method, ds.name, split)
-    rows = results_io.load_bop_csv(csv_path)
+    by_image = rows_by_image(results_io.load_bop_csv(csv_path))
+    scenes = scene_info(ds)
     settings = run_settings(out_dir)
     estimates = results_io.estimates_by_image(out_dir)  # the committed estimates, read once
+    models = _Models(ds)
+    physics = _Plausibility() if plausibility else None
+    instances, images = [], []
+    try:
+        for (scene_id, im_id), est in sorted(by_image.items()):
+            rec = load_image_with_frame(ds, ImageKey(scene_id, im_id), settings)
+            meta = scenes.get(str(scene_id), {})
+            er = estimates.get((scene_id, im_id))
+            instances += instance_rows(ds, rec, meta, est, er, models)
+            image = image_row(rec.key, meta, est, er)
+            if physics is not None:
+                image.update(physics.of_image(rec, est, models))
+            images.append(image)
+    finally:
+        if physics is not None:
+            physics.close()
+    report = {"method": method, "dataset": ds.name, "split": split, "csv": str(csv_path)}
+    report.update(summaries(instances, images))
+    atomic.write_json(Path(out_dir) / "eval" / f"{method}.json", report)
+    return report
+
+
+def scene_info(ds: Dataset) -> dict:
+    """``dataset_info.json``'s ``scenes`` (category and object roles per scene id), ``{}`` without one."""
+    info_path = ds.root / "dataset_info.json"
+    return json.loads(info_path.read_text()).get("scenes", {}) if info_path.exists() else {}
+
+
+def rows_by_image(rows: list[dict]) -> dict[tuple[int, int], list[dict]]:
+    """BOP CSV rows grouped by ``(scene_id, im_id)``, in file order within an image."""
     by_image: dict = {}
     for r in rows:
         by_image.setdefault((r["scene_id"], r["im_id"]), []).append(r)
-    world = None
-    if plausibility:
-        from plausible.workers.physics import PhysicsWorld, body_spec_from_model
+    return by_image
 
-        world = PhysicsWorld(PhysicsConfig.plain(max_time_s=1.0, min_time_s=1.0))
-    instances, images = [], []
-    models: dict = {}
-    shape_models: dict = {}  # obj_id -> the model in its shape's frame (physics)
-    for (scene_id, im_id), est in sorted(by_image.items()):
-        rec = load_image_with_frame(ds, ImageKey(scene_id, im_id), settings)
-        meta = scenes.get(str(scene_id), {})
-        roles = meta.get("roles", ["object"] * len(rec.gt))
-        for e in est:
-            if e["obj_id"] not in models:
-                models[e["obj_id"]] = ds.load_model(e["obj_id"])
-        er = estimates.get((scene_id, im_id))
-        for ei, gi in pose_errors.match_instances(est, rec.gt):
-            e, g, model = est[ei], rec.gt[gi], models[est[ei]["obj_id"]]
-            instances.append(
-                {
-                    "scene_id": scene_id,
-                    "im_id": im_id,
-                    "obj_id": g.obj_id,
-                    "category": meta.get("category", "all"),
-                    "role": roles[gi],
-                    "confidence": _estimate_row_value(er, e, "confidence"),
-                    **pose_errors.instance_errors(
-                        e["R"],
-                        e["t_m"],
-                        g.R_m2c,
-                        g.t_m2c_m,
-                        model,
-                        rec.T_world_cam,
-                        models_io.continuous_symmetries(ds.models_info.get(g.obj_id, {})),
-                    ),
-                }
-            )
-        image = {
-            "scene_id": scene_id,
-            "im_id": im_id,
-            "category": meta.get("category", "all"),
-            "time_s": est[0]["time"],
+
+class _Models:
+    """The dataset's models by obj_id, each loaded once, and each in its shape's frame (physics)."""
+
+    def __init__(self, ds: Dataset):
+        self.ds = ds
+        self._models: dict = {}
+        self._shapes: dict = {}
+
+    def model(self, obj_id: int):
+        """The model of ``obj_id`` as the dataset gives it."""
+        if obj_id not in self._models:
+            self._models[obj_id] = self.ds.load_model(obj_id)
+        return self._models[obj_id]
+
+    def shape(self, obj_id: int):
+        """The model of ``obj_id`` in its shape's own frame: a box turned against its sides is still an exact box."""
+        if obj_id not in self._shapes:
+            self._shapes[obj_id] = in_shape_frame(self.model(obj_id))
+        return self._shapes[obj_id]
+
+
+def instance_rows(ds: Dataset, rec, meta: dict, est: list[dict], er: list[dict] | None, models: _Models) -> list[dict]:
+    """One row per estimate matched to a ground-truth instance of image ``rec``: its category,
+    role, confidence and errors (:func:`pose_errors.instance_errors`).
+
+    ``meta``: the scene's ``dataset_info`` entry; ``est``: the image's BOP CSV rows; ``er``: its
+    estimates rows (None when the run has none)."""
+    roles = meta.get("roles", ["object"] * len(rec.gt))
+    rows = []
+    for ei, gi in pose_errors.match_instances(est, rec.gt):
+        e, g, model = est[ei], rec.gt[gi], models.model(est[ei]["obj_id"])
+        rows.append(
+            {
+                "scene_id": rec.key.scene_id,
+                "im_id": rec.key.im_id,
+                "obj_id": g.obj_id,
+                "category": meta.get("category", "all"),
+                "role": roles[gi],
+                "confidence": _estimate_row_value(er, e, "confidence"),
+                **pose_errors.instance_errors(
+                    e["R"],
+                    e["t_m"],
+                    g.R_m2c,
+                    g.t_m2c_m,
+                    model,
+                    rec.T_world_cam,
+                    models_io.continuous_symmetries(ds.models_info.get(g.obj_id, {})),
+                ),
+            }
+        )
+    return rows
+
+
+def image_row(key: ImageKey, meta: dict, est: list[dict], er: list[dict] | None) -> dict:
+    """An image's row: category, time, and the search's evaluations, iterations and explained share."""
+    image = {
+        "scene_id": key.scene_id,
+        "im_id": key.im_id,
+        "category": meta.get("category", "all"),
+        "time_s": est[0]["time"],
+    }
+    if er:
+        image["evaluations"] = int(er[0]["evaluations"] or 0)
+        image["iterations"] = int(er[0]["iterations"] or 0)
+        image["explained_share"] = er[0].get("explained_share")
+    return image
+
+
+class _Plausibility:
+    """Physical plausibility of estimated scenes: penetration, support and 1 s of simulation."""
+
+    def __init__(self):
+        from plausible.workers.physics import PhysicsWorld
+
+        self.world = PhysicsWorld(PhysicsConfig.plain(max_time_s=1.0, min_time_s=1.0))
+
+    def of_image(self, rec, est: list[dict], models: _Models) -> dict:
+        """``max_penetration_mm``, ``max_displacement_mm`` (after 1 s) and ``unsupported`` (objects
+        more than :data:`UNSUPPORTED_GAP_M` from anything below) of the image's estimates ``est``."""
+        from plausible.workers.physics import body_spec_from_model
+
+        shapes = [models.shape(e["obj_id"]) for e in est]
+        states = np.stack(
+            [
+                matrix_to_pose7(m.T_model_to_shape(rec.T_world_cam @ make_transform(e["R"], e["t_m"])))
+                for m, e in zip(shapes, est)
+            ]
+        )
+        self.world.set_bodies([body_spec_from_model(m) for m in shapes])
+        pen = self.world.penetration_depths(states)
+        gaps = self.world.support_gaps(states)
+        after, _, _ = self.world.project(states)
+        disp = np.linalg.norm(after[:, :3] - states[:, :3], axis=1)
+        return {
+            "max_penetration_mm": float(pen.max() * 1000),
+            "max_displacement_mm": float(disp.max() * 1000),
+            "unsupported": int(np.count_nonzero(gaps > UNSUPPORTED_GAP_M)),
         }
-        if er:
-            image["evaluations"] = int(er[0]["evaluations"] or 0)
-            image["iterations"] = int(er[0]["iterations"] or 0)
-            image["explained_share"] = er[0].get("explained_share")
-        if world is not None:
-            # physics in each shape's own frame: a box model turned against its sides is still an exact box
-            for e in est:
-                if e["obj_id"] not in shape_models:
-                    shape_models[e["obj_id"]] = in_shape_frame(models[e["obj_id"]])
-            shapes = [shape_models[e["obj_id"]] for e in est]
-            states = np.stack(
-                [
-                    matrix_to_pose7(m.T_model_to_shape(rec.T_world_cam @ make_transform(e["R"], e["t_m"])))
-                    for m, e in zip(shapes, est)
-                ]
-            )
-            world.set_bodies([body_spec_from_model(m) for m in shapes])
-            pen = world.penetration_depths(states)
-            gaps = world.support_gaps(states)
-            after, _, _ = world.project(states)
-            disp = np.linalg.norm(after[:, :3] - states[:, :3], axis=1)
-            image.update(
-                {
-                    "max_penetration_mm": float(pen.max() * 1000),
-                    "max_displacement_mm": float(disp.max() * 1000),
-                    "unsupported": int(np.count_nonzero(gaps > UNSUPPORTED_GAP_M)),
-                }
-            )
-        images.append(image)
-    if world is not None:
-        world.close()
 
-    def image_summary(group):
-        out = {"images": len(group), "time_s_mean": float(np.mean([x["time_s"] for x in group]))}
-        shares = [x["explained_share"] for x in group if x.get("explained_share") is not None]
-        if shares:
-            out["explained_share_mean"] = float(np.mean(shares))
-            out["explained_share_min"] = float(np.min(shares))
-        if group and "evaluations" in group[0]:
-            out["evaluations_mean"] = float(np.mean([x["evaluations"] for x in group]))
-        if group and "max_penetration_mm" in group[0]:
-            out.update(
-                {
-                    "max_penetration_mm_mean": float(np.mean([x["max_penetration_mm"] for x in group])),
-                    "displacement_1s_mm_mean": float(np.mean([x["max_displacement_mm"] for x in group])),
-                    "unsupported_objects": int(sum(x["unsupported"] for x in group)),
-                    "implausible_images": int(
-                        sum(
-                            x["max_penetration_mm"] > 5 or x["max_displacement_mm"] > 10 or x["unsupported"] > 0
-                            for x in group
-                        )
-                    ),
-                }
-            )
-        return out
+    def close(self) -> None:
+        self.world.close()
+
+
+def image_summary(group: list[dict]) -> dict:
+    """Means over a group of image rows: time, explained share (and its minimum), evaluations and,
+    when checked, the plausibility figures and the count of implausible images."""
+    out = {"images": len(group), "time_s_mean": float(np.mean([x["time_s"] for x in group]))}
+    shares = [x["explained_share"] for x in group if x.get("explained_share") is not None]
+    if shares:
+        out["explained_share_mean"] = float(np.mean(shares))
+        out["explained_share_min"] = float(np.min(shares))
+    if group and "evaluations" in group[0]:
+        out["evaluations_mean"] = float(np.mean([x["evaluations"] for x in group]))
+    if group and "max_penetration_mm" in group[0]:
+        out.update(
+            {
+                "max_penetration_mm_mean": float(np.mean([x["max_penetration_mm"] for x in group])),
+                "displacement_1s_mm_mean": float(np.mean([x["max_displacement_mm"] for x in group])),
+                "unsupported_objects": int(sum(x["unsupported"] for x in group)),
+                "implausible_images": int(
+                    sum(
+                        x["max_penetration_mm"] > 5 or x["max_displacement_mm"] > 10 or x["unsupported"] > 0
+                        for x in group
+                    )
+                ),
+            }
+        )
+    return out
+
+
+def summaries(instances: list[dict], images: list[dict]) -> dict:
+    """The report's ``by_category``, ``by_role`` and ``all`` summaries, then the rows themselves."""
+
+    def errors(group: list[dict]) -> dict:
+        return {**pose_errors.summarize(group), **confidence_summary(group)}
 
     cats = sorted({x["category"] for x in instances})
-    report = {
-        "method": method,
-        "dataset": ds.name,
-        "split": split,
-        "csv": str(csv_path),
+    return {
         "by_category": {
             c: {
-                **pose_errors.summarize([x for x in instances if x["category"] == c]),
-                **confidence_summary([x for x in instances if x["category"] == c]),
+                **errors([x for x in instances if x["category"] == c]),
                 **image_summary([x for x in images if x["category"] == c]),
             }
             for c in cats
         },
         "by_role": {
-            k: {
-                **pose_errors.summarize([x for x in instances if x["role"] == k]),
-                **confidence_summary([x for x in instances if x["role"] == k]),
-            }
-            for k in sorted({x["role"] for x in instances})
+            k: errors([x for x in instances if x["role"] == k]) for k in sorted({x["role"] for x in instances})
         },
-        "all": {**pose_errors.summarize(instances), **confidence_summary(instances), **image_summary(images)},
+        "all": {**errors(instances), **image_summary(images)},
         "instances": instances,
         "images": images,
     }
-    atomic.write_json(Path(out_dir) / "eval" / f"{method}.json", report)
-    return report
 
 
 def _estimate_row_value(rows: list[dict] | None, bop_row: dict, field: str):
@@ -255,18 +318,28 @@ def format_table(report: dict) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None, prog: str = "plausible evaluate") -> int:
-    """Command line."""
-    ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
+def build_parser(prog: str = "plausible evaluate") -> argparse.ArgumentParser:
+    """The evaluation's options (``--help``)."""
+    ap = cli.job_parser(prog, __doc__, show_defaults=False)
     ap.add_argument("--dataset", required=True, help="BOP-format dataset directory (FORMATS.md)")
     ap.add_argument("--out", required=True, help="the estimation job's output directory")
     ap.add_argument("--method", default="pipf", help="the method whose OUT/bop/<method>_*.csv to evaluate")
-    ap.add_argument("--split", default="test", help="the dataset's split folder")
+    cli.add_split(ap)
     ap.add_argument("--no-plausibility", action="store_true", help="skip the physics checks")
-    a = ap.parse_args(argv)
-    rep = evaluate(a.dataset, a.out, a.method, a.split, plausibility=not a.no_plausibility)
+    return ap
+
+
+def run_from_args(args: argparse.Namespace, progress: bool) -> int:
+    """Evaluate, write the JSON, print the table."""
+    rep = evaluate(args.dataset, args.out, args.method, args.split, plausibility=not args.no_plausibility)
     print(format_table(rep))
-    return 0
+    return cli.EXIT_OK
+
+
+def main(argv: list[str] | None = None, prog: str = "plausible evaluate") -> int:
+    """Command line (:mod:`plausible.jobs.common.cli`): exit 0, or 2 when the dataset is bad or
+    the run has no BOP CSV."""
+    return cli.run_main(build_parser(prog), argv, run_from_args, errors=(FileNotFoundError,))
 
 
 if __name__ == "__main__":

@@ -14,12 +14,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from plausible.datasets import atomic, results_io
 from plausible.datasets.dataset import Dataset
+from plausible.jobs.common import cli
 from plausible.jobs.evaluate import poses as evaluate_poses
 from plausible.pipeline.evaluation import pose_errors
 from plausible.pipeline.geometry.transforms import pose7_to_matrix
@@ -228,75 +230,30 @@ def error_values(reports: dict[str, dict], key: str) -> dict[str, dict[str, np.n
     }
 
 
+ERROR_PANELS = (  # (instance key, axis label, goal, the floor values are drawn at)
+    ("position_error_cm", "position error (cm)", GOAL_POSITION_CM, 0.01),
+    ("rotation_error_deg", "rotation error, symmetric geodesic (deg)", GOAL_ROTATION_DEG, 0.01),
+)
+
+
 def plot_errors(reports: dict[str, dict], path: Path) -> None:
     """Per category and method, on log axes: each object's position and geodesic rotation error
     as a dot, their median as a marker and interquartile range as an error bar; the goal as a
     dashed line and the paper's PI-PF position error as a black line (a grey band for a range)."""
     plt = _plt()
     methods = ordered_methods(reports)
-    colors = _method_colors(methods)
     cats = ordered_categories({x["category"] for r in reports.values() for x in r["instances"]})
     n_cat = {c: max(sum(x["category"] == c for x in r["instances"]) for r in reports.values()) for c in cats}
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.8))
-    w = 0.8 / max(len(methods), 1)
-    x0 = np.arange(len(cats))
-    panels = [
-        ("position_error_cm", "position error (cm)", GOAL_POSITION_CM, 0.01),
-        ("rotation_error_deg", "rotation error, symmetric geodesic (deg)", GOAL_ROTATION_DEG, 0.01),
-    ]
-    for ax, (key, label, goal, floor) in zip(axes, panels):
+    for ax, (key, label, goal, floor) in zip(axes, ERROR_PANELS):
         values = error_values(reports, key)
         everything = [v for per in values.values() for v in per.values()]
         low = min([float(np.min(v)) for v in everything if v.size] + [goal])
-        labelled: set[str] = set()
-        for i, m in enumerate(methods):
-            xs = x0 + (i - (len(methods) - 1) / 2) * w
-            for x, c in zip(xs, cats):
-                v = np.maximum(values[m].get(c, np.array([])), floor)
-                if not v.size:
-                    continue
-                jitter = (np.arange(len(v)) - (len(v) - 1) / 2) * (0.7 * w / max(len(v), 2))
-                ax.plot(x + jitter, v, "o", ms=3, color=colors[m], alpha=0.45, mew=0, zorder=2)
-                q1, med, q3 = np.percentile(v, [25, 50, 75])
-                ax.errorbar(
-                    [x],
-                    [med],
-                    yerr=[[med - q1], [q3 - med]],
-                    fmt="D",
-                    ms=6,
-                    color=colors[m],
-                    mec="k",
-                    mew=0.6,
-                    ecolor="k",
-                    elinewidth=1.2,
-                    capsize=3,
-                    zorder=3,
-                    label=m if m not in labelled else None,
-                )
-                labelled.add(m)
+        _draw_errors(ax, values, methods, cats, floor)
         ax.axhline(goal, color="k", ls="--", lw=1, label=f"goal: {GOAL_POSITION_CM:g} cm, {GOAL_ROTATION_DEG:g} deg")
         if key == "position_error_cm":
-            first = True
-            for j, c in enumerate(cats):
-                if c not in PAPER_POSITION_CM:
-                    continue
-                lo, hi = PAPER_POSITION_CM[c]
-                if hi > lo:
-                    ax.fill_between([j - 0.45, j + 0.45], lo, hi, color="0.6", alpha=0.35, lw=0, zorder=1)
-                for v in sorted({lo, hi}):
-                    ax.plot([j - 0.45, j + 0.45], [v, v], "k-", lw=2, zorder=1, label="paper PI-PF" if first else None)
-                    first = False
-        for j in range(len(cats) - 1):
-            ax.axvline(j + 0.5, color="0.85", lw=0.8, zorder=0)
-        ax.set_yscale("log")
-        ax.set_ylim(max(floor, 0.6 * low), None)
-        ax.yaxis.set_major_formatter(_plain_log_formatter())
-        ax.set_xticks(x0, [f"{c}\n(n={n_cat[c]})" for c in cats])
-        ax.set_xlim(-0.5, len(cats) - 0.5)
-        ax.set_ylabel(label + ", log scale")
-        ax.set_title(f"{label.split(' (')[0].split(',')[0]} per object: median and interquartile range", fontsize=10)
-        ax.grid(axis="y", which="major", alpha=0.35)
-        ax.grid(axis="y", which="minor", alpha=0.12)
+            _draw_paper_positions(ax, cats)
+        _style_error_axis(ax, cats, n_cat, label, max(floor, 0.6 * low))
     handles, labels = axes[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="upper center", ncol=len(labels), frameon=False, fontsize=9)
     fig.text(
@@ -310,6 +267,72 @@ def plot_errors(reports: dict[str, dict], path: Path) -> None:
     fig.tight_layout(rect=(0, 0.03, 1, 0.93))
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _draw_errors(ax, values: dict, methods: list[str], cats: list[str], floor: float) -> None:
+    """Per method and category (methods side by side within a category's slot): each object's
+    value (at least ``floor``) as a dot, the median as a diamond with the interquartile range;
+    each method labelled once for the legend."""
+    colors = _method_colors(methods)
+    w = 0.8 / max(len(methods), 1)
+    x0 = np.arange(len(cats))
+    labelled: set[str] = set()
+    for i, m in enumerate(methods):
+        xs = x0 + (i - (len(methods) - 1) / 2) * w
+        for x, c in zip(xs, cats):
+            v = np.maximum(values[m].get(c, np.array([])), floor)
+            if not v.size:
+                continue
+            jitter = (np.arange(len(v)) - (len(v) - 1) / 2) * (0.7 * w / max(len(v), 2))
+            ax.plot(x + jitter, v, "o", ms=3, color=colors[m], alpha=0.45, mew=0, zorder=2)
+            q1, med, q3 = np.percentile(v, [25, 50, 75])
+            ax.errorbar(
+                [x],
+                [med],
+                yerr=[[med - q1], [q3 - med]],
+                fmt="D",
+                ms=6,
+                color=colors[m],
+                mec="k",
+                mew=0.6,
+                ecolor="k",
+                elinewidth=1.2,
+                capsize=3,
+                zorder=3,
+                label=m if m not in labelled else None,
+            )
+            labelled.add(m)
+
+
+def _draw_paper_positions(ax, cats: list[str]) -> None:
+    """The paper's PI-PF position error across each category's slot: a black line, two with a
+    grey band between them where the paper gives a range."""
+    first = True
+    for j, c in enumerate(cats):
+        if c not in PAPER_POSITION_CM:
+            continue
+        lo, hi = PAPER_POSITION_CM[c]
+        if hi > lo:
+            ax.fill_between([j - 0.45, j + 0.45], lo, hi, color="0.6", alpha=0.35, lw=0, zorder=1)
+        for v in sorted({lo, hi}):
+            ax.plot([j - 0.45, j + 0.45], [v, v], "k-", lw=2, zorder=1, label="paper PI-PF" if first else None)
+            first = False
+
+
+def _style_error_axis(ax, cats: list[str], n_cat: dict, label: str, bottom: float) -> None:
+    """Category separators, the log scale from ``bottom`` with plain tick labels, the category
+    ticks with their object counts, the labels, title and grid."""
+    for j in range(len(cats) - 1):
+        ax.axvline(j + 0.5, color="0.85", lw=0.8, zorder=0)
+    ax.set_yscale("log")
+    ax.set_ylim(bottom, None)
+    ax.yaxis.set_major_formatter(_plain_log_formatter())
+    ax.set_xticks(np.arange(len(cats)), [f"{c}\n(n={n_cat[c]})" for c in cats])
+    ax.set_xlim(-0.5, len(cats) - 0.5)
+    ax.set_ylabel(label + ", log scale")
+    ax.set_title(f"{label.split(' (')[0].split(',')[0]} per object: median and interquartile range", fontsize=10)
+    ax.grid(axis="y", which="major", alpha=0.35)
+    ax.grid(axis="y", which="minor", alpha=0.12)
 
 
 def _plain_log_formatter():
@@ -509,8 +532,35 @@ def plot_depths(
     has no depth), titled with its mean absolute value over the pixels of the true or estimated objects."""
     plt = _plt()
     methods = ordered_methods(methods)
+    panels = depth_panels(ds, out, methods, keys)
+    observed = np.concatenate([o[o > 0] for _, o, _ in panels] + [np.zeros(0)])
+    depth_range = (np.percentile(observed, 1), np.percentile(observed, 99)) if observed.size else (0.0, 1.0)
+    depth_cmap = plt.get_cmap("viridis").copy()
+    depth_cmap.set_bad("white")
+    res_cmap = plt.get_cmap("RdBu_r").copy()
+    res_cmap.set_bad("0.7")
+    layout = _DepthLayout(len(panels), 1 + len(methods))
+    fig, axes = plt.subplots(2 * len(panels), layout.ncol, figsize=(layout.fig_w, layout.fig_h), squeeze=False)
+    depth_im = res_im = None
+    for i, (key, obs, rendered) in enumerate(panels):
+        label = (labels or {}).get(key)
+        depth_im = _draw_observed(axes[2 * i][0], axes[2 * i + 1][0], key, obs, depth_range, depth_cmap, label)
+        for j, m in enumerate(methods):
+            top, bottom = axes[2 * i][j + 1], axes[2 * i + 1][j + 1]
+            im = _draw_estimate(top, bottom, m, obs, rendered[m], depth_range, (depth_cmap, res_cmap))
+            res_im = im if im is not None else res_im
+        for ax in list(axes[2 * i]) + list(axes[2 * i + 1]):
+            ax.set_xticks([]), ax.set_yticks([])
+    _finish_depth_figure(fig, layout, depth_im, res_im)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def depth_panels(ds: Dataset, out: Path, methods: list[str], keys: list[ImageKey]) -> list[tuple]:
+    """Per image ``(key, observed depth, {method: (rendered depth, object pixels) or None})``, all
+    cropped to the pixels of the true and estimated objects (m; None: the method has no estimate)."""
     renderer = _DepthRenderer(ds)
-    panels = []  # (key, observed, {method: (rendered, object pixels) or None})
+    panels = []
     for key in keys:
         rec = evaluate_poses.load_image_with_frame(ds, key)
         table = renderer.table(rec)
@@ -529,62 +579,86 @@ def plot_depths(
             (key, rec.depth_m[crop], {m: None if r is None else (r[0][crop], r[1][crop]) for m, r in rendered.items()})
         )
     renderer.close()
+    return panels
 
-    observed = np.concatenate([o[o > 0] for _, o, _ in panels] + [np.zeros(0)])
-    lo, hi = (np.percentile(observed, 1), np.percentile(observed, 99)) if observed.size else (0.0, 1.0)
-    depth_cmap = plt.get_cmap("viridis").copy()
-    depth_cmap.set_bad("white")
-    res_cmap = plt.get_cmap("RdBu_r").copy()
-    res_cmap.set_bad("0.7")
 
-    ncol = 1 + len(methods)
-    # fixed sizes in inches, so that titles and colour bars fit however many images and methods
-    pw, ph, title_h, gap_w, bars_w, top_h = 2.3, 2.3 * 3 / 4, 0.42, 0.08, 1.45, 0.5
-    fig_w = ncol * pw + (ncol - 1) * gap_w + 0.2 + bars_w
-    fig_h = 2 * len(panels) * (ph + title_h) + top_h
-    fig, axes = plt.subplots(2 * len(panels), ncol, figsize=(fig_w, fig_h), squeeze=False)
-    depth_im = res_im = None
-    for i, (key, obs, rendered) in enumerate(panels):
-        top, bottom = axes[2 * i], axes[2 * i + 1]
-        label = (labels or {}).get(key)
-        depth_im = top[0].imshow(np.where(obs > 0, obs, np.nan), vmin=lo, vmax=hi, cmap=depth_cmap)
-        top[0].set_title(f"observed {key.name}" + (f"\n{label}" if label else ""), fontsize=9, fontweight="bold")
-        bottom[0].text(
-            0.5,
-            0.5,
-            "residual:\nrendered − observed\n(under each estimate)",
-            ha="center",
-            va="center",
-            fontsize=9,
-            transform=bottom[0].transAxes,
-        )
-        bottom[0].axis("off")
-        for j, m in enumerate(methods):
-            if rendered[m] is None:
-                top[j + 1].set_title(f"{m}: no estimate", fontsize=9)
-                top[j + 1].axis("off"), bottom[j + 1].axis("off")
-                continue
-            d, on_objects = rendered[m]
-            top[j + 1].imshow(np.where(d > 0, d, np.nan), vmin=lo, vmax=hi, cmap=depth_cmap)
-            top[j + 1].set_title(f"{m} estimate", fontsize=9)
-            both = (d > 0) & (obs > 0)
-            res = np.where(both, (d.astype(np.float64) - obs) * 100, np.nan)
-            res_im = bottom[j + 1].imshow(res, vmin=-RESIDUAL_CLIP_CM, vmax=RESIDUAL_CLIP_CM, cmap=res_cmap)
-            sel = both & on_objects
-            mad = f"{np.mean(np.abs(res[sel])):.1f} cm" if sel.any() else "-"
-            bottom[j + 1].set_title(f"{m}: mean |Δ| on objects {mad}", fontsize=8)
-        for ax in list(top) + list(bottom):
-            ax.set_xticks([]), ax.set_yticks([])
-    right = (fig_w - bars_w) / fig_w
+@dataclass(frozen=True)
+class _DepthLayout:
+    """The depth figure's fixed sizes in inches, so that titles and colour bars fit however many
+    images and methods: ``n_images`` pairs of rows, ``ncol`` columns (observed, then the methods)."""
+
+    n_images: int
+    ncol: int
+    pw: float = 2.3  # a panel's width ...
+    ph: float = 2.3 * 3 / 4  # ... and height
+    title_h: float = 0.42  # above each panel, for its title
+    gap_w: float = 0.08  # between columns
+    bars_w: float = 1.45  # the right margin, for the colour bars
+    top_h: float = 0.5  # above the first row
+
+    @property
+    def fig_w(self) -> float:
+        return self.ncol * self.pw + (self.ncol - 1) * self.gap_w + 0.2 + self.bars_w
+
+    @property
+    def fig_h(self) -> float:
+        return 2 * self.n_images * (self.ph + self.title_h) + self.top_h
+
+
+def _draw_observed(top, bottom, key: ImageKey, obs: np.ndarray, depth_range: tuple, cmap, label: str | None):
+    """The first column of an image's rows: its observed depth titled with its name (and label),
+    and below it the caption of the residual row; returns the depth image (for the colour bar)."""
+    lo, hi = depth_range
+    depth_im = top.imshow(np.where(obs > 0, obs, np.nan), vmin=lo, vmax=hi, cmap=cmap)
+    top.set_title(f"observed {key.name}" + (f"\n{label}" if label else ""), fontsize=9, fontweight="bold")
+    bottom.text(
+        0.5,
+        0.5,
+        "residual:\nrendered − observed\n(under each estimate)",
+        ha="center",
+        va="center",
+        fontsize=9,
+        transform=bottom.transAxes,
+    )
+    bottom.axis("off")
+    return depth_im
+
+
+def _draw_estimate(top, bottom, method: str, obs: np.ndarray, rendered, depth_range: tuple, cmaps: tuple):
+    """A method's column of an image's rows: its rendered estimate, and below it the residual
+    titled with its mean absolute value on the objects; returns the residual image (for the
+    colour bar), None when the method has no estimate (``rendered`` None)."""
+    if rendered is None:
+        top.set_title(f"{method}: no estimate", fontsize=9)
+        top.axis("off"), bottom.axis("off")
+        return None
+    (lo, hi), (depth_cmap, res_cmap) = depth_range, cmaps
+    d, on_objects = rendered
+    top.imshow(np.where(d > 0, d, np.nan), vmin=lo, vmax=hi, cmap=depth_cmap)
+    top.set_title(f"{method} estimate", fontsize=9)
+    both = (d > 0) & (obs > 0)
+    res = np.where(both, (d.astype(np.float64) - obs) * 100, np.nan)
+    res_im = bottom.imshow(res, vmin=-RESIDUAL_CLIP_CM, vmax=RESIDUAL_CLIP_CM, cmap=res_cmap)
+    sel = both & on_objects
+    mad = f"{np.mean(np.abs(res[sel])):.1f} cm" if sel.any() else "-"
+    bottom.set_title(f"{method}: mean |Δ| on objects {mad}", fontsize=8)
+    return res_im
+
+
+def _finish_depth_figure(fig, layout: _DepthLayout, depth_im, res_im) -> None:
+    """Place the panels at the layout's fixed sizes and the two colour bars (depth above, residual
+    below) in the right margin."""
+    fig_w, fig_h = layout.fig_w, layout.fig_h
+    right = (fig_w - layout.bars_w) / fig_w
     fig.subplots_adjust(
         left=0.1 / fig_w,
         right=right,
-        top=1 - top_h / fig_h,
+        top=1 - layout.top_h / fig_h,
         bottom=0.1 / fig_h,
-        wspace=gap_w / pw,
-        hspace=title_h / ph,
+        wspace=layout.gap_w / layout.pw,
+        hspace=layout.title_h / layout.ph,
     )
-    bottom, top = 0.1 / fig_h, 1 - top_h / fig_h
+    bottom, top = 0.1 / fig_h, 1 - layout.top_h / fig_h
     middle, gap = (bottom + top) / 2, 0.25 / fig_h
     x, bar_w = right + 0.25 / fig_w, 0.16 / fig_w
     if depth_im is not None:
@@ -593,8 +667,6 @@ def plot_depths(
     if res_im is not None:
         cb = fig.colorbar(res_im, cax=fig.add_axes((x, bottom, bar_w, middle - gap - bottom)), extend="both")
         cb.set_label(f"rendered − observed (cm)\nclipped to ±{RESIDUAL_CLIP_CM:g}", fontsize=10)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
 
 
 def _transform(R: np.ndarray, t_m: np.ndarray) -> np.ndarray:
@@ -619,14 +691,13 @@ def depth_keys(ds: Dataset, dataset_info: dict, limit: int) -> tuple[list[ImageK
 
 
 def build_report(dataset_dir: str, out_dir: str, methods: list[str] | None = None, depth_images: int = 5) -> Path:
-    """Evaluate every method found under ``OUT/<method>/`` and write ``OUT/report/``."""
+    """Evaluate every method found under ``OUT/<method>/`` and write ``OUT/report/``: the plots,
+    ``index.md`` and ``summary.json``; returns the path of ``index.md``.
+
+    Raises FileNotFoundError when no method has a BOP CSV there."""
     ds = Dataset(dataset_dir)
     out = Path(out_dir)
-    found = [m for m in (methods or list(METHODS)) if results_io.bop_csv_path(out / m, m, ds.name, "test").exists()]
-    if not found:
-        example = results_io.bop_csv_path(out / "<method>", "<method>", ds.name, "test")
-        raise FileNotFoundError(f"{out}: no method outputs (expected e.g. {example})")
-    found = ordered_methods(found)
+    found = methods_found(ds, out, methods)
     reports = {m: evaluate_poses.evaluate(dataset_dir, str(out / m), m) for m in found}
     rdir = out / "report"
     rdir.mkdir(parents=True, exist_ok=True)
@@ -637,12 +708,73 @@ def build_report(dataset_dir: str, out_dir: str, methods: list[str] | None = Non
     info = json.loads(info_path.read_text()) if info_path.exists() else {}
     keys, labels = depth_keys(ds, info, depth_images)
     plot_depths(ds, out, found, keys, rdir / "depth_comparison.png", labels)
+    atomic.write_text(rdir / "index.md", report_markdown(ds, reports, info, curves))
+    atomic.write_json(
+        rdir / "summary.json",
+        {m: {k: v for k, v in r.items() if k not in ("instances", "images")} for m, r in reports.items()}
+        | {"convergence": curves},
+    )
+    return rdir / "index.md"
+
+
+def methods_found(ds: Dataset, out: Path, methods: list[str] | None) -> list[str]:
+    """The methods of ``methods`` (default: every known one) with a BOP CSV in ``OUT/<method>/``,
+    in :data:`METHOD_ORDER`; FileNotFoundError naming an expected file when there is none."""
+    found = [m for m in (methods or list(METHODS)) if results_io.bop_csv_path(out / m, m, ds.name, "test").exists()]
+    if not found:
+        example = results_io.bop_csv_path(out / "<method>", "<method>", ds.name, "test")
+        raise FileNotFoundError(f"{out}: no method outputs (expected e.g. {example})")
+    return ordered_methods(found)
+
+
+PLAUSIBILITY_LEGEND = (
+    "Plausibility: largest penetration between objects or with the table, largest displacement after 1 s of "
+    "simulation from the estimate, objects more than 5 mm above anything that could hold them up (floating). "
+    "An image is implausible "
+    "with penetration > 5 mm, displacement > 10 mm or a floating object. "
+    "Confidence: the mean over objects of 1 / (1 + exp(-margin)), the margin being the log-likelihood the "
+    "estimate is ahead of the best scored scene that puts that object more than 2 cm or 15 deg elsewhere "
+    "(0.5: a tie); ambiguous: objects below 0.9. Depth explained: the share of the observed points on the "
+    "table within 1 cm of an estimated object, the mean over images and the lowest image's (unlisted "
+    "objects on the table lower it too)."
+)
+ERRORS_PLOT_LEGEND = (
+    "Errors per category (log scale): diamonds are the median over the category's objects, error bars the "
+    "interquartile range, dots single objects (Table I gives the means); dashed: the goal; black: the paper's "
+    "PI-PF position error (grey band: its range)."
+)
+DEPTH_PLOT_LEGEND = (
+    "Depth: the first image of each category, cropped to its objects; top row the observed depth and each "
+    "method's estimate rendered on the table (one colour scale, m), bottom row the residual rendered - "
+    f"observed (cm, clipped to ±{RESIDUAL_CLIP_CM:g} cm; red: the estimate is farther than the observation, "
+    "blue: nearer; grey: no depth in one of the two)."
+)
+
+
+def convergence_legend(curves: dict[str, dict]) -> str:
+    """The caption of the convergence plot: what it shows, the methods drawn as a star (one
+    evaluation) and those not drawn (no traces)."""
+    found = list(curves)
     single = [m for m in found if len(curves[m]["evaluations"]) == 1]
     untraced = [m for m in found if not curves[m]["evaluations"]]
+    return (
+        "Convergence: the best log-likelihood found so far and the position error of that best scene, each the "
+        "mean over images, against the particle evaluations spent on the image"
+        + (
+            f"; {', '.join(single)} spend{'s' if len(single) == 1 else ''} one evaluation, drawn as a star."
+            if single
+            else "."
+        )
+        + (f" No traces, so not drawn: {', '.join(untraced)}." if untraced else "")
+    )
+
+
+def report_markdown(ds: Dataset, reports: dict[str, dict], info: dict, curves: dict[str, dict]) -> str:
+    """``index.md``: Table I, the summary over all images, and the plots with their captions."""
     md = [
         f"# Pose estimation report: {ds.name}",
         "",
-        f"Methods: {', '.join(found)}. Dataset: `{ds.root}` ({len(ds.image_keys())} images). "
+        f"Methods: {', '.join(reports)}. Dataset: `{ds.root}` ({len(ds.image_keys())} images). "
         "Errors are against the ground-truth rotation closest to the estimate among each box's symmetries; "
         "roll/pitch/yaw are the angles of the world-frame rotation from the truth to the estimate.",
         "",
@@ -656,66 +788,46 @@ def build_report(dataset_dir: str, out_dir: str, methods: list[str] | None = Non
         "",
         summary_table(reports),
         "",
-        "Plausibility: largest penetration between objects or with the table, largest displacement after 1 s of "
-        "simulation from the estimate, objects more than 5 mm above anything that could hold them up (floating). "
-        "An image is implausible "
-        "with penetration > 5 mm, displacement > 10 mm or a floating object. "
-        "Confidence: the mean over objects of 1 / (1 + exp(-margin)), the margin being the log-likelihood the "
-        "estimate is ahead of the best scored scene that puts that object more than 2 cm or 15 deg elsewhere "
-        "(0.5: a tie); ambiguous: objects below 0.9. Depth explained: the share of the observed points on the "
-        "table within 1 cm of an estimated object, the mean over images and the lowest image's (unlisted "
-        "objects on the table lower it too).",
+        PLAUSIBILITY_LEGEND,
         "",
         "## Plots",
         "",
-        "Errors per category (log scale): diamonds are the median over the category's objects, error bars the "
-        "interquartile range, dots single objects (Table I gives the means); dashed: the goal; black: the paper's "
-        "PI-PF position error (grey band: its range).",
+        ERRORS_PLOT_LEGEND,
         "",
         "![errors](errors_by_category.png)",
         "",
-        "Convergence: the best log-likelihood found so far and the position error of that best scene, each the "
-        "mean over images, against the particle evaluations spent on the image"
-        + (
-            f"; {', '.join(single)} spend{'s' if len(single) == 1 else ''} one evaluation, drawn as a star."
-            if single
-            else "."
-        )
-        + (f" No traces, so not drawn: {', '.join(untraced)}." if untraced else ""),
+        convergence_legend(curves),
         "",
         "![convergence](convergence.png)",
         "",
-        "Depth: the first image of each category, cropped to its objects; top row the observed depth and each "
-        "method's estimate rendered on the table (one colour scale, m), bottom row the residual rendered - "
-        f"observed (cm, clipped to ±{RESIDUAL_CLIP_CM:g} cm; red: the estimate is farther than the observation, "
-        "blue: nearer; grey: no depth in one of the two).",
+        DEPTH_PLOT_LEGEND,
         "",
         "![depth](depth_comparison.png)",
         "",
     ]
-    atomic.write_text(rdir / "index.md", "\n".join(md))
-    atomic.write_json(
-        rdir / "summary.json",
-        {m: {k: v for k, v in r.items() if k not in ("instances", "images")} for m, r in reports.items()}
-        | {"convergence": curves},
-    )
-    return rdir / "index.md"
+    return "\n".join(md)
 
 
-def main(argv: list[str] | None = None, prog: str = "plausible report") -> int:
-    """Command line."""
-    ap = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[0])
+def build_parser(prog: str = "plausible report") -> argparse.ArgumentParser:
+    """The report's options (``--help``)."""
+    ap = cli.job_parser(prog, __doc__, show_defaults=False)
     ap.add_argument("--dataset", required=True, help="BOP-format dataset directory (FORMATS.md)")
     ap.add_argument("--out", required=True, help="folder holding one estimation output per method: OUT/<method>/")
     ap.add_argument("--methods", default=None, help="comma-separated (default: every method found)")
-    a = ap.parse_args(argv)
-    try:
-        path = build_report(a.dataset, a.out, a.methods.split(",") if a.methods else None)
-    except FileNotFoundError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    return ap
+
+
+def run_from_args(args: argparse.Namespace, progress: bool) -> int:
+    """Build the report and say where it is."""
+    path = build_report(args.dataset, args.out, args.methods.split(",") if args.methods else None)
     print(f"wrote {path}")
-    return 0
+    return cli.EXIT_OK
+
+
+def main(argv: list[str] | None = None, prog: str = "plausible report") -> int:
+    """Command line (:mod:`plausible.jobs.common.cli`): exit 0, or 2 when the dataset is bad or
+    OUT holds no method's output."""
+    return cli.run_main(build_parser(prog), argv, run_from_args, errors=(FileNotFoundError,))
 
 
 if __name__ == "__main__":
