@@ -143,102 +143,28 @@ def write_image_recording(
         Per annotation id: ``strokes_uv`` (list of (kind, (k, 2))) and ``extraction`` (an
         ``Extraction``) or ``failure`` (text); may be empty for an annotation.
     """
-    intr = image.intrinsics
     T = image.T_world_cam if image.T_world_cam is not None else np.eye(4)
     up_cam = T[2, :3]  # the world's +z in the camera frame
-
-    # What frames the views: the strokes in the image, the extracted objects in 3D.
-    all_uv = [
-        np.asarray(uv, np.float64).reshape(-1, 2) for info in kept.values() for _, uv in info.get("strokes_uv", [])
-    ]
-    bounds = image_bounds(np.concatenate(all_uv), intr, pad=0.6) if all_uv else None
-    objects_cam = [
-        np.asarray(info["extraction"].points_cam, np.float64).reshape(-1, 3)
-        for info in kept.values()
-        if info.get("extraction") is not None
-    ]
-    eye, plane_distance = None, None
-    if objects_cam:
-        pts_w = np.concatenate(objects_cam) @ T[:3, :3].T + T[:3, 3]
-        eye = eye_on(pts_w, T[:3, 3])
-        plane_distance = max(0.15 * float(np.linalg.norm(np.mean(np.concatenate(objects_cam), axis=0))), 0.05)
+    bounds, eye, plane_distance = _framing(image, T, kept)
     completed = [f"{OBJECTS}/{short_id(r[S.ANNOTATION_ID], key)}/completed" for r in rows]
-
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"catalogue_{key.name}")
     with atomic.atomic_path(path) as tmp:
         rec.save(str(tmp))
         rec.send_blueprint(blueprint(eye=eye, bounds=bounds, completed=completed), make_active=True, make_default=True)
-        if image.T_world_cam is not None:
-            rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        log_camera(rec, CAMERA, IMAGE, T, intr, plane_distance)
-        rec.log(RGB, rr.Image(image.rgb), static=True)
-        rec.log(DEPTH, rr.DepthImage(image.depth_m, meter=1.0), static=True)
-        valid = np.isfinite(cloud_cam[..., 2])
-        pix = cloud_pixels(valid, bounds, MAX_CLOUD_POINTS)
-        pts, cols = cloud_cam.reshape(-1, 3)[pix], np.asarray(image.rgb).reshape(-1, 3)[pix]
-        rec.log(CLOUD, rr.Points3D(pts, colors=cols, radii=0.0006), static=True)
+        _log_image(rec, image, T, plane_distance, cloud_cam, bounds)
         rec.log(SUMMARY, rr.TextDocument(summary_markdown(rows, key), media_type="text/markdown"), static=True)
-
         label_uv, label_text = [], []
         for i, row in enumerate(rows):
-            aid = row[S.ANNOTATION_ID]
-            sid = short_id(aid, key)
-            info = kept.get(aid, {})
-            ok = row[S.STATUS] == S.STATUS_OK
-            text = f"{sid}" if ok else f"{sid} failed"
-            base = f"{OBJECTS}/{sid}"
-            strokes = info.get("strokes_uv", [])
-            if strokes:
-                uvs = [np.asarray(uv, np.float64).reshape(-1, 2) for _, uv in strokes]
-                rec.log(
-                    f"{STROKES}/{sid}",
-                    rr.LineStrips2D(
-                        uvs,
-                        colors=[KIND_COLORS.get(k, [255, 255, 255]) for k, _ in strokes],
-                        radii=rr.Radius.ui_points(1.5),
-                        draw_order=10.0,
-                    ),
-                    static=True,
-                )
-                all_pts = np.concatenate(uvs)
-                top = int(np.argmin(all_pts[:, 1]))
-                label_uv.append(all_pts[top] - [0.0, 6.0])
+            sid = short_id(row[S.ANNOTATION_ID], key)
+            info = kept.get(row[S.ANNOTATION_ID], {})
+            text = f"{sid}" if row[S.STATUS] == S.STATUS_OK else f"{sid} failed"
+            uv = _log_strokes_2d(rec, sid, info.get("strokes_uv", []))
+            if uv is not None:
+                label_uv.append(uv)
                 label_text.append(text)
-            ex = info.get("extraction")
-            if ex is None:
-                continue
-            strips = [p for s in ex.strokes for p in s.pieces if len(p) > 1]
-            colors = [KIND_COLORS[s.kind] for s in ex.strokes for p in s.pieces if len(p) > 1]
-            if strips:
-                rec.log(f"{base}/strokes_3d", rr.LineStrips3D(strips, colors=colors, radii=0.0012), static=True)
-            rec.log(f"{base}/segment", _points(ex.segment_cam, SOURCE_COLORS["segment"], 0.0005), static=True)
-            rec.log(f"{base}/reflected", _points(ex.reflected_cam, SOURCE_COLORS["reflected"], 0.0005), static=True)
-            rec.log(f"{base}/support", _points(ex.support_cam, SOURCE_COLORS["support"], 0.0005), static=True)
-            rec.log(f"{base}/closure", _points(ex.closure_cam, SOURCE_COLORS["closure"], 0.0005), static=True)
-            rec.log(f"{base}/completed", _points(ex.points_cam, SOURCE_COLORS["completed"], 0.0005), static=True)
-            rec.log(
-                f"{base}/mesh",
-                rr.Mesh3D(
-                    vertex_positions=ex.mesh_vertices,
-                    triangle_indices=ex.mesh_faces,
-                    albedo_factor=MESH_COLORS[i % len(MESH_COLORS)] + [190],
-                ),
-                static=True,
-            )
-            pts = np.asarray(ex.points_cam, np.float64).reshape(-1, 3)
-            if len(pts):
-                height = pts @ up_cam
-                anchor = pts.mean(axis=0) + (height.max() - pts.mean(axis=0) @ up_cam + 0.01) * up_cam
-                rec.log(
-                    f"{base}/label",
-                    rr.Points3D(
-                        anchor[None],
-                        colors=LABEL_COLOR,
-                        radii=rr.Radius.ui_points(2.5),
-                        labels=[text],
-                        show_labels=True,
-                    ),
-                    static=True,
+            if info.get("extraction") is not None:
+                _log_extraction(
+                    rec, f"{OBJECTS}/{sid}", info["extraction"], MESH_COLORS[i % len(MESH_COLORS)], text, up_cam
                 )
         if label_uv:
             rec.log(
@@ -255,3 +181,87 @@ def write_image_recording(
             )
         rec.flush()
         rec.disconnect()
+
+
+def _framing(image, T: np.ndarray, kept: dict[str, dict]) -> tuple:
+    """What frames the views: ``(bounds, eye, plane_distance)``: the 2D views' pixel bounds on
+    the strokes (None without strokes), the 3D eye on the extracted objects and the camera's
+    image plane distance (m) from them (both None without any)."""
+    all_uv = [
+        np.asarray(uv, np.float64).reshape(-1, 2) for info in kept.values() for _, uv in info.get("strokes_uv", [])
+    ]
+    bounds = image_bounds(np.concatenate(all_uv), image.intrinsics, pad=0.6) if all_uv else None
+    objects_cam = [
+        np.asarray(info["extraction"].points_cam, np.float64).reshape(-1, 3)
+        for info in kept.values()
+        if info.get("extraction") is not None
+    ]
+    if not objects_cam:
+        return bounds, None, None
+    pts_w = np.concatenate(objects_cam) @ T[:3, :3].T + T[:3, 3]
+    plane_distance = max(0.15 * float(np.linalg.norm(np.mean(np.concatenate(objects_cam), axis=0))), 0.05)
+    return bounds, eye_on(pts_w, T[:3, 3]), plane_distance
+
+
+def _log_image(rec, image, T: np.ndarray, plane_distance: float | None, cloud_cam: np.ndarray, bounds) -> None:
+    """The world's up axis (when the image has a world pose), the camera at ``T`` (world from
+    camera), its RGB and depth, and the observed cloud in the image's colours (denser in ``bounds``)."""
+    if image.T_world_cam is not None:
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    log_camera(rec, CAMERA, IMAGE, T, image.intrinsics, plane_distance)
+    rec.log(RGB, rr.Image(image.rgb), static=True)
+    rec.log(DEPTH, rr.DepthImage(image.depth_m, meter=1.0), static=True)
+    pix = cloud_pixels(np.isfinite(cloud_cam[..., 2]), bounds, MAX_CLOUD_POINTS)
+    pts, cols = cloud_cam.reshape(-1, 3)[pix], np.asarray(image.rgb).reshape(-1, 3)[pix]
+    rec.log(CLOUD, rr.Points3D(pts, colors=cols, radii=0.0006), static=True)
+
+
+def _log_strokes_2d(rec, sid: str, strokes: list) -> np.ndarray | None:
+    """An annotation's strokes (list of (kind, (k, 2) px)) on the image, coloured by kind; returns
+    where its label goes (6 px above the topmost stroke point), None without strokes."""
+    if not strokes:
+        return None
+    uvs = [np.asarray(uv, np.float64).reshape(-1, 2) for _, uv in strokes]
+    rec.log(
+        f"{STROKES}/{sid}",
+        rr.LineStrips2D(
+            uvs,
+            colors=[KIND_COLORS.get(k, [255, 255, 255]) for k, _ in strokes],
+            radii=rr.Radius.ui_points(1.5),
+            draw_order=10.0,
+        ),
+        static=True,
+    )
+    all_pts = np.concatenate(uvs)
+    return all_pts[int(np.argmin(all_pts[:, 1]))] - [0.0, 6.0]
+
+
+def _log_extraction(rec, base: str, ex, mesh_color: list[int], text: str, up_cam: np.ndarray) -> None:
+    """One extracted object under ``base``: its strokes in 3D, its points by source, the completed
+    cloud, the closed mesh (``mesh_color``, translucent) and its label ``text`` above it
+    (``up_cam``: the world's up in the camera frame)."""
+    strips = [p for s in ex.strokes for p in s.pieces if len(p) > 1]
+    colors = [KIND_COLORS[s.kind] for s in ex.strokes for p in s.pieces if len(p) > 1]
+    if strips:
+        rec.log(f"{base}/strokes_3d", rr.LineStrips3D(strips, colors=colors, radii=0.0012), static=True)
+    rec.log(f"{base}/segment", _points(ex.segment_cam, SOURCE_COLORS["segment"], 0.0005), static=True)
+    rec.log(f"{base}/reflected", _points(ex.reflected_cam, SOURCE_COLORS["reflected"], 0.0005), static=True)
+    rec.log(f"{base}/support", _points(ex.support_cam, SOURCE_COLORS["support"], 0.0005), static=True)
+    rec.log(f"{base}/closure", _points(ex.closure_cam, SOURCE_COLORS["closure"], 0.0005), static=True)
+    rec.log(f"{base}/completed", _points(ex.points_cam, SOURCE_COLORS["completed"], 0.0005), static=True)
+    rec.log(
+        f"{base}/mesh",
+        rr.Mesh3D(vertex_positions=ex.mesh_vertices, triangle_indices=ex.mesh_faces, albedo_factor=mesh_color + [190]),
+        static=True,
+    )
+    pts = np.asarray(ex.points_cam, np.float64).reshape(-1, 3)
+    if len(pts):
+        height = pts @ up_cam
+        anchor = pts.mean(axis=0) + (height.max() - pts.mean(axis=0) @ up_cam + 0.01) * up_cam
+        rec.log(
+            f"{base}/label",
+            rr.Points3D(
+                anchor[None], colors=LABEL_COLOR, radii=rr.Radius.ui_points(2.5), labels=[text], show_labels=True
+            ),
+            static=True,
+        )

@@ -25,6 +25,7 @@ iteration), so it opens ready to read:
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -282,118 +283,165 @@ def write_image_recording(
         The BOP dataset directory, for ``<split>/<scene>/rgb/<im>.png``.
     split : str
     """
-    from plausible.pipeline.geometry.transforms import matrix_to_pose7
-
     record = job.record
-    intr = record.intrinsics
-    T = record.T_world_cam
     depth = np.asarray(record.depth_m, np.float32)
-    shape = depth.shape
+    rgb = _image_rgb(rgb, record, depth.shape, dataset_root, split)
+    boxes = _SceneBoxes.of(job, result)
+    eye, bounds, cam_dist = _framing(job, boxes)
+    rendered = rendered_depth(job, result)
+    depth_range = _depth_range(depth, bounds)
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+    with atomic.atomic_path(path) as tmp:
+        rec.save(str(tmp))
+        layout = blueprint(
+            has_rgb=rgb is not None,
+            has_rendered=rendered is not None,
+            eye=eye,
+            bounds=bounds,
+            loglik_range=loglik_range(job.estimator.history),
+        )
+        rec.send_blueprint(layout, make_active=True, make_default=True)
+        _log_camera_images(rec, record, depth, rgb, depth_range, cam_dist)
+        tops_cam = _log_outlines(rec, record, boxes)
+        if rendered is not None:
+            rec.log(RENDERED, rr.DepthImage(rendered, meter=1.0, depth_range=depth_range), static=True)
+            rec.log(RESIDUAL, rr.Image(residual_image(rendered, depth)), static=True)
+        _log_cloud(rec, record, depth, rgb, bounds)
+        _log_scene_boxes(rec, record, boxes, result.states_world, tops_cam)
+        n_pixels = max(int(np.count_nonzero(job.context.observed_depth_m)), 1)
+        # only the particle filter has phases; other estimators (ICP) are named by what they do
+        phase_text = PHASE_TEXT if hasattr(job.estimator, "refining") else {"filter": "registration"}
+        _log_history(rec, job.estimator.history, boxes.half, n_pixels, phase_text)
+        rec.flush()
+        rec.disconnect()
+
+
+def _image_rgb(rgb, record, shape: tuple[int, int], dataset_root, split: str) -> np.ndarray | None:
+    """The image's colour: ``rgb`` when it has the depth's ``shape`` (h, w), else the dataset's
+    (when ``dataset_root`` is given and it has one of that size), else None."""
     if rgb is not None and np.asarray(rgb).shape[:2] != shape:
         rgb = None
     if rgb is None and dataset_root is not None:
         rgb = load_dataset_rgb(dataset_root, split, record.key, shape)
-    half = np.array([m.half_extents for m in job.models])
-    labels = [f"obj {m.obj_id}" for m in job.models]
-    T_cam_est = np.asarray(result.T_cam_obj).reshape(-1, 4, 4)
-    gt_models = [job_model(job, g.obj_id) for g in record.gt]
-    gt_T = [m.T_model_to_shape(g.T_cam_obj) for m, g in zip(gt_models, record.gt)]  # the shapes' frames
-    gt_half = [m.half_extents for m in gt_models]
+    return rgb
 
-    # Framing: the 3D eye on the estimate and ground-truth boxes, the 2D views on their pixels.
+
+@dataclass(frozen=True)
+class _SceneBoxes:
+    """The boxes a recording draws, in the shapes' frames: the estimate's (camera frame) with
+    their labels, and the ground truth's."""
+
+    half: np.ndarray  # (m, 3) m, the estimate's half sizes
+    labels: list[str]  # "obj <id>" per estimated object
+    T_cam_est: np.ndarray  # (m, 4, 4) the estimate, camera frame
+    gt_T: list[np.ndarray]  # (4, 4) per ground-truth instance, camera frame, its shape's frame
+    gt_half: list[np.ndarray]  # (3,) m per ground-truth instance
+
+    @classmethod
+    def of(cls, job, result) -> _SceneBoxes:
+        """The boxes of ``job``'s estimate ``result`` and of its image's ground truth."""
+        gt_models = [job_model(job, g.obj_id) for g in job.record.gt]
+        return cls(
+            half=np.array([m.half_extents for m in job.models]),
+            labels=[f"obj {m.obj_id}" for m in job.models],
+            T_cam_est=np.asarray(result.T_cam_obj).reshape(-1, 4, 4),
+            gt_T=[m.T_model_to_shape(g.T_cam_obj) for m, g in zip(gt_models, job.record.gt)],
+            gt_half=[m.half_extents for m in gt_models],
+        )
+
+
+def _framing(job, boxes: _SceneBoxes) -> tuple[rrb.EyeControls3D, tuple | None, float]:
+    """The 3D eye on the estimate and ground-truth boxes (and the object points), the 2D views'
+    pixel bounds ``(u0, u1, v0, v1)`` on them (None when all are behind the camera), and the
+    camera's distance to them (m)."""
+    record = job.record
+    T = record.T_world_cam
     corners_cam = np.concatenate(
-        [box_corners(Tc, h) for Tc, h in zip(list(T_cam_est) + gt_T, list(half) + gt_half)]
+        [box_corners(Tc, h) for Tc, h in zip(list(boxes.T_cam_est) + boxes.gt_T, list(boxes.half) + boxes.gt_half)]
         + [np.asarray(job.points_world) @ record.T_cam_world[:3, :3].T + record.T_cam_world[:3, 3]]
     )
     eye = eye_on(corners_cam @ T[:3, :3].T + T[:3, 3], T[:3, 3])
     in_front = corners_cam[corners_cam[:, 2] > 1e-3]
-    bounds = image_bounds(camera.project(in_front, intr), intr) if len(in_front) else None
+    bounds = image_bounds(camera.project(in_front, record.intrinsics), record.intrinsics) if len(in_front) else None
     cam_dist = float(np.linalg.norm(T[:3, 3] - np.mean(corners_cam @ T[:3, :3].T + T[:3, 3], axis=0)))
+    return eye, bounds, cam_dist
 
-    rendered = rendered_depth(job, result)
-    valid = depth > 0
-    depth_range = _depth_range(depth, bounds)
 
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
-    with atomic.atomic_path(path) as tmp:
-        rec.save(str(tmp))
-        rec.send_blueprint(
-            blueprint(
-                has_rgb=rgb is not None,
-                has_rendered=rendered is not None,
-                eye=eye,
-                bounds=bounds,
-                loglik_range=loglik_range(job.estimator.history),
-            ),
-            make_active=True,
-            make_default=True,
-        )
-        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        log_camera(rec, CAMERA, CAMERA, T, intr, max(0.15 * cam_dist, 0.03))
-        depth_img = rr.DepthImage(depth, meter=1.0, depth_range=depth_range)
-        if rgb is not None:
-            rec.log(IMAGE, rr.Image(rgb), static=True)
-        rec.log(DEPTH, depth_img, static=True)
-        outlines = box_outlines_uv(T_cam_est, half, intr)
-        tops_cam = top_centres(T_cam_est, half, record.T_cam_world[:3, 2])
-        shown = [i for i, o in enumerate(outlines) if o is not None]
-        if shown:
-            rec.log(
-                OUTLINE,
-                rr.LineStrips2D(
-                    [outlines[i] for i in shown],
-                    colors=ESTIMATE_COLOR,
-                    radii=rr.Radius.ui_points(1.5),
-                    draw_order=10.0,
-                ),
-                static=True,
-            )
-            rec.log(
-                OUTLINE_LABELS,
-                rr.Points2D(
-                    camera.project(tops_cam[shown], intr),
-                    colors=LABEL_COLOR,
-                    radii=rr.Radius.ui_points(2.5),
-                    labels=[labels[i] for i in shown],
-                    show_labels=True,
-                    draw_order=11.0,
-                ),
-                static=True,
-            )
-        if rendered is not None:
-            rec.log(RENDERED, rr.DepthImage(rendered, meter=1.0, depth_range=depth_range), static=True)
-            rec.log(RESIDUAL, rr.Image(residual_image(rendered, depth)), static=True)
+def _log_camera_images(rec, record, depth: np.ndarray, rgb, depth_range, cam_dist: float) -> None:
+    """The world's up axis, the camera (its frustum's image plane at 15% of ``cam_dist``, at least
+    3 cm), the RGB when there is one and the observed depth."""
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    log_camera(rec, CAMERA, CAMERA, record.T_world_cam, record.intrinsics, max(0.15 * cam_dist, 0.03))
+    depth_img = rr.DepthImage(depth, meter=1.0, depth_range=depth_range)
+    if rgb is not None:
+        rec.log(IMAGE, rr.Image(rgb), static=True)
+    rec.log(DEPTH, depth_img, static=True)
 
-        pix = cloud_pixels(valid, bounds)
-        cloud = camera.organized_cloud(depth, intr).reshape(-1, 3)[pix]
-        colors = np.asarray(rgb).reshape(-1, 3)[pix] if rgb is not None else CLOUD_COLOR
+
+def _log_outlines(rec, record, boxes: _SceneBoxes) -> np.ndarray:
+    """The estimate's box edges and labels projected into the image (boxes wholly in front of the
+    camera only); returns the (m, 3) camera-frame label anchors above each box's top face."""
+    intr = record.intrinsics
+    outlines = box_outlines_uv(boxes.T_cam_est, boxes.half, intr)
+    tops_cam = top_centres(boxes.T_cam_est, boxes.half, record.T_cam_world[:3, 2])
+    shown = [i for i, o in enumerate(outlines) if o is not None]
+    if shown:
         rec.log(
-            CLOUD,
-            rr.Points3D(cloud @ T[:3, :3].T + T[:3, 3], colors=colors, radii=0.0008),
+            OUTLINE,
+            rr.LineStrips2D(
+                [outlines[i] for i in shown],
+                colors=ESTIMATE_COLOR,
+                radii=rr.Radius.ui_points(1.5),
+                draw_order=10.0,
+            ),
             static=True,
         )
-        if record.gt:
-            gt_states = np.stack([matrix_to_pose7(T @ g) for g in gt_T])
-            rec.log(GROUND_TRUTH, _boxes(gt_states, np.array(gt_half), GT_COLOR, radius=0.0012), static=True)
-        rec.log(ESTIMATE, _boxes(result.states_world, half, ESTIMATE_COLOR, radius=0.0018), static=True)
         rec.log(
-            ESTIMATE_LABELS,
-            rr.Points3D(
-                tops_cam @ T[:3, :3].T + T[:3, 3],
+            OUTLINE_LABELS,
+            rr.Points2D(
+                camera.project(tops_cam[shown], intr),
                 colors=LABEL_COLOR,
                 radii=rr.Radius.ui_points(2.5),
-                labels=labels,
+                labels=[boxes.labels[i] for i in shown],
                 show_labels=True,
+                draw_order=11.0,
             ),
             static=True,
         )
+    return tops_cam
 
-        n_pixels = max(int(np.count_nonzero(job.context.observed_depth_m)), 1)
-        # only the particle filter has phases; other estimators (ICP) are named by what they do
-        phase_text = PHASE_TEXT if hasattr(job.estimator, "refining") else {"filter": "registration"}
-        _log_history(rec, job.estimator.history, half, n_pixels, phase_text)
-        rec.flush()
-        rec.disconnect()
+
+def _log_cloud(rec, record, depth: np.ndarray, rgb, bounds: tuple | None) -> None:
+    """The observed point cloud in the world frame, in the image's colours when there are some,
+    denser inside ``bounds``."""
+    T = record.T_world_cam
+    pix = cloud_pixels(depth > 0, bounds)
+    cloud = camera.organized_cloud(depth, record.intrinsics).reshape(-1, 3)[pix]
+    colors = np.asarray(rgb).reshape(-1, 3)[pix] if rgb is not None else CLOUD_COLOR
+    rec.log(CLOUD, rr.Points3D(cloud @ T[:3, :3].T + T[:3, 3], colors=colors, radii=0.0008), static=True)
+
+
+def _log_scene_boxes(rec, record, boxes: _SceneBoxes, states_world: np.ndarray, tops_cam: np.ndarray) -> None:
+    """The ground-truth boxes (when known, unlabelled), the estimate's boxes (``states_world``
+    (m, 7)) and their labels above their top faces, in the world frame."""
+    from plausible.pipeline.geometry.transforms import matrix_to_pose7
+
+    T = record.T_world_cam
+    if record.gt:
+        gt_states = np.stack([matrix_to_pose7(T @ g) for g in boxes.gt_T])
+        rec.log(GROUND_TRUTH, _boxes(gt_states, np.array(boxes.gt_half), GT_COLOR, radius=0.0012), static=True)
+    rec.log(ESTIMATE, _boxes(states_world, boxes.half, ESTIMATE_COLOR, radius=0.0018), static=True)
+    rec.log(
+        ESTIMATE_LABELS,
+        rr.Points3D(
+            tops_cam @ T[:3, :3].T + T[:3, 3],
+            colors=LABEL_COLOR,
+            radii=rr.Radius.ui_points(2.5),
+            labels=boxes.labels,
+            show_labels=True,
+        ),
+        static=True,
+    )
 
 
 def loglik_range(history: list, margin: float = 0.08) -> tuple | None:
