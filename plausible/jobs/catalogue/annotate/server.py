@@ -97,11 +97,20 @@ def create_app(cfg: AnnotateConfig, preview: Preview | None = None) -> FastAPI:
     app = FastAPI(title="plausible annotate", docs_url=None, redoc_url=None, openapi_url=None)
     app.state.preview = preview
     app.state.store = annotations
+    _require_token(app, cfg.token)
+    _page_routes(app, cfg)
+    _dataset_routes(app, cfg, dataset, annotations)
+    _stroke_routes(app, cfg, annotations, preview)
+    return app
+
+
+def _require_token(app: FastAPI, token: str) -> None:
+    """Refuse (403) every request that carries neither ``token=`` nor the header with the session's token."""
 
     @app.middleware("http")
     async def require_token(request: Request, call_next):
         given = request.query_params.get("token") or request.headers.get(TOKEN_HEADER) or ""
-        if not secrets.compare_digest(given.encode(), cfg.token.encode()):
+        if not secrets.compare_digest(given.encode(), token.encode()):
             return Response(
                 "403: missing or wrong token; open the URL that `plausible annotate` printed\n",
                 status_code=403,
@@ -109,12 +118,22 @@ def create_app(cfg: AnnotateConfig, preview: Preview | None = None) -> FastAPI:
             )
         return await call_next(request)
 
+
+def _page_routes(app: FastAPI, cfg: AnnotateConfig) -> None:
+    """``GET /`` (the page, the token written in) and ``/static/...``."""
+
     @app.get("/", response_class=HTMLResponse)
     def index() -> HTMLResponse:
         html = (STATIC_DIR / "index.html").read_text()
         return HTMLResponse(html.replace("__TOKEN__", cfg.token), headers={"Cache-Control": "no-store"})
 
     app.mount("/static", StaticFiles(directory=STATIC_DIR), name="static")
+
+
+def _dataset_routes(
+    app: FastAPI, cfg: AnnotateConfig, dataset: StrokeDataset, annotations: store.AnnotationStore
+) -> None:
+    """``GET /api/images``, ``/api/file/<path>`` and ``/api/depth/<scene>/<im>.png``."""
 
     @app.get("/api/images")
     def images() -> dict:
@@ -140,6 +159,10 @@ def create_app(cfg: AnnotateConfig, preview: Preview | None = None) -> FastAPI:
             )
         except DatasetError as e:
             return _error(404, str(e))
+
+
+def _stroke_routes(app: FastAPI, cfg: AnnotateConfig, annotations: store.AnnotationStore, preview: Preview) -> None:
+    """``GET`` and ``PUT /api/strokes/<scene>/<im>`` and ``POST /api/extract/<scene>/<im>?index=k``."""
 
     @app.get("/api/strokes/{scene_id}/{im_id}")
     def load(scene_id: int, im_id: int):
@@ -175,5 +198,3 @@ def create_app(cfg: AnnotateConfig, preview: Preview | None = None) -> FastAPI:
         if not 0 <= index < len(sf.annotations):
             return _error(422, f"cannot extract: no annotation {index} (the file has {len(sf.annotations)})")
         return await run_in_threadpool(preview.extract, sf, index)
-
-    return app
