@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plausible.pipeline.geometry import checks
+
 
 @dataclass(frozen=True)
 class Intrinsics:
@@ -68,8 +70,13 @@ def project(points_cam: np.ndarray, intr: Intrinsics) -> np.ndarray:
     -------
     (k, 2) float64
         ``(u, v)`` in pixels.
+
+    Raises
+    ------
+    ValueError
+        When ``points_cam`` is not (k, 3).
     """
-    p = np.asarray(points_cam, dtype=np.float64)
+    p = checks.points("points_cam", points_cam)
     z = p[:, 2]
     return np.stack([intr.fx * p[:, 0] / z + intr.cx, intr.fy * p[:, 1] / z + intr.cy], axis=1)
 
@@ -87,9 +94,14 @@ def backproject(uv: np.ndarray, depth_m: np.ndarray, intr: Intrinsics) -> np.nda
     Returns
     -------
     (k, 3) float64
+
+    Raises
+    ------
+    ValueError
+        When ``uv`` is not (k, 2) or ``depth_m`` not (k,).
     """
-    uv = np.asarray(uv, dtype=np.float64)
-    z = np.asarray(depth_m, dtype=np.float64)
+    uv = checks.pixels("uv", uv)
+    z = checks.array("depth_m", depth_m, (len(uv),), "depths (one per pixel)")
     x = (uv[:, 0] - intr.cx) * z / intr.fx
     y = (uv[:, 1] - intr.cy) * z / intr.fy
     return np.stack([x, y, z], axis=1)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plausible.pipeline.geometry import checks
 from plausible.pipeline.geometry.camera import Intrinsics
 
 # (8, 3) signs of a box's corners, x slowest, z fastest: corner k is CORNER_SIGNS[k] * half extents
@@ -63,7 +64,7 @@ def table_depth(rays: RayGrid, T_cam_world: np.ndarray, half_size_m: float) -> n
         World-to-camera transform.
     half_size_m : float
     """
-    T_world_cam = np.linalg.inv(T_cam_world)
+    T_world_cam = np.linalg.inv(checks.pose("T_cam_world", T_cam_world))
     R, c = T_world_cam[:3, :3], T_world_cam[:3, 3]
     d_world = rays.directions @ R.T  # (h, w, 3)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -102,8 +103,9 @@ def add_box(depth_m: np.ndarray, rays: RayGrid, T_cam_obj: np.ndarray, half_exte
         Box-to-camera transform; the box is centred on its frame's origin.
     half_extents : (3,) float64, m
     """
+    T_cam_obj = checks.pose("T_cam_obj", T_cam_obj)
     R, t = T_cam_obj[:3, :3], T_cam_obj[:3, 3]
-    h = np.asarray(half_extents, np.float64)
+    h = checks.vector("half_extents", half_extents)
     win = _window((CORNER_SIGNS * h) @ R.T + t, rays.intrinsics)
     if win is None:
         return
@@ -140,6 +142,7 @@ def add_cylinder(
     axis : int
         ... with its axis along this axis of its frame (0, 1 or 2).
     """
+    T_cam_obj = checks.pose("T_cam_obj", T_cam_obj)
     R, t = T_cam_obj[:3, :3], T_cam_obj[:3, 3]
     h = np.full(3, float(radius_m))
     h[axis] = half_height_m
@@ -181,6 +184,7 @@ def shapes_depth(background_m: np.ndarray, rays: RayGrid, T_cam_obj: np.ndarray,
     shapes : list of m tuples
         ``("box", half_extents (3,))`` or ``("cylinder", radius, half_height, axis)``, m.
     """
+    T_cam_obj = _one_pose_each(T_cam_obj, len(shapes), "shapes")
     depth = np.array(background_m, dtype=np.float32, copy=True)
     for T, shape in zip(T_cam_obj, shapes):
         if shape[0] == "box":
@@ -201,7 +205,17 @@ def boxes_depth(background_m: np.ndarray, rays: RayGrid, T_cam_obj: np.ndarray, 
         Box-to-camera transforms.
     half_extents : (m, 3) float64, m
     """
+    half_extents = checks.array("half_extents", half_extents, (None, 3), "half extents")
+    T_cam_obj = _one_pose_each(T_cam_obj, len(half_extents), "half_extents")
     depth = np.array(background_m, dtype=np.float32, copy=True)
     for T, h in zip(T_cam_obj, half_extents):
         add_box(depth, rays, T, h)
     return depth
+
+
+def _one_pose_each(T_cam_obj: np.ndarray, m: int, of: str) -> np.ndarray:
+    """``T_cam_obj`` checked to be (m, 4, 4): one pose per entry of ``of``."""
+    T_cam_obj = checks.poses("T_cam_obj", T_cam_obj)
+    if len(T_cam_obj) != m:
+        raise ValueError(f"T_cam_obj: {len(T_cam_obj)} poses for {m} {of}")
+    return T_cam_obj

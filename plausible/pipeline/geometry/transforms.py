@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from plausible.pipeline.geometry import checks
+
 
 def quat_normalize(q: np.ndarray) -> np.ndarray:
     """Unit quaternions with a non-negative scalar part.
@@ -284,8 +286,9 @@ def invert_transform(T: np.ndarray) -> np.ndarray:
 
 
 def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Apply a rigid transform (4, 4) to points (k, 3)."""
-    points = np.asarray(points, dtype=np.float64)
+    """Apply a rigid transform (4, 4) to points (k, 3); a wrong shape raises ValueError."""
+    T = checks.pose("T", T)
+    points = checks.points("points", points)
     return points @ T[:3, :3].T + T[:3, 3]
 
 
