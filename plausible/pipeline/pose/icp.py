@@ -6,6 +6,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from plausible.pipeline import seeding
+from plausible.pipeline.geometry import checks
 from plausible.pipeline.geometry.transforms import matrix_to_quat
 from plausible.pipeline.pose import resampling
 from plausible.pipeline.pose.estimator import IterationRecord
@@ -161,13 +162,12 @@ class RegistrationEstimator:
     def __init__(
         self, points_world: np.ndarray, half_extents: np.ndarray, seed: np.random.SeedSequence, camera_world: np.ndarray
     ):
-        points = np.asarray(points_world, dtype=np.float64)
+        points = checks.points("points_world", points_world)
         if len(points) == 0:
             raise ValueError("no observed points above the support plane")
-        half = np.asarray(half_extents, dtype=np.float64)
-        self._hypothesis = register_boxes(
-            points, half, np.asarray(camera_world, float), seeding.stream(seed, Stream.ICP)
-        )[None]
+        half = checks.array("half_extents", half_extents, (None, 3), "half extents")
+        camera = checks.vector("camera_world", camera_world)
+        self._hypothesis = register_boxes(points, half, camera, seeding.stream(seed, Stream.ICP))[None]
         self.iteration = 0
         self.n_evaluations = 0
         self.converged = False

@@ -16,6 +16,7 @@ from plausible.pipeline.geometry import symmetry
 from plausible.pipeline.pose import ambiguity, diffusion, proposals, refinement, resampling, segments
 from plausible.pipeline.pose.config import FilterConfig
 from plausible.pipeline.pose.estimator import IterationRecord
+from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.pipeline.seeding import Stream
 
@@ -65,33 +66,17 @@ class ParticleFilter:
         rests: list | None = None,
     ):
         self.config = config
-        self.rests = rests if rests is not None and any(r is not None for r in rests) else None
+        self.evidence = SceneEvidence.of(
+            points_world, half_extents, camera_world, patches, rests, use_patches=config.segment_prob > 0
+        )
+        if len(self.evidence.points) == 0:
+            raise ValueError("no observed points above the support plane")
         self.seed = seed
         self.iteration = 0
-        self.points = np.asarray(points_world, dtype=np.float64)
-        self.half_extents = np.asarray(half_extents, dtype=np.float64)
-        self.camera_world = None if camera_world is None else np.asarray(camera_world, dtype=np.float64)
-        if len(self.points) == 0:
-            raise ValueError("no observed points above the support plane")
-        cfg = config
-        self.patches = patches if patches is not None and len(patches) and cfg.segment_prob > 0 else None
-        self.matches = (
-            None if self.patches is None else [segments.face_matches(self.patches, h) for h in self.half_extents]
-        )
         self._initial = np.stack(
             [
-                proposals.propose_scene(
-                    self.points,
-                    self.half_extents,
-                    seeding.stream(seed, Stream.INIT, i),
-                    cfg.hidden_prob,
-                    cfg.explain_tol_m,
-                    cfg.tilt_prob,
-                    cfg.surface_prob,
-                    self.camera_world,
-                    **self._evidence_kwargs(),
-                )
-                for i in range(cfg.n_particles * cfg.initial_factor)
+                proposals.propose_scene(self.evidence, seeding.stream(seed, Stream.INIT, i), config)
+                for i in range(config.n_particles * config.initial_factor)
             ]
         )
         self.history: list[IterationRecord] = []
@@ -107,16 +92,18 @@ class ParticleFilter:
         self._refine_count = 0
         # the best distinct scenes scored, for the estimate's per-object margins
         if symmetries is None:
-            symmetries = [symmetry.box_symmetries(2.0 * h) for h in self.half_extents]
+            symmetries = [symmetry.box_symmetries(2.0 * h) for h in self.evidence.half_extents]
         self.archive = ambiguity.HypothesisArchive(symmetries)
 
-    def _evidence_kwargs(self) -> dict:
-        """The evidence arguments of the proposal functions: patch placements (none without
-        patches) and the objects' resting rotations (none when every object is a box)."""
-        out = {} if self.rests is None else {"rests": self.rests}
-        if self.patches is None:
-            return out
-        return {**out, "patches": self.patches, "matches": self.matches, "segment_prob": self.config.segment_prob}
+    @property
+    def points(self) -> np.ndarray:
+        """(k, 3) float64 observed points above the support plane (world, m)."""
+        return self.evidence.points
+
+    @property
+    def half_extents(self) -> np.ndarray:
+        """(m, 3) float64 half sizes of the objects' bounding boxes (m)."""
+        return self.evidence.half_extents
 
     @property
     def n_particles(self) -> int:
@@ -139,53 +126,51 @@ class ParticleFilter:
         Iteration 0 returns the initial particles; later ones resample the previous
         iteration's scored particles by their tempered weights (systematic) and move them:
         mostly the annealed Gaussian diffusion, sometimes a data-driven re-placement or flip
-        of one object (:func:`plausible.pipeline.pose.proposals.perturb_scene`).
+        of one object (:func:`plausible.pipeline.pose.proposals.perturb_scene`); PI-MCMC's
+        chains continue where they stopped; after the filter, the refinement's candidates.
         """
-        cfg = self.config
-        if self.filter_done:  # refinement of the best scene
-            self.refining = True
-            self._pending_sigmas = (0.0, 0.0)
-            cands = refinement.local_moves(self.best_state, *self._refine_steps)
-            if cfg.refine_global_every > 0 and self._refine_count % cfg.refine_global_every == 0:
-                rng = seeding.stream(self.seed, Stream.REFINE, self.iteration)
-                cands = np.concatenate(
-                    [
-                        cands,
-                        refinement.global_moves(
-                            self.best_state,
-                            self.points,
-                            self.half_extents,
-                            rng,
-                            cfg.refine_placements,
-                            cfg.hidden_prob,
-                            cfg.explain_tol_m,
-                            cfg.tilt_prob,
-                            cfg.surface_prob,
-                            self.camera_world,
-                            **self._evidence_kwargs(),
-                        ),
-                    ]
-                )
-            return cands
+        if self.filter_done:
+            return self._refinement_candidates()
         if self.iteration == 0:
+            cfg = self.config
             self._pending_sigmas = (cfg.sigma_pos_m, cfg.sigma_rot_rad) if cfg.mcmc_steps else (0.0, 0.0)
             return self._initial.copy()
-        if not cfg.resample and len(self.history) == 1 and len(self._initial) > self.n_particles:
-            # chains start from the best of the initial draws
+        if not self.config.resample:
+            return self._continued_chains()
+        return self._resampled_and_moved()
+
+    def _annealed_sigmas(self) -> tuple[float, float]:
+        """This iteration's diffusion sigmas (m, rad)."""
+        cfg = self.config
+        return diffusion.annealed_sigmas(
+            self.iteration, cfg.sigma_pos_m, cfg.sigma_rot_rad, cfg.anneal, cfg.min_sigma_pos_m, cfg.min_sigma_rot_rad
+        )
+
+    def _refinement_candidates(self) -> np.ndarray:
+        """The refinement of the best scene: its local moves, and every ``refine_global_every``
+        rounds (from the first) its global ones (:mod:`plausible.pipeline.pose.refinement`)."""
+        cfg = self.config
+        self.refining = True
+        self._pending_sigmas = (0.0, 0.0)
+        cands = refinement.local_moves(self.best_state, *self._refine_steps)
+        if cfg.refine_global_every > 0 and self._refine_count % cfg.refine_global_every == 0:
+            rng = seeding.stream(self.seed, Stream.REFINE, self.iteration)
+            cands = np.concatenate([cands, refinement.global_moves(self.best_state, self.evidence, rng, cfg)])
+        return cands
+
+    def _continued_chains(self) -> np.ndarray:
+        """PI-MCMC: each chain continues from where it stopped (after the initial iteration, the
+        chains start from the best of the initial draws)."""
+        if len(self.history) == 1 and len(self._initial) > self.n_particles:
             keep = np.argsort(-self.history[0].loglik)[: self.n_particles]
             self.history[0] = _subset(self.history[0], keep)
+        self._pending_sigmas = self._annealed_sigmas()
+        return self.history[-1].particles.copy()
+
+    def _resampled_and_moved(self) -> np.ndarray:
+        """The previous particles and the best scene so far (elitism) resampled by their tempered
+        weights (systematic), each moved by :func:`plausible.pipeline.pose.proposals.perturb_scene`."""
         prev = self.history[-1]
-        if not cfg.resample:  # PI-MCMC: each chain continues from where it stopped
-            self._pending_sigmas = diffusion.annealed_sigmas(
-                self.iteration,
-                cfg.sigma_pos_m,
-                cfg.sigma_rot_rad,
-                cfg.anneal,
-                cfg.min_sigma_pos_m,
-                cfg.min_sigma_rot_rad,
-            )
-            return prev.particles.copy()
-        # Elitism: the best scene seen so far joins the pool it resamples from.
         pool = np.concatenate([prev.particles, self.best_state[None]])
         pool_ll = np.append(prev.loglik, self.best_loglik)
         beta = resampling.tempering_exponent(pool_ll, self.config.target_ess)
@@ -193,32 +178,12 @@ class ParticleFilter:
         idx = resampling.systematic_resample(
             w, seeding.stream(self.seed, Stream.RESAMPLE, self.iteration), self.n_particles
         )
-        s_pos, s_rot = diffusion.annealed_sigmas(
-            self.iteration, cfg.sigma_pos_m, cfg.sigma_rot_rad, cfg.anneal, cfg.min_sigma_pos_m, cfg.min_sigma_rot_rad
-        )
-        self._pending_sigmas = (s_pos, s_rot)
+        self._pending_sigmas = self._annealed_sigmas()
+        streams = (seeding.stream(self.seed, Stream.MOVE, self.iteration, i) for i in range(len(idx)))
         return np.stack(
             [
-                proposals.perturb_scene(
-                    pool[j],
-                    self.points,
-                    self.half_extents,
-                    seeding.stream(self.seed, Stream.MOVE, self.iteration, i),
-                    s_pos,
-                    s_rot,
-                    cfg.move_fraction,
-                    cfg.jump_prob,
-                    cfg.flip_prob,
-                    cfg.hidden_prob,
-                    cfg.explain_tol_m,
-                    cfg.turn_prob,
-                    cfg.tilt_prob,
-                    cfg.swap_prob,
-                    cfg.surface_prob,
-                    self.camera_world,
-                    **self._evidence_kwargs(),
-                )
-                for i, j in enumerate(idx)
+                proposals.perturb_scene(pool[j], self.evidence, rng, self.config, *self._pending_sigmas)
+                for j, rng in zip(idx, streams)
             ]
         )
 

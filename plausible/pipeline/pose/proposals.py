@@ -33,6 +33,8 @@ from plausible.pipeline.geometry.transforms import (
     rotvec_to_quat,
 )
 from plausible.pipeline.pose import segments
+from plausible.pipeline.pose.config import FilterConfig
+from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.initialization import face_down_rotations, world_aabb_half_extents
 
 _FACES = face_down_rotations()
@@ -138,52 +140,42 @@ def quarter_turn(q: np.ndarray, sign: float) -> np.ndarray:
     return quat_normalize(quat_multiply(dq, q))
 
 
+XY_JITTER_M = 0.01  # a placement's centre is drawn this far (sigma) around its anchor point
+CLEARANCE_M = 0.002  # placements start this far above the table or the objects under them
+
+
 def place_object(
-    points: np.ndarray,
+    evidence: SceneEvidence,
+    j: int,
+    scene: np.ndarray,
+    others: list[int],
     free: np.ndarray,
-    half_extent: np.ndarray,
-    others: np.ndarray,
-    others_half: np.ndarray,
     rng: np.random.Generator,
-    hidden_prob: float,
-    xy_jitter_m: float = 0.01,
-    clearance_m: float = 0.002,
-    tilt_prob: float = 0.0,
-    surface_prob: float = 0.0,
-    camera_world: np.ndarray | None = None,
-    patches: segments.FacePatches | None = None,
-    matches: tuple[np.ndarray, np.ndarray] | None = None,
-    segment_prob: float = 0.0,
-    rests: tuple[np.ndarray, np.ndarray] | None = None,
-) -> np.ndarray:
-    """A placement move for one object.
+    config: FilterConfig,
+) -> tuple[np.ndarray, bool]:
+    """A placement move for object ``j`` of a scene.
+
+    In turn: a hidden-support placement (``config.hidden_prob``, or when no point is free), else
+    one on a matching planar patch (``config.segment_prob``, :func:`segment_pose`); a random
+    resting rotation (tilted with ``config.tilt_prob``) and an anchor point; a start aligned with
+    the free points around the anchor (``config.surface_prob``, :func:`surface_aligned_pose`); else
+    the rotation at the anchor.
 
     Parameters
     ----------
-    points : (k, 3) float64
-        Observed points above the support plane (world, m).
-    free : (k,) bool
-        The points no other object of the particle explains.
-    half_extent : (3,) float64
-        The object's half sizes.
-    others : (j, 7) float64, others_half : (j, 3) float64
+    evidence : SceneEvidence
+        The observed points, the objects' half extents, camera, patches and resting rotations.
+    j : int
+        The object to place.
+    scene : (m, 7) float64
+        The particle's poses (x, y, z, qw, qx, qy, qz); only the rows ``others`` are read.
+    others : list of int
         The particle's other objects (to avoid starting inside them).
+    free : (k,) bool
+        The observed points no other object of the particle explains.
     rng : numpy.random.Generator
-    hidden_prob : float
-        Probability of a hidden-support placement (on the table beneath an observed point).
-    tilt_prob : float
-        Probability of a tilted start (see :func:`random_resting_rotation`).
-    surface_prob : float
-        Probability of a start aligned with the free points around the anchor
-        (:func:`surface_aligned_pose`), when it is not a hidden placement.
-    camera_world : (3,) float64, optional
-        Camera centre, for the surface-aligned start.
-    patches, matches, segment_prob :
-        With ``segment_prob``, a placement on a matching planar patch (:func:`segment_pose`),
-        when it is not a hidden placement and the object has matches.
-    rests : ((n, 3, 3), (n,)) float64, optional
-        The object's stable resting rotations and their probabilities (a shape that is not a
-        box); None: its box's faces.
+    config : FilterConfig
+        ``hidden_prob``, ``segment_prob``, ``tilt_prob`` and ``surface_prob``.
 
     Returns
     -------
@@ -192,34 +184,65 @@ def place_object(
     hidden : bool
         True for a hidden-support placement: what it overlaps belongs on top of it (:func:`lift_onto`).
     """
+    near = (scene[others], evidence.half_extents[others])
+    half = evidence.half_extents[j]
     candidates = np.flatnonzero(free)
-    hidden = len(candidates) == 0 or rng.random() < hidden_prob
-    if not hidden and patches is not None and matches is not None and rng.random() < segment_prob:
-        pose = segment_pose(patches, matches, half_extent, others, others_half, rng)
+    hidden = len(candidates) == 0 or rng.random() < config.hidden_prob
+    if not hidden:
+        pose = _on_a_patch(evidence, j, near, rng, config.segment_prob)
         if pose is not None:
             return pose, False
-    q = random_resting_rotation(rng, 0.0 if hidden else tilt_prob, rests)
-    aabb = world_aabb_half_extents(half_extent, quat_to_matrix(q))
-    if hidden or len(candidates) == 0:
-        candidates = np.arange(len(points))
-    anchor = points[candidates[rng.integers(0, len(candidates))]]
-    if hidden and len(others) and rng.random() < 0.5:
-        # a hidden support most likely sits under the middle of what it supports
-        anchor = np.array(others[rng.integers(0, len(others)), :3])
-    if not hidden and rng.random() < surface_prob:
-        pts = points[candidates]
-        near = pts[np.linalg.norm(pts - anchor, axis=1) < np.max(half_extent)]
-        pose = surface_aligned_pose(near, half_extent, camera_world, rng)
+    q = random_resting_rotation(rng, 0.0 if hidden else config.tilt_prob, evidence.rests_of(j))
+    if hidden:
+        candidates = np.arange(len(evidence.points))
+    anchor = _anchor(evidence.points, candidates, near[0], hidden, rng)
+    if not hidden and rng.random() < config.surface_prob:
+        pose = _on_the_surface(evidence.points[candidates], anchor, half, evidence.camera_world, rng)
         if pose is not None:
-            aabb_s = world_aabb_half_extents(half_extent, quat_to_matrix(pose[3:]))
-            pose[2] = max(pose[2], aabb_s[2] + clearance_m)
-            return _above_others(pose, half_extent, others, others_half, clearance_m), False
+            return _above_others(pose, half, *near, CLEARANCE_M), False
     centre = anchor.copy()
-    centre[:2] += rng.normal(0.0, xy_jitter_m, 2)
-    centre[2] = aabb[2] + clearance_m if hidden else max(anchor[2], aabb[2] + clearance_m)
+    centre[:2] += rng.normal(0.0, XY_JITTER_M, 2)
+    aabb = world_aabb_half_extents(half, quat_to_matrix(q))
+    centre[2] = aabb[2] + CLEARANCE_M if hidden else max(anchor[2], aabb[2] + CLEARANCE_M)
     if hidden:  # it stays on the table; whatever it overlaps is lifted onto it (lift_onto)
         return np.concatenate([centre, q]), True
-    return _above_others(np.concatenate([centre, q]), half_extent, others, others_half, clearance_m), False
+    return _above_others(np.concatenate([centre, q]), half, *near, CLEARANCE_M), False
+
+
+def _on_a_patch(
+    evidence: SceneEvidence, j: int, near: tuple[np.ndarray, np.ndarray], rng: np.random.Generator, segment_prob: float
+) -> np.ndarray | None:
+    """With ``segment_prob``, object ``j`` on one of its matching planar patches (:func:`segment_pose`);
+    None without patches (no draw then), when the draw says no, or when nothing matches."""
+    matches = evidence.matches_of(j)
+    if evidence.patches is None or matches is None or not rng.random() < segment_prob:
+        return None
+    return segment_pose(evidence.patches, matches, evidence.half_extents[j], *near, rng)
+
+
+def _anchor(
+    points: np.ndarray, candidates: np.ndarray, others: np.ndarray, hidden: bool, rng: np.random.Generator
+) -> np.ndarray:
+    """(3,) the point a placement starts from: a random one of ``candidates``, or for a hidden
+    support, half the time the centre of one of the ``others`` (j, 7) (it most likely sits under
+    the middle of what it supports)."""
+    anchor = points[candidates[rng.integers(0, len(candidates))]]
+    if hidden and len(others) and rng.random() < 0.5:
+        anchor = np.array(others[rng.integers(0, len(others)), :3])
+    return anchor
+
+
+def _on_the_surface(
+    points: np.ndarray, anchor: np.ndarray, half_extent: np.ndarray, camera_world, rng: np.random.Generator
+) -> np.ndarray | None:
+    """A pose (7,) with a face on the plane of the ``points`` (k, 3) within the object's largest half
+    extent of ``anchor`` (:func:`surface_aligned_pose`), clear of the table; None when too few."""
+    near = points[np.linalg.norm(points - anchor, axis=1) < np.max(half_extent)]
+    pose = surface_aligned_pose(near, half_extent, camera_world, rng)
+    if pose is not None:
+        aabb = world_aabb_half_extents(half_extent, quat_to_matrix(pose[3:]))
+        pose[2] = max(pose[2], aabb[2] + CLEARANCE_M)
+    return pose
 
 
 def free_match_weights(
@@ -292,131 +315,84 @@ def lift_onto(states: np.ndarray, half_extents: np.ndarray, j: int, clearance_m:
     return out
 
 
-def object_evidence(
-    j: int,
-    patches: segments.FacePatches | None,
-    matches: list | None,
-    segment_prob: float,
-    rests: list | None,
-) -> dict:
-    """The keyword arguments of :func:`place_object` for object ``j`` of a scene, from the
-    scene-wide evidence: the patches, object ``j``'s own matches and resting rotations."""
-    return {
-        "patches": patches,
-        "matches": None if matches is None else matches[j],
-        "segment_prob": segment_prob,
-        "rests": None if rests is None else rests[j],
-    }
-
-
-def propose_scene(
-    points: np.ndarray,
-    half_extents: np.ndarray,
-    rng: np.random.Generator,
-    hidden_prob: float,
-    explain_tol_m: float = 0.01,
-    tilt_prob: float = 0.0,
-    surface_prob: float = 0.0,
-    camera_world: np.ndarray | None = None,
-    patches: segments.FacePatches | None = None,
-    matches: list | None = None,
-    segment_prob: float = 0.0,
-    rests: list | None = None,
-) -> np.ndarray:
+def propose_scene(evidence: SceneEvidence, rng: np.random.Generator, config: FilterConfig) -> np.ndarray:
     """An initial scene hypothesis (m, 7): objects placed one by one, in random order, each on
-    observed points the ones before it leave unexplained (``matches``: each object's patch
-    matches, see :func:`place_object`)."""
-    m = len(half_extents)
-    states = np.zeros((m, 7))
+    observed points the ones before it leave unexplained (``config.explain_tol_m``), by
+    :func:`place_object`."""
+    half = evidence.half_extents
+    states = np.zeros((len(half), 7))
     placed: list[int] = []
-    for j in rng.permutation(m):
-        free = ~explained(points, states[placed], half_extents[placed], explain_tol_m)
-        states[j], hidden = place_object(
-            points,
-            free,
-            half_extents[j],
-            states[placed],
-            half_extents[placed],
-            rng,
-            hidden_prob,
-            tilt_prob=tilt_prob,
-            surface_prob=surface_prob,
-            camera_world=camera_world,
-            **object_evidence(j, patches, matches, segment_prob, rests),
-        )
+    for j in rng.permutation(len(half)):
+        free = ~explained(evidence.points, states[placed], half[placed], config.explain_tol_m)
+        states[j], hidden = place_object(evidence, j, states, placed, free, rng, config)
         placed.append(int(j))
         if hidden:
-            states[placed] = lift_onto(states[placed], half_extents[placed], len(placed) - 1)
+            states[placed] = lift_onto(states[placed], half[placed], len(placed) - 1)
     return states
 
 
 def perturb_scene(
     state: np.ndarray,
-    points: np.ndarray,
-    half_extents: np.ndarray,
+    evidence: SceneEvidence,
     rng: np.random.Generator,
+    config: FilterConfig,
     sigma_pos_m: float,
     sigma_rot_rad: float,
-    move_fraction: float,
-    jump_prob: float,
-    flip_prob: float,
-    hidden_prob: float,
-    explain_tol_m: float = 0.01,
-    turn_prob: float = 0.0,
-    tilt_prob: float = 0.0,
-    swap_prob: float = 0.0,
-    surface_prob: float = 0.0,
-    camera_world: np.ndarray | None = None,
-    patches: segments.FacePatches | None = None,
-    matches: list | None = None,
-    segment_prob: float = 0.0,
-    rests: list | None = None,
 ) -> np.ndarray:
-    """Move a scene hypothesis (m, 7): with ``swap_prob`` two objects swap places; otherwise
-    each object moves with ``move_fraction`` (at least one does): it is re-placed
-    (``jump_prob``), flipped (``flip_prob``), turned a quarter about the vertical
-    (``turn_prob``) or diffused."""
+    """Move a scene hypothesis (m, 7): with ``config.swap_prob`` two objects swap places;
+    otherwise each object moves with ``config.move_fraction`` (at least one does) by
+    :func:`move_object`, the diffusion with these sigmas (m, rad)."""
     state = np.asarray(state, dtype=np.float64)
     m = len(state)
-    out = state.copy()
-    if m >= 2 and rng.random() < swap_prob:
-        a, b = rng.choice(m, size=2, replace=False)
-        out[[a, b], :2] = state[[b, a], :2]
-        for j in (a, b):  # start above whatever is there; the projection settles it
-            aabb = world_aabb_half_extents(half_extents[j], quat_to_matrix(out[j, 3:7]))
-            out[j, 2] = max(state[a, 2], state[b, 2]) + aabb[2]
-        return out
-    move = rng.random(m) < move_fraction
+    if m >= 2 and rng.random() < config.swap_prob:
+        return swap_places(state, evidence.half_extents, rng)
+    move = rng.random(m) < config.move_fraction
     if not move.any():
         move[rng.integers(0, m)] = True
+    out = state.copy()
     for j in np.flatnonzero(move):
-        u = rng.random()
-        if u < jump_prob:
-            others = [i for i in range(m) if i != j]
-            free = ~explained(points, out[others], half_extents[others], explain_tol_m)
-            out[j], hidden = place_object(
-                points,
-                free,
-                half_extents[j],
-                out[others],
-                half_extents[others],
-                rng,
-                hidden_prob,
-                tilt_prob=tilt_prob,
-                surface_prob=surface_prob,
-                camera_world=camera_world,
-                **object_evidence(j, patches, matches, segment_prob, rests),
-            )
-            if hidden:
-                out = lift_onto(out, half_extents, j)
-        elif u < jump_prob + flip_prob:
-            out[j, 3:7] = random_resting_rotation(rng, tilt_prob, None if rests is None else rests[j])
-            aabb = world_aabb_half_extents(half_extents[j], quat_to_matrix(out[j, 3:7]))
-            out[j, 2] = max(out[j, 2], aabb[2] + 0.002)
-        elif u < jump_prob + flip_prob + turn_prob:
-            out[j, 3:7] = quarter_turn(out[j, 3:7], 1.0 if rng.random() < 0.5 else -1.0)
-        else:
-            out[j, :3] += rng.normal(0.0, sigma_pos_m, 3)
-            dq = rotvec_to_quat(rng.normal(0.0, sigma_rot_rad, 3))
-            out[j, 3:7] = quat_normalize(quat_multiply(dq, out[j, 3:7]))
+        out = move_object(out, j, evidence, rng, config, (sigma_pos_m, sigma_rot_rad))
     return out
+
+
+def swap_places(state: np.ndarray, half_extents: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """The scene (m, 7), copied, with two random objects in each other's horizontal place, each
+    started above whatever is there (the projection settles it)."""
+    out = state.copy()
+    a, b = rng.choice(len(state), size=2, replace=False)
+    out[[a, b], :2] = state[[b, a], :2]
+    for j in (a, b):
+        aabb = world_aabb_half_extents(half_extents[j], quat_to_matrix(out[j, 3:7]))
+        out[j, 2] = max(state[a, 2], state[b, 2]) + aabb[2]
+    return out
+
+
+def move_object(
+    scene: np.ndarray,
+    j: int,
+    evidence: SceneEvidence,
+    rng: np.random.Generator,
+    config: FilterConfig,
+    sigmas: tuple[float, float],
+) -> np.ndarray:
+    """The scene (m, 7) with object ``j`` re-placed (``config.jump_prob``, :func:`place_object`),
+    flipped onto another resting rotation (``flip_prob``), turned a quarter about the vertical
+    (``turn_prob``) or diffused by ``sigmas`` (m, rad); ``scene`` itself is changed but for a
+    re-placement of a hidden support, which returns a lifted copy."""
+    u = rng.random()
+    if u < config.jump_prob:
+        others = [i for i in range(len(scene)) if i != j]
+        free = ~explained(evidence.points, scene[others], evidence.half_extents[others], config.explain_tol_m)
+        scene[j], hidden = place_object(evidence, j, scene, others, free, rng, config)
+        return lift_onto(scene, evidence.half_extents, j) if hidden else scene
+    if u < config.jump_prob + config.flip_prob:
+        scene[j, 3:7] = random_resting_rotation(rng, config.tilt_prob, evidence.rests_of(j))
+        aabb = world_aabb_half_extents(evidence.half_extents[j], quat_to_matrix(scene[j, 3:7]))
+        scene[j, 2] = max(scene[j, 2], aabb[2] + CLEARANCE_M)
+    elif u < config.jump_prob + config.flip_prob + config.turn_prob:
+        scene[j, 3:7] = quarter_turn(scene[j, 3:7], 1.0 if rng.random() < 0.5 else -1.0)
+    else:
+        scene[j, :3] += rng.normal(0.0, sigmas[0], 3)
+        dq = rotvec_to_quat(rng.normal(0.0, sigmas[1], 3))
+        scene[j, 3:7] = quat_normalize(quat_multiply(dq, scene[j, 3:7]))
+    return scene

@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 
 from plausible.pipeline.geometry.transforms import quat_multiply, quat_normalize, quat_to_matrix, rotvec_to_quat
+from plausible.pipeline.pose.config import FilterConfig
+from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.initialization import world_aabb_half_extents
 
 
@@ -37,76 +39,80 @@ def local_moves(state: np.ndarray, step_pos_m: float, step_rot_rad: float) -> np
 
 
 def global_moves(
-    state: np.ndarray,
-    points: np.ndarray,
-    half_extents: np.ndarray,
-    rng: np.random.Generator,
-    placements: int,
-    hidden_prob: float,
-    explain_tol_m: float,
-    tilt_prob: float,
-    surface_prob: float,
-    camera_world: np.ndarray | None,
-    patches=None,
-    matches: list | None = None,
-    segment_prob: float = 0.0,
-    rests: list | None = None,
+    state: np.ndarray, evidence: SceneEvidence, rng: np.random.Generator, config: FilterConfig
 ) -> np.ndarray:
-    """Candidate scenes (k, m, 7): per object, ``placements`` re-placements (on matching planar
-    patches with ``segment_prob``) and two quarter turns; per pair of objects, a swap of their
-    horizontal positions."""
+    """Candidate scenes (k, m, 7): per object, ``config.refine_placements`` re-placements (the
+    filter's placement move, :func:`plausible.pipeline.pose.proposals.place_object`), two quarter
+    turns and, with patches, its best patch placements; per pair of objects, a swap of their
+    horizontal positions; per ordered pair, a hidden support (:func:`hidden_supports`)."""
+    state = np.asarray(state, dtype=np.float64)
+    out = []
+    for j in range(len(state)):
+        out += _object_moves(state, j, evidence, rng, config)
+    out += _swaps(state)
+    out += hidden_supports(state, evidence, rng)
+    return np.array(out)
+
+
+def _object_moves(
+    state: np.ndarray, j: int, evidence: SceneEvidence, rng: np.random.Generator, config: FilterConfig
+) -> list[np.ndarray]:
+    """Scenes with object ``j`` alone moved: re-placed ``config.refine_placements`` times, turned
+    a quarter either way, and on its best-matching patches (with patches)."""
     from plausible.pipeline.pose import proposals
 
-    state = np.asarray(state, dtype=np.float64)
-    m = len(state)
+    half = evidence.half_extents
+    others = [i for i in range(len(state)) if i != j]
+    free = ~proposals.explained(evidence.points, state[others], half[others], config.explain_tol_m)
     out = []
-    for j in range(m):
-        others = [i for i in range(m) if i != j]
-        free = ~proposals.explained(points, state[others], half_extents[others], explain_tol_m)
-        for _ in range(placements):
-            cand = state.copy()
-            cand[j], hidden = proposals.place_object(
-                points,
-                free,
-                half_extents[j],
-                state[others],
-                half_extents[others],
-                rng,
-                hidden_prob,
-                tilt_prob=tilt_prob,
-                surface_prob=surface_prob,
-                camera_world=camera_world,
-                **proposals.object_evidence(j, patches, matches, segment_prob, rests),
-            )
-            out.append(proposals.lift_onto(cand, half_extents, j) if hidden else cand)
-        for sign in (1.0, -1.0):
-            cand = state.copy()
-            cand[j, 3:7] = proposals.quarter_turn(state[j, 3:7], sign)
-            out.append(cand)
-        if patches is not None and matches is not None:
-            out += _patch_candidates(state, j, half_extents, patches, matches[j], rng)
-    for a in range(m):
-        for b in range(a + 1, m):
+    for _ in range(config.refine_placements):
+        cand = state.copy()
+        cand[j], hidden = proposals.place_object(evidence, j, state, others, free, rng, config)
+        out.append(proposals.lift_onto(cand, half, j) if hidden else cand)
+    for sign in (1.0, -1.0):
+        cand = state.copy()
+        cand[j, 3:7] = proposals.quarter_turn(state[j, 3:7], sign)
+        out.append(cand)
+    if evidence.patches is not None and evidence.matches is not None:
+        out += _patch_candidates(state, j, half, evidence.patches, evidence.matches[j], rng)
+    return out
+
+
+def _swaps(state: np.ndarray) -> list[np.ndarray]:
+    """Per pair of objects, the scene with their horizontal positions swapped, each raised by
+    their height difference (and 2 mm)."""
+    out = []
+    for a in range(len(state)):
+        for b in range(a + 1, len(state)):
             cand = state.copy()
             cand[[a, b], :2] = state[[b, a], :2]
             cand[[a, b], 2] = state[[a, b], 2] + abs(state[a, 2] - state[b, 2]) + 0.002
             out.append(cand)
-    # hidden support: object j on the table under the middle of object k, k laid flat on it
-    for j in range(m):
-        for k in range(m):
+    return out
+
+
+def hidden_supports(state: np.ndarray, evidence: SceneEvidence, rng: np.random.Generator) -> list[np.ndarray]:
+    """Per ordered pair (j, k) of objects, the scene with object ``j`` on the table under the
+    middle of object ``k`` (in a random resting rotation), ``k`` laid flat on it."""
+    from plausible.pipeline.pose import proposals
+
+    half = evidence.half_extents
+    out = []
+    for j in range(len(state)):
+        for k in range(len(state)):
             if j == k:
                 continue
             cand = state.copy()
-            q = proposals.random_resting_rotation(rng, 0.0, None if rests is None else rests[j])
-            aabb = world_aabb_half_extents(half_extents[j], quat_to_matrix(q))
+            q = proposals.random_resting_rotation(rng, 0.0, evidence.rests_of(j))
+            aabb = world_aabb_half_extents(half[j], quat_to_matrix(q))
             cand[j, :2] = state[k, :2] + rng.normal(0.0, 0.005, 2)
             cand[j, 2] = aabb[2] + 0.002
             cand[j, 3:7] = q
             cand[k, 3:7] = rest_flat(state[k, 3:7])
-            ak = world_aabb_half_extents(half_extents[k], quat_to_matrix(cand[k, 3:7]))
+            ak = world_aabb_half_extents(half[k], quat_to_matrix(cand[k, 3:7]))
             cand[k, 2] = cand[j, 2] + aabb[2] + ak[2] + 0.002
             out.append(cand)
-    return np.array(out)
+    return out
 
 
 PATCH_CANDIDATES = 4  # per object, the best-matching (patch, face) placements tried in each global round

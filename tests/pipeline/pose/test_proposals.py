@@ -1,8 +1,15 @@
+from dataclasses import replace
+
 import numpy as np
 
 from plausible.pipeline.geometry.transforms import quat_to_matrix
 from plausible.pipeline.pose import proposals
+from plausible.pipeline.pose.config import FilterConfig
+from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.initialization import world_aabb_half_extents
+
+# placements as the plain ones the tests read: no tilt, no surface alignment, no patches
+PLAIN = FilterConfig(tilt_prob=0.0, surface_prob=0.0, segment_prob=0.0)
 
 
 def test_box_distance_inside_and_outside():
@@ -23,8 +30,10 @@ def test_place_object_prefers_unexplained_points_and_avoids_overlap():
     free = ~proposals.explained(pts, other, other_half, 0.01)
     assert free[200:].all() and not free[:200].any()
     half = np.array([0.03, 0.02, 0.02])
+    evidence = SceneEvidence(pts, np.stack([half, other_half[0]]))
+    scene = np.stack([np.zeros(7), other[0]])
     for _ in range(20):
-        s, hidden = proposals.place_object(pts, free, half, other, other_half, rng, hidden_prob=0.0)
+        s, hidden = proposals.place_object(evidence, 0, scene, [1], free, rng, replace(PLAIN, hidden_prob=0.0))
         assert not hidden
         assert s[0] > 0.25  # at the unexplained cluster
         aabb = world_aabb_half_extents(half, quat_to_matrix(s[3:]))
@@ -35,7 +44,10 @@ def test_hidden_placement_rests_on_table_under_observed_surface():
     rng = np.random.default_rng(1)
     pts = np.c_[rng.uniform(-0.05, 0.05, (100, 2)), np.full(100, 0.08)]
     half = np.array([0.02, 0.02, 0.02])
-    s, hidden = proposals.place_object(pts, np.zeros(100, bool), half, np.zeros((0, 7)), np.zeros((0, 3)), rng, 1.0)
+    evidence = SceneEvidence(pts, half[None])
+    s, hidden = proposals.place_object(
+        evidence, 0, np.zeros((1, 7)), [], np.zeros(100, bool), rng, replace(PLAIN, hidden_prob=1.0)
+    )
     assert hidden
     aabb = world_aabb_half_extents(half, quat_to_matrix(s[3:]))
     assert abs(s[2] - aabb[2]) < 0.003 and abs(s[0]) < 0.1
@@ -45,9 +57,13 @@ def test_propose_and_perturb_keep_shapes_and_unit_quaternions():
     rng = np.random.default_rng(2)
     pts = rng.uniform(0, 0.1, (50, 3)) + [0, 0, 0.02]
     half = np.array([[0.03, 0.02, 0.01], [0.02, 0.02, 0.02]])
-    s = proposals.propose_scene(pts, half, rng, 0.2)
+    evidence = SceneEvidence(pts, half)
+    s = proposals.propose_scene(evidence, rng, replace(PLAIN, hidden_prob=0.2))
     assert s.shape == (2, 7)
-    p = proposals.perturb_scene(s, pts, half, rng, 0.01, 0.05, 0.5, 0.2, 0.2, 0.2)
+    moves = replace(
+        PLAIN, move_fraction=0.5, jump_prob=0.2, flip_prob=0.2, hidden_prob=0.2, turn_prob=0.0, swap_prob=0.0
+    )
+    p = proposals.perturb_scene(s, evidence, rng, moves, 0.01, 0.05)
     assert p.shape == (2, 7) and np.allclose(np.linalg.norm(p[:, 3:], axis=1), 1)
     assert not np.allclose(p, s)
 
