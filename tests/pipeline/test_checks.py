@@ -78,3 +78,16 @@ def test_the_estimators_reject_points_without_three_coordinates():
         ParticleFilter(FilterConfig(n_particles=2), np.zeros((50, 3)), np.array([0.02, 0.02, 0.02]), seed)
     with pytest.raises(ValueError, match=r"^camera_world: expected \(3\) vector"):
         RegistrationEstimator(np.zeros((50, 3)), np.array([[0.02, 0.02, 0.02]]), seed, np.eye(4))
+
+
+def test_the_catalogue_geometry_rejects_a_flat_point_array_it_used_to_reshape():
+    from plausible.pipeline.catalogue import meshing, reflection
+    from plausible.pipeline.catalogue.config import MeshConfig, ReflectionConfig
+
+    flat = np.random.default_rng(0).normal(size=300)  # 100 points, flattened
+    with pytest.raises(ValueError, match=r"^points: expected \(n, 3\) points, got shape \(300,\)$"):
+        meshing.closed_mesh(flat, MeshConfig())
+    with pytest.raises(ValueError, match=r"^points: expected \(n, 3\) points, got shape \(300,\)$"):
+        reflection.fit_symmetry_plane(flat, ReflectionConfig())
+    with pytest.raises(ValueError, match=r"^weights: expected \(100\) weights, got shape \(50,\)$"):
+        reflection.fit_symmetry_plane(flat.reshape(-1, 3), ReflectionConfig(), weights=np.ones(50))

@@ -35,7 +35,7 @@ from plausible.pipeline.catalogue import (
     support_completion,
 )
 from plausible.pipeline.catalogue.config import CatalogueConfig
-from plausible.pipeline.geometry import aabb_tree, camera
+from plausible.pipeline.geometry import aabb_tree, camera, checks
 from plausible.pipeline.geometry.mesh import MeshingError, MeshProperties, mesh_properties
 from plausible.pipeline.geometry.sampling import sample_surface_with_faces
 from plausible.pipeline.geometry.voxel_grid import voxel_downsample
@@ -182,7 +182,7 @@ def _keep_strokes_inside_image(st: _State) -> None:
     """
     h, w = st.cloud_cam.shape[:2]
     for i, (kind, uv) in enumerate(st.stroke_list):
-        uv = np.asarray(uv, np.float64).reshape(-1, 2)
+        uv = checks.pixels(f"stroke {i} ({kind})", uv)
         inside = strokes.inside_image(uv, w, h)
         if not inside.any():
             raise ExtractionError(
@@ -640,8 +640,13 @@ def extract_object(
     Raises
     ------
     ExtractionError
+    ValueError
+        When an input array has the wrong shape (``cloud_cam`` not (h, w, 3), a stroke not (k, 2), ...).
     """
     t0 = time.perf_counter()
+    cloud_cam = checks.organized_cloud("cloud_cam", cloud_cam)
+    plane_normal_cam = checks.vector("plane_normal_cam", plane_normal_cam)
+    fused_cam = None if fused_cam is None else checks.points("fused_cam", fused_cam)
     st = _State(stroke_list, cloud_cam, intr, plane_normal_cam, plane_d, cfg, rng, fused_cam)
     for key, stage in STAGES:
         t = time.perf_counter()

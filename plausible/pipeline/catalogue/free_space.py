@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry import camera, checks
 
 
 def observed_depth(points_cam: np.ndarray, depth_m: np.ndarray, intr: camera.Intrinsics) -> np.ndarray:
@@ -16,7 +16,7 @@ def observed_depth(points_cam: np.ndarray, depth_m: np.ndarray, intr: camera.Int
     points_cam : (k, 3) float64, m
     depth_m : (h, w) float, m, 0 = no reading
     """
-    p = np.asarray(points_cam, np.float64).reshape(-1, 3)
+    p = checks.points("points_cam", points_cam)
     z_obs = np.zeros(len(p))
     front = np.flatnonzero(p[:, 2] > 1e-6)
     if len(front) == 0:
@@ -39,7 +39,7 @@ def in_free_space(points_cam: np.ndarray, depth_m: np.ndarray, intr: camera.Intr
     points_cam : (k, 3) float64, m
     depth_m : (h, w) float, m, 0 = no reading
     """
-    p = np.asarray(points_cam, np.float64).reshape(-1, 3)
+    p = checks.points("points_cam", points_cam)
     z_obs = observed_depth(p, depth_m, intr)
     return (z_obs > 0) & (p[:, 2] < z_obs - margin_m)
 
@@ -66,7 +66,7 @@ def above_seen_table(
         Support plane ``n . x + d = 0``, ``n`` toward the objects.
     tolerance_m : float
     """
-    p = np.asarray(points_cam, np.float64).reshape(-1, 3)
+    p = checks.points("points_cam", points_cam)
     n, d = np.asarray(support[0], np.float64), float(support[1])
     z_obs = observed_depth(p, depth_m, intr)
     seen = p * (z_obs / np.where(p[:, 2] > 1e-6, p[:, 2], np.inf))[:, None]  # the reading on each point's ray
@@ -86,6 +86,6 @@ def on_observed_surface(
     points_cam : (k, 3) float64, m
     depth_m : (h, w) float, m, 0 = no reading
     """
-    p = np.asarray(points_cam, np.float64).reshape(-1, 3)
+    p = checks.points("points_cam", points_cam)
     z_obs = observed_depth(p, depth_m, intr)
     return (z_obs > 0) & (np.abs(p[:, 2] - z_obs) <= tolerance_m)

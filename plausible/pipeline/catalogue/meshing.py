@@ -23,7 +23,7 @@ from scipy.spatial import ConvexHull, QhullError
 from plausible.pipeline.catalogue.config import MeshConfig
 from plausible.pipeline.catalogue.free_space import above_seen_table, in_free_space
 from plausible.pipeline.catalogue.reflection import reflect
-from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry import camera, checks
 from plausible.pipeline.geometry.mesh import (
     MeshingError,
     is_watertight,
@@ -49,7 +49,7 @@ def carved_hull_solid(
     With mirror ``planes`` ((normal, d) pairs), a voxel whose mirror image the camera saw
     through is carved too: a symmetric object is empty wherever its mirror image is.
     """
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = checks.points("points", points)
     # The hull of a coarse resampling has few facets; the tolerance makes up for the coarseness.
     coarse, _ = voxel_downsample(pts, 4.0 * grid.voxel)
     try:
@@ -158,7 +158,7 @@ def interval_solid(
     """
     h, w = maps.region.shape
     far = maps.front_m + maps.thickness_m
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = checks.points("points", points)
     pts = pts[pts[:, 2] > 1e-6]
     uv = np.round(camera.project(pts, intr)).astype(np.int64) - [maps.u0, maps.v0]
     inb = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
@@ -216,9 +216,21 @@ def closed_mesh(
     Raises
     ------
     MeshingError
+    ValueError
+        When ``points`` is not (k, 3).
     """
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = checks.points("points", points)
     pts = pts[np.isfinite(pts).all(axis=1)]
+    hull = _volume_hull(pts)
+    solid, grid, method = _solid(pts, hull, cfg, depth_m, intr, planes, inflation)
+    surface = _iso_surface(solid, grid, cfg.smooth_sigma_voxels)
+    if surface is not None:
+        return (*surface, method)
+    return (*_outward_hull(pts, hull), "convex_hull")  # last resort: the convex hull is closed by construction
+
+
+def _volume_hull(pts: np.ndarray) -> ConvexHull:
+    """The convex hull of the finite points (k, 3); MeshingError when they span no volume."""
     if len(pts) < 4:
         raise MeshingError(f"{len(pts)} points cannot enclose a volume")
     try:
@@ -227,46 +239,65 @@ def closed_mesh(
         raise MeshingError(f"the cloud spans no volume ({str(e).splitlines()[0]})") from e
     if hull.volume <= 0:
         raise MeshingError("the cloud spans no volume")
-    pad = cfg.closing_voxels + 3
+    return hull
+
+
+def _solid(
+    pts: np.ndarray,
+    hull: ConvexHull,
+    cfg: MeshConfig,
+    depth_m: np.ndarray | None,
+    intr: camera.Intrinsics | None,
+    planes: list | None,
+    inflation: tuple | None,
+) -> tuple[np.ndarray, Grid, str]:
+    """The occupancy (nx, ny, nz) bool of the object on its grid, and how it was made: the closed
+    shell of the points (``"shell"``), or when the shell is open (it encloses nothing, or a crust
+    far below the hull's volume) the shell with the :func:`interval_solid` (``"inflated"``, with
+    ``inflation``) or the :func:`carved_hull_solid` (``"carved_hull"``) added."""
     extent = pts
     if inflation is not None and intr is not None:
         extent = np.concatenate([pts, inflated_back_points(inflation[0], intr)])  # the grid must hold the back
-    grid = make_grid(extent, cfg.voxel_m, cfg.max_cells, pad)
-    occ = occupancy(pts, grid)
-    solid, enclosed = shell_solid(occ, cfg.closing_voxels)
-    method = "shell"
-    # An open shell encloses nothing (or its solid is a crust far below the hull's volume).
-    if enclosed < 0.05 or solid.sum() * grid.voxel**3 < 0.25 * hull.volume:
-        if inflation is not None and intr is not None:
-            maps, support = inflation
-            inflated = interval_solid(pts, grid, intr, maps, support, grid.voxel)
-            if depth_m is not None:
-                carve_free_space(
-                    inflated, grid, depth_m, intr, cfg.free_space_margin_m, planes, (support, cfg.table_tolerance_m)
-                )
-            solid = inflated | solid
-            method = "inflated"
-        else:
-            solid = carved_hull_solid(pts, grid, depth_m, intr, cfg.free_space_margin_m, planes) | solid
-            method = "carved_hull"
-    field = ndimage.gaussian_filter(solid.astype(np.float64), cfg.smooth_sigma_voxels)
+    grid = make_grid(extent, cfg.voxel_m, cfg.max_cells, cfg.closing_voxels + 3)
+    solid, enclosed = shell_solid(occupancy(pts, grid), cfg.closing_voxels)
+    if not (enclosed < 0.05 or solid.sum() * grid.voxel**3 < 0.25 * hull.volume):
+        return solid, grid, "shell"
+    if inflation is None or intr is None:
+        carved = carved_hull_solid(pts, grid, depth_m, intr, cfg.free_space_margin_m, planes)
+        return carved | solid, grid, "carved_hull"
+    maps, support = inflation
+    inflated = interval_solid(pts, grid, intr, maps, support, grid.voxel)
+    if depth_m is not None:
+        carve_free_space(
+            inflated, grid, depth_m, intr, cfg.free_space_margin_m, planes, (support, cfg.table_tolerance_m)
+        )
+    return inflated | solid, grid, "inflated"
+
+
+def _iso_surface(solid: np.ndarray, grid: Grid, smooth_sigma_voxels: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The watertight surface (vertices (v, 3) m, faces (f, 3) int64) of the smoothed occupancy,
+    its largest shell moved back half a voxel onto the points (unless that collapses thin parts);
+    None when marching tetrahedra gives no closed surface."""
+    field = ndimage.gaussian_filter(solid.astype(np.float64), smooth_sigma_voxels)
     field[[0, -1], :, :] = field[:, [0, -1], :] = field[:, :, [0, -1]] = 0.0
     verts, faces = marching_tetrahedra(field, 0.5, grid.origin, grid.voxel)
-    if len(faces) and is_watertight(faces):
-        verts, faces = largest_shell(verts, faces)
-        # Occupied voxels reach half a voxel beyond the points: move the surface back onto them
-        # (unless that collapses thin parts).
-        moved = verts - 0.5 * grid.voxel * vertex_normals(verts, faces)
-        if signed_volume(moved, faces) > 0.5 * signed_volume(verts, faces):
-            verts = moved
-        return verts, faces, method
-    # Last resort: the convex hull is closed by construction.
+    if not (len(faces) and is_watertight(faces)):
+        return None
+    verts, faces = largest_shell(verts, faces)
+    # Occupied voxels reach half a voxel beyond the points: move the surface back onto them.
+    moved = verts - 0.5 * grid.voxel * vertex_normals(verts, faces)
+    if signed_volume(moved, faces) > 0.5 * signed_volume(verts, faces):
+        verts = moved
+    return verts, faces
+
+
+def _outward_hull(pts: np.ndarray, hull: ConvexHull) -> tuple[np.ndarray, np.ndarray]:
+    """The convex hull as a mesh: its vertices (v, 3) and facets (f, 3) int64 turned outward."""
     hv = pts[hull.vertices]
     remap = {v: i for i, v in enumerate(hull.vertices)}
     hf = np.vectorize(remap.get)(hull.simplices).astype(np.int64)
-    # Orient hull facets outward.
     tri = hv[hf]
     nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     out = np.einsum("ij,ij->i", nrm, tri.mean(axis=1) - hv.mean(axis=0)) < 0
     hf[out] = hf[out][:, ::-1]
-    return hv, hf, "convex_hull"
+    return hv, hf

@@ -13,6 +13,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from plausible.pipeline.catalogue.config import MLSConfig
+from plausible.pipeline.geometry import checks
 
 
 def estimate_normals(points: np.ndarray, k: int = 16, viewpoint: np.ndarray | None = None) -> np.ndarray:
@@ -29,7 +30,7 @@ def estimate_normals(points: np.ndarray, k: int = 16, viewpoint: np.ndarray | No
     -------
     (n, 3) float64; NaN rows when ``n < 3``.
     """
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = checks.points("points", points)
     n = len(pts)
     if n < 3:
         return np.full((n, 3), np.nan)
@@ -54,7 +55,7 @@ def statistical_inliers(points: np.ndarray, k: int, std_ratio: float) -> np.ndar
     ----------
     points : (n, 3) float64, m
     """
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = checks.points("points", points)
     if len(pts) <= k:
         return np.ones(len(pts), bool)
     dist, _ = cKDTree(pts).query(pts, k=k + 1)
@@ -86,7 +87,7 @@ def mls_project(points: np.ndarray, cfg: MLSConfig) -> tuple[np.ndarray, np.ndar
     normals : (m, 3) float64
         Unit normals of the fitted surface at the projected points (unoriented).
     """
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = checks.points("points", points)
     n = len(pts)
     if n < max(cfg.min_neighbours + 1, 4):
         return pts[:0].copy(), np.zeros(n, bool), np.zeros((0, 3))

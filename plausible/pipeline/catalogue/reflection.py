@@ -38,7 +38,7 @@ import numpy as np
 
 from plausible.pipeline.catalogue.config import ReflectionConfig
 from plausible.pipeline.catalogue.free_space import in_free_space, observed_depth
-from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry import camera, checks
 from plausible.pipeline.geometry.voxel_grid import voxel_downsample
 
 
@@ -103,53 +103,17 @@ def fit_symmetry_plane(
     Raises
     ------
     DegenerateStrokeError
+    ValueError
+        When an array has the wrong shape (``points`` not (k, 3), ...).
     """
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
-    wts = np.ones(len(pts)) if weights is None else np.asarray(weights, np.float64).reshape(-1)
-    fin = np.isfinite(pts).all(axis=1) & np.isfinite(wts) & (wts > 0)
-    nn, per_point = None, False
-    if surface_normals is not None:
-        nn = np.asarray(surface_normals, np.float64).reshape(-1, 3)
-        per_point = len(nn) == len(pts)
-        if per_point:
-            fin &= np.isfinite(nn).all(axis=1)
-            nn = nn[fin]
-        else:
-            nn = nn[np.isfinite(nn).all(axis=1)]
-        nn = nn / np.linalg.norm(nn, axis=1, keepdims=True)
-    pts, wts = pts[fin], wts[fin]
+    pts, wts, nn, per_point = _stroke_samples(points, surface_normals, weights)
     if len(pts) < 3:
         raise DegenerateStrokeError(f"symmetry stroke has {len(pts)} 3D points (need at least 3)")
+    with_normals = nn is not None and len(nn) >= 3
     keep = np.ones(len(pts), bool)
     for _ in range(2):  # fit, trim outliers, refit
-        p, w = pts[keep], wts[keep] / wts[keep].sum()
-        c = w @ p
-        q = p - c
-        _, s, vt = np.linalg.svd(q * np.sqrt(w)[:, None], full_matrices=False)
-        s_rms = s
-        if s_rms[0] < cfg.min_length_m:
-            raise DegenerateStrokeError(
-                f"symmetry stroke spans {s_rms[0] * 1000:.1f} mm RMS < {cfg.min_length_m * 1000:.1f} mm"
-            )
-        ratio = float(s[1] / s[0]) if s[0] > 0 else 0.0
-        straight = ratio < cfg.straight_ratio
-        M = (q * w[:, None]).T @ q / cfg.point_sigma_m**2
-        if nn is not None and len(nn) >= 3:
-            if per_point:
-                m = nn[keep]
-                M = M + (m * w[:, None]).T @ m / cfg.normal_sigma**2
-            else:
-                M = M + nn.T @ nn / len(nn) / cfg.normal_sigma**2
-            n = _smallest_eigvec(M)
-        elif straight:
-            t = vt[0]
-            u = np.asarray(up, np.float64) if up is not None else np.array([0.0, -1.0, 0.0])
-            n = np.cross(t, u)
-            if np.linalg.norm(n) < 0.2:  # vertical line: plane through it and the camera centre
-                n = np.cross(t, c)
-            n = n / np.linalg.norm(n)
-        else:
-            n = vt[2]
+        normals = None if not with_normals else nn[keep] if per_point else nn
+        n, c, w, ratio, straight = _weighted_fit(pts[keep], wts[keep], normals, per_point, up, cfg)
         d = float(-n @ c)
         r = np.abs(pts @ n + d)
         rms = float(np.sqrt(w @ r[keep] ** 2))
@@ -158,6 +122,75 @@ def fit_symmetry_plane(
             break
         keep = new_keep
     return SymmetryPlane(n, d, bool(straight), ratio, rms, int(keep.sum()))
+
+
+def _stroke_samples(
+    points: np.ndarray, surface_normals: np.ndarray | None, weights: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, bool]:
+    """A stroke's finite points (k, 3) and positive weights (k,), its finite unit normals, and
+    whether these are one per point (then kept with them) or any number.
+
+    Raises
+    ------
+    ValueError
+        When ``points`` is not (k, 3), ``weights`` not (k,) or ``surface_normals`` not (j, 3).
+    """
+    pts = checks.points("points", points)
+    wts = np.ones(len(pts)) if weights is None else checks.array("weights", weights, (len(pts),), "weights")
+    fin = np.isfinite(pts).all(axis=1) & np.isfinite(wts) & (wts > 0)
+    nn, per_point = None, False
+    if surface_normals is not None:
+        nn = checks.points("surface_normals", surface_normals)
+        per_point = len(nn) == len(pts)
+        if per_point:
+            fin &= np.isfinite(nn).all(axis=1)
+            nn = nn[fin]
+        else:
+            nn = nn[np.isfinite(nn).all(axis=1)]
+        nn = nn / np.linalg.norm(nn, axis=1, keepdims=True)
+    return pts[fin], wts[fin], nn, per_point
+
+
+def _weighted_fit(
+    p: np.ndarray,
+    weights: np.ndarray,
+    normals: np.ndarray | None,
+    per_point: bool,
+    up: np.ndarray | None,
+    cfg: ReflectionConfig,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, bool]:
+    """One weighted fit of the module docstring's plane to points ``p`` (k, 3).
+
+    Returns the unit normal (3,), the weighted centroid (3,) the plane passes through, the
+    normalised weights (k,), the second-over-first singular value ratio and whether the stroke
+    is straight. ``normals``: the surface normals to use (one per point when ``per_point``), or
+    None. Raises :class:`DegenerateStrokeError` when the points span less than ``cfg.min_length_m``.
+    """
+    w = weights / weights.sum()
+    c = w @ p
+    q = p - c
+    _, s, vt = np.linalg.svd(q * np.sqrt(w)[:, None], full_matrices=False)
+    if s[0] < cfg.min_length_m:
+        raise DegenerateStrokeError(
+            f"symmetry stroke spans {s[0] * 1000:.1f} mm RMS < {cfg.min_length_m * 1000:.1f} mm"
+        )
+    ratio = float(s[1] / s[0]) if s[0] > 0 else 0.0
+    straight = ratio < cfg.straight_ratio
+    if normals is not None:
+        M = (q * w[:, None]).T @ q / cfg.point_sigma_m**2
+        if per_point:
+            M = M + (normals * w[:, None]).T @ normals / cfg.normal_sigma**2
+        else:
+            M = M + normals.T @ normals / len(normals) / cfg.normal_sigma**2
+        return _smallest_eigvec(M), c, w, ratio, straight
+    if not straight:
+        return vt[2], c, w, ratio, straight
+    t = vt[0]
+    u = np.asarray(up, np.float64) if up is not None else np.array([0.0, -1.0, 0.0])
+    n = np.cross(t, u)
+    if np.linalg.norm(n) < 0.2:  # vertical line: plane through it and the camera centre
+        n = np.cross(t, c)
+    return n / np.linalg.norm(n), c, w, ratio, straight
 
 
 def reflect(points: np.ndarray, normal: np.ndarray, d: float) -> np.ndarray:
@@ -221,7 +254,7 @@ def complete_by_symmetry(
         0 for observed points, ``i + 1`` for points first added by plane ``i``.
     stats : list of ReflectionStats, one per plane
     """
-    cur = np.asarray(points, np.float64).reshape(-1, 3)
+    cur = checks.points("points", points)
     cur, src = voxel_downsample(cur, cfg.voxel_m, np.zeros(len(cur), np.int64))
     stats = []
     for i, pl in enumerate(planes):
@@ -316,31 +349,52 @@ def refine_symmetry_plane(
     max_points : int
         The cost is evaluated on at most this many of ``points`` (every j-th).
     """
-    from scipy.optimize import minimize
     from scipy.spatial import cKDTree
 
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = checks.points("points", points)
     if len(pts) < 10:
         return plane
     sub = pts[:: -(-len(pts) // max_points)]
-    tree = cKDTree(pts)
-    sp = np.asarray(stroke_points, np.float64).reshape(-1, 3)
+    sp = checks.points("stroke_points", stroke_points)
+    # The plane turns about the stroke's centre (on the plane), and shifts along its normal.
+    unpack = _turned_plane(plane, sp.mean(axis=0) if len(sp) else pts.mean(axis=0))
+    t_max = np.tan(np.radians(cfg.refine_max_tilt_deg))
+    objective = _refinement_objective(unpack, sub, cKDTree(pts), sp, depth_m, intr, cfg, t_max)
+    f0 = objective(np.zeros(3))
+    res = _nelder_mead(objective, t_max, cfg.refine_max_shift_m)
+    if res.fun >= f0:
+        return plane
+    n, d = unpack(res.x)
+    r = np.abs(sp @ n + d) if len(sp) else np.zeros(0)
+    rms = float(np.sqrt(np.mean(r**2))) if len(r) else plane.rms_m
+    return SymmetryPlane(n, d, plane.straight, plane.singular_ratio, rms, plane.n_points)
+
+
+def _turned_plane(plane: SymmetryPlane, centre: np.ndarray):
+    """The planes near ``plane`` by three parameters: ``unpack(x)`` is the plane's normal tilted by
+    ``x[0], x[1]`` (tangents of the tilt along two directions on it) about the point of the plane
+    nearest ``centre`` (3,), shifted by ``x[2]`` (m) along its normal, as ``(normal (3,), d)``."""
     n0 = np.asarray(plane.normal, np.float64)
     helper = np.array([1.0, 0.0, 0.0]) if abs(n0[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     e1 = np.cross(n0, helper)
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(n0, e1)
-    sigma = 2.0 * cfg.point_sigma_m
-    t_max = np.tan(np.radians(cfg.refine_max_tilt_deg))
-
-    # The plane turns about the stroke's centre (on the plane), and shifts along its normal.
-    centre = sp.mean(axis=0) if len(sp) else pts.mean(axis=0)
     pivot = centre - (centre @ n0 + plane.d) * n0
 
     def unpack(x):
         n = n0 + x[0] * e1 + x[1] * e2
         n = n / np.linalg.norm(n)
         return n, float(-(n @ (pivot + x[2] * n0)))
+
+    return unpack
+
+
+def _refinement_objective(unpack, sub, tree, sp, depth_m, intr, cfg: ReflectionConfig, t_max: float):
+    """The cost the refinement minimises over ``x`` (see :func:`_turned_plane`): the
+    :func:`symmetry_cost` of the points ``sub`` (observed points, ``tree`` over all of them)
+    through the plane, plus the stroke points' ``sp`` squared misfit in units of
+    ``2 point_sigma`` (capped at 25), weighted; 1e3 beyond the tilt bound ``t_max``."""
+    sigma = 2.0 * cfg.point_sigma_m
 
     def objective(x):
         if np.hypot(x[0], x[1]) > t_max:  # the tilt is bounded by its size, in any direction
@@ -351,20 +405,21 @@ def refine_symmetry_plane(
             sub, n, d, tree, depth_m, intr, cfg.refine_tau_m, cfg.free_space_margin_m, cfg.refine_hidden_cost
         ) + cfg.refine_stroke_weight * min(stroke, 25.0)
 
+    return objective
+
+
+def _nelder_mead(objective, t_max: float, max_shift_m: float):
+    """scipy's bounded Nelder-Mead from ``x = 0`` over tilts within ``t_max`` and shifts within
+    ``max_shift_m``, from a simplex of 30 % of each bound (at most 150 evaluations)."""
+    from scipy.optimize import minimize
+
     x0 = np.zeros(3)
-    f0 = objective(x0)
-    bounds = [(-t_max, t_max), (-t_max, t_max), (-cfg.refine_max_shift_m, cfg.refine_max_shift_m)]
-    simplex = np.array([x0, [0.3 * t_max, 0, 0], [0, 0.3 * t_max, 0], [0, 0, 0.3 * cfg.refine_max_shift_m]])
-    res = minimize(
+    bounds = [(-t_max, t_max), (-t_max, t_max), (-max_shift_m, max_shift_m)]
+    simplex = np.array([x0, [0.3 * t_max, 0, 0], [0, 0.3 * t_max, 0], [0, 0, 0.3 * max_shift_m]])
+    return minimize(
         objective,
         x0,
         method="Nelder-Mead",
         bounds=bounds,
         options={"initial_simplex": simplex, "xatol": 1e-4, "fatol": 1e-5, "maxfev": 150},
     )
-    if res.fun >= f0:
-        return plane
-    n, d = unpack(res.x)
-    r = np.abs(sp @ n + d) if len(sp) else np.zeros(0)
-    rms = float(np.sqrt(np.mean(r**2))) if len(r) else plane.rms_m
-    return SymmetryPlane(n, d, plane.straight, plane.singular_ratio, rms, plane.n_points)

@@ -27,7 +27,7 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from plausible.pipeline.catalogue.free_space import in_free_space
 from plausible.pipeline.catalogue.reflection import reflect
-from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry import camera, checks
 
 
 def rim_points(points_cam: np.ndarray, intr: camera.Intrinsics) -> np.ndarray:
@@ -43,7 +43,7 @@ def rim_points(points_cam: np.ndarray, intr: camera.Intrinsics) -> np.ndarray:
     -------
     (r, 3) float64, m
     """
-    p = np.asarray(points_cam, np.float64).reshape(-1, 3)
+    p = checks.points("points_cam", points_cam)
     uv = np.round(camera.project(p, intr)).astype(np.int64)
     lo = uv.min(axis=0) - 2
     idx = uv - lo
@@ -64,7 +64,7 @@ def rim_plane(rim: np.ndarray, depth_quantile: float = 0.85) -> tuple[np.ndarray
     camera, well in front of the true contour (by ``sqrt(2 r delta)``: 12 mm for a 4 cm ball
     and a 2 mm band), so the plane goes through the deeper rim points (``depth_quantile`` of their depth along it).
     """
-    rim = np.asarray(rim, np.float64).reshape(-1, 3)
+    rim = checks.points("rim", rim)
     if len(rim) < 10:
         return None
     c = rim.mean(axis=0)
@@ -194,7 +194,7 @@ def hull_entry_depth(points_cam: np.ndarray, uv: np.ndarray, intr: camera.Intrin
     """
     uv = np.asarray(uv, np.float64).reshape(-1, 2)
     try:
-        eq = ConvexHull(np.asarray(points_cam, np.float64).reshape(-1, 3)).equations  # n . x + b <= 0 inside
+        eq = ConvexHull(checks.points("points_cam", points_cam)).equations  # n . x + b <= 0 inside
     except (QhullError, ValueError):
         return np.full(len(uv), np.nan)
     ray = camera.backproject(uv, np.ones(len(uv)), intr)  # each pixel's ray, at unit depth
@@ -239,7 +239,7 @@ def inflation_maps(
     -------
     InflationMaps, or None when the segment has fewer than 10 points
     """
-    p = np.asarray(segment_cam, np.float64).reshape(-1, 3)
+    p = checks.points("segment_cam", segment_cam)
     p = p[p[:, 2] > 1e-6]
     if len(p) < 10:
         return None

@@ -17,7 +17,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-from plausible.pipeline.geometry import aabb_tree
+from plausible.pipeline.geometry import aabb_tree, checks
 
 
 class DegenerateHullError(ValueError):
@@ -61,7 +61,7 @@ def convex_hull(points: np.ndarray, min_thickness_m: float) -> Hull:
     ------
     DegenerateHullError
     """
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = checks.points("points", points)
     pts = pts[np.isfinite(pts).all(axis=1)]
     if len(pts) < 4:
         raise DegenerateHullError(f"{len(pts)} stroke points cannot span a volume (need at least 4)")
@@ -103,7 +103,7 @@ def extend_along_rays(points_cam: np.ndarray, toward_m: float, away_m: float = 0
     -------
     (2k, 3) float64, or (3k, 3) when ``away_m > 0``
     """
-    p = np.asarray(points_cam, np.float64).reshape(-1, 3)
+    p = checks.points("points_cam", points_cam)
     r = np.linalg.norm(p, axis=1, keepdims=True)
     out = [p, p * (np.maximum(r - toward_m, 0.05 * r) / np.maximum(r, 1e-12))]
     if away_m > 0:
@@ -119,7 +119,7 @@ def inside_hull(hull: Hull, points: np.ndarray, tolerance_m: float = 0.0, chunk:
     hull : Hull
     points : (k, 3) float64, m
     """
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = checks.points("points", points)
     out = np.zeros(len(pts), bool)
     with np.errstate(invalid="ignore"):
         box = np.all((pts >= hull.lo - tolerance_m) & (pts <= hull.hi + tolerance_m), axis=1)
@@ -146,7 +146,7 @@ def select_points(
     tree : AABBTree over the geometric strokes
     hull : Hull of the geometric strokes' points
     """
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = checks.points("points", points)
     keep = inside_hull(hull, pts, hull_tolerance_m)
     rest = np.flatnonzero(~keep)
     if len(rest):
@@ -177,7 +177,7 @@ def refine_plane(
     normal : (3,) float64
     d : float
     """
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = checks.points("points", points)
     n = np.asarray(normal, np.float64)
     band = pts[np.abs(pts @ n + d) < band_m]
     if len(band) < min_points:
@@ -210,7 +210,7 @@ def keep_large_components(
         body, a teddy's leg behind its belly) is cut off from the rest by a depth step, while
         a neighbour's piece caught by the strokes' hull lies outside the outline.
     """
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = checks.points("points", points)
     k = len(pts)
     if k == 0:
         return np.zeros(0, bool)

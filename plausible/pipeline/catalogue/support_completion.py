@@ -15,7 +15,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 from plausible.pipeline.catalogue.free_space import on_observed_surface
-from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry import camera, checks
 
 
 def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -65,13 +65,13 @@ def contact_footprint(
     (q, 3) float64, m
         On the plane; empty when there is no footprint.
     """
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = checks.points("points", points)
     n = np.asarray(normal, np.float64)
     n = n / np.linalg.norm(n)
     h = pts @ n + d
     use = h < contact_height_m
     if normals is not None:
-        use &= np.abs(np.asarray(normals, np.float64).reshape(-1, 3) @ n) < wall_max_cos
+        use &= np.abs(checks.points("normals", normals) @ n) < wall_max_cos
     low = pts[use]
     if len(low) < min_points:
         return np.zeros((0, 3))
@@ -110,7 +110,7 @@ def resting_point(points: np.ndarray, normal: np.ndarray, d: float, clearance_m:
     -------
     (1, 3) float64, or (0, 3) when the cloud comes down to the plane
     """
-    p = np.asarray(points, np.float64).reshape(-1, 3)
+    p = checks.points("points", points)
     n = np.asarray(normal, np.float64)
     if len(p) == 0:
         return np.zeros((0, 3))
@@ -150,10 +150,10 @@ def drop_seen_table(
     -------
     (r, 3) float64, m, r <= q
     """
-    fp = np.asarray(footprint, np.float64).reshape(-1, 3)
+    fp = checks.points("footprint", footprint)
     if len(fp) == 0 or len(cloud) == 0:
         return fp
     seen = on_observed_surface(fp, depth_m, intr, tolerance_m)
     if seen.any():
-        seen[seen] = cKDTree(np.asarray(cloud, np.float64).reshape(-1, 3)).query(fp[seen])[0] > wall_gap_m
+        seen[seen] = cKDTree(checks.points("cloud", cloud)).query(fp[seen])[0] > wall_gap_m
     return fp[~seen]

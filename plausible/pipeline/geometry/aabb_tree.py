@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from plausible.pipeline.geometry import checks
+
 
 @dataclass(frozen=True)
 class AABBTree:
@@ -61,7 +63,7 @@ def polyline_segments(polylines: list[np.ndarray]) -> tuple[np.ndarray, np.ndarr
     """
     a, b = [], []
     for p in polylines:
-        p = np.asarray(p, np.float64).reshape(-1, 3)
+        p = checks.points("polyline", p)
         if len(p) == 1:
             a.append(p)
             b.append(p)
@@ -82,8 +84,8 @@ def build(seg_a: np.ndarray, seg_b: np.ndarray, leaf_size: int = 8) -> AABBTree:
     leaf_size : int
         Most segments per leaf.
     """
-    seg_a = np.asarray(seg_a, np.float64).reshape(-1, 3)
-    seg_b = np.asarray(seg_b, np.float64).reshape(-1, 3)
+    seg_a = checks.points("seg_a", seg_a)
+    seg_b = checks.points("seg_b", seg_b)
     if len(seg_a) == 0 or len(seg_a) != len(seg_b):
         raise ValueError(f"need matching non-empty segment arrays, got {len(seg_a)} and {len(seg_b)}")
     order = np.arange(len(seg_a))
@@ -166,7 +168,7 @@ def query(tree: AABBTree, points: np.ndarray, max_distance: float = np.inf) -> t
     segment : (k,) int64
         Original index of the nearest segment.
     """
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = checks.points("points", points)
     k = len(pts)
     best = np.full(k, np.inf)
     best_seg = np.full(k, -1, np.int64)

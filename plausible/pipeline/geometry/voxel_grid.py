@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from plausible.pipeline.geometry import checks
+
 
 def voxel_downsample(
     points: np.ndarray, voxel_m: float, labels: np.ndarray | None = None
@@ -26,7 +28,7 @@ def voxel_downsample(
     points : (n, 3) float64
     labels : (n,) int or None
     """
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = checks.points("points", points)
     if len(pts) == 0 or voxel_m <= 0:
         return pts.copy(), None if labels is None else np.asarray(labels).copy()
     keys = np.floor(pts / voxel_m).astype(np.int64)
@@ -65,7 +67,7 @@ class Grid:
 def make_grid(points: np.ndarray, voxel_m: float, max_cells: int, pad: int) -> Grid:
     """Grid covering the points with ``pad`` empty voxels around; the voxel grows so that the
     longest side has at most ``max_cells`` voxels."""
-    pts = np.asarray(points, np.float64).reshape(-1, 3)
+    pts = checks.points("points", points)
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     voxel = max(voxel_m, float((hi - lo).max()) / max_cells)
     shape = tuple(int(s) for s in np.ceil((hi - lo) / voxel).astype(int) + 1 + 2 * pad)

@@ -55,3 +55,13 @@ def test_failures_have_codes(strokes, code):
     with pytest.raises(se.ExtractionError) as e:
         se.extract_object(strokes, cloud, INTR, n, d, CatalogueConfig(), np.random.default_rng(0))
     assert e.value.code == code and str(e.value)
+
+
+def test_a_flat_cloud_or_a_3d_stroke_is_rejected_by_name():
+    cloud, n, d = _box_scene()
+    strokes = [("geometric", _outline())]
+    with pytest.raises(ValueError, match=r"^cloud_cam: expected \(n, n, 3\) organised cloud, got shape \(40000, 3\)$"):
+        se.extract_object(strokes, cloud.reshape(-1, 3), INTR, n, d, CatalogueConfig(), np.random.default_rng(0))
+    bad = [("geometric", np.c_[_outline(), np.zeros(80)])]  # (u, v, depth) rows for (u, v)
+    with pytest.raises(ValueError, match=r"^stroke 0 \(geometric\): expected \(n, 2\) pixel coordinates"):
+        se.extract_object(bad, cloud, INTR, n, d, CatalogueConfig(), np.random.default_rng(0))
