@@ -32,7 +32,9 @@ from pathlib import Path
 import numpy as np
 
 from plausible.datasets import atomic, bop_io
-from plausible.datasets.bop_io import CameraRecord, GtInstance
+from plausible.datasets.bop_io import CameraRecord
+from plausible.jobs.generate import bop_scene
+from plausible.jobs.generate.bop_scene import DEPTH_SCALE, image_gt_info, whole_silhouette  # noqa: F401 (still importable from here)
 from plausible.pipeline import seeding
 from plausible.pipeline.geometry import camera, symmetry
 from plausible.pipeline.geometry.transforms import (
@@ -70,7 +72,6 @@ DENSITY_KG_M3 = 400.0
 FRICTION = 0.6
 WIDTH, HEIGHT = 640, 480
 K_DEFAULT = np.array([[572.4, 0.0, 319.5], [0.0, 573.6, 239.5], [0.0, 0.0, 1.0]])
-DEPTH_SCALE = 0.1  # stored value = depth_mm / 0.1
 MEASUREMENT_SEEDS = range(1000, 2000)  # held out for measurements (bench/bench_clutter.py): never tune on them
 
 
@@ -114,48 +115,10 @@ def _spec(obj_id: int) -> BodySpec:
 
 
 def _visibility(renderer: Renderer, meshes, intr, T_world_cam, T_world_obj, full_depth) -> tuple[list, list]:
-    """Per object: the visible fraction and (silhouette, visible mask), the object rendered alone
-    against the full scene's clean depth."""
-    fracs, masks = [], []
-    for mesh, T in zip(meshes, T_world_obj):
-        scene = renderer.make_scene([mesh], intr, T_world_cam, with_table=False)
-        alone = renderer.render_depth(scene, T[None])
-        mask = alone > 0
-        vis = mask & (np.abs(full_depth - alone) < 1e-3)
-        n_all, n_vis = int(mask.sum()), int(vis.sum())
-        fracs.append(n_vis / n_all if n_all else 0.0)
-        masks.append((mask, vis))
-    return fracs, masks
-
-
-def _cut_by_border(mask: np.ndarray) -> bool:
-    """Whether a silhouette may go on beyond the image border: it reaches the border, or it is
-    not in the image at all."""
-    return bool(not mask.any() or mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any())
-
-
-def whole_silhouette(renderer: Renderer, mesh, intr, T_world_cam, T_world_obj) -> tuple[np.ndarray, tuple[int, int]]:
-    """The whole silhouette of an object that the image border cuts, on a canvas three times the
-    image's size with the image in its middle (as the BOP toolkit's ``scripts/calc_gt_info.py``),
-    and the canvas position of the image's top-left pixel."""
-    big = camera.Intrinsics(
-        intr.fx, intr.fy, intr.cx + intr.width, intr.cy + intr.height, 3 * intr.width, 3 * intr.height
-    )
-    alone = renderer.render_depth(renderer.make_scene([mesh], big, T_world_cam, with_table=False), T_world_obj[None])
-    return alone > 0, (int(intr.width), int(intr.height))
-
-
-def image_gt_info(renderer: Renderer, meshes, intr, T_world_cam, T_world_obj, masks, depth_valid) -> list[dict]:
-    """``scene_gt_info.json`` entries of one image (see :func:`plausible.datasets.bop_io.gt_info_entry`):
-    ``masks`` holds each object's (silhouette, visible mask) in the image; an object the image
-    border may cut is rendered again on a larger canvas (:func:`whole_silhouette`)."""
-    out = []
-    for mesh, T, (sil, vis) in zip(meshes, T_world_obj, masks):
-        full, offset = None, (0, 0)
-        if _cut_by_border(sil):
-            full, offset = whole_silhouette(renderer, mesh, intr, T_world_cam, T)
-        out.append(bop_io.gt_info_entry(sil, vis, depth_valid, full, offset))
-    return out
+    """Per object: the visible fraction and (silhouette, visible mask) (:func:`bop_scene.object_masks`)."""
+    masks = bop_scene.object_masks(renderer, meshes, intr, T_world_cam, T_world_obj, full_depth)
+    n = [(int(sil.sum()), int(vis.sum())) for sil, vis in masks]
+    return [n_vis / n_all if n_all else 0.0 for n_all, n_vis in n], masks
 
 
 def random_model_axes(seed: int, obj_ids) -> dict[int, np.ndarray]:
@@ -251,47 +214,6 @@ def write_models(root: Path, obj_ids=None, axes: dict | None = None) -> None:
         }
     bop_io.save_models_info(root / "models" / "models_info.json", info)
     bop_io.save_models_physics(root / "models" / "models_physics.json", phys)
-
-
-def _write_image(
-    sdir: Path,
-    renderer: Renderer,
-    intr,
-    T_world_cam: np.ndarray,
-    T_world_cam_written: np.ndarray | None,
-    ids: list[int],
-    meshes: list,
-    T_world_obj: np.ndarray,
-    masks: list,
-    noisy: np.ndarray,
-    rgb: np.ndarray,
-    T_box_model: list[np.ndarray],
-) -> None:
-    """One image's files: depth, rgb, scene_camera (``T_world_cam_written``, None: no extrinsics),
-    scene_gt (the true camera; ``T_box_model`` the model frames in the boxes'), masks, gt_info."""
-    depth_path = sdir / "depth" / "000000.png"
-    bop_io.save_depth(depth_path, noisy, DEPTH_SCALE)
-    bop_io.save_rgb(sdir / "rgb" / "000000.png", rgb)
-    if T_world_cam_written is None:
-        cam = CameraRecord(K_DEFAULT, DEPTH_SCALE)
-    else:
-        T_cw = invert_transform(T_world_cam_written)
-        cam = CameraRecord(K_DEFAULT, DEPTH_SCALE, T_cw[:3, :3], T_cw[:3, 3])
-    bop_io.save_scene_camera(sdir / "scene_camera.json", {0: cam})
-    T_cam_world = invert_transform(T_world_cam)
-    gts = []
-    for i, T, T_bm in zip(ids, T_world_obj, T_box_model):
-        T_co = T_cam_world @ T @ T_bm
-        gts.append(GtInstance(i, T_co[:3, :3], T_co[:3, 3]))
-    bop_io.save_scene_gt(sdir / "scene_gt.json", {0: gts})
-    for k, (sil, vis) in enumerate(masks):
-        bop_io.save_mask(bop_io.mask_path(sdir, 0, k), sil)
-        bop_io.save_mask(bop_io.mask_path(sdir, 0, k, visib=True), vis)
-    depth_valid = bop_io.load_depth(depth_path, DEPTH_SCALE) > 0  # the stored image's readings
-    bop_io.save_scene_gt_info(
-        sdir / "scene_gt_info.json",
-        {0: image_gt_info(renderer, meshes, intr, T_world_cam, T_world_obj, masks, depth_valid)},
-    )
 
 
 def _tabletop_scene(category, rng, world, renderer, intr, meshes_by_id, config) -> dict:
@@ -597,11 +519,10 @@ def generate(out: str | Path, config: GeneratorConfig = GeneratorConfig(), progr
     if config.profile not in PROFILES:
         raise ValueError(f"unknown profile {config.profile!r}; choose from {PROFILES}")
     out = Path(out)
-    realistic = config.profile == "realistic"
     ids_written = model_ids(config.profile)
     axes = random_model_axes(config.seed, ids_written) if config.random_model_axes else None
     with atomic.atomic_dir(out) as tmp:
-        write_models(tmp, ids_written if (realistic or axes) else None, axes)
+        write_models(tmp, ids_written if (config.profile == "realistic" or axes) else None, axes)
         bop_io.save_models_eval(tmp)
         bop_io.save_camera_json(tmp / "camera.json", bop_io.DatasetCamera(K_DEFAULT, WIDTH, HEIGHT, DEPTH_SCALE))
         meshes_by_id = {i: trimesh.creation.box(box_size_m(i)) for i in BOXES_MM}
@@ -610,52 +531,55 @@ def generate(out: str | Path, config: GeneratorConfig = GeneratorConfig(), progr
         renderer = Renderer(WIDTH, HEIGHT)
         intr = camera.Intrinsics.from_K(K_DEFAULT, WIDTH, HEIGHT)
         targets, scene_meta = [], {}
-        scene_id = 0
-        for category in config.categories:
-            for _ in range(config.scenes_per_category):
-                scene_id += 1
-                try:
-                    if realistic:
-                        seq = seeding.image_seed(config.seed, scene_id, 0)
-                        s = _realistic_scene(category, seq, world, renderer, intr, config)
-                    else:
-                        rng = np.random.default_rng([config.seed, scene_id])
-                        s = _tabletop_scene(category, rng, world, renderer, intr, meshes_by_id, config)
-                except RuntimeError as e:
-                    raise RuntimeError(f"{e} (scene {scene_id})") from None
-                T_box_model = [np.eye(4) if axes is None else make_transform(axes[i].T, np.zeros(3)) for i in s["ids"]]
-                _write_image(
-                    tmp / "test" / f"{scene_id:06d}",
-                    renderer,
-                    intr,
-                    s["T_world_cam"],
-                    s["T_world_cam_given"] if config.extrinsics else None,
-                    s["ids"],
-                    s["meshes"],
-                    s["T_world_obj"],
-                    s["masks"],
-                    s["noisy"],
-                    s["rgb"],
-                    T_box_model,
+        categories = [c for c in config.categories for _ in range(config.scenes_per_category)]
+        for scene_id, category in enumerate(categories, start=1):
+            s = _draw_scene(category, scene_id, world, renderer, intr, meshes_by_id, config)
+            _write_scene(tmp / "test" / f"{scene_id:06d}", s, renderer, intr, config.extrinsics, axes)
+            targets += [{"scene_id": scene_id, "im_id": 0, "obj_id": i, "inst_count": 1} for i in s["ids"]]
+            scene_meta[str(scene_id)] = {"category": category, "roles": s["roles"], "obj_ids": s["ids"], **s["meta"]}
+            if progress:
+                print(
+                    f"scene {scene_id:6d} {category:9s} objects {s['ids']} (attempts {s['attempts']})", file=sys.stderr
                 )
-                for i in s["ids"]:
-                    targets.append({"scene_id": scene_id, "im_id": 0, "obj_id": i, "inst_count": 1})
-                scene_meta[str(scene_id)] = {
-                    "category": category,
-                    "roles": s["roles"],
-                    "obj_ids": s["ids"],
-                    **s["meta"],
-                }
-                if progress:
-                    print(
-                        f"scene {scene_id:6d} {category:9s} objects {s['ids']} (attempts {s['attempts']})",
-                        file=sys.stderr,
-                    )
         world.close()
         renderer.close()
         bop_io.save_targets(tmp / "test_targets_bop19.json", targets)
         atomic.write_json(tmp / "dataset_info.json", _dataset_info(out.name, config, scene_meta))
     return out
+
+
+def _draw_scene(category, scene_id, world, renderer, intr, meshes_by_id, config: GeneratorConfig) -> dict:
+    """Scene ``scene_id`` of the profile, drawn from its own seed (:func:`_realistic_scene`,
+    :func:`_tabletop_scene`); RuntimeError naming the scene when every try failed."""
+    try:
+        if config.profile == "realistic":
+            seq = seeding.image_seed(config.seed, scene_id, 0)
+            return _realistic_scene(category, seq, world, renderer, intr, config)
+        rng = np.random.default_rng([config.seed, scene_id])
+        return _tabletop_scene(category, rng, world, renderer, intr, meshes_by_id, config)
+    except RuntimeError as e:
+        raise RuntimeError(f"{e} (scene {scene_id})") from None
+
+
+def _write_scene(sdir: Path, s: dict, renderer, intr, extrinsics: bool, axes: dict | None) -> None:
+    """The scene's one image (:class:`bop_scene.BopScene`): extrinsics written when ``extrinsics``
+    (the given ones: perturbed in the realistic profile), the models turned by ``axes`` against
+    the boxes when given."""
+    T_box_model = [np.eye(4) if axes is None else make_transform(axes[i].T, np.zeros(3)) for i in s["ids"]]
+    image = bop_scene.SceneImage(
+        rgb=s["rgb"],
+        depth_m=s["noisy"],
+        T_world_cam=s["T_world_cam"],
+        T_world_cam_written=s["T_world_cam_given"] if extrinsics else None,
+        obj_ids=s["ids"],
+        meshes=s["meshes"],
+        T_world_obj=s["T_world_obj"],
+        masks=s["masks"],
+        T_obj_model=T_box_model,
+    )
+    scene = bop_scene.BopScene(sdir, K_DEFAULT, renderer, intr)
+    scene.write_image(0, image)
+    scene.write_json()
 
 
 def _dataset_info(name: str, config: GeneratorConfig, scene_meta: dict) -> dict:

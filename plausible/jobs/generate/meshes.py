@@ -28,8 +28,9 @@ from pathlib import Path
 import numpy as np
 
 from plausible.datasets import atomic, bop_io, models_io
-from plausible.datasets.bop_io import CameraRecord, GtInstance
 from plausible.jobs.common import model_geometry
+from plausible.jobs.generate import bop_scene
+from plausible.jobs.generate.bop_scene import DEPTH_SCALE
 from plausible.pipeline import seeding
 from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.transforms import (
@@ -47,7 +48,6 @@ MESH_KINDS = ("duck", "mug", "teddy", "bunny", "lego")
 PRIMITIVES = {"can": (0.035, 0.11), "box": (0.10, 0.07, 0.05), "slab": (0.16, 0.08, 0.025)}  # m
 ALL_KINDS = MESH_KINDS + tuple(PRIMITIVES)
 HOLDS_OTHERS = ("can", "box", "slab")  # flat tops, upright
-DEPTH_SCALE = 0.1  # stored value = depth_mm / 0.1
 DENSITY_KG_M3 = 400.0
 FRICTION = 0.6
 K_KINECT = np.array([[572.4, 0.0, 319.5], [0.0, 573.6, 239.5], [0.0, 0.0, 1.0]])  # at 640 x 480
@@ -191,11 +191,7 @@ def _render(renderer, intr, T_world_cam, models, T, slabs, rng, cfg):
     rgb, depth = renderer.render_rgbd(
         renderer.make_scene(meshes, intr, T_world_cam, with_table=False, colors=colors), T_all
     )
-    masks = []
-    for m, Ti in zip(models, T):
-        alone = renderer.render_depth(renderer.make_scene([m.mesh], intr, T_world_cam, with_table=False), Ti[None])
-        sil = alone > 0
-        masks.append((sil, sil & (np.abs(depth - alone) < 1e-3)))
+    masks = bop_scene.object_masks(renderer, [m.mesh for m in models], intr, T_world_cam, T, depth)
     noisy_rgb = np.clip(np.round(rgb + rng.normal(0.0, cfg.rgb_noise, rgb.shape)), 0, 255).astype(np.uint8)
     return noisy_rgb, depth, masks
 
@@ -251,29 +247,20 @@ def _scene(scene_id: int, library: dict[int, _Model], specs: dict, world, check,
 
 
 def _write_scene(root: Path, scene_id: int, s: dict, library, renderer, intr, K) -> None:
-    from plausible.jobs.generate.cuboids import image_gt_info
-
-    sdir = root / "test" / f"{scene_id:06d}"
-    depth_path = sdir / "depth" / "000000.png"
-    bop_io.save_depth(depth_path, s["depth"], DEPTH_SCALE)
-    bop_io.save_rgb(sdir / "rgb" / "000000.png", s["rgb"])
-    given = s["T_world_cam_given"]
-    if given is None:
-        cam = CameraRecord(K, DEPTH_SCALE)
-    else:
-        T_cw_given = invert_transform(given)
-        cam = CameraRecord(K, DEPTH_SCALE, T_cw_given[:3, :3], T_cw_given[:3, 3])
-    bop_io.save_scene_camera(sdir / "scene_camera.json", {0: cam})
-    T_cw = invert_transform(s["T_world_cam"])
-    gts = [GtInstance(i, (T_cw @ T)[:3, :3], (T_cw @ T)[:3, 3]) for i, T in zip(s["ids"], s["T_world_obj"])]
-    bop_io.save_scene_gt(sdir / "scene_gt.json", {0: gts})
-    for k, (sil, vis) in enumerate(s["masks"]):
-        bop_io.save_mask(bop_io.mask_path(sdir, 0, k), sil)
-        bop_io.save_mask(bop_io.mask_path(sdir, 0, k, visib=True), vis)
-    valid = bop_io.load_depth(depth_path, DEPTH_SCALE) > 0
-    meshes = [library[i].mesh for i in s["ids"]]
-    info = image_gt_info(renderer, meshes, intr, s["T_world_cam"], s["T_world_obj"], s["masks"], valid)
-    bop_io.save_scene_gt_info(sdir / "scene_gt_info.json", {0: info})
+    """The scene's one image (:class:`bop_scene.BopScene`)."""
+    image = bop_scene.SceneImage(
+        rgb=s["rgb"],
+        depth_m=s["depth"],
+        T_world_cam=s["T_world_cam"],
+        T_world_cam_written=s["T_world_cam_given"],
+        obj_ids=s["ids"],
+        meshes=[library[i].mesh for i in s["ids"]],
+        T_world_obj=s["T_world_obj"],
+        masks=s["masks"],
+    )
+    scene = bop_scene.BopScene(root / "test" / f"{scene_id:06d}", K, renderer, intr)
+    scene.write_image(0, image)
+    scene.write_json()
 
 
 def generate(out: str | Path, cfg: MeshGeneratorConfig = MeshGeneratorConfig(), progress: bool = True) -> Path:

@@ -27,14 +27,15 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from plausible.datasets import atomic, bop_io, strokes_io
-from plausible.datasets.bop_io import CameraRecord, GtInstance
+from plausible.jobs.generate import bop_scene
 from plausible.jobs.generate import shapes as synth_shapes
+from plausible.jobs.generate.bop_scene import DEPTH_SCALE
 from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.mesh import is_watertight
 from plausible.pipeline.geometry.transforms import (
@@ -69,7 +70,6 @@ REALISTIC_KINDS = (
     "shape_sorter", "mug", "duck", "teddy", "bunny", "lego",
 )  # fmt: skip
 
-DEPTH_SCALE = 0.1  # stored value = depth_mm / 0.1
 DENSITY_KG_M3 = 400.0
 FRICTION = 0.7
 
@@ -316,169 +316,210 @@ def _draw_eye(rng: np.random.Generator, cfg: StrokeGeneratorConfig, centre: np.n
     return centre + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
 
 
-def _masks(renderer, meshes, intr, T_world_cam, T_world_obj, full_depth) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Per object: (silhouette alone, visible mask)."""
-    out = []
-    for mesh, T in zip(meshes, T_world_obj):
-        alone = renderer.render_depth(renderer.make_scene([mesh], intr, T_world_cam, with_table=False), T[None])
-        sil = alone > 0
-        out.append((sil, sil & (np.abs(full_depth - alone) < 1e-3)))
-    return out
+@dataclass
+class _Run:
+    """What a run of the generator writes into and counts, scene by scene."""
+
+    root: Path  # the dataset folder being written
+    models: dict  # obj_id -> (kind, trimesh, MirrorSymmetry)
+    world: object  # plausible.workers.physics.PhysicsWorld
+    renderer: object  # plausible.workers.rendering.Renderer
+    K: np.ndarray  # (3, 3)
+    intr: camera.Intrinsics
+    cfg: StrokeGeneratorConfig
+    annotator: annotator.AnnotatorConfig = field(default_factory=annotator.AnnotatorConfig)
+    targets: list = field(default_factory=list)  # test_targets_bop19.json rows
+    n_ann: int = 0  # objects annotated so far
+    meta: dict = field(default_factory=dict)  # dataset_info.json's scenes
 
 
 def generate(out: str | Path, cfg: StrokeGeneratorConfig = StrokeGeneratorConfig(), progress: bool = True) -> Path:
     """Write a stroke-annotated dataset to ``out`` (replaced if it exists) and return its path.
 
-    Built in a temporary folder beside ``out`` and renamed into place.
+    Built in a temporary folder beside ``out`` and renamed into place: the models, then scenes
+    (:func:`_scene`) until ``cfg.annotations`` objects are annotated, then the targets and
+    ``dataset_info.json``.
     """
-    from plausible.jobs.generate.cuboids import image_gt_info
     from plausible.workers.physics import PhysicsWorld
     from plausible.workers.rendering import Renderer
 
     out = Path(out)
     t_start = time.perf_counter()
     with atomic.atomic_dir(out) as tmp:
-        models = {}
-        for obj_id, kind in enumerate(cfg.kinds, start=1):
-            mesh, sym = build_model(
-                kind,
-                cfg,
-                np.random.default_rng([cfg.seed, 1000 + obj_id]),
-                np.random.default_rng([cfg.seed, 2000 + obj_id]),
-            )
-            models[obj_id] = (kind, mesh, sym)
-            if progress:
-                print(
-                    f"model {obj_id} {kind:12s} {len(mesh.faces):6d} faces, mirror planes {len(sym.planes)}, "
-                    f"axes {len(sym.axes)}",
-                    file=sys.stderr,
-                )
+        models = build_models(cfg, progress)
         write_models(tmp, models)
         bop_io.save_models_eval(tmp)
-        obj_ids = sorted(models)
         world = PhysicsWorld(PhysicsConfig.plain(max_time_s=2.0, rest_linear_m_s=0.002, rest_angular_rad_s=0.01))
         renderer = Renderer(cfg.width, cfg.height)
         K = camera_matrix(cfg.width, cfg.height)
-        intr = camera.Intrinsics.from_K(K, cfg.width, cfg.height)
         bop_io.save_camera_json(tmp / "camera.json", bop_io.DatasetCamera(K, cfg.width, cfg.height, DEPTH_SCALE))
-        acfg = annotator.AnnotatorConfig()
-        targets, n_ann, scene_id, meta = [], 0, 0, {}
-        while n_ann < cfg.annotations:
+        run = _Run(tmp, models, world, renderer, K, camera.Intrinsics.from_K(K, cfg.width, cfg.height), cfg)
+        scene_id = 0
+        while run.n_ann < cfg.annotations:
             scene_id += 1
             if scene_id > 20 * cfg.annotations + 20:
                 raise RuntimeError("could not place enough annotatable objects; check the generator options")
-            rng = np.random.default_rng([cfg.seed, scene_id])
-            n_obj = int(rng.integers(cfg.objects_per_scene[0], cfg.objects_per_scene[1] + 1))
-            ids = [int(i) for i in rng.choice(obj_ids, size=min(n_obj, len(obj_ids)), replace=False)]
-            meshes = [models[i][1] for i in ids]
-            T_world_obj, ok = None, False
-            for _ in range(20):
-                T0 = _layout(meshes, [_up(models[i][0]) for i in ids], rng, cfg)
-                if T0 is None:
-                    continue
-                T_world_obj, ok = _settle(world, meshes, T0)
-                if ok:
-                    break
-            if not ok:
-                continue
-            colors = [tuple(rng.uniform(0.25, 0.95, 3)) for _ in ids]
-            sdir = tmp / "test" / f"{scene_id:06d}"
-            cams, gts, gt_info, stroke_files = {}, {}, {}, []
-            centre = T_world_obj[:, :3, 3].mean(axis=0)
-            if cfg.look_at_height_m is not None:
-                centre[2] = cfg.look_at_height_m
-            multiview = cfg.views_per_scene is not None
-            n_views, az0 = cfg.images_per_scene, 0.0
-            if multiview:
-                n_views = int(rng.integers(cfg.views_per_scene[0], cfg.views_per_scene[1] + 1))
-                az0 = rng.uniform(0, 2 * np.pi)
-            for im_id in range(n_views):
-                if n_ann >= cfg.annotations and not (multiview and cams):
-                    break
-                for _ in range(50):
-                    eye = _draw_eye(rng, cfg, centre, az0 + 2 * np.pi * im_id / n_views if multiview else None)
-                    T_world_cam = look_at(eye, centre)
-                    rgb, clean = renderer.render_rgbd(
-                        renderer.make_scene(meshes, intr, T_world_cam, colors=colors), T_world_obj
-                    )
-                    masks = _masks(renderer, meshes, intr, T_world_cam, T_world_obj, clean)
-                    if not any(touches_border(sil) for sil, _ in masks):
-                        break
-                else:
-                    continue
-                T_cam_world = invert_transform(T_world_cam)
-                noisy = depth_noise.apply_depth_noise(clean, rng)
-                rgb_noisy = np.clip(rgb.astype(np.float64) + rng.normal(0, cfg.rgb_noise, rgb.shape), 0, 255).astype(
-                    np.uint8
-                )
-                depth_path = sdir / "depth" / f"{im_id:06d}.png"
-                bop_io.save_depth(depth_path, noisy, DEPTH_SCALE)
-                depth_valid = bop_io.load_depth(depth_path, DEPTH_SCALE) > 0  # the stored image's readings
-                bop_io.save_rgb(sdir / "rgb" / f"{im_id:06d}.png", rgb_noisy)
-                cams[im_id] = CameraRecord(K, DEPTH_SCALE, T_cam_world[:3, :3], T_cam_world[:3, 3])
-                gts[im_id] = []
-                points_cam = camera.organized_cloud(clean, intr)
-                anns = []
-                for k, (i, (sil, vis)) in enumerate(zip(ids, masks)):
-                    T_co = T_cam_world @ T_world_obj[k]
-                    gts[im_id].append(GtInstance(i, T_co[:3, :3], T_co[:3, 3]))
-                    n_all, n_vis = int(sil.sum()), int(vis.sum())
-                    bop_io.save_mask(bop_io.mask_path(sdir, im_id, k), sil)
-                    bop_io.save_mask(bop_io.mask_path(sdir, im_id, k, visib=True), vis)
-                    targets.append({"scene_id": scene_id, "im_id": im_id, "obj_id": i, "inst_count": 1})
-                    if n_ann >= cfg.annotations or n_vis < cfg.min_pixels or n_vis < cfg.min_visible_fraction * n_all:
-                        continue
-                    if multiview and len(cams) > 1:  # strokes on the scene's first view only
-                        continue
-                    arng = np.random.default_rng([cfg.seed, scene_id, im_id, k])
-                    planes = mirror_symmetry.view_planes(models[i][2], T_co)
-                    drawn = annotator.annotate_object(vis, points_cam, planes, T_co[:3, 3], arng, acfg)
-                    strokes = tuple(strokes_io.Stroke(kind, uv) for kind, uv in drawn)
-                    anns.append(strokes_io.Annotation(f"{scene_id:06d}_{im_id:06d}_{len(anns):02d}", strokes, i))
-                    n_ann += 1
-                gt_info[im_id] = image_gt_info(renderer, meshes, intr, T_world_cam, T_world_obj, masks, depth_valid)
-                if anns:
-                    stroke_files.append(strokes_io.StrokeFile(scene_id, im_id, tuple(anns)))
-            if not cams:
-                continue
-            bop_io.save_scene_camera(sdir / "scene_camera.json", cams)
-            bop_io.save_scene_gt(sdir / "scene_gt.json", gts)
-            bop_io.save_scene_gt_info(sdir / "scene_gt_info.json", gt_info)
-            for sf in stroke_files:
-                strokes_io.save_strokes(strokes_io.strokes_path(tmp, sf.scene_id, sf.im_id), sf)
-            meta[str(scene_id)] = {"kinds": [models[i][0] for i in ids], "obj_ids": ids}
-            if progress:
-                print(
-                    f"scene {scene_id:6d} objects {[models[i][0] for i in ids]} annotations so far {n_ann}",
-                    file=sys.stderr,
-                )
+            _scene(run, scene_id, progress)
         world.close()
         renderer.close()
-        bop_io.save_targets(tmp / "test_targets_bop19.json", targets)
-        atomic.write_json(
-            tmp / "dataset_info.json",
-            {
-                "name": out.name,
-                "description": "plausible synthetic stroke-annotated scenes: pybullet_data meshes and primitives on a "
-                "table, Kinect-like depth noise, simulated annotator strokes",
-                "generator": {
-                    "seed": cfg.seed,
-                    "annotations": n_ann,
-                    "kinds": list(cfg.kinds),
-                    "objects_per_scene": list(cfg.objects_per_scene),
-                    "images_per_scene": cfg.images_per_scene,
-                    "views_per_scene": list(cfg.views_per_scene) if cfg.views_per_scene else None,
-                    "profile": cfg.profile,
-                    "camera_distance_m": list(cfg.camera_distance_m),
-                    "width": cfg.width,
-                    "height": cfg.height,
-                    "seconds": round(time.perf_counter() - t_start, 1),
-                },
-                "models": {str(i): models[i][0] for i in obj_ids},
-                "scenes": meta,
-            },
-        )
+        bop_io.save_targets(tmp / "test_targets_bop19.json", run.targets)
+        atomic.write_json(tmp / "dataset_info.json", _dataset_info(out.name, run, time.perf_counter() - t_start))
     return out
+
+
+def build_models(cfg: StrokeGeneratorConfig, progress: bool = False) -> dict[int, tuple]:
+    """One model per kind of ``cfg.kinds``, obj_id from 1 in that order: (kind, trimesh, MirrorSymmetry),
+    each from its own seeds (:func:`build_model`)."""
+    models = {}
+    for obj_id, kind in enumerate(cfg.kinds, start=1):
+        mesh, sym = build_model(
+            kind,
+            cfg,
+            np.random.default_rng([cfg.seed, 1000 + obj_id]),
+            np.random.default_rng([cfg.seed, 2000 + obj_id]),
+        )
+        models[obj_id] = (kind, mesh, sym)
+        if progress:
+            print(
+                f"model {obj_id} {kind:12s} {len(mesh.faces):6d} faces, mirror planes {len(sym.planes)}, "
+                f"axes {len(sym.axes)}",
+                file=sys.stderr,
+            )
+    return models
+
+
+def _scene(run: _Run, scene_id: int, progress: bool) -> None:
+    """Scene ``scene_id``, from its own seed: objects drawn and settled (:func:`_settled_objects`),
+    colours, then its views (:func:`_view`), each written with its annotations (:func:`_annotate`);
+    nothing when the objects do not settle or no view shows them all inside the image."""
+    cfg = run.cfg
+    rng = np.random.default_rng([cfg.seed, scene_id])
+    drawn = _settled_objects(run, rng)
+    if drawn is None:
+        return
+    ids, T_world_obj = drawn
+    colors = [tuple(rng.uniform(0.25, 0.95, 3)) for _ in ids]
+    centre = T_world_obj[:, :3, 3].mean(axis=0)
+    if cfg.look_at_height_m is not None:
+        centre[2] = cfg.look_at_height_m
+    multiview = cfg.views_per_scene is not None
+    n_views, az0 = cfg.images_per_scene, 0.0
+    if multiview:
+        n_views = int(rng.integers(cfg.views_per_scene[0], cfg.views_per_scene[1] + 1))
+        az0 = rng.uniform(0, 2 * np.pi)
+    scene = bop_scene.BopScene(run.root / "test" / f"{scene_id:06d}", run.K, run.renderer, run.intr)
+    stroke_files = []
+    for im_id in range(n_views):
+        if run.n_ann >= cfg.annotations and not (multiview and scene.cameras):
+            break
+        azimuth = az0 + 2 * np.pi * im_id / n_views if multiview else None
+        view = _view(run, rng, ids, colors, T_world_obj, centre, azimuth)
+        if view is None:
+            continue
+        image, clean_m = view
+        scene.write_image(im_id, image)
+        run.targets += [{"scene_id": scene_id, "im_id": im_id, "obj_id": i, "inst_count": 1} for i in ids]
+        strokes_here = not (multiview and len(scene.cameras) > 1)  # strokes on the scene's first view only
+        anns = _annotate(run, scene_id, im_id, image, clean_m) if strokes_here else []
+        if anns:
+            stroke_files.append(strokes_io.StrokeFile(scene_id, im_id, tuple(anns)))
+    if not scene.cameras:
+        return
+    scene.write_json()
+    for sf in stroke_files:
+        strokes_io.save_strokes(strokes_io.strokes_path(run.root, sf.scene_id, sf.im_id), sf)
+    kinds = [run.models[i][0] for i in ids]
+    run.meta[str(scene_id)] = {"kinds": kinds, "obj_ids": ids}
+    if progress:
+        print(f"scene {scene_id:6d} objects {kinds} annotations so far {run.n_ann}", file=sys.stderr)
+
+
+def _settled_objects(run: _Run, rng: np.random.Generator) -> tuple[list[int], np.ndarray] | None:
+    """The scene's objects (``cfg.objects_per_scene`` distinct models) and their settled poses
+    (m, 4, 4), from at most 20 layouts (:func:`_layout`, :func:`_settle`); None when none settles."""
+    cfg = run.cfg
+    obj_ids = sorted(run.models)
+    n_obj = int(rng.integers(cfg.objects_per_scene[0], cfg.objects_per_scene[1] + 1))
+    ids = [int(i) for i in rng.choice(obj_ids, size=min(n_obj, len(obj_ids)), replace=False)]
+    meshes = [run.models[i][1] for i in ids]
+    for _ in range(20):
+        T0 = _layout(meshes, [_up(run.models[i][0]) for i in ids], rng, cfg)
+        if T0 is None:
+            continue
+        T_world_obj, ok = _settle(run.world, meshes, T0)
+        if ok:
+            return ids, T_world_obj
+    return None
+
+
+def _view(
+    run: _Run, rng, ids: list[int], colors: list, T_world_obj: np.ndarray, centre: np.ndarray, azimuth
+) -> tuple[bop_scene.SceneImage, np.ndarray] | None:
+    """One image of the scene (the true extrinsics written) and its clean depth (h, w) m: a camera
+    aimed at ``centre`` (:func:`_draw_eye`) redrawn until no object touches the image border (at
+    most 50 tries; None then), its colour and clean depth rendered, then the depth noise and the
+    colour noise drawn."""
+    meshes = [run.models[i][1] for i in ids]
+    renderer, intr, cfg = run.renderer, run.intr, run.cfg
+    for _ in range(50):
+        T_world_cam = look_at(_draw_eye(rng, cfg, centre, azimuth), centre)
+        rgb, clean = renderer.render_rgbd(renderer.make_scene(meshes, intr, T_world_cam, colors=colors), T_world_obj)
+        masks = bop_scene.object_masks(renderer, meshes, intr, T_world_cam, T_world_obj, clean)
+        if not any(touches_border(sil) for sil, _ in masks):
+            break
+    else:
+        return None
+    noisy = depth_noise.apply_depth_noise(clean, rng)
+    rgb_noisy = np.clip(rgb.astype(np.float64) + rng.normal(0, cfg.rgb_noise, rgb.shape), 0, 255).astype(np.uint8)
+    return bop_scene.SceneImage(rgb_noisy, noisy, T_world_cam, T_world_cam, ids, meshes, T_world_obj, masks), clean
+
+
+def _annotate(run: _Run, scene_id: int, im_id: int, image: bop_scene.SceneImage, clean_m: np.ndarray) -> list:
+    """The annotations of an image's objects seen whole enough (``cfg.min_pixels``,
+    ``cfg.min_visible_fraction``) while fewer than ``cfg.annotations`` are drawn: at most 6
+    strokes each (:func:`plausible.pipeline.synth.annotator.annotate_object`), from the object's
+    own seed, symmetry strokes on its mirror planes in view, lifted on the clean depth ``clean_m``."""
+    cfg = run.cfg
+    T_cam_world = invert_transform(image.T_world_cam)
+    points_cam = camera.organized_cloud(clean_m, run.intr)
+    anns = []
+    for k, (i, (sil, vis)) in enumerate(zip(image.obj_ids, image.masks)):
+        n_all, n_vis = int(sil.sum()), int(vis.sum())
+        if run.n_ann >= cfg.annotations or n_vis < cfg.min_pixels or n_vis < cfg.min_visible_fraction * n_all:
+            continue
+        T_co = T_cam_world @ image.T_world_obj[k]
+        arng = np.random.default_rng([cfg.seed, scene_id, im_id, k])
+        planes = mirror_symmetry.view_planes(run.models[i][2], T_co)
+        drawn = annotator.annotate_object(vis, points_cam, planes, T_co[:3, 3], arng, run.annotator)
+        strokes = tuple(strokes_io.Stroke(kind, uv) for kind, uv in drawn)
+        anns.append(strokes_io.Annotation(f"{scene_id:06d}_{im_id:06d}_{len(anns):02d}", strokes, i))
+        run.n_ann += 1
+    return anns
+
+
+def _dataset_info(name: str, run: _Run, seconds: float) -> dict:
+    """``dataset_info.json``: the generator's options, the models' kinds and each scene's objects."""
+    cfg = run.cfg
+    return {
+        "name": name,
+        "description": "plausible synthetic stroke-annotated scenes: pybullet_data meshes and primitives on a "
+        "table, Kinect-like depth noise, simulated annotator strokes",
+        "generator": {
+            "seed": cfg.seed,
+            "annotations": run.n_ann,
+            "kinds": list(cfg.kinds),
+            "objects_per_scene": list(cfg.objects_per_scene),
+            "images_per_scene": cfg.images_per_scene,
+            "views_per_scene": list(cfg.views_per_scene) if cfg.views_per_scene else None,
+            "profile": cfg.profile,
+            "camera_distance_m": list(cfg.camera_distance_m),
+            "width": cfg.width,
+            "height": cfg.height,
+            "seconds": round(seconds, 1),
+        },
+        "models": {str(i): run.models[i][0] for i in sorted(run.models)},
+        "scenes": run.meta,
+    }
 
 
 def _range(text: str, name: str, ap) -> tuple[int, int]:
