@@ -91,3 +91,10 @@ def test_the_catalogue_geometry_rejects_a_flat_point_array_it_used_to_reshape():
         reflection.fit_symmetry_plane(flat, ReflectionConfig())
     with pytest.raises(ValueError, match=r"^weights: expected \(100\) weights, got shape \(50,\)$"):
         reflection.fit_symmetry_plane(flat.reshape(-1, 3), ReflectionConfig(), weights=np.ones(50))
+
+
+def test_intrinsics_take_a_camera_matrix_or_its_nine_entries_only():
+    K = np.array([[500.0, 0.0, 320.0], [0.0, 510.0, 240.0], [0.0, 0.0, 1.0]])
+    assert camera.Intrinsics.from_K(K.reshape(-1), 640, 480) == camera.Intrinsics.from_K(K, 640, 480)
+    with pytest.raises(ValueError, match=r"^K: expected \(3, 3\) camera matrix, got shape \(1, 9\)$"):
+        camera.Intrinsics.from_K(K.reshape(1, 9), 640, 480)

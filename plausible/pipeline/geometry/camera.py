@@ -26,8 +26,10 @@ class Intrinsics:
 
     @classmethod
     def from_K(cls, K: np.ndarray, width: int, height: int) -> Intrinsics:
-        """From a 3x3 (or 9-vector) camera matrix ``[fx, 0, cx, 0, fy, cy, 0, 0, 1]``."""
-        K = np.asarray(K, dtype=np.float64).reshape(3, 3)
+        """From a 3x3 (or 9-vector) camera matrix ``[fx, 0, cx, 0, fy, cy, 0, 0, 1]``; any other
+        shape raises ValueError."""
+        K = np.asarray(K, dtype=np.float64)
+        K = checks.camera_matrix("K", K.reshape(3, 3) if K.shape == (9,) else K)
         return cls(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), int(width), int(height))
 
     @property
