@@ -72,3 +72,18 @@ def test_the_readme_layout_names_every_sub_package():
     packages = {str(p.parent.relative_to(REPO)) for p in (REPO / "plausible").rglob("*/__init__.py")}
     missing = sorted(packages - listed)
     assert not missing, f"README layout table lacks {missing}"
+
+
+def test_no_function_in_jobs_or_pipeline_is_over_80_lines():
+    """Drivers that read like their steps: a longer function is a pipeline waiting to be named."""
+    import ast
+
+    long = []
+    for package in ("jobs", "pipeline"):
+        for path in sorted((REPO / "plausible" / package).rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    n = node.end_lineno - node.lineno + 1
+                    if n > 80:
+                        long.append(f"{path.relative_to(REPO)}:{node.name} ({n} lines)")
+    assert not long, long
