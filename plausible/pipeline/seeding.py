@@ -25,6 +25,8 @@ class Stream(IntEnum):
     ICP = 5  # the ICP baseline's registration seeds
     REFINE = 6  # the refinement's global moves, key (REFINE, iteration)
     PLANE_REFINE = 7  # RANSAC of the observed table near a given world frame
+    HYPOTHESES = 8  # the models' surface samples of the pose hypotheses, key (HYPOTHESES,)
+    HYPOTHESIS_DRAWS = 9  # which initial particles draw their objects from the hypotheses, and which
 
 
 def image_seed(run_seed: int, scene_id: int, im_id: int) -> np.random.SeedSequence:

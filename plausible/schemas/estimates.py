@@ -20,6 +20,8 @@ SETTLED, ITERATIONS, EVALUATIONS, CONVERGED = "settled", "iterations", "evaluati
 TIME_S, LATENCY_S, SEED, PLANE_ESTIMATED = "time_s", "latency_s", "seed", "plane_estimated"
 PLANE_REFINED_DEG, PLANE_REFINED_MM = "plane_refined_deg", "plane_refined_mm"
 MARGIN, CONFIDENCE, EXPLAINED_SHARE = "margin_loglik", "confidence", "explained_share"
+SUPPORTED_BY, DISPLACEMENT_1S_MM = "supported_by", "displacement_1s_mm"
+TABLE_OBJ_ID = 0  # what supported_by names the support plane by
 
 ESTIMATES_SCHEMA = pa.schema(
     [
@@ -65,6 +67,13 @@ ESTIMATES_SCHEMA = pa.schema(
         # share of the observed points over the table (above the support plane) within 1 cm of the
         # estimated objects' surfaces; the same on every row of the image
         pa.field(EXPLAINED_SHARE, pa.float64()),
+        # what the instance rests on in the final physical state (FORMATS.md): the obj_ids of the
+        # instances it rests on from above or leans on, 0 for the support plane (a box leaning on
+        # box 2 and standing on the table: [0, 2]); null on error rows and for the icp baseline
+        pa.field(SUPPORTED_BY, pa.list_(pa.int32())),
+        # how far (mm) the instance moves in 1 s of plain simulation from the estimate at rest:
+        # ~0 for a physically stable estimate (null where not tested)
+        pa.field(DISPLACEMENT_1S_MM, pa.float64()),
     ]
 )
 

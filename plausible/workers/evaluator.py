@@ -33,6 +33,15 @@ class SceneContext:
     physics: PhysicsConfig
 
 
+@dataclass(frozen=True)
+class FinalCheck:
+    """What physics says of a final estimate: ``supports``, per object the indices of the objects
+    it rests or leans on (-1: the table); ``displacement_m`` (m,), how far each moves in 1 s."""
+
+    supports: list
+    displacement_m: np.ndarray
+
+
 @dataclass
 class _Prepared:
     """What scoring one image's particles needs, built once per image."""
@@ -174,6 +183,18 @@ class ParticleEvaluator:
             out.states[i], out.loglik[i], out.settled[i] = state, ll, ok
             out.best_states[i], out.best_loglik[i], out.best_settled[i] = b_state, b_ll, b_ok
         return out
+
+    def final_check(self, ctx: SceneContext, state: np.ndarray, rest_s: float = 1.0) -> FinalCheck:
+        """The physical facts of a final estimate ``state`` (m, 7, world frame): what each object
+        rests on (:meth:`PhysicsWorld.supports`) and how far it moves in ``rest_s`` of plain
+        simulation (:meth:`PhysicsWorld.displacement`), with Bullet's own dynamics as the evaluation
+        tests stability (``PhysicsConfig.plain``); the next :meth:`evaluate` restores the context's."""
+        prep = self._prepare(ctx)
+        self.physics.config = PhysicsConfig.plain()
+        self.physics.set_bodies(prep.specs)
+        state = np.asarray(state, dtype=np.float64)
+        supports = self.physics.supports(state)
+        return FinalCheck(supports, self.physics.displacement(state, rest_s))
 
     def close(self) -> None:
         """Release the physics client and the renderer."""

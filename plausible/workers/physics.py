@@ -289,6 +289,7 @@ class PhysicsWorld:
         pb.setGravity(0, 0, -cfg.gravity_m_s2, physicsClientId=c)
         plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
         table = pb.createMultiBody(0.0, plane, physicsClientId=c)
+        self.table = table
         pb.changeDynamics(table, -1, lateralFriction=cfg.table_friction, restitution=0.0, physicsClientId=c)
         self.bodies = []
         for i, s in enumerate(self.specs):
@@ -453,6 +454,67 @@ class PhysicsWorld:
                     if cp[7][2] > 0.5:  # contactNormalOnB points from the other body up to this one
                         gaps[i] = min(gaps[i], max(cp[8], 0.0))
         return gaps
+
+    def supports(
+        self,
+        states: np.ndarray,
+        within_m: float = 0.003,
+        min_normal_z: float = 0.2,
+        lean_test_s: float = 0.25,
+        lean_moved_m: float = 0.005,
+    ) -> list[list[int]]:
+        """What holds each body up at ``states`` (m, 7): the contact graph of the scene.
+
+        Body ``i`` rests on the table, or on body ``j``, when they come within ``within_m`` and the
+        contact normal from the other to ``i`` points up by at least ``min_normal_z`` (its z
+        component): the other pushes ``i`` up (a box lying on another is held by it, the lower one
+        not by the upper). Body ``i`` leans on a body ``j`` it touches side-on when, with ``j``
+        taken away, ``i`` moves more than ``lean_moved_m`` in ``lean_test_s`` of simulation; two
+        boxes standing side by side hold neither up.
+
+        Returns
+        -------
+        list of m sorted lists of int
+            Per body, the indices of the bodies it rests or leans on, with -1 for the table first.
+        """
+        states = np.asarray(states, dtype=np.float64)
+        self._pose_static(states)
+        out, side = [], []
+        for i, body in enumerate(self.bodies):
+            on = set()
+            for j, other in [(-1, self.table)] + list(enumerate(self.bodies)):
+                if other == body:
+                    continue
+                normals = [cp[7][2] for cp in pb.getClosestPoints(body, other, within_m, physicsClientId=self.client)]
+                if normals and max(normals) >= min_normal_z:  # contactNormalOnB: from the other towards i
+                    on.add(j)
+                elif normals and j >= 0 and max(normals) > -min_normal_z:
+                    side.append((i, j))
+            out.append(on)
+        for i, j in side:
+            if self._moves_without(states, i, j, lean_test_s, lean_moved_m):
+                out[i].add(j)
+        return [sorted(on) for on in out]
+
+    def _moves_without(self, states: np.ndarray, i: int, j: int, duration_s: float, moved_m: float) -> bool:
+        """Whether body ``i`` moves more than ``moved_m`` in ``duration_s`` with body ``j`` taken away."""
+        away = np.array(states, copy=True)
+        away[j, :3] = [0.0, 0.0, 100.0 + 5.0 * j]  # far above everything, out of every contact
+        moved = self.displacement(away, duration_s)
+        return bool(moved[i] > moved_m)
+
+    def displacement(self, states: np.ndarray, duration_s: float = 1.0) -> np.ndarray:
+        """How far (m) each body's model origin moves in ``duration_s`` of plain simulation from
+        rest at ``states`` (m, 7): ~0 for a scene at rest.
+
+        Returns
+        -------
+        (m,) float64
+        """
+        self._set_states(np.asarray(states, dtype=np.float64))
+        for _ in range(int(round(duration_s / self._config.time_step_s))):
+            pb.stepSimulation(physicsClientId=self.client)
+        return np.linalg.norm(self.get_states()[:, :3] - np.asarray(states)[:, :3], axis=1)
 
     def close(self) -> None:
         """Disconnect the client."""

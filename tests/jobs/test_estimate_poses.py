@@ -89,6 +89,24 @@ def test_outputs_follow_the_formats(job_out, cuboid_dataset):
     assert not list(out.rglob("*.tmp"))
 
 
+def test_rows_say_what_each_instance_rests_on_and_that_it_stays(job_out):
+    """The contact graph from the final physical state (FORMATS.md ``supported_by``), computed on
+    the Ray actors: touching boxes stand on the table, a stack's upper box on the lower one."""
+    out, _ = job_out
+    rows = [r for r in results_io.load_all_estimates(out) if r["status"] == "ok"]
+    by_scene: dict = {}
+    for r in rows:
+        assert r[S.SUPPORTED_BY], r  # everything estimated rests on something
+        assert r[S.DISPLACEMENT_1S_MM] is not None and r[S.DISPLACEMENT_1S_MM] < 5.0, r
+        by_scene.setdefault(r[S.SCENE_ID], []).append(r)
+    for scene in (1, 2):  # touching: side by side on the table
+        assert all(r[S.SUPPORTED_BY] == [0] for r in by_scene[scene]), by_scene[scene]
+    for scene in (3, 4):  # stacked: some box rests on another listed one
+        obj_ids = {r[S.OBJ_ID] for r in by_scene[scene]}
+        assert any(set(r[S.SUPPORTED_BY]) & obj_ids for r in by_scene[scene]), by_scene[scene]
+        assert any(0 in r[S.SUPPORTED_BY] for r in by_scene[scene])
+
+
 def test_recordings_verify(job_out):
     out, _ = job_out
     rrds = sorted((out / "recordings").glob("*.rrd"))

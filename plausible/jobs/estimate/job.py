@@ -111,7 +111,10 @@ def result_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list
     score = float(np.exp(result.loglik / n_pixels))
     rows, seen = [], {}
     margins = np.full(len(job.models), np.nan) if result.margins is None else np.asarray(result.margins, float)
-    for model, state_shape, T_shape, margin in zip(job.models, result.states_world, result.T_cam_obj, margins):
+    supported_by, moved_mm = final_columns(result)
+    for i, (model, state_shape, T_shape, margin) in enumerate(
+        zip(job.models, result.states_world, result.T_cam_obj, margins)
+    ):
         inst = seen.get(model.obj_id, 0)
         seen[model.obj_id] = inst + 1
         T = model.T_shape_to_model(T_shape)  # the dataset's model frame, at the file boundary
@@ -145,9 +148,22 @@ def result_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list
                 S.MARGIN: None if np.isnan(margin) else float(margin),
                 S.CONFIDENCE: None if np.isnan(margin) else float(ambiguity.confidence(margin)),
                 S.EXPLAINED_SHARE: None if np.isnan(result.explained_share) else float(result.explained_share),
+                S.SUPPORTED_BY: supported_by[i],
+                S.DISPLACEMENT_1S_MM: moved_mm[i],
             }
         )
     return rows
+
+
+def final_columns(result: estimation.ImageResult) -> tuple[list, list]:
+    """Per instance, ``supported_by`` (obj_ids, 0 for the table) and the 1 s displacement (mm)
+    from the image's final physical check; None where it was not run."""
+    n = len(result.job.models)
+    if result.final is None:
+        return [None] * n, [None] * n
+    obj_ids = [m.obj_id for m in result.job.models]
+    supported_by = [[S.TABLE_OBJ_ID if j < 0 else obj_ids[j] for j in on] for on in result.final.supports]
+    return supported_by, [float(d * 1000.0) for d in result.final.displacement_m]
 
 
 def trace_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list[dict]:

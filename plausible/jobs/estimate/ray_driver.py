@@ -167,6 +167,7 @@ class _Image:
     bounds: list | None = None
     results: list | None = None
     missing: int = 0
+    check_actor: int | None = None  # the actor asked for the final physical check
 
 
 @dataclass
@@ -199,6 +200,7 @@ class RayDriver:
         self.active: dict[int, _Image] = {}
         self.pending: dict = {}  # shard ObjectRef -> _Shard
         self.orphans: list[_Shard] = []  # shards waiting for a live actor
+        self.checks: dict = {}  # final_check ObjectRef -> (slot, attempts) of a finished image
         self._slot = 0
 
     def run(self, keys: Iterable[ImageKey], on_iteration: Callable | None = None) -> Iterator[estimation.ImageResult]:
@@ -214,7 +216,7 @@ class RayDriver:
                 ref = prepare_task.remote(self.box, key, self.config)
                 self.prepared.append((key, time.perf_counter(), ref))
             self._resubmit_orphans()
-            waitable = list(self.pending) + list(self.pool.probes)
+            waitable = list(self.pending) + list(self.pool.probes) + list(self.checks)
             if len(self.active) < self.in_flight:
                 waitable += [ref for _, _, ref in self.prepared]
             if not waitable:
@@ -230,6 +232,7 @@ class RayDriver:
                 self.pool.answered(ref)
             yield from self._start_prepared(ready)
             yield from self._take_shards([r for r in ready if r in self.pending], on_iteration)
+            yield from self._take_checks([r for r in ready if r in self.checks])
 
     # ------------------------------------------------------------ images
     def _start_prepared(self, ready: set) -> Iterator[estimation.ImageResult]:
@@ -311,13 +314,37 @@ class RayDriver:
             if on_iteration:
                 on_iteration(im.job)
             if im.job.estimator.done:
-                del self.active[slot]
-                yield estimation.finish_image(im.job)
+                if not self._submit_check(slot, 0):
+                    del self.active[slot]
+                    yield estimation.finish_image(im.job)
             else:
                 self._submit_iteration(slot)
         except Exception as e:
             self.active.pop(slot, None)
             yield estimation.error_result(im.job.key, e, im.job.t_start)
+
+    # ------------------------------------------------------------ the final physical check
+    def _submit_check(self, slot: int, attempts: int) -> bool:
+        """Ask a live actor what the finished image's objects rest on and whether they stay put;
+        False when no actor is live to ask (the rows then go without the contact graph)."""
+        im = self.active[slot]
+        live = self.pool.take(1)
+        if not live:
+            return False
+        im.check_actor = live[0]
+        state = estimation.final_state(im.job)
+        self.checks[self.pool.actors[live[0]].final_check.remote(im.ctx_ref, state)] = (slot, attempts)
+        return True
+
+    def _take_checks(self, refs: list) -> Iterator[estimation.ImageResult]:
+        for ref, outcome in zip(refs, _get_all(refs)):
+            slot, attempts = self.checks.pop(ref)
+            if isinstance(outcome, LOST) and attempts + 1 < MAX_SHARD_ATTEMPTS:
+                self.pool.lost(self.active[slot].check_actor)
+                if self._submit_check(slot, attempts + 1):
+                    continue
+            final = None if isinstance(outcome, Exception) else outcome
+            yield estimation.finish_image(self.active.pop(slot).job, final)
 
 
 def _get_all(refs: list) -> list:

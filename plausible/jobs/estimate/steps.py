@@ -21,7 +21,7 @@ from plausible.jobs.common.world_frame import framed_image
 from plausible.pipeline import seeding, table_region
 from plausible.pipeline.geometry import camera, symmetry
 from plausible.pipeline.geometry.transforms import pose7_to_matrix, transform_points
-from plausible.pipeline.pose import explanation, segments
+from plausible.pipeline.pose import explanation, hypotheses, segments
 from plausible.pipeline.pose.config import EstimatorConfig
 from plausible.pipeline.pose.estimator import Estimator
 from plausible.pipeline.pose.icp import RegistrationEstimator
@@ -29,7 +29,7 @@ from plausible.pipeline.pose.particle_filter import ParticleFilter
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.pipeline.seeding import Stream
 from plausible.pipeline.types import ImageKey, ImageRecord, ObjectModel
-from plausible.workers.evaluator import SceneContext
+from plausible.workers.evaluator import FinalCheck, SceneContext
 
 MAX_PROPOSAL_POINTS = 3000  # observed points kept for proposals and recordings
 
@@ -63,6 +63,7 @@ class ImageResult:
     loglik: float = float("nan")
     margins: np.ndarray | None = None  # (m,) log-likelihood margin of each object's place (ambiguity)
     explained_share: float = float("nan")  # share of the observed points on the table the estimate explains
+    final: FinalCheck | None = None  # what each object rests on, how far it moves in 1 s
     wall_s: float = 0.0  # latency: from starting the image to its result, waits for other images included
     work_s: float = 0.0  # the image's own work: worker seconds on its particles plus the driver's
 
@@ -155,10 +156,28 @@ def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, mode
     else:
         patches = observed_patches(record, valid, points_world, above) if config.filter.segment_prob > 0 else None
         syms = [symmetry.object_symmetries(m) for m in instance_models]
-        estimator = ParticleFilter(config.filter, pts, half, seed, record.T_world_cam[:3, 3], patches, syms, rests)
+        hyps = pose_hypotheses(record, points_world[above], instance_models, rests, config, seed)
+        estimator = ParticleFilter(
+            config.filter, pts, half, seed, record.T_world_cam[:3, 3], patches, syms, rests, hyps
+        )
     job = ImageJob(key, record, instance_models, ctx, estimator, pts, t0)
     job.timings["driver_s"] += time.perf_counter() - t0
     return job
+
+
+def pose_hypotheses(
+    record: ImageRecord, points_world: np.ndarray, models: list, rests: list, config: EstimatorConfig, seed
+) -> hypotheses.Hypotheses | None:
+    """The objects' poses fitted to the observed segments (:mod:`plausible.pipeline.pose.hypotheses`),
+    for images with a model that is not a box (boxes have their planar-patch placements); None
+    when off (``FilterConfig.hypothesis_share`` 0) or every model is a box."""
+    if config.filter.hypothesis_share <= 0 or all(m.is_box for m in models):
+        return None
+    evidence = hypotheses.DepthEvidence.of(
+        record.depth_m, record.intrinsics, record.T_cam_world, config.hypotheses.edge_px
+    )
+    rng = seeding.stream(seed, Stream.HYPOTHESES)
+    return hypotheses.object_hypotheses(evidence, points_world, models, rests, rng, config.hypotheses)
 
 
 def observed_patches(
@@ -197,8 +216,15 @@ def apply_results(job: ImageJob, scores: ShardResult) -> None:
     job.timings["driver_s"] += time.perf_counter() - t0
 
 
-def finish_image(job: ImageJob) -> ImageResult:
-    """The estimate of a finished image: the most likely particle, in world and camera frames."""
+def final_state(job: ImageJob) -> np.ndarray:
+    """The finished image's estimate (m, 7), world frame: what :func:`finish_image` reports and
+    the final physical check is run on."""
+    return job.estimator.estimate()[0]
+
+
+def finish_image(job: ImageJob, final: FinalCheck | None = None) -> ImageResult:
+    """The estimate of a finished image: the most likely particle, in world and camera frames,
+    with ``final``, the physical check of that state (``ParticleEvaluator.final_check``)."""
     state, loglik = job.estimator.estimate()
     T_cam_obj = job.record.T_cam_world @ pose7_to_matrix(state)
     shapes = [m.ray_shape if m.ray_shape is not None else m.half_extents for m in job.models]
@@ -213,6 +239,7 @@ def finish_image(job: ImageJob) -> ImageResult:
         loglik=loglik,
         margins=job.estimator.margins(),
         explained_share=share,
+        final=final,
         wall_s=time.perf_counter() - job.t_start,
         work_s=work_s,
     )
@@ -248,6 +275,9 @@ def run_serial(
                 apply_results(job, evaluator.evaluate(job.context, particles, project, moves))
                 if on_iteration:
                     on_iteration(job)
-            yield finish_image(job)
+            t_check = time.perf_counter()
+            final = evaluator.final_check(job.context, final_state(job))
+            job.timings["physics_s"] += time.perf_counter() - t_check
+            yield finish_image(job, final)
         except Exception as e:  # one bad image never stops the run
             yield error_result(key, e, t0)

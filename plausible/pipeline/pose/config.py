@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
+from plausible.pipeline.pose.hypotheses import HypothesisConfig
+
 
 @dataclass(frozen=True)
 class PhysicsConfig:
@@ -85,6 +87,9 @@ class FilterConfig:
     surface_prob: float = 0.5  # a placement lays a face on the plane of the observed points around it
     segment_prob: float = 0.3  # a placement lays the object with a face on an observed planar patch of
     #                            about that face's size (pose.segments), patches others leave free first
+    hypothesis_share: float = 0.5  # in images with a model that is not a box: this share of the initial
+    #                               particles draw each object from its fitted poses (pose.hypotheses), and
+    #                               the refinement tries each object at each of them
     explain_tol_m: float = 0.01  # an observed point within this of an object is explained by it
     above_plane_m: float = 0.01  # observed points this far above the support plane seed initial particles
     refine_iterations: int = 12  # after the filter: pattern-search iterations on the best scene (0 = off) ...
@@ -110,6 +115,7 @@ class EstimatorConfig:
     filter: FilterConfig = field(default_factory=FilterConfig)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     likelihood: LikelihoodConfig = field(default_factory=LikelihoodConfig)
+    hypotheses: HypothesisConfig = field(default_factory=HypothesisConfig)
 
     def to_dict(self) -> dict:
         """Plain nested dict (for run.json)."""

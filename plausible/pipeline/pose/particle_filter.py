@@ -16,6 +16,7 @@ from plausible.pipeline.geometry import symmetry
 from plausible.pipeline.pose import ambiguity, diffusion, proposals, refinement, resampling, segments
 from plausible.pipeline.pose.config import FilterConfig
 from plausible.pipeline.pose.estimator import IterationRecord
+from plausible.pipeline.pose.hypotheses import Hypotheses, hypothesis_moves, seed_scenes
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.pipeline.seeding import Stream
 
@@ -51,6 +52,9 @@ class ParticleFilter:
     rests : list, optional
         Per object, None (a box: it rests on its faces) or its stable resting rotations and their
         probabilities, ((n, 3, 3), (n,)) float64: the orientations placements and flips draw.
+    hypotheses : hypotheses.Hypotheses, optional
+        Per object, its poses fitted to the observed segments: ``hypothesis_share`` of the initial
+        particles draw from them, and the refinement tries each object at each of them.
     """
 
     def __init__(
@@ -63,8 +67,10 @@ class ParticleFilter:
         patches: segments.FacePatches | None = None,
         symmetries: list | None = None,
         rests: list | None = None,
+        hypotheses: Hypotheses | None = None,
     ):
         self.config = config
+        self.hypotheses = hypotheses
         self.rests = rests if rests is not None and any(r is not None for r in rests) else None
         self.seed = seed
         self.iteration = 0
@@ -94,6 +100,9 @@ class ParticleFilter:
                 for i in range(cfg.n_particles * cfg.initial_factor)
             ]
         )
+        if hypotheses is not None and cfg.hypothesis_share > 0:
+            draws = seeding.stream(seed, Stream.HYPOTHESIS_DRAWS)
+            self._initial = seed_scenes(self._initial, hypotheses, draws, cfg.hypothesis_share)
         self.history: list[IterationRecord] = []
         self.best_state: np.ndarray | None = None
         self.best_loglik = -np.inf
@@ -146,7 +155,10 @@ class ParticleFilter:
             self.refining = True
             self._pending_sigmas = (0.0, 0.0)
             cands = refinement.local_moves(self.best_state, *self._refine_steps)
-            if cfg.refine_global_every > 0 and self._refine_count % cfg.refine_global_every == 0:
+            global_round = cfg.refine_global_every > 0 and self._refine_count % cfg.refine_global_every == 0
+            if global_round and self.hypotheses is not None:
+                cands = np.concatenate([cands, hypothesis_moves(self.best_state, self.hypotheses)])
+            if global_round:
                 rng = seeding.stream(self.seed, Stream.REFINE, self.iteration)
                 cands = np.concatenate(
                     [
