@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plausible.pipeline.geometry import checks
+
 
 @dataclass(frozen=True)
 class Intrinsics:
@@ -24,8 +26,10 @@ class Intrinsics:
 
     @classmethod
     def from_K(cls, K: np.ndarray, width: int, height: int) -> Intrinsics:
-        """From a 3x3 (or 9-vector) camera matrix ``[fx, 0, cx, 0, fy, cy, 0, 0, 1]``."""
-        K = np.asarray(K, dtype=np.float64).reshape(3, 3)
+        """From a 3x3 (or 9-vector) camera matrix ``[fx, 0, cx, 0, fy, cy, 0, 0, 1]``; any other
+        shape raises ValueError."""
+        K = np.asarray(K, dtype=np.float64)
+        K = checks.camera_matrix("K", K.reshape(3, 3) if K.shape == (9,) else K)
         return cls(float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]), int(width), int(height))
 
     @property
@@ -68,8 +72,13 @@ def project(points_cam: np.ndarray, intr: Intrinsics) -> np.ndarray:
     -------
     (k, 2) float64
         ``(u, v)`` in pixels.
+
+    Raises
+    ------
+    ValueError
+        When ``points_cam`` is not (k, 3).
     """
-    p = np.asarray(points_cam, dtype=np.float64)
+    p = checks.points("points_cam", points_cam)
     z = p[:, 2]
     return np.stack([intr.fx * p[:, 0] / z + intr.cx, intr.fy * p[:, 1] / z + intr.cy], axis=1)
 
@@ -87,9 +96,14 @@ def backproject(uv: np.ndarray, depth_m: np.ndarray, intr: Intrinsics) -> np.nda
     Returns
     -------
     (k, 3) float64
+
+    Raises
+    ------
+    ValueError
+        When ``uv`` is not (k, 2) or ``depth_m`` not (k,).
     """
-    uv = np.asarray(uv, dtype=np.float64)
-    z = np.asarray(depth_m, dtype=np.float64)
+    uv = checks.pixels("uv", uv)
+    z = checks.array("depth_m", depth_m, (len(uv),), "depths (one per pixel)")
     x = (uv[:, 0] - intr.cx) * z / intr.fx
     y = (uv[:, 1] - intr.cy) * z / intr.fy
     return np.stack([x, y, z], axis=1)
