@@ -79,6 +79,10 @@ compare: $(STAMP) ## run every method of METHODS on DATASET into OUT/<method>/, 
 	done
 	$(MAKE) --no-print-directory report DATASET=$(or $(DATASET),$(SAMPLE)) OUT=$(OUT)
 
+.PHONY: overlay
+overlay: $(STAMP) ## draw each estimate's silhouette over its RGB image -> OUT/overlays/: DATASET OUT
+	$(PLAUSIBLE) overlay --dataset $(or $(DATASET),$(SAMPLE)) --out $(OUT) --split $(SPLIT)
+
 report: $(STAMP) ## Table I for every method in OUT/<method>/ beside the paper, with plots: DATASET OUT
 	$(PLAUSIBLE) report --dataset $(or $(DATASET),$(SAMPLE)) --out $(OUT)
 

@@ -2,6 +2,7 @@
 
     plausible estimate --dataset DIR --out DIR        # pose estimation (PI-PF and the other methods)
     plausible evaluate --dataset DIR --out DIR        # errors and plausibility of a run's BOP CSV
+    plausible overlay --dataset DIR --out DIR         # the estimates' silhouettes over each RGB image
     plausible report --dataset DIR --out DIR          # Table I and plots for every method in OUT/<method>/
     plausible catalogue --dataset DIR --out DIR       # stroke annotations -> object meshes
     plausible evaluate-catalogue --dataset DIR --out DIR
@@ -33,6 +34,10 @@ COMMANDS = {
     "report": (
         "plausible.jobs.evaluate.report",
         "Table I beside the paper's, with plots, for every method of a comparison",
+    ),
+    "overlay": (
+        "plausible.jobs.evaluate.overlay",
+        "draw each estimate's silhouette over the image's RGB, with a legend",
     ),
     "catalogue": ("plausible.jobs.catalogue.job", "build the object catalogue from stroke annotations"),
     "evaluate-catalogue": ("plausible.jobs.evaluate.catalogue", "score a catalogue against the dataset's true meshes"),

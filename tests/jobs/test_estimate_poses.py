@@ -107,6 +107,24 @@ def test_rows_say_what_each_instance_rests_on_and_that_it_stays(job_out):
         assert any(0 in r[S.SUPPORTED_BY] for r in by_scene[scene])
 
 
+def test_the_overlay_draws_each_estimate_in_its_colour_over_the_image(job_out, cuboid_dataset):
+    from PIL import Image
+
+    from plausible.jobs.evaluate import overlay
+
+    out, _ = job_out
+    paths = overlay.run(str(cuboid_dataset), str(out))
+    assert [p.name for p in paths] == [f"{s:06d}_000000.png" for s in (1, 2, 3, 4)]
+    rows = results_io.estimates_by_image(out)
+    for path, (key, image_rows) in zip(paths, sorted(rows.items())):
+        img = np.asarray(Image.open(path))
+        rgb = bop_io.load_rgb(cuboid_dataset / "test" / f"{key[0]:06d}" / "rgb" / f"{key[1]:06d}.png")
+        assert img.shape == rgb.shape
+        for color in overlay.PALETTE[: len(image_rows)]:  # every instance's outline is drawn
+            assert np.count_nonzero(np.all(img == color, axis=2)) > 20, (path, color)
+        assert np.mean(np.any(img != rgb, axis=2)) < 0.6  # the image shows through
+
+
 def test_recordings_verify(job_out):
     out, _ = job_out
     rrds = sorted((out / "recordings").glob("*.rrd"))

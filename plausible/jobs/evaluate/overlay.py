@@ -25,7 +25,7 @@ from scipy import ndimage
 
 from plausible.datasets import atomic, bop_io, results_io
 from plausible.datasets.dataset import Dataset
-from plausible.jobs.common.console import add_verbosity, configure
+from plausible.jobs.common import cli
 from plausible.pipeline.types import ImageKey
 
 log = logging.getLogger(__name__)
@@ -212,27 +212,34 @@ def _parse_images(text: str | None) -> set | None:
     try:
         return {tuple(int(x) for x in item.split("_")) for item in text.split(",")}
     except ValueError:
-        raise SystemExit(f"--images: expected SCENE_IM[,SCENE_IM...] like 1_0, got {text!r}") from None
+        raise ValueError(f"--images: expected SCENE_IM[,SCENE_IM...] like 1_0, got {text!r}") from None
+
+
+def build_parser(prog: str = "plausible overlay") -> argparse.ArgumentParser:
+    """The overlay's options (``--help``)."""
+    ap = cli.job_parser(prog, __doc__, show_defaults=False)
+    ap.add_argument("--dataset", required=True, help="the BOP dataset the estimates are of")
+    ap.add_argument("--out", required=True, help="the estimate job's output directory")
+    cli.add_split(ap)
+    ap.add_argument("--images", help="only these images: SCENE_IM[,SCENE_IM...], e.g. 1_0,2_0")
+    return ap
+
+
+def run_from_args(args: argparse.Namespace, progress: bool) -> int:
+    """Write the overlays and print their paths; exit 4 when no image had an estimate."""
+    written = run(args.dataset, args.out, args.split, _parse_images(args.images))
+    for p in written:
+        print(p)
+    if not written:
+        log.error("%s: no estimated image to draw (OUT/estimates/ has none%s)", args.out,
+                  " of --images" if args.images else "")  # fmt: skip
+    return cli.EXIT_OK if written else cli.EXIT_ALL_FAILED
 
 
 def main(argv: list[str] | None = None, prog: str = "plausible overlay") -> int:
-    """``plausible overlay``: the estimates' silhouettes over each image's RGB."""
-    ap = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
-    ap.add_argument("--dataset", required=True, help="the BOP dataset the estimates are of")
-    ap.add_argument("--out", required=True, help="the estimate job's output directory")
-    ap.add_argument("--split", default="test")
-    ap.add_argument("--images", help="only these images: SCENE_IM[,SCENE_IM...], e.g. 1_0,2_0")
-    add_verbosity(ap)
-    args = ap.parse_args(argv)
-    configure(args)
-    try:
-        written = run(args.dataset, args.out, args.split, _parse_images(args.images))
-    except (bop_io.DatasetError, OSError) as e:
-        print(f"{prog}: {e}", file=sys.stderr)
-        return 2
-    for p in written:
-        print(p)
-    return 0 if written else 4
+    """Command line (:mod:`plausible.jobs.common.cli`): exit 0, 2 on a bad dataset or OUT, 4 when
+    nothing was estimated."""
+    return cli.run_main(build_parser(prog), argv, run_from_args, errors=(FileNotFoundError, OSError))
 
 
 if __name__ == "__main__":
