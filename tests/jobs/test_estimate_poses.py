@@ -89,6 +89,42 @@ def test_outputs_follow_the_formats(job_out, cuboid_dataset):
     assert not list(out.rglob("*.tmp"))
 
 
+def test_rows_say_what_each_instance_rests_on_and_that_it_stays(job_out):
+    """The contact graph from the final physical state (FORMATS.md ``supported_by``), computed on
+    the Ray actors: touching boxes stand on the table, a stack's upper box on the lower one."""
+    out, _ = job_out
+    rows = [r for r in results_io.load_all_estimates(out) if r["status"] == "ok"]
+    by_scene: dict = {}
+    for r in rows:
+        assert r[S.SUPPORTED_BY], r  # everything estimated rests on something
+        assert r[S.DISPLACEMENT_1S_MM] is not None and r[S.DISPLACEMENT_1S_MM] < 5.0, r
+        by_scene.setdefault(r[S.SCENE_ID], []).append(r)
+    for scene in (1, 2):  # touching: side by side on the table
+        assert all(r[S.SUPPORTED_BY] == [0] for r in by_scene[scene]), by_scene[scene]
+    for scene in (3, 4):  # stacked: some box rests on another listed one
+        obj_ids = {r[S.OBJ_ID] for r in by_scene[scene]}
+        assert any(set(r[S.SUPPORTED_BY]) & obj_ids for r in by_scene[scene]), by_scene[scene]
+        assert any(0 in r[S.SUPPORTED_BY] for r in by_scene[scene])
+
+
+def test_the_overlay_draws_each_estimate_in_its_colour_over_the_image(job_out, cuboid_dataset):
+    from PIL import Image
+
+    from plausible.jobs.evaluate import overlay
+
+    out, _ = job_out
+    paths = overlay.run(str(cuboid_dataset), str(out))
+    assert [p.name for p in paths] == [f"{s:06d}_000000.png" for s in (1, 2, 3, 4)]
+    rows = results_io.estimates_by_image(out)
+    for path, (key, image_rows) in zip(paths, sorted(rows.items())):
+        img = np.asarray(Image.open(path))
+        rgb = bop_io.load_rgb(cuboid_dataset / "test" / f"{key[0]:06d}" / "rgb" / f"{key[1]:06d}.png")
+        assert img.shape == rgb.shape
+        for color in overlay.PALETTE[: len(image_rows)]:  # every instance's outline is drawn
+            assert np.count_nonzero(np.all(img == color, axis=2)) > 20, (path, color)
+        assert np.mean(np.any(img != rgb, axis=2)) < 0.6  # the image shows through
+
+
 def test_recordings_verify(job_out):
     out, _ = job_out
     rrds = sorted((out / "recordings").glob("*.rrd"))

@@ -17,6 +17,7 @@ from plausible.pipeline.pose import ambiguity, diffusion, proposals, refinement,
 from plausible.pipeline.pose.config import FilterConfig
 from plausible.pipeline.pose.estimator import IterationRecord
 from plausible.pipeline.pose.evidence import SceneEvidence
+from plausible.pipeline.pose.hypotheses import Hypotheses, hypothesis_moves, seed_scenes
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.pipeline.seeding import Stream
 
@@ -52,6 +53,9 @@ class ParticleFilter:
     rests : list, optional
         Per object, None (a box: it rests on its faces) or its stable resting rotations and their
         probabilities, ((n, 3, 3), (n,)) float64: the orientations placements and flips draw.
+    hypotheses : hypotheses.Hypotheses, optional
+        Per object, its poses fitted to the observed segments: ``hypothesis_share`` of the initial
+        particles draw from them, and the refinement tries each object at each of them.
     """
 
     def __init__(
@@ -64,8 +68,10 @@ class ParticleFilter:
         patches: segments.FacePatches | None = None,
         symmetries: list | None = None,
         rests: list | None = None,
+        hypotheses: Hypotheses | None = None,
     ):
         self.config = config
+        self.hypotheses = hypotheses
         self.evidence = SceneEvidence.of(
             points_world, half_extents, camera_world, patches, rests, use_patches=config.segment_prob > 0
         )
@@ -79,6 +85,9 @@ class ParticleFilter:
                 for i in range(config.n_particles * config.initial_factor)
             ]
         )
+        if hypotheses is not None and config.hypothesis_share > 0:
+            draws = seeding.stream(seed, Stream.HYPOTHESIS_DRAWS)
+            self._initial = seed_scenes(self._initial, hypotheses, draws, config.hypothesis_share)
         self.history: list[IterationRecord] = []
         self.best_state: np.ndarray | None = None
         self.best_loglik = -np.inf
@@ -148,12 +157,15 @@ class ParticleFilter:
 
     def _refinement_candidates(self) -> np.ndarray:
         """The refinement of the best scene: its local moves, and every ``refine_global_every``
-        rounds (from the first) its global ones (:mod:`plausible.pipeline.pose.refinement`)."""
+        rounds (from the first) its global ones (:mod:`plausible.pipeline.pose.refinement`) and
+        its objects' hypotheses."""
         cfg = self.config
         self.refining = True
         self._pending_sigmas = (0.0, 0.0)
         cands = refinement.local_moves(self.best_state, *self._refine_steps)
         if cfg.refine_global_every > 0 and self._refine_count % cfg.refine_global_every == 0:
+            if self.hypotheses is not None:  # each object at each of its fitted poses
+                cands = np.concatenate([cands, hypothesis_moves(self.best_state, self.hypotheses)])
             rng = seeding.stream(self.seed, Stream.REFINE, self.iteration)
             cands = np.concatenate([cands, refinement.global_moves(self.best_state, self.evidence, rng, cfg)])
         return cands
