@@ -11,8 +11,14 @@
 Commit protocol: an image's estimate rows, trace rows and recording are written first (each file
 atomically), then one manifest line names the batch's files and images. An image is committed
 when, and only when, the manifest says so; files the manifest does not name are leftovers of a
-killed job and are removed when the next job opens OUT, as are stale ``*.tmp`` files. A resume
-reads the manifest alone. :func:`committed_parts` gives the readers the files to read.
+killed job and are removed when the next job opens OUT, as are stale ``*.tmp`` files and the
+recordings of images not committed. A resume reads the manifest alone. :func:`committed_parts`
+gives the readers the files to read.
+
+A commit stopped at any point (``KeyboardInterrupt`` between two steps, or the process killed)
+leaves either its whole batch committed or none of it, and the store's buffer never holds a
+batch whose manifest line is written: committing again after an interrupted commit cannot
+commit an image twice.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import re
 import time
 import uuid
 from collections.abc import Callable, Iterable
@@ -37,6 +44,7 @@ MANIFEST = "manifest.jsonl"
 LOCK = ".lock"
 FORMAT_VERSION = 1
 HEADER_FIELDS = ("method", "seed", "config_digest", "dataset", "split")  # what must match to share an OUT
+RECORDING_NAME = re.compile(r"(\d+)_(\d+)\.rrd")  # recordings/<scene_id:06d>_<im_id:06d>.rrd
 
 
 class OutputError(RuntimeError):
@@ -190,7 +198,8 @@ class OutputStore:
         return m
 
     def _remove_leftovers(self) -> None:
-        """Stale temporaries, and Parquet files no manifest line names (a killed job's)."""
+        """Stale temporaries, Parquet files no manifest line names and recordings of images not
+        committed (a killed or interrupted job's)."""
         for folder in ("", "estimates", "traces", "recordings", "bop"):
             d = self.out / folder
             if d.is_dir():
@@ -202,6 +211,12 @@ class OutputStore:
                 for p in d.glob("*.parquet"):
                     if p.name not in keep:
                         p.unlink()
+        if (self.out / "recordings").is_dir():
+            committed = self.manifest.images()
+            for p in (self.out / "recordings").glob("*.rrd"):
+                m = RECORDING_NAME.fullmatch(p.name)
+                if m and (int(m[1]), int(m[2])) not in committed:
+                    p.unlink()
 
     def _append(self, entry: dict) -> None:
         """Append one line to the manifest and fsync it: the commit point."""
@@ -280,11 +295,16 @@ class OutputStore:
             "traces": tr,
             "images": [[k[0], k[1], st] for k, st, _, _ in self._batch],
         }
+        batch, self._batch = self._batch, []  # from here on committed or lost, never buffered twice
         self._append(entry)
         self.manifest.apply(entry)
         crash_point("manifest")
-        n = len(self._batch)
-        self._batch = []
+        return len(batch)
+
+    def discard(self) -> int:
+        """Drop the buffered images (a stopped job's: the next job estimates them again); returns
+        how many there were."""
+        n, self._batch = len(self._batch), []
         return n
 
     def _next_name(self) -> str:

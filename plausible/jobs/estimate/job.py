@@ -254,6 +254,10 @@ class LocalRecorder:
     def flush(self) -> None:
         """Nothing outstanding: every recording is written when asked for."""
 
+    def complete(self) -> bool:
+        """Always: a recording is written before its image is added to the batch."""
+        return True
+
 
 class RunTotals:
     """What the summary needs of the finished images: counts and sums, not the images."""
@@ -353,16 +357,38 @@ def run(
             dataset, todo, config, serial, workers, in_flight, ray_address, on_iteration
         )
         t_compute = time.perf_counter()  # the workers are up: from here on, images are estimated
+        interrupt = None
         try:
             _consume(results, store, recorder, totals, config, dataset, (rec_mode, rec_sample), progress, len(todo))
+        except KeyboardInterrupt as e:  # Ctrl-C: stop now, keep what is whole
+            interrupt = e
         finally:
             for close in closers:
                 close()
+        if interrupt is not None:
+            _stop_interrupted(store, recorder, out, csv_path, len(keys), len(keys) - len(todo))
+            raise interrupt
         results_io.rebuild_bop_csv(out, csv_path)
         summary = _summary(dataset, config, n_workers, serial, totals, t_run, t_compute, csv_path.relative_to(out))
         summary["recordings"] = rec_mode if rec_mode != "sample" else f"sample:{len(rec_sample)}"
         atomic.write_json(out / "run.json", summary)
     return summary
+
+
+def _stop_interrupted(store, recorder, out: Path, csv_path: Path, n_keys: int, n_before: int) -> None:
+    """After Ctrl-C: commit the finished images when their recordings are all written (else drop
+    them: the next run estimates them again, as it does the images that were in flight), write
+    the BOP CSV of what is committed, and say what is kept."""
+    if recorder.complete():
+        store.commit()
+    else:
+        store.discard()
+    results_io.rebuild_bop_csv(out, csv_path)
+    n_committed = len(output_store.read_manifest(out).images())  # a commit cut short may be in
+    log.warning(
+        "interrupted: %d of %d images committed in %s (%d by this run); the same command goes on with the others",
+        n_committed, n_keys, out, n_committed - n_before,
+    )  # fmt: skip
 
 
 def _consume(results, store, recorder, totals, config, dataset, selection, progress, n_todo) -> None:
@@ -377,27 +403,29 @@ def _consume(results, store, recorder, totals, config, dataset, selection, progr
         recorder.flush()
         output_store.crash_point("recording")
 
-    for result in results:
-        key = result.key
-        ok = result.status == S.STATUS_OK
-        if wants_recording(*selection, result):
-            name = f"{dataset.name}-{dataset.split}-{key.name}-{config.method}-seed{config.seed}"
-            recorder.record(recording.recording_path(store.out, key.scene_id, key.im_id), name, result)
-        store.add(
-            (key.scene_id, key.im_id),
-            result.status,
-            result_rows(result, config),
-            trace_rows(result, config) if ok else [],
-        )
-        totals.add(result)
-        if store.due():
-            store.commit(before=write_recordings)
+    try:
+        for result in results:
+            key = result.key
+            ok = result.status == S.STATUS_OK
+            if wants_recording(*selection, result):
+                name = f"{dataset.name}-{dataset.split}-{key.name}-{config.method}-seed{config.seed}"
+                recorder.record(recording.recording_path(store.out, key.scene_id, key.im_id), name, result)
+            store.add(
+                (key.scene_id, key.im_id),
+                result.status,
+                result_rows(result, config),
+                trace_rows(result, config) if ok else [],
+            )
+            totals.add(result)
+            if store.due():
+                store.commit(before=write_recordings)
+            if bar:
+                bar.update(1)
+                bar.set_postfix(ok=totals.counts["ok"], error=totals.counts["error"])
+        store.commit(before=write_recordings)
+    finally:
         if bar:
-            bar.update(1)
-            bar.set_postfix(ok=totals.counts["ok"], error=totals.counts["error"])
-    store.commit(before=write_recordings)
-    if bar:
-        bar.close()
+            bar.close()
 
 
 def _summary(dataset, config, n_workers, serial, totals, t_run, t_compute, csv_rel) -> dict:

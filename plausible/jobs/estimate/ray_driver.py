@@ -312,12 +312,18 @@ class RayRecorder:
         """Write every outstanding recording (before its images are committed)."""
         self._write(list(self.pending))
 
+    def complete(self) -> bool:
+        """Whether every recording asked for is written (or failed): none outstanding, none
+        half-written by an interrupted :meth:`flush`."""
+        return not self.pending
+
     def _write(self, refs: list) -> None:
         from plausible.datasets import atomic
 
         for ref, data in zip(refs, _get_all(refs)):
-            path = self.pending.pop(ref)
+            path = self.pending[ref]
             if isinstance(data, Exception):
                 log.warning("%s: recording failed (%s)", path, data)
-                continue
-            atomic.write_bytes(path, data)
+            else:
+                atomic.write_bytes(path, data)
+            del self.pending[ref]  # only once written: an interrupted write leaves it outstanding
