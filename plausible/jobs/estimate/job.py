@@ -353,12 +353,12 @@ def run(
         if done and not csv_path.exists():
             results_io.rebuild_bop_csv(out, csv_path)
         totals = RunTotals(skipped=len(keys) - len(todo))
-        results, recorder, n_workers, closers = _start_workers(
-            dataset, todo, config, serial, workers, in_flight, ray_address, on_iteration
-        )
-        t_compute = time.perf_counter()  # the workers are up: from here on, images are estimated
-        interrupt = None
+        recorder, closers, interrupt = None, [], None
         try:
+            results, recorder, n_workers, closers = _start_workers(
+                dataset, todo, config, serial, workers, in_flight, ray_address, on_iteration
+            )
+            t_compute = time.perf_counter()  # the workers are up: from here on, images are estimated
             _consume(results, store, recorder, totals, config, dataset, (rec_mode, rec_sample), progress, len(todo))
         except KeyboardInterrupt as e:  # Ctrl-C: stop now, keep what is whole
             interrupt = e
@@ -378,8 +378,9 @@ def run(
 def _stop_interrupted(store, recorder, out: Path, csv_path: Path, n_keys: int, n_before: int) -> None:
     """After Ctrl-C: commit the finished images when their recordings are all written (else drop
     them: the next run estimates them again, as it does the images that were in flight), write
-    the BOP CSV of what is committed, and say what is kept."""
-    if recorder.complete():
+    the BOP CSV of what is committed, and say what is kept. ``recorder`` is None when the
+    workers were still starting."""
+    if recorder is None or recorder.complete():
         store.commit()
     else:
         store.discard()
