@@ -106,6 +106,10 @@ bench-driver: $(STAMP) ## the driver and output path on 1k/10k/100k synthetic im
 	@if [ ! -f $(SAMPLE)/dataset_info.json ]; then $(MAKE) --no-print-directory sample-data; fi
 	$(PY) -m bench.bench_driver --models-from $(SAMPLE) $(ARGS)
 
+.PHONY: bench-scheduler
+bench-scheduler: $(STAMP) ## the real estimate job through the Ray driver on 1k/10k repeated images (cheap PF budget, WORKERS, default 2): driver CPU/image, driver RSS, 10k/1k ratios (tens of minutes on 2 cores)
+	$(PY) -m bench.bench_scheduler $(if $(WORKERS),--workers $(WORKERS)) $(ARGS)
+
 .PHONY: bench-peer
 bench-peer: $(STAMP) ## evals/s per core on the Blender peer's scene vs the peer (runs when `apt-get install -y blender python3-numpy` is done; PEER_INSTALL=1 does it)
 	@if [ "$(PEER_INSTALL)" = 1 ] && ! dpkg -s blender python3-numpy >/dev/null 2>&1; then \

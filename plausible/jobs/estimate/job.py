@@ -182,6 +182,7 @@ RECORD_ALL_UP_TO = 1000  # runs of at most this many images record every image b
 DEFAULT_SAMPLE = 100  # ... larger ones this many, chosen by the seed
 FLUSH_IMAGES = 500  # estimates files hold up to this many images ...
 FLUSH_S = 60.0  # ... or what finished within this many seconds
+CSV_BATCH_ROWS = 2048  # committed rows turned into Python rows at a time when the BOP CSV is written
 
 
 def validate_arguments(
@@ -351,7 +352,7 @@ def run(
         done = store.committed()
         todo = [k for k in keys if (k.scene_id, k.im_id) not in done]
         if done and not csv_path.exists():
-            results_io.rebuild_bop_csv(out, csv_path)
+            results_io.rebuild_bop_csv(out, csv_path, CSV_BATCH_ROWS)
         totals = RunTotals(skipped=len(keys) - len(todo))
         recorder, closers, interrupt = None, [], None
         try:
@@ -368,7 +369,7 @@ def run(
         if interrupt is not None:
             _stop_interrupted(store, recorder, out, csv_path, len(keys), len(keys) - len(todo))
             raise interrupt
-        results_io.rebuild_bop_csv(out, csv_path)
+        results_io.rebuild_bop_csv(out, csv_path, CSV_BATCH_ROWS)
         summary = _summary(dataset, config, n_workers, serial, totals, t_run, t_compute, csv_path.relative_to(out))
         summary["recordings"] = rec_mode if rec_mode != "sample" else f"sample:{len(rec_sample)}"
         atomic.write_json(out / "run.json", summary)
@@ -384,7 +385,7 @@ def _stop_interrupted(store, recorder, out: Path, csv_path: Path, n_keys: int, n
         store.commit()
     else:
         store.discard()
-    results_io.rebuild_bop_csv(out, csv_path)
+    results_io.rebuild_bop_csv(out, csv_path, CSV_BATCH_ROWS)
     n_committed = len(output_store.read_manifest(out).images())  # a commit cut short may be in
     log.warning(
         "interrupted: %d of %d images committed in %s (%d by this run); the same command goes on with the others",
