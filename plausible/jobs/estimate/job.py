@@ -182,6 +182,7 @@ RECORD_ALL_UP_TO = 1000  # runs of at most this many images record every image b
 DEFAULT_SAMPLE = 100  # ... larger ones this many, chosen by the seed
 FLUSH_IMAGES = 500  # estimates files hold up to this many images ...
 FLUSH_S = 60.0  # ... or what finished within this many seconds
+CSV_BATCH_ROWS = 2048  # committed rows turned into Python rows at a time when the BOP CSV is written
 
 
 def validate_arguments(
@@ -253,6 +254,10 @@ class LocalRecorder:
 
     def flush(self) -> None:
         """Nothing outstanding: every recording is written when asked for."""
+
+    def complete(self) -> bool:
+        """Always: a recording is written before its image is added to the batch."""
+        return True
 
 
 class RunTotals:
@@ -347,22 +352,45 @@ def run(
         done = store.committed()
         todo = [k for k in keys if (k.scene_id, k.im_id) not in done]
         if done and not csv_path.exists():
-            results_io.rebuild_bop_csv(out, csv_path)
+            results_io.rebuild_bop_csv(out, csv_path, CSV_BATCH_ROWS)
         totals = RunTotals(skipped=len(keys) - len(todo))
-        results, recorder, n_workers, closers = _start_workers(
-            dataset, todo, config, serial, workers, in_flight, ray_address, on_iteration
-        )
-        t_compute = time.perf_counter()  # the workers are up: from here on, images are estimated
+        recorder, closers, interrupt = None, [], None
         try:
+            results, recorder, n_workers, closers = _start_workers(
+                dataset, todo, config, serial, workers, in_flight, ray_address, on_iteration
+            )
+            t_compute = time.perf_counter()  # the workers are up: from here on, images are estimated
             _consume(results, store, recorder, totals, config, dataset, (rec_mode, rec_sample), progress, len(todo))
+        except KeyboardInterrupt as e:  # Ctrl-C: stop now, keep what is whole
+            interrupt = e
         finally:
             for close in closers:
                 close()
-        results_io.rebuild_bop_csv(out, csv_path)
+        if interrupt is not None:
+            _stop_interrupted(store, recorder, out, csv_path, len(keys), len(keys) - len(todo))
+            raise interrupt
+        results_io.rebuild_bop_csv(out, csv_path, CSV_BATCH_ROWS)
         summary = _summary(dataset, config, n_workers, serial, totals, t_run, t_compute, csv_path.relative_to(out))
         summary["recordings"] = rec_mode if rec_mode != "sample" else f"sample:{len(rec_sample)}"
         atomic.write_json(out / "run.json", summary)
     return summary
+
+
+def _stop_interrupted(store, recorder, out: Path, csv_path: Path, n_keys: int, n_before: int) -> None:
+    """After Ctrl-C: commit the finished images when their recordings are all written (else drop
+    them: the next run estimates them again, as it does the images that were in flight), write
+    the BOP CSV of what is committed, and say what is kept. ``recorder`` is None when the
+    workers were still starting."""
+    if recorder is None or recorder.complete():
+        store.commit()
+    else:
+        store.discard()
+    results_io.rebuild_bop_csv(out, csv_path, CSV_BATCH_ROWS)
+    n_committed = len(output_store.read_manifest(out).images())  # a commit cut short may be in
+    log.warning(
+        "interrupted: %d of %d images committed in %s (%d by this run); the same command goes on with the others",
+        n_committed, n_keys, out, n_committed - n_before,
+    )  # fmt: skip
 
 
 def _consume(results, store, recorder, totals, config, dataset, selection, progress, n_todo) -> None:
@@ -377,27 +405,29 @@ def _consume(results, store, recorder, totals, config, dataset, selection, progr
         recorder.flush()
         output_store.crash_point("recording")
 
-    for result in results:
-        key = result.key
-        ok = result.status == S.STATUS_OK
-        if wants_recording(*selection, result):
-            name = f"{dataset.name}-{dataset.split}-{key.name}-{config.method}-seed{config.seed}"
-            recorder.record(recording.recording_path(store.out, key.scene_id, key.im_id), name, result)
-        store.add(
-            (key.scene_id, key.im_id),
-            result.status,
-            result_rows(result, config),
-            trace_rows(result, config) if ok else [],
-        )
-        totals.add(result)
-        if store.due():
-            store.commit(before=write_recordings)
+    try:
+        for result in results:
+            key = result.key
+            ok = result.status == S.STATUS_OK
+            if wants_recording(*selection, result):
+                name = f"{dataset.name}-{dataset.split}-{key.name}-{config.method}-seed{config.seed}"
+                recorder.record(recording.recording_path(store.out, key.scene_id, key.im_id), name, result)
+            store.add(
+                (key.scene_id, key.im_id),
+                result.status,
+                result_rows(result, config),
+                trace_rows(result, config) if ok else [],
+            )
+            totals.add(result)
+            if store.due():
+                store.commit(before=write_recordings)
+            if bar:
+                bar.update(1)
+                bar.set_postfix(ok=totals.counts["ok"], error=totals.counts["error"])
+        store.commit(before=write_recordings)
+    finally:
         if bar:
-            bar.update(1)
-            bar.set_postfix(ok=totals.counts["ok"], error=totals.counts["error"])
-    store.commit(before=write_recordings)
-    if bar:
-        bar.close()
+            bar.close()
 
 
 def _summary(dataset, config, n_workers, serial, totals, t_run, t_compute, csv_rel) -> dict:
