@@ -24,19 +24,26 @@ from plausible.pipeline.types import ImageKey
 from plausible.schemas import catalogue as S
 
 
-def failure_row(item: dict, code: str, reason: str, digest: str, seed: int, wall_s: float = 0.0) -> dict:
-    """The catalogue row of an annotation that failed."""
-    strokes = item.get("strokes") or []
+def annotation_fields(item: dict, strokes: list) -> dict:
+    """The fields every catalogue row of an annotation has: what it is, and its strokes by kind
+    (``strokes``: ``(kind, points)`` pairs)."""
     return {
         S.ANNOTATION_ID: item["annotation_id"],
         S.SCENE_ID: item["scene_id"],
         S.IM_ID: item["im_id"],
         S.OBJ_ID: item.get("obj_id"),
+        S.N_GEOMETRIC: sum(k == "geometric" for k, _ in strokes),
+        S.N_SYMMETRY: sum(k == "symmetry" for k, _ in strokes),
+    }
+
+
+def failure_row(item: dict, code: str, reason: str, digest: str, seed: int, wall_s: float = 0.0) -> dict:
+    """The catalogue row of an annotation that failed."""
+    return {
+        **annotation_fields(item, item.get("strokes") or []),
         S.STATUS: S.STATUS_FAILED,
         S.FAILURE: code,
         S.REASON: reason,
-        S.N_GEOMETRIC: sum(k == "geometric" for k, _ in strokes),
-        S.N_SYMMETRY: sum(k == "symmetry" for k, _ in strokes),
         S.WARNINGS: [],
         S.WALL_TIME_S: float(wall_s),
         S.CONFIG_DIGEST: digest,
@@ -169,15 +176,10 @@ class CatalogueWorker:
         """The catalogue row of an extracted annotation (lengths mm, mass kg)."""
         ex, strokes, p, mm = shown["extraction"], shown["strokes_uv"], shown["extraction"].properties, MM_PER_M
         return {
-            S.ANNOTATION_ID: item["annotation_id"],
-            S.SCENE_ID: item["scene_id"],
-            S.IM_ID: item["im_id"],
-            S.OBJ_ID: item.get("obj_id"),
+            **annotation_fields(item, strokes),
             S.STATUS: S.STATUS_OK,
             S.FAILURE: None,
             S.REASON: None,
-            S.N_GEOMETRIC: sum(k == "geometric" for k, _ in strokes),
-            S.N_SYMMETRY: sum(k == "symmetry" for k, _ in strokes),
             S.N_SEGMENT: len(ex.segment_cam),
             S.N_REFLECTED: len(ex.reflected_cam),
             S.N_SUPPORT: len(ex.support_cam),
