@@ -29,11 +29,13 @@ import os
 import re
 import time
 import uuid
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from plausible.datasets import atomic
@@ -115,6 +117,41 @@ def committed_parts(out_dir: str | os.PathLike, folder: str = "estimates") -> li
         return sorted((out / folder).glob("*.parquet")) if (out / folder).is_dir() else []
     names = m.parts if folder == "estimates" else m.traces
     return [out / folder / n for n in sorted(names)]
+
+
+def committed_estimates_in_order(out_dir: str | os.PathLike, columns: list[str]) -> Iterator[pa.Table]:
+    """The committed estimates rows of OUT (``columns`` only), in (scene_id, im_id) order, each
+    image's rows in their written order, as consecutive tables: what sorting every committed
+    file together gives, without holding them together.
+
+    The files are read in the order of their first image (the manifest lists each file's
+    images, and an image is in one file only); after each file, the rows below the next file's
+    first image are final. What is held at once: about one file's rows, more only where images
+    finished far out of order. Without a manifest (an older version's OUT) every file is read
+    at once.
+    """
+    m = read_manifest(out_dir)
+    if m is None:
+        paths = committed_parts(out_dir)
+        if paths:
+            table = pa.concat_tables([pq.read_table(p, columns=columns, schema=S.ESTIMATES_SCHEMA) for p in paths])
+            yield table.sort_by([(S.SCENE_ID, "ascending"), (S.IM_ID, "ascending")])
+        return
+    firsts = sorted((min((s, i) for s, i, _ in images), name) for name, images in m.parts.items() if images)
+    held = None
+    for j, (_, name) in enumerate(firsts):
+        table = pq.read_table(Path(out_dir) / "estimates" / name, columns=columns, schema=S.ESTIMATES_SCHEMA)
+        held = table if held is None else pa.concat_tables([held, table])
+        if j + 1 == len(firsts):
+            final = pa.array(np.ones(held.num_rows, bool))
+        else:
+            (scene, im), _ = firsts[j + 1]
+            final = pc.or_(
+                pc.less(held.column(S.SCENE_ID), scene),
+                pc.and_(pc.equal(held.column(S.SCENE_ID), scene), pc.less(held.column(S.IM_ID), im)),
+            )
+        yield held.filter(final).sort_by([(S.SCENE_ID, "ascending"), (S.IM_ID, "ascending")])
+        held = held.filter(pc.invert(final))
 
 
 def config_digest(config_dict: dict) -> str:

@@ -19,7 +19,7 @@ import pyarrow.compute  # noqa: F401  (pa.compute)
 import pyarrow.parquet as pq
 
 from plausible.datasets import atomic
-from plausible.datasets.output_store import committed_parts
+from plausible.datasets.output_store import committed_estimates_in_order, committed_parts
 from plausible.datasets.output_store import estimates_table as _estimates_table
 from plausible.schemas import estimates as S
 
@@ -133,18 +133,24 @@ def save_bop_csv(path: str | os.PathLike, rows: Iterable[dict]) -> None:
 CSV_COLUMNS = (S.SCENE_ID, S.IM_ID, S.STATUS, S.OBJ_ID, S.SCORE, S.R_M2C, S.T_M2C_MM, S.TIME_S)
 
 
-def rebuild_bop_csv(out_dir: str | os.PathLike, path: str | os.PathLike, batch_rows: int = 65536) -> int:
-    """Write the BOP CSV at ``path`` from the committed estimates of ``out_dir``, in one pass
-    of ``batch_rows`` rows at a time; returns the number of rows written."""
-    table = _read_committed(out_dir, "estimates", S.ESTIMATES_SCHEMA, list(CSV_COLUMNS))
-    table = table.filter(pa.compute.equal(table.column(S.STATUS), S.STATUS_OK))
+def rebuild_bop_csv(out_dir: str | os.PathLike, path: str | os.PathLike, batch_rows: int = 2048) -> int:
+    """Write the BOP CSV at ``path`` from the committed estimates of ``out_dir``, sorted by scene
+    and image, in one pass over the committed files
+    (:func:`plausible.datasets.output_store.committed_estimates_in_order`) turning ``batch_rows``
+    rows at a time into dicts: the memory it takes does not grow with the run. Returns the
+    number of rows written."""
+    written = 0
 
     def rows() -> Iterator[dict]:
-        for batch in table.to_batches(max_chunksize=batch_rows):
-            yield from batch.to_pylist()
+        nonlocal written
+        for table in committed_estimates_in_order(out_dir, list(CSV_COLUMNS)):
+            table = table.filter(pa.compute.equal(table.column(S.STATUS), S.STATUS_OK))
+            written += table.num_rows
+            for batch in table.to_batches(max_chunksize=batch_rows):
+                yield from batch.to_pylist()
 
     save_bop_csv(path, rows())
-    return table.num_rows
+    return written
 
 
 def load_bop_csv(path: str | os.PathLike) -> list[dict]:

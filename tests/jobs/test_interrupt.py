@@ -1,6 +1,8 @@
 """Ctrl-C on a loaded ``plausible estimate`` run (Ray, 2 workers, several images in flight): the run
 stops with its own message and exit status 130, what it leaves is whole commits only, and the
-same command run again finishes with the rows of a run that was never interrupted."""
+same command run again finishes with the rows of a run that was never interrupted. Below it, the
+store: a commit interrupted at any step never commits an image twice, and the next open removes
+what an interrupted job left."""
 
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ import pytest
 
 from bench.bench_scheduler import repeat_dataset
 from plausible.datasets import output_store, results_io
+from plausible.datasets.output_store import OutputStore
 from plausible.jobs.common.config_file import apply_config_file
 from plausible.jobs.estimate import job as estimate_poses
 from plausible.pipeline.pose.config import EstimatorConfig
@@ -126,3 +129,63 @@ def test_ctrl_c_stops_a_loaded_run_leaving_whole_commits_and_a_rerun_completes_i
     assert counts == {"ok": N_IMAGES - len(committed), "error": 0, "skipped": len(committed)}
     assert _rows(out) == undisturbed["rows"]
     assert sorted(p.name for p in (out / "recordings").glob("*.rrd")) == undisturbed["recordings"]
+
+
+# --------------------------------------------------------------------------- the store
+HEADER = {"method": "pf", "seed": 0, "config_digest": "abc", "dataset": "d", "split": "test"}
+
+
+def _row(scene: int, im: int) -> dict:
+    return {S.SCENE_ID: scene, S.IM_ID: im, S.STATUS: S.STATUS_OK, S.REASON: "", S.METHOD: "pf", S.TIME_S: 1.0,
+            S.LATENCY_S: 1.0, S.SEED: 0, S.OBJ_ID: 1, S.INSTANCE: 0}  # fmt: skip
+
+
+@pytest.mark.parametrize("step", ["estimates", "traces", "manifest"])
+def test_a_commit_interrupted_at_any_step_then_committed_again_commits_each_image_once(step, tmp_path, monkeypatch):
+    def interrupt(at):
+        if at == step:
+            raise KeyboardInterrupt
+
+    store = OutputStore(tmp_path, HEADER)
+    store.add((1, 0), S.STATUS_OK, [_row(1, 0)], [])
+    store.add((1, 1), S.STATUS_OK, [_row(1, 1)], [])
+    monkeypatch.setattr(output_store, "crash_point", interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        store.commit()
+    monkeypatch.undo()
+    assert store.pending() == (2 if step != "manifest" else 0)  # buffered until its manifest line is written
+    store.commit()  # what the job does after Ctrl-C
+    store.close()
+    manifest = output_store.read_manifest(tmp_path)
+    assert sorted(img for imgs in manifest.parts.values() for img in imgs) == [[1, 0, "ok"], [1, 1, "ok"]]
+    OutputStore(tmp_path, HEADER).close()
+    assert [(r[S.SCENE_ID], r[S.IM_ID]) for r in results_io.load_all_estimates(tmp_path)] == [(1, 0), (1, 1)]
+    assert {p.name for p in (tmp_path / "estimates").glob("*.parquet")} == set(manifest.parts)
+
+
+def test_the_next_open_removes_recordings_of_images_not_committed(tmp_path):
+    with OutputStore(tmp_path, HEADER) as store:
+        store.add((1, 0), S.STATUS_OK, [_row(1, 0)], [])
+        store.commit()
+        store.add((1, 1), S.STATUS_OK, [_row(1, 1)], [])
+        assert store.discard() == 1  # an interrupted job's buffered image: not committed
+    rec = tmp_path / "recordings"
+    rec.mkdir()
+    for name in ("000001_000000.rrd", "000001_000001.rrd", "notes.rrd"):
+        (rec / name).write_bytes(b"x")
+    OutputStore(tmp_path, HEADER).close()
+    assert sorted(p.name for p in rec.iterdir()) == ["000001_000000.rrd", "notes.rrd"]  # others' files kept
+
+
+def test_committed_estimates_come_in_image_order_file_by_file(tmp_path):
+    with OutputStore(tmp_path, HEADER) as store:
+        for batch in ([(1, 2), (1, 0)], [(2, 0), (1, 1)], [(3, 5), (2, 1)]):  # images finished out of order
+            for key in batch:
+                store.add(key, S.STATUS_OK, [_row(*key), {**_row(*key), S.INSTANCE: 1}], [])
+            store.commit()
+    cols = [S.SCENE_ID, S.IM_ID, S.INSTANCE]
+    pieces = [t.to_pylist() for t in output_store.committed_estimates_in_order(tmp_path, cols)]
+    keys = [[(r[S.SCENE_ID], r[S.IM_ID]) for r in piece] for piece in pieces]
+    # the files in the order of their first images (1, 0), (1, 1), (2, 1): each piece is what lies below the next
+    assert keys == [[(1, 0)] * 2, [(1, 1)] * 2 + [(1, 2)] * 2 + [(2, 0)] * 2, [(2, 1)] * 2 + [(3, 5)] * 2]
+    assert [r[S.INSTANCE] for piece in pieces for r in piece] == [0, 1] * 6  # each image's rows as written

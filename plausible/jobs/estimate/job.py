@@ -182,7 +182,6 @@ RECORD_ALL_UP_TO = 1000  # runs of at most this many images record every image b
 DEFAULT_SAMPLE = 100  # ... larger ones this many, chosen by the seed
 FLUSH_IMAGES = 500  # estimates files hold up to this many images ...
 FLUSH_S = 60.0  # ... or what finished within this many seconds
-CSV_BATCH_ROWS = 2048  # committed rows turned into Python rows at a time when the BOP CSV is written
 
 
 def validate_arguments(
@@ -339,6 +338,9 @@ def run(
 
     Raises ConfigError (bad arguments), DatasetError (bad dataset) or
     :class:`plausible.datasets.output_store.OutputError` (OUT not usable) before any work.
+    Ctrl-C (``KeyboardInterrupt``) stops the run at once: the actors are stopped, the finished
+    images committed (:func:`_stop_interrupted`), the BOP CSV written from what is committed,
+    and the ``KeyboardInterrupt`` goes on to the caller; ``run.json`` is not written.
     """
     t_run = time.perf_counter()
     validate_arguments(workers, in_flight, limit, recordings, flush_images, flush_s)
@@ -352,7 +354,7 @@ def run(
         done = store.committed()
         todo = [k for k in keys if (k.scene_id, k.im_id) not in done]
         if done and not csv_path.exists():
-            results_io.rebuild_bop_csv(out, csv_path, CSV_BATCH_ROWS)
+            results_io.rebuild_bop_csv(out, csv_path)
         totals = RunTotals(skipped=len(keys) - len(todo))
         recorder, closers, interrupt = None, [], None
         try:
@@ -367,16 +369,16 @@ def run(
             for close in closers:
                 close()
         if interrupt is not None:
-            _stop_interrupted(store, recorder, out, csv_path, len(keys), len(keys) - len(todo))
+            _stop_interrupted(store, recorder, out, csv_path, keys, len(keys) - len(todo))
             raise interrupt
-        results_io.rebuild_bop_csv(out, csv_path, CSV_BATCH_ROWS)
+        results_io.rebuild_bop_csv(out, csv_path)
         summary = _summary(dataset, config, n_workers, serial, totals, t_run, t_compute, csv_path.relative_to(out))
         summary["recordings"] = rec_mode if rec_mode != "sample" else f"sample:{len(rec_sample)}"
         atomic.write_json(out / "run.json", summary)
     return summary
 
 
-def _stop_interrupted(store, recorder, out: Path, csv_path: Path, n_keys: int, n_before: int) -> None:
+def _stop_interrupted(store, recorder, out: Path, csv_path: Path, keys: list[ImageKey], n_before: int) -> None:
     """After Ctrl-C: commit the finished images when their recordings are all written (else drop
     them: the next run estimates them again, as it does the images that were in flight), write
     the BOP CSV of what is committed, and say what is kept. ``recorder`` is None when the
@@ -385,11 +387,12 @@ def _stop_interrupted(store, recorder, out: Path, csv_path: Path, n_keys: int, n
         store.commit()
     else:
         store.discard()
-    results_io.rebuild_bop_csv(out, csv_path, CSV_BATCH_ROWS)
-    n_committed = len(output_store.read_manifest(out).images())  # a commit cut short may be in
+    results_io.rebuild_bop_csv(out, csv_path)
+    committed = output_store.read_manifest(out).images()  # a commit cut short may be in it
+    n_committed = sum((k.scene_id, k.im_id) in committed for k in keys)
     log.warning(
         "interrupted: %d of %d images committed in %s (%d by this run); the same command goes on with the others",
-        n_committed, n_keys, out, n_committed - n_before,
+        n_committed, len(keys), out, n_committed - n_before,
     )  # fmt: skip
 
 
