@@ -2,6 +2,6 @@
 
 import sys
 
-from plausible.cli import main
+from plausible.cli import console_main
 
-sys.exit(main())
+sys.exit(console_main())

@@ -19,10 +19,11 @@ command shares ``-q/-v`` and one set of exit statuses (:mod:`plausible.jobs.comm
 from __future__ import annotations
 
 import importlib
+import logging
 import os
 import sys
 
-from plausible.jobs.common.cli import EXIT_CODES, EXIT_OK, EXIT_USAGE
+from plausible.jobs.common.cli import EXIT_CODES, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE
 
 # command -> (module with main(argv, prog), one-line description)
 COMMANDS = {
@@ -94,5 +95,19 @@ def main(argv: list[str] | None = None) -> int:
     return EXIT_USAGE
 
 
+def console_main() -> int:
+    """The ``plausible`` command (and ``python -m plausible``): :func:`main`, except that an
+    interrupted job (Ctrl-C, exit 130) leaves at once, once its output is flushed: what it
+    committed is whole already, and Ray's graceful shutdown and the interpreter's clean-up take
+    seconds on a loaded machine. Tests call :func:`main`, which always returns."""
+    code = main()
+    if code == EXIT_INTERRUPTED:
+        logging.shutdown()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console_main())
