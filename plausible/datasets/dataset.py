@@ -250,3 +250,18 @@ def model_from_files(
         symmetries=tuple(syms),
         name=str(phys.get("name", f"obj_{obj_id:06d}")),
     )
+
+
+def load_dataset_rgb(dataset_root, split: str, key, shape: tuple[int, int]) -> np.ndarray | None:
+    """``DATASET/<split>/<scene:06d>/rgb/<im:06d>.png`` (or ``.jpg``), None when the dataset has
+    none, it cannot be read, or it is not ``shape`` (h, w) like the depth."""
+    rgb_dir = Path(dataset_root) / split / f"{key.scene_id:06d}" / "rgb"
+    for ext in (".png", ".jpg", ".jpeg"):
+        path = rgb_dir / f"{key.im_id:06d}{ext}"
+        if path.is_file():
+            try:
+                rgb = bop_io.load_rgb(path)
+            except bop_io.DatasetError:
+                return None
+            return rgb if rgb.shape[:2] == tuple(shape) else None
+    return None

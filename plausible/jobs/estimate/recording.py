@@ -33,6 +33,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from plausible.datasets import atomic
+from plausible.datasets.dataset import load_dataset_rgb
 from plausible.jobs.common.rerun_views import (
     LABEL_COLOR,
     cloud_pixels,
@@ -129,23 +130,6 @@ def top_centres(T_cam_obj: np.ndarray, half_extents: np.ndarray, up_cam: np.ndar
         k = int(np.argmax(np.abs(dots)))
         out.append(T[:3, 3] + np.sign(dots[k]) * h[k] * T[:3, k] + lift_m * up)
     return np.array(out).reshape(-1, 3)
-
-
-def load_dataset_rgb(dataset_root, split: str, key, shape: tuple[int, int]) -> np.ndarray | None:
-    """``DATASET/<split>/<scene:06d>/rgb/<im:06d>.png`` (or ``.jpg``), None when the dataset has
-    none, it cannot be read, or it is not ``shape`` (h, w) like the depth."""
-    from plausible.datasets import bop_io
-
-    rgb_dir = Path(dataset_root) / split / f"{key.scene_id:06d}" / "rgb"
-    for ext in (".png", ".jpg", ".jpeg"):
-        path = rgb_dir / f"{key.im_id:06d}{ext}"
-        if path.is_file():
-            try:
-                rgb = bop_io.load_rgb(path)
-            except bop_io.DatasetError:
-                return None
-            return rgb if rgb.shape[:2] == tuple(shape) else None
-    return None
 
 
 def rendered_depth(job, result) -> np.ndarray | None:

@@ -23,8 +23,8 @@ import numpy as np
 from PIL import Image, ImageDraw
 from scipy import ndimage
 
-from plausible.datasets import atomic, bop_io, results_io
-from plausible.datasets.dataset import Dataset
+from plausible.datasets import atomic, results_io
+from plausible.datasets.dataset import Dataset, load_dataset_rgb
 from plausible.jobs.common import cli
 from plausible.pipeline.types import ImageKey
 
@@ -66,13 +66,9 @@ def object_names(dataset: Dataset) -> dict[int, str]:
 
 def background(dataset: Dataset, key: ImageKey, depth_m: np.ndarray) -> np.ndarray:
     """The image's RGB (h, w, 3) uint8, else its depth as a grey ramp (near = light)."""
-    rgb_dir = dataset.scene_dir(key.scene_id) / "rgb"
-    for ext in (".png", ".jpg", ".jpeg"):
-        path = rgb_dir / f"{key.im_id:06d}{ext}"
-        if path.is_file():
-            rgb = bop_io.load_rgb(path)
-            if rgb.shape[:2] == depth_m.shape:
-                return rgb
+    rgb = load_dataset_rgb(dataset.root, dataset.split, key, depth_m.shape)
+    if rgb is not None:
+        return rgb
     valid = depth_m > 0
     lo, hi = np.percentile(depth_m[valid], [2, 98]) if valid.any() else (0.0, 1.0)
     grey = np.where(valid, 1.0 - np.clip((depth_m - lo) / max(hi - lo, 1e-6), 0, 1), 0.0)

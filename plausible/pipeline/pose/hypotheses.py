@@ -25,7 +25,7 @@ from scipy.spatial import cKDTree
 
 from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.sampling import sample_surface_with_faces
-from plausible.pipeline.geometry.transforms import matrix_to_quat
+from plausible.pipeline.geometry.transforms import matrix_to_quat, rotation_between
 
 
 @dataclass(frozen=True)
@@ -142,19 +142,8 @@ def face_rests() -> np.ndarray:
         for sign in (1.0, -1.0):
             down = np.zeros(3)
             down[axis] = sign
-            out.append(_rotation_taking(down, np.array([0.0, 0.0, -1.0])))
+            out.append(rotation_between(down, np.array([0.0, 0.0, -1.0])))
     return np.array(out)
-
-
-def _rotation_taking(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation (3, 3) taking unit vector ``a`` to unit vector ``b``."""
-    v, c = np.cross(a, b), float(np.dot(a, b))
-    if c < -1.0 + 1e-9:  # opposite: half a turn about any axis perpendicular to a
-        perp = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-        perp /= np.linalg.norm(perp)
-        return 2.0 * np.outer(perp, perp) - np.eye(3)
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx / (1.0 + c)
 
 
 def _rz(yaw: float) -> np.ndarray:
