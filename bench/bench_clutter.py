@@ -13,8 +13,10 @@ per category, the visible objects' mean position error (cm) and symmetric rotati
 the hidden supports' errors, the visible objects' share within 1 cm and 5 deg, the displacement
 of the estimated scene in 1 s of simulation (mm, mean and worst), the share of above-table depth
 explained within 1 cm and the mean confidence (where the run's rows give them), how far the
-table the estimator worked on is from the true one (deg between the normals, mm at the objects)
-and the time per image (s), each beside the issue's goal.
+table the estimator worked on is from the true one (deg between the normals, mm at the objects),
+the time per image (s), each beside the issue's goal, and the wrong images split into search
+failures (the ground truth scores better with the estimator's likelihood) and model failures
+(:mod:`plausible.jobs.evaluate.search_gap`).
 
 Seeds 1000-1999 are the measurement seeds: measure on them, never tune on them (tune on seeds
 below 1000). ``--reuse`` keeps the datasets and estimates already in OUT (the estimation job
@@ -159,6 +161,8 @@ def category_rows(report: dict, per_image: dict | None = None) -> list[dict]:
                 "table_deg": _mean(tdeg),
                 "table_mm": _mean(tmm),
                 "time_s": _mean([x["time_s"] for x in imgs]),
+                "search_failures": sum(x.get("outcome") == "search" for x in imgs),
+                "model_failures": sum(x.get("outcome") == "model" for x in imgs),
             }
         )
     return rows
@@ -177,9 +181,9 @@ def markdown_table(rows: list[dict]) -> str:
     head = (
         "| category | images | visible | visible pos. cm (<= 1) | rot. deg (<= 5) | hidden pos. cm (<= 2) "
         "| hidden rot. deg | within 1 cm & 5 deg | displacement 1 s mm, mean / max (<= 5) | explained within 1 cm "
-        "| confidence | table off, deg / mm | s / image |"
+        "| confidence | table off, deg / mm | s / image | search / model failures |"
     )
-    lines = [head, "|" + "---|" * 13]
+    lines = [head, "|" + "---|" * 14]
     for r in rows:
         lines.append(
             f"| {r['category']} | {r['images']} | {r['visible']} "
@@ -190,7 +194,8 @@ def markdown_table(rows: list[dict]) -> str:
             f"| {_f(r['disp_mm'], '.1f')} / {_f(r['disp_max_mm'], '.1f')}"
             f"{_mark(r['disp_max_mm'], GOALS['displacement_mm'])} "
             f"| {_f(r['explained'], '.0%')} | {_f(r['confidence'], '.2f')} "
-            f"| {_f(r['table_deg'], '.1f')} / {_f(r['table_mm'], '.0f')} | {_f(r['time_s'], '.1f')} |"
+            f"| {_f(r['table_deg'], '.1f')} / {_f(r['table_mm'], '.0f')} | {_f(r['time_s'], '.1f')} "
+            f"| {r['search_failures']} / {r['model_failures']} |"
         )
     return "\n".join(lines)
 

@@ -66,3 +66,41 @@ def test_floating_estimate_is_flagged(cuboid_dataset, tmp_path):
 def test_missing_csv_names_the_file(cuboid_dataset, tmp_path):
     with pytest.raises(FileNotFoundError, match="nope_"):
         evaluate_poses.evaluate(str(cuboid_dataset), str(tmp_path), "nope")
+
+
+def test_search_gap_tells_search_failures_from_right_images(cuboid_dataset, tmp_path):
+    # the truth itself: right, and it scores as well as itself (gap ~ 0 after its projection)
+    _write_results(cuboid_dataset, tmp_path / "gt", "gt", lambda R, t, cam: (R, t))
+    rep = evaluate_poses.evaluate(str(cuboid_dataset), str(tmp_path / "gt"), "gt", plausibility=False)
+    assert {x["outcome"] for x in rep["images"]} == {"right"}
+    assert all(abs(x["search_gap"]) < 20.0 for x in rep["images"])
+    assert rep["all"]["right_images"] == len(rep["images"]) and rep["all"]["search_failures"] == 0
+
+    # every object 6 cm off along world x: wrong, and the truth scores far better, so each is a
+    # search failure, counted per category and listed in the table
+    def shifted(R, t, cam):
+        return R, t + cam.R_w2c @ np.array([0.06, 0.0, 0.0])
+
+    _write_results(cuboid_dataset, tmp_path / "off", "off", shifted)
+    rep = evaluate_poses.evaluate(str(cuboid_dataset), str(tmp_path / "off"), "off", plausibility=False)
+    assert {x["outcome"] for x in rep["images"]} == {"search"}
+    assert all(x["loglik_truth"] > x["loglik_estimate"] + 50 for x in rep["images"])
+    assert {c: s["search_failures"] for c, s in rep["by_category"].items()} == {"touching": 2, "stacked": 2}
+    assert "search failures (the truth's log-likelihood above" in evaluate_poses.format_table(rep)
+
+
+def test_search_gap_skipped_on_request(cuboid_dataset, tmp_path):
+    _write_results(cuboid_dataset, tmp_path, "gt", lambda R, t, cam: (R, t))
+    rep = evaluate_poses.evaluate(str(cuboid_dataset), str(tmp_path), "gt", plausibility=False, search_gap=False)
+    assert all("outcome" not in x for x in rep["images"]) and "search_failures" not in rep["all"]
+
+
+def test_outcome_needs_a_wrong_image_and_a_gap():
+    from plausible.jobs.evaluate.search_gap import SEARCH_TOL, instance_right, outcome
+
+    assert outcome(True, -50.0) == "right"
+    assert outcome(False, SEARCH_TOL + 0.5) == "search"
+    assert outcome(False, SEARCH_TOL - 0.5) == "model" and outcome(False, -30.0) == "model"
+    assert outcome(False, None) == "unscored"
+    row = {"position_error_cm": 3.0, "rotation_error_deg": 40.0, "add_s_mm": 9.0}
+    assert not instance_right(row, diameter_mm=60.0) and instance_right(row, diameter_mm=100.0)

@@ -17,10 +17,10 @@ import numpy as np
 
 from plausible.datasets.bop_io import DatasetError
 from plausible.datasets.dataset import Dataset
-from plausible.jobs.common.world_frame import framed_image
-from plausible.pipeline import seeding, table_region
-from plausible.pipeline.geometry import camera, symmetry
-from plausible.pipeline.geometry.transforms import pose7_to_matrix, transform_points
+from plausible.jobs.common.scene_context import image_evidence
+from plausible.pipeline import seeding
+from plausible.pipeline.geometry import symmetry
+from plausible.pipeline.geometry.transforms import pose7_to_matrix
 from plausible.pipeline.pose import explanation, hypotheses, segments
 from plausible.pipeline.pose.config import EstimatorConfig
 from plausible.pipeline.pose.estimator import Estimator
@@ -99,54 +99,13 @@ class ModelCache:
         return self._models[obj_id]
 
 
-def compared_window(record: ImageRecord, points_cam: np.ndarray, cfg) -> tuple[np.ndarray, camera.Intrinsics]:
-    """The observed depth the likelihood compares: the objects' window, block-median downsampled.
-
-    Returns
-    -------
-    depth_m : (h', w') float32
-    intrinsics : camera.Intrinsics of that window
-    """
-    intr = record.intrinsics
-    uv = camera.project(points_cam, intr)
-    u0, v0, w, h = camera.region_of_interest(uv, intr.width, intr.height, cfg.roi_margin_px)
-    factor = 1
-    while (w // factor) * (h // factor) > cfg.max_pixels:
-        factor += 1
-    crop = record.depth_m[v0 : v0 + h, u0 : u0 + w]
-    return camera.downsample_depth(crop, factor), intr.cropped(u0, v0, w, h).downsampled(factor)
-
-
 def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, models: ModelCache) -> ImageJob:
     """Load an image and set up its filter. Raises DatasetError (naming the file) on bad input."""
     t0 = time.perf_counter()
     seed = seeding.image_seed(config.seed, key.scene_id, key.im_id)
-    record = framed_image(dataset, key, config.seed, config.refine_given_plane)
-    instance_models, rests = [], []
-    for obj_id, count in record.targets:
-        instance_models += [models.get(obj_id)] * int(count)
-        rests += [models.rests(obj_id)] * int(count)
-    if not instance_models:
-        raise DatasetError(f"{dataset.scene_dir(key.scene_id)}: image {key.im_id} lists no objects")
-    cloud_cam = camera.organized_cloud(record.depth_m, record.intrinsics)
-    valid = np.isfinite(cloud_cam[..., 2])
-    points_cam = cloud_cam[valid]
-    points_world = transform_points(record.T_world_cam, points_cam)
-    above = table_region.on_table(points_world, config.filter.above_plane_m)
-    if np.count_nonzero(above) < 20:
-        raise DatasetError(
-            f"{dataset.scene_dir(key.scene_id)}: image {key.im_id} shows nothing above the support plane"
-        )
-    depth_win, intr_win = compared_window(record, points_cam[above], config.likelihood)
-    ctx = SceneContext(
-        key=f"{key.name}-{config.seed}",
-        models=tuple(instance_models),
-        observed_depth_m=depth_win,
-        intrinsics=intr_win,
-        T_world_cam=record.T_world_cam,
-        likelihood=config.likelihood,
-        physics=config.physics,
-    )
+    ev = image_evidence(dataset, key, config, models.get)
+    record, instance_models, points_world, above = ev.record, ev.models, ev.points_world, ev.above
+    rests = [models.rests(obj_id) for obj_id, count in record.targets for _ in range(int(count))]
     half = np.array([m.half_extents for m in instance_models])
     pts = points_world[above]
     if len(pts) > MAX_PROPOSAL_POINTS:
@@ -154,13 +113,13 @@ def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, mode
     if config.method == "icp":
         estimator = RegistrationEstimator(pts, half, seed, record.T_world_cam[:3, 3])
     else:
-        patches = observed_patches(record, valid, points_world, above) if config.filter.segment_prob > 0 else None
+        patches = observed_patches(record, ev.valid, points_world, above) if config.filter.segment_prob > 0 else None
         syms = [symmetry.object_symmetries(m) for m in instance_models]
         hyps = pose_hypotheses(record, points_world[above], instance_models, rests, config, seed)
         estimator = ParticleFilter(
             config.filter, pts, half, seed, record.T_world_cam[:3, 3], patches, syms, rests, hyps
         )
-    job = ImageJob(key, record, instance_models, ctx, estimator, pts, t0)
+    job = ImageJob(key, record, instance_models, ev.context, estimator, pts, t0)
     job.timings["driver_s"] += time.perf_counter() - t0
     return job
 

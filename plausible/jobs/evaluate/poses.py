@@ -23,6 +23,7 @@ import numpy as np
 from plausible.datasets import atomic, models_io, results_io
 from plausible.datasets.dataset import Dataset, in_shape_frame
 from plausible.jobs.common import cli, world_frame
+from plausible.jobs.evaluate.search_gap import GapScorer, failure_counts, instance_right, outcome
 from plausible.pipeline.evaluation import pose_errors
 from plausible.pipeline.geometry.transforms import make_transform, matrix_to_pose7
 from plausible.pipeline.pose.config import PhysicsConfig
@@ -50,12 +51,19 @@ def load_image_with_frame(ds: Dataset, key: ImageKey, settings: tuple[int, bool]
 
 
 def evaluate(
-    dataset_dir: str, out_dir: str, method: str = "pipf", split: str = "test", plausibility: bool = True
+    dataset_dir: str,
+    out_dir: str,
+    method: str = "pipf",
+    split: str = "test",
+    plausibility: bool = True,
+    search_gap: bool = True,
 ) -> dict:
     """Evaluate ``OUT/bop/<method>_<dataset>-<split>.csv`` against the dataset's ground truth.
 
     Returns the report also written to ``OUT/eval/<method>.json``: ``by_category``,
-    ``by_role`` and ``all`` summaries, and the ``instances`` and ``images`` they summarise.
+    ``by_role`` and ``all`` summaries, and the ``instances`` and ``images`` they summarise. With
+    ``search_gap``, each image also has the ground truth's and the estimate's log-likelihood
+    and its ``outcome`` (right, search or model failure: :mod:`plausible.jobs.evaluate.search_gap`).
     Raises FileNotFoundError naming the CSV when there is none.
     """
     ds = Dataset(dataset_dir, split)
@@ -66,20 +74,25 @@ def evaluate(
     estimates = results_io.estimates_by_image(out_dir)  # the committed estimates, read once
     models = _Models(ds)
     physics = _Plausibility() if plausibility else None
+    gaps = GapScorer(ds, out_dir) if search_gap else None
     instances, images = [], []
     try:
         for (scene_id, im_id), est in sorted(by_image.items()):
             rec = load_image_with_frame(ds, ImageKey(scene_id, im_id), settings)
             meta = scenes.get(str(scene_id), {})
             er = estimates.get((scene_id, im_id))
-            instances += instance_rows(ds, rec, meta, est, er, models)
+            rows = instance_rows(ds, rec, meta, est, er, models)
+            instances += rows
             image = image_row(rec.key, meta, est, er)
             if physics is not None:
                 image.update(physics.of_image(rec, est, models))
+            if gaps is not None and rec.gt:
+                image.update(_gap_of_image(gaps, rec, est, rows, models))
             images.append(image)
     finally:
-        if physics is not None:
-            physics.close()
+        for worker in (physics, gaps):
+            if worker is not None:
+                worker.close()
     report = {"method": method, "dataset": ds.name, "split": split, "csv": str(csv_path)}
     report.update(summaries(instances, images))
     atomic.write_json(Path(out_dir) / "eval" / f"{method}.json", report)
@@ -153,6 +166,13 @@ def instance_rows(ds: Dataset, rec, meta: dict, est: list[dict], er: list[dict] 
     return rows
 
 
+def _gap_of_image(gaps: GapScorer, rec, est: list[dict], rows: list[dict], models: _Models) -> dict:
+    """The image's search gap (:meth:`GapScorer.of_image`) and its ``outcome``."""
+    right = len(rows) == len(est) and all(instance_right(r, models.model(r["obj_id"]).diameter * 1000) for r in rows)
+    got = gaps.of_image(rec.key, est)
+    return {**got, "outcome": outcome(right, got["search_gap"])}
+
+
 def image_row(key: ImageKey, meta: dict, est: list[dict], er: list[dict] | None) -> dict:
     """An image's row: category, time, and the search's evaluations, iterations and explained share."""
     image = {
@@ -205,8 +225,10 @@ class _Plausibility:
 
 def image_summary(group: list[dict]) -> dict:
     """Means over a group of image rows: time, explained share (and its minimum), evaluations and,
-    when checked, the plausibility figures and the count of implausible images."""
+    when checked, the plausibility figures and the count of implausible images, and with the search
+    gap the images right and the search and model failures (:func:`failure_counts`)."""
     out = {"images": len(group), "time_s_mean": float(np.mean([x["time_s"] for x in group]))}
+    out.update(failure_counts(group))
     shares = [x["explained_share"] for x in group if x.get("explained_share") is not None]
     if shares:
         out["explained_share_mean"] = float(np.mean(shares))
@@ -277,7 +299,8 @@ def format_table(report: dict) -> str:
     """The report as a plain-text table."""
     head = (
         f"{'group':<16} {'n':>3} {'pos cm':>7} {'var':>6} {'roll':>6} {'pitch':>6} {'yaw':>6} {'geo deg':>7} "
-        f"{'ADD-S mm':>8} {'<1cm5d':>6} {'conf':>5} {'amb':>4} {'expl':>5} {'pen mm':>6} {'disp mm':>7} {'float':>5}"
+        f"{'ADD-S mm':>8} {'<1cm5d':>6} {'conf':>5} {'amb':>4} {'expl':>5} {'srch':>4} {'modl':>4} "
+        f"{'pen mm':>6} {'disp mm':>7} {'float':>5}"
     )
     lines = [head]
     groups = (
@@ -295,11 +318,14 @@ def format_table(report: dict) -> str:
         )
         conf = f"{s['confidence_mean']:>5.2f} {s['ambiguous']:>4}" if "confidence_mean" in s else f"{'-':>5} {'-':>4}"
         expl = f"{s['explained_share_mean']:>5.0%}" if "explained_share_mean" in s else f"{'-':>5}"
+        fails = (
+            f"{s['search_failures']:>4} {s['model_failures']:>4}" if "search_failures" in s else f"{'-':>4} {'-':>4}"
+        )
         lines.append(
             f"{name:<16} {s['n']:>3} {s['position_cm_mean']:>7.2f} {s['position_cm_var']:>6.1f} "
             f"{s['roll_deg_mean']:>6.1f} {s['pitch_deg_mean']:>6.1f} {s['yaw_deg_mean']:>6.1f} "
             f"{s['rotation_deg_mean']:>7.1f} {s['add_s_mm_mean']:>8.1f} {s['within_1cm_5deg']:>6.0%} "
-            f"{conf} {expl} {plaus}"
+            f"{conf} {expl} {fails} {plaus}"
         )
     low = sorted(
         (x for x in report.get("images", []) if x.get("explained_share") is not None),
@@ -309,8 +335,15 @@ def format_table(report: dict) -> str:
     lines.append(
         "conf: mean confidence of the instances' places, amb: instances below "
         f"{AMBIGUOUS_BELOW:.0%} (another place explains the depth almost as well); expl: share of the "
-        "observed points on the table within 1 cm of the estimate (per image in the JSON)"
+        "observed points on the table within 1 cm of the estimate (per image in the JSON); srch / modl: "
+        "wrong images whose ground truth scores better (search failures) / worse (model failures) with "
+        "the estimator's likelihood"
     )
+    failed = [x for x in report.get("images", []) if x.get("outcome") == "search"]
+    if failed:
+        shown = ", ".join(f"{x['scene_id']:06d}_{x['im_id']:06d} (+{x['search_gap']:.1f})" for x in failed[:12])
+        more = f" and {len(failed) - 12} more" if len(failed) > 12 else ""
+        lines.append(f"search failures (the truth's log-likelihood above the estimate's by): {shown}{more}")
     if low:
         shown = ", ".join(f"{x['scene_id']:06d}_{x['im_id']:06d} {x['explained_share']:.0%}" for x in low[:12])
         more = f" and {len(low) - 12} more" if len(low) > 12 else ""
@@ -326,12 +359,24 @@ def build_parser(prog: str = "plausible evaluate") -> argparse.ArgumentParser:
     ap.add_argument("--method", default="pipf", help="the method whose OUT/bop/<method>_*.csv to evaluate")
     cli.add_split(ap)
     ap.add_argument("--no-plausibility", action="store_true", help="skip the physics checks")
+    ap.add_argument(
+        "--no-search-gap",
+        action="store_true",
+        help="skip scoring the ground truth with the estimator's likelihood (the search / model failure counts)",
+    )
     return ap
 
 
 def run_from_args(args: argparse.Namespace, progress: bool) -> int:
     """Evaluate, write the JSON, print the table."""
-    rep = evaluate(args.dataset, args.out, args.method, args.split, plausibility=not args.no_plausibility)
+    rep = evaluate(
+        args.dataset,
+        args.out,
+        args.method,
+        args.split,
+        plausibility=not args.no_plausibility,
+        search_gap=not args.no_search_gap,
+    )
     print(format_table(rep))
     return cli.EXIT_OK
 

@@ -1,0 +1,92 @@
+"""What the estimator's likelihood sees of one image, built the same way for the estimate job and
+for the evaluation's search gap (:mod:`plausible.jobs.evaluate.search_gap`): the image in the
+world frame the estimator works in, the observed points above the support plane, and the
+:class:`plausible.workers.evaluator.SceneContext` a worker scores scene hypotheses with.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from plausible.datasets.bop_io import DatasetError
+from plausible.datasets.dataset import Dataset
+from plausible.jobs.common.world_frame import framed_image
+from plausible.pipeline import table_region
+from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry.transforms import transform_points
+from plausible.pipeline.pose.config import EstimatorConfig
+from plausible.pipeline.types import ImageKey, ImageRecord, ObjectModel
+from plausible.workers.evaluator import SceneContext
+
+
+@dataclass(frozen=True)
+class ImageEvidence:
+    """One image as the estimator sees it.
+
+    ``models`` (one :class:`ObjectModel` per listed instance, in particle order: the targets' order,
+    each repeated by its count), ``valid`` (h, w) bool the pixels with a reading, ``points_world``
+    (k, 3) their points (world frame, m) in that order and ``above`` (k,) bool the ones above the
+    support plane."""
+
+    record: ImageRecord
+    models: list
+    context: SceneContext
+    valid: np.ndarray
+    points_world: np.ndarray
+    above: np.ndarray
+
+
+def compared_window(record: ImageRecord, points_cam: np.ndarray, cfg) -> tuple[np.ndarray, camera.Intrinsics]:
+    """The observed depth the likelihood compares: the objects' window, block-median downsampled.
+
+    Returns
+    -------
+    depth_m : (h', w') float32
+    intrinsics : camera.Intrinsics of that window
+    """
+    intr = record.intrinsics
+    uv = camera.project(points_cam, intr)
+    u0, v0, w, h = camera.region_of_interest(uv, intr.width, intr.height, cfg.roi_margin_px)
+    factor = 1
+    while (w // factor) * (h // factor) > cfg.max_pixels:
+        factor += 1
+    crop = record.depth_m[v0 : v0 + h, u0 : u0 + w]
+    return camera.downsample_depth(crop, factor), intr.cropped(u0, v0, w, h).downsampled(factor)
+
+
+def image_evidence(
+    dataset: Dataset, key: ImageKey, config: EstimatorConfig, model_of: Callable[[int], ObjectModel]
+) -> ImageEvidence:
+    """Load image ``key`` in the estimator's world frame and build its scoring context.
+
+    ``model_of(obj_id)`` gives a model in its shape's frame
+    (:meth:`plausible.datasets.dataset.Dataset.load_shape_model`, cached by the caller).
+    Raises DatasetError naming the scene when the image lists no object or shows nothing above
+    the support plane."""
+    record = framed_image(dataset, key, config.seed, config.refine_given_plane)
+    models = [model_of(obj_id) for obj_id, count in record.targets for _ in range(int(count))]
+    if not models:
+        raise DatasetError(f"{dataset.scene_dir(key.scene_id)}: image {key.im_id} lists no objects")
+    cloud_cam = camera.organized_cloud(record.depth_m, record.intrinsics)
+    valid = np.isfinite(cloud_cam[..., 2])
+    points_cam = cloud_cam[valid]
+    points_world = transform_points(record.T_world_cam, points_cam)
+    above = table_region.on_table(points_world, config.filter.above_plane_m)
+    if np.count_nonzero(above) < 20:
+        raise DatasetError(
+            f"{dataset.scene_dir(key.scene_id)}: image {key.im_id} shows nothing above the support plane"
+        )
+    depth_win, intr_win = compared_window(record, points_cam[above], config.likelihood)
+    ctx = SceneContext(
+        key=f"{key.name}-{config.seed}",
+        models=tuple(models),
+        observed_depth_m=depth_win,
+        intrinsics=intr_win,
+        T_world_cam=record.T_world_cam,
+        likelihood=config.likelihood,
+        physics=config.physics,
+    )
+    return ImageEvidence(record, models, ctx, valid, points_world, above)
