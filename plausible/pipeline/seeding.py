@@ -27,6 +27,7 @@ class Stream(IntEnum):
     PLANE_REFINE = 7  # RANSAC of the observed table near a given world frame
     HYPOTHESES = 8  # the models' surface samples of the pose hypotheses, key (HYPOTHESES,)
     HYPOTHESIS_DRAWS = 9  # which initial particles draw their objects from the hypotheses, and which
+    SWEEP = 10  # the object-wise sweeps' global moves, key (SWEEP, object, sweep)
 
 
 def image_seed(run_seed: int, scene_id: int, im_id: int) -> np.random.SeedSequence:

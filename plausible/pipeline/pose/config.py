@@ -98,6 +98,9 @@ class FilterConfig:
     refine_min_step_m: float = 0.0005  # ... until below these
     refine_global_every: int = 3  # every this many refinement rounds (from the first) ...
     refine_placements: int = 8  # ... also re-place each object this many ways, turn it, swap pairs
+    sweeps: int = 1  # after the refinement: object-wise sweeps (pose.sweep; 0 = off), each object in turn ...
+    sweep_keep: int = 3  # ... its best this many distinct global moves (the rest held) ...
+    sweep_polish: int = 4  # ... each polished this many pattern-search rounds before they are compared
     project: bool = True  # physical projection on (PI-PF) or off (plain PF, the ablation)
     resample: bool = True  # False: particles are independent MH chains (PI-MCMC), never resampled
     mcmc_steps: int = 0  # Metropolis-Hastings moves (each projected) per particle per iteration:

@@ -13,7 +13,7 @@ import numpy as np
 
 from plausible.pipeline import seeding
 from plausible.pipeline.geometry import symmetry
-from plausible.pipeline.pose import ambiguity, diffusion, proposals, refinement, resampling, segments
+from plausible.pipeline.pose import ambiguity, diffusion, proposals, refinement, resampling, segments, sweep
 from plausible.pipeline.pose.config import FilterConfig
 from plausible.pipeline.pose.estimator import IterationRecord
 from plausible.pipeline.pose.evidence import SceneEvidence
@@ -99,6 +99,8 @@ class ParticleFilter:
         self.refine_done = config.refine_iterations <= 0
         self._refine_steps = (config.refine_step_m, config.refine_step_rad)
         self._refine_count = 0
+        self.sweep: sweep.ObjectSweep | None = None  # the object-wise sweep in progress ...
+        self._sweeps_done = 0  # ... and the sweeps finished
         # the best distinct scenes scored, for the estimate's per-object margins
         if symmetries is None:
             symmetries = [symmetry.box_symmetries(2.0 * h) for h in self.evidence.half_extents]
@@ -125,9 +127,14 @@ class ParticleFilter:
         return self.converged or self.iteration > self.config.max_iterations
 
     @property
+    def sweeps_done(self) -> bool:
+        """True once the object-wise sweeps after the refinement (``FilterConfig.sweeps``) are over."""
+        return self._sweeps_done >= self.config.sweeps
+
+    @property
     def done(self) -> bool:
-        """True once the filter and the refinement after it are over."""
-        return self.filter_done and self.refine_done
+        """True once the filter, the refinement and the sweeps after it are over."""
+        return self.filter_done and self.refine_done and self.sweeps_done
 
     def proposals(self) -> np.ndarray:
         """Particles (n, m, 7) to project and score in this iteration.
@@ -138,6 +145,8 @@ class ParticleFilter:
         of one object (:func:`plausible.pipeline.pose.proposals.perturb_scene`); PI-MCMC's
         chains continue where they stopped; after the filter, the refinement's candidates.
         """
+        if self.filter_done and self.refine_done:
+            return self._sweep_candidates()
         if self.filter_done:
             return self._refinement_candidates()
         if self.iteration == 0:
@@ -169,6 +178,22 @@ class ParticleFilter:
             rng = seeding.stream(self.seed, Stream.REFINE, self.iteration)
             cands = np.concatenate([cands, refinement.global_moves(self.best_state, self.evidence, rng, cfg)])
         return cands
+
+    def _sweep_candidates(self) -> np.ndarray:
+        """The object-wise sweep's scenes (:mod:`plausible.pipeline.pose.sweep`), from the best scene."""
+        self.refining = True
+        self._pending_sigmas = (0.0, 0.0)
+        if self.sweep is None:
+            self.sweep = sweep.ObjectSweep(
+                self.best_state,
+                self.best_loglik,
+                self.evidence,
+                self.config,
+                self.seed,
+                self.hypotheses,
+                index=self._sweeps_done,
+            )
+        return self.sweep.proposals()
 
     def _continued_chains(self) -> np.ndarray:
         """PI-MCMC: each chain continues from where it stopped (after the initial iteration, the
@@ -231,7 +256,9 @@ class ParticleFilter:
         if best_loglik[k] > self.best_loglik:
             self.best_loglik, self.best_state = float(best_loglik[k]), np.array(best_states[k], dtype=np.float64)
             self.best_settled = bool(best_settled[k])
-        if self.refining:
+        if self.sweep is not None:
+            self._update_sweep(scores)
+        elif self.refining:
             self._refine_count += 1
             if not self.best_loglik > previous_best:
                 self._refine_steps = (self._refine_steps[0] / 2, self._refine_steps[1] / 2)
@@ -259,6 +286,13 @@ class ParticleFilter:
             self._check_convergence(previous_best)
         self.iteration += 1
         return rec
+
+    def _update_sweep(self, scores: ShardResult) -> None:
+        """Hand the sweep its scores; once it has swept every object, count it."""
+        self.sweep.update(scores.best_states, scores.best_loglik)
+        if self.sweep.done:
+            self.sweep = None
+            self._sweeps_done += 1
 
     def _check_convergence(self, previous_best: float) -> None:
         cfg = self.config

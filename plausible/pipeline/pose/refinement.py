@@ -14,7 +14,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from plausible.pipeline.geometry.transforms import quat_multiply, quat_normalize, quat_to_matrix, rotvec_to_quat
+from plausible.pipeline.geometry.transforms import (
+    matrix_to_quat,
+    quat_multiply,
+    quat_normalize,
+    quat_to_matrix,
+    rotvec_to_quat,
+)
 from plausible.pipeline.pose.config import FilterConfig
 from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.initialization import world_aabb_half_extents
@@ -44,21 +50,25 @@ def global_moves(
     """Candidate scenes (k, m, 7): per object, ``config.refine_placements`` re-placements (the
     filter's placement move, :func:`plausible.pipeline.pose.proposals.place_object`), two quarter
     turns and, with patches, its best patch placements; per pair of objects, a swap of their
-    horizontal positions; per ordered pair, a hidden support (:func:`hidden_supports`)."""
+    horizontal positions, and the exchange of their places (:func:`exchanges`, with cycles of three
+    in scenes of at most :data:`CYCLES_UP_TO` objects); per ordered pair, a hidden support
+    (:func:`hidden_supports`)."""
     state = np.asarray(state, dtype=np.float64)
     out = []
     for j in range(len(state)):
-        out += _object_moves(state, j, evidence, rng, config)
+        out += object_moves(state, j, evidence, rng, config)
     out += _swaps(state)
+    out += exchanges(state, evidence)
     out += hidden_supports(state, evidence, rng)
     return np.array(out)
 
 
-def _object_moves(
+def object_moves(
     state: np.ndarray, j: int, evidence: SceneEvidence, rng: np.random.Generator, config: FilterConfig
 ) -> list[np.ndarray]:
     """Scenes with object ``j`` alone moved: re-placed ``config.refine_placements`` times, turned
-    a quarter either way, and on its best-matching patches (with patches)."""
+    a quarter either way, a box tipped onto each neighbouring face (:func:`tip_overs`), and on its
+    best-matching patches (with patches)."""
     from plausible.pipeline.pose import proposals
 
     half = evidence.half_extents
@@ -73,6 +83,8 @@ def _object_moves(
         cand = state.copy()
         cand[j, 3:7] = proposals.quarter_turn(state[j, 3:7], sign)
         out.append(cand)
+    if evidence.rests_of(j) is None:  # a box or a cylinder: tipped onto its neighbouring faces
+        out += tip_overs(state, j, half[j])
     if evidence.patches is not None and evidence.matches is not None:
         out += _patch_candidates(state, j, half, evidence.patches, evidence.matches[j], rng)
     return out
@@ -111,6 +123,80 @@ def hidden_supports(state: np.ndarray, evidence: SceneEvidence, rng: np.random.G
             cand[k, 3:7] = rest_flat(state[k, 3:7])
             ak = world_aabb_half_extents(half[k], quat_to_matrix(cand[k, 3:7]))
             cand[k, 2] = cand[j, 2] + aabb[2] + ak[2] + 0.002
+            out.append(cand)
+    return out
+
+
+CYCLES_UP_TO = 6  # exchanges of places also go round cycles of three objects in scenes this small
+
+
+def _box_rotations() -> np.ndarray:
+    """(24, 3, 3) the proper rotations that map a box's axes onto its axes (signed permutations)."""
+    import itertools
+
+    out = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            P = np.zeros((3, 3))
+            P[list(perm), range(3)] = signs
+            if np.linalg.det(P) > 0:
+                out.append(P)
+    return np.array(out)
+
+
+BOX_ROTATIONS = _box_rotations()
+
+
+def take_place(state_a: np.ndarray, half_a: np.ndarray, state_b: np.ndarray, half_b: np.ndarray) -> np.ndarray:
+    """Object a's pose (7,) in object b's place: at b's centre in x and y, its bottom at b's bottom,
+    turned by the box rotation (:data:`BOX_ROTATIONS`) of b's frame that lays a's sides nearest
+    b's sides along b's own axes (its long side along b's long side, the face down that gives
+    b's height)."""
+    R_b = quat_to_matrix(state_b[3:7])
+    along_b = np.abs(BOX_ROTATIONS) @ half_a  # (24, 3) a's half sizes along b's axes
+    k = int(np.argmin(np.abs(along_b - half_b).sum(axis=1)))
+    R = R_b @ BOX_ROTATIONS[k]
+    out = np.array(state_b, dtype=np.float64)
+    out[2] = state_b[2] - world_aabb_half_extents(half_b, R_b)[2] + world_aabb_half_extents(half_a, R)[2] + 0.001
+    out[3:7] = quat_normalize(matrix_to_quat(R))
+    return out
+
+
+def exchanges(state: np.ndarray, evidence: SceneEvidence) -> list[np.ndarray]:
+    """Scenes with objects' places exchanged: per pair (a, b), a in b's place and b in a's
+    (:func:`take_place`: each turned to fit the other's footprint); in scenes of at most
+    :data:`CYCLES_UP_TO` objects also per cycle of three, both ways round. A wrong assignment of
+    models to the boxes the depth shows is fixed by one such move, where swapping positions
+    alone keeps the wrong orientations and scores worse."""
+    import itertools
+
+    half = evidence.half_extents
+    m = len(state)
+    groups = [list(p) for p in itertools.combinations(range(m), 2)]
+    if m <= CYCLES_UP_TO:
+        for a, b, c in itertools.combinations(range(m), 3):
+            groups += [[a, b, c], [a, c, b]]
+    out = []
+    for g in groups:
+        cand = state.copy()
+        for i, j in zip(g, g[1:] + g[:1]):  # i takes j's place
+            cand[i] = take_place(state[i], half[i], state[j], half[j])
+        out.append(cand)
+    return out
+
+
+def tip_overs(state: np.ndarray, j: int, half_j: np.ndarray) -> list[np.ndarray]:
+    """Scenes with object ``j`` tipped a quarter turn about world x and about world y, both ways,
+    its bottom kept where it was: onto the faces next to the one it stands on."""
+    R = quat_to_matrix(state[j, 3:7])
+    bottom = state[j, 2] - world_aabb_half_extents(half_j, R)[2]
+    out = []
+    for axis in (np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])):
+        for sign in (1.0, -1.0):
+            cand = state.copy()
+            q = quat_normalize(quat_multiply(rotvec_to_quat(sign * 0.5 * np.pi * axis), state[j, 3:7]))
+            cand[j, 3:7] = q
+            cand[j, 2] = bottom + world_aabb_half_extents(half_j, quat_to_matrix(q))[2] + 0.001
             out.append(cand)
     return out
 
