@@ -2,12 +2,15 @@
 
     python -m bench.bench_clutter --out out/bench-clutter [--seed 1000] [--scenes-per-category 5]
         [--workers 2] [--particles N --iterations T] [--method pipf] [--reuse]
+        [--categories clutter6,clutter8,mixed]
 
 Generates a realistic set (``plausible generate cuboids --profile realistic``: finite table,
 floor, walls, distractors, cans, imprecise extrinsics, sensor artefacts) of every Table I
-category, and its copy without ``cam_R_w2c``/``cam_t_w2c``; runs ``plausible estimate`` on both
-and the evaluation (``plausible evaluate``) of each; prints one table per setting and writes
-them to ``OUT/bench_clutter.md``:
+category (or of ``--categories``, e.g. the harder ``clutter6,clutter8,mixed``), and its copy
+without ``cam_R_w2c``/``cam_t_w2c``; runs ``plausible estimate`` on both and the evaluation
+(``plausible evaluate``) of each; prints one table per setting and writes them to
+``OUT/bench_clutter.md`` (other categories: ``OUT/bench_clutter-clutter6-clutter8-mixed.md``,
+the sets and runs named alike):
 
 per category, the visible objects' mean position error (cm) and symmetric rotation error (deg),
 the hidden supports' errors, the visible objects' share within 1 cm and 5 deg, the displacement
@@ -36,24 +39,44 @@ import numpy as np
 
 from plausible.datasets.dataset import Dataset
 from plausible.jobs.evaluate import poses as evaluate_poses
+from plausible.jobs.evaluate.report import ordered_categories
 from plausible.jobs.generate.cuboids import MEASUREMENT_SEEDS, GeneratorConfig, generate, strip_extrinsics
-from plausible.pipeline.synth.cuboid_scenes import CATEGORIES
+from plausible.pipeline.synth.cuboid_scenes import ALL_CATEGORIES, CATEGORIES
 
 GOALS = {"visible_cm": 1.0, "visible_deg": 5.0, "hidden_cm": 2.0, "displacement_mm": 5.0}
 SETTINGS = {"with": "with extrinsics (cam_R_w2c given, a few degrees off)", "without": "without extrinsics"}
 
 
-def datasets(out: Path, seed: int, scenes: int, reuse: bool, axes: bool = False) -> dict[str, Path]:
-    """The held-out set and its copy without extrinsics, generated unless ``reuse`` finds them
-    (``axes``: every model's frame turned against its box's axes)."""
-    name = f"clutter{seed}" + ("axes" if axes else "")
+def set_suffix(categories) -> str:
+    """What a set of other than the paper's categories adds to its folders' names: ``-clutter6-mixed``."""
+    return "" if tuple(categories) == CATEGORIES else "-" + "-".join(categories)
+
+
+def datasets(
+    out: Path, seed: int, scenes: int, reuse: bool, axes: bool = False, categories: tuple = CATEGORIES
+) -> dict[str, Path]:
+    """The held-out set of ``categories`` and its copy without extrinsics, generated unless
+    ``reuse`` finds them (``axes``: every model's frame turned against its box's axes)."""
+    name = f"clutter{seed}" + ("axes" if axes else "") + set_suffix(categories)
     with_ext, without_ext = out / "data" / name, out / "data" / f"{name}noext"
-    config = GeneratorConfig(scenes_per_category=scenes, seed=seed, profile="realistic", random_model_axes=axes)
+    config = GeneratorConfig(
+        scenes_per_category=scenes,
+        categories=tuple(categories),
+        seed=seed,
+        profile="realistic",
+        random_model_axes=axes,
+    )
     info = with_ext / "dataset_info.json"
     same = False
     if reuse and info.exists():
         gen = json.loads(info.read_text()).get("generator", {})
-        want = {"seed": seed, "scenes_per_category": scenes, "profile": "realistic", "random_model_axes": axes}
+        want = {
+            "seed": seed,
+            "scenes_per_category": scenes,
+            "categories": list(categories),
+            "profile": "realistic",
+            "random_model_axes": axes,
+        }
         same = all(gen.get(k) == v for k, v in want.items())
     if not same:
         print(f"generating {with_ext} (seed {seed}, {scenes} scenes per category)", file=sys.stderr)
@@ -131,7 +154,7 @@ def category_rows(report: dict, per_image: dict | None = None) -> list[dict]:
     :func:`row_columns` of its run."""
     per_image = per_image or {}
     rows = []
-    for cat in [c for c in CATEGORIES if c in report["by_category"]] + ["ALL"]:
+    for cat in ordered_categories(report["by_category"]) + ["ALL"]:
         inst = [x for x in report["instances"] if cat == "ALL" or x["category"] == cat]
         imgs = [x for x in report["images"] if cat == "ALL" or x["category"] == cat]
         vis = [x for x in inst if x["role"] != "hidden support"]
@@ -207,6 +230,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--particles", type=int, default=None, help="passed to plausible estimate (default: its own)")
     ap.add_argument("--iterations", type=int, default=None, help="passed to plausible estimate (default: its own)")
     ap.add_argument("--settings", default="with,without", help="which of with,without to run")
+    ap.add_argument(
+        "--categories",
+        default=",".join(CATEGORIES),
+        help="comma-separated categories of the set (default: the paper's; the harder: clutter6,clutter8,mixed)",
+    )
     ap.add_argument("--reuse", action="store_true", help="keep the datasets and estimates already in OUT")
     ap.add_argument(
         "--random-model-axes", action="store_true", help="models' frames turned arbitrarily against the boxes' axes"
@@ -216,15 +244,20 @@ def main(argv: list[str] | None = None) -> int:
         print(f"warning: seed {args.seed} is not a measurement seed (1000-1999)", file=sys.stderr)
     if args.scenes_per_category < 5:
         print("warning: fewer than 5 scenes per category is a check, not a measurement", file=sys.stderr)
+    categories = tuple(c.strip() for c in args.categories.split(",") if c.strip())
+    bad = [c for c in categories if c not in ALL_CATEGORIES]
+    if bad or not categories:
+        ap.error(f"unknown categories {bad}; choose from {','.join(ALL_CATEGORIES)}")
     out = Path(args.out)
-    data = datasets(out, args.seed, args.scenes_per_category, args.reuse, args.random_model_axes)
+    data = datasets(out, args.seed, args.scenes_per_category, args.reuse, args.random_model_axes, categories)
     budget = f"particles {args.particles or 'default'}, iterations {args.iterations or 'default'}"
     parts = [
-        f"# Realistic clutter, seed {args.seed}, {args.scenes_per_category} scenes per category",
+        f"# Realistic clutter, seed {args.seed}, {args.scenes_per_category} scenes per category"
+        + ("" if categories == CATEGORIES else f" ({', '.join(categories)})"),
         f"\nmethod {args.method}, {budget}, run seed {args.run_seed}; dataset {data['with']}",
     ]
     for setting in [s.strip() for s in args.settings.split(",") if s.strip()]:
-        run = out / (setting + ("-axes" if args.random_model_axes else ""))
+        run = out / (setting + ("-axes" if args.random_model_axes else "") + set_suffix(categories))
         if not args.reuse and run.exists():
             shutil.rmtree(run)  # a run's estimates of another set would be skipped, not redone
         wall = estimate(data[setting], run, args)
@@ -235,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
         table = markdown_table(category_rows(report, per_image))
         parts.append(f"\n## {SETTINGS[setting]}\n\nwall time of the estimation job: {wall:.0f} s\n\n{table}")
         print(f"\n{SETTINGS[setting]}\n{table}")
-    path = out / "bench_clutter.md"
+    path = out / f"bench_clutter{set_suffix(categories)}.md"
     path.write_text("\n".join(parts) + "\n")
     print(f"\nwrote {path}")
     return 0

@@ -40,3 +40,23 @@ def test_the_table_separates_visible_objects_from_hidden_supports_and_marks_the_
     touching, occluded = table.splitlines()[2:4]
     assert "1.75 X" in touching and "| - |" in touching  # no hidden support there
     assert "0.20 ok" in occluded and "1.50 ok" in occluded and "7.0 X" in occluded
+
+
+def test_the_harder_categories_get_their_own_rows_and_folders():
+    from bench.bench_clutter import set_suffix
+    from plausible.pipeline.synth.cuboid_scenes import CATEGORIES
+
+    cats = ["clutter6", "clutter8", "mixed"]
+    report = {
+        "by_category": {"mixed": {}, "clutter8": {}, "clutter6": {}},
+        "instances": [
+            _inst("clutter6", "bottom", 0.5, 2.0, 1),
+            _inst("clutter8", "middle", 2.0, 3.0, 2),
+            _inst("mixed", "lying", 1.0, 9.0, 3),
+        ],
+        "images": [{"category": c, "scene_id": k, "im_id": 0, "time_s": 1.0} for k, c in enumerate(cats, 1)],
+    }
+    rows = category_rows(report)
+    assert [r["category"] for r in rows] == [*cats, "ALL"]  # the generator's order, not the dict's
+    assert rows[1]["visible_cm"] == 2.0 and rows[3]["visible"] == 3
+    assert set_suffix(CATEGORIES) == "" and set_suffix(("clutter6", "mixed")) == "-clutter6-mixed"

@@ -33,7 +33,8 @@ from plausible.pipeline.types import ImageKey
 # category's objects is not recorded here, so every object row of the category shows the range.
 PAPER_POSITION_CM = {"touching": (1.8, 1.8), "stacked": (2.2, 2.2), "slant": (3.1, 4.4), "occluded": (2.8, 4.2)}
 METHOD_ORDER = ["pipf", "pimcpf", "pimcmc", "pf", "icp"]
-CATEGORY_ORDER = ["touching", "stacked", "slant", "occluded", "clutter"]  # the paper's, then the generator's extra
+# the paper's, then the generator's extra and its harder ones
+CATEGORY_ORDER = ["touching", "stacked", "slant", "occluded", "clutter", "clutter6", "clutter8", "mixed"]
 GOAL_POSITION_CM = 1.0  # the project's goal: an estimate within 1 cm ...
 GOAL_ROTATION_DEG = 5.0  # ... and 5 degrees (symmetric geodesic rotation error) of the truth
 RESIDUAL_CLIP_CM = 5.0  # the residual colour scale saturates here

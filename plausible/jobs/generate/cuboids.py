@@ -2,7 +2,11 @@
 
 Categories: ``touching`` (boxes side by side, in contact), ``stacked`` (a box on another),
 ``slant`` (a box leaning on another), ``occluded`` (a small box completely hidden beneath a
-large box resting on it) and ``clutter`` (4 to 6 boxes dropped together). Ground truth is
+large box resting on it) and ``clutter`` (4 to 6 boxes dropped together); and, by name only
+(``--categories clutter6,clutter8,mixed``, realistic profile), the harder ``clutter6`` and
+``clutter8`` (6 or 8 boxes, some in columns up to three high, roles ``bottom``/``middle``/``top``
+and ``clutter``) and ``mixed`` (4-6 boxes and cylinders, each cylinder upright or lying on the
+table or standing on a box: :mod:`plausible.pipeline.synth.cuboid_scenes`). Ground truth is
 what pybullet settles the scene to; depth and colour are rendered with pyrender at 640x480.
 Besides what the pose job reads, the dataset holds what the BOP toolkit's evaluation reads:
 ``camera.json``, ``models_eval/``, the instance masks ``mask/`` and ``mask_visib/`` and
@@ -49,10 +53,12 @@ from plausible.pipeline.geometry.transforms import (
 from plausible.pipeline.pose.config import PhysicsConfig
 from plausible.pipeline.synth import depth_noise, distractors, surroundings
 from plausible.pipeline.synth.cuboid_scenes import (
+    ALL_CATEGORIES,
     BOXES_MM,
     CATEGORIES,
     CYLINDERS_MM,
     EXTRA_BOXES_MM,
+    EXTRA_CATEGORIES,
     REALISTIC_POOLS,
     acceptable,
     box_size_m,
@@ -111,6 +117,8 @@ class GeneratorConfig:
 
 
 def _spec(obj_id: int) -> BodySpec:
+    if is_cylinder(obj_id):
+        return shape_body(model_mesh(obj_id), _target_shape(obj_id))
     size = box_size_m(obj_id)
     return BodySpec(size / 2, None, np.zeros(3), float(np.prod(size) * DENSITY_KG_M3), FRICTION, 0.0)
 
@@ -311,7 +319,7 @@ def _settle_boxes(category: str, rng, world: PhysicsWorld):
     world.set_bodies([_spec(i) for i in ids])
     states, ok, _ = world.project(poses)
     moved = float(np.max(np.linalg.norm(states[:, :3] - poses[:, :3], axis=1)))
-    if not ok or not acceptable(category, ids, states, moved, _visible_roles(roles)):
+    if not ok or not acceptable(category, ids, states, moved, _visible_roles(roles), roles):
         return None
     return ids, roles, states, moved
 
@@ -371,7 +379,7 @@ def _settle_realistic(category, rng, world: PhysicsWorld, cfg: RealisticConfig):
     if not ok or drift[:n].max() > 0.004 or drift.max() > 0.02:
         return None
     upright = all(tilt_deg(q) <= 3.0 for q in final[n:, 3:])
-    if not upright or not acceptable(category, ids, final[:n], moved, _visible_roles(roles)):
+    if not upright or not acceptable(category, ids, final[:n], moved, _visible_roles(roles), roles):
         return None
     T_final = pose7_to_matrix(final)
     if not contacts_hold(category, shapes[:n], T_final[:n], cfg.contact_m):
@@ -517,8 +525,7 @@ def generate(out: str | Path, config: GeneratorConfig = GeneratorConfig(), progr
     """
     import trimesh
 
-    if config.profile not in PROFILES:
-        raise ValueError(f"unknown profile {config.profile!r}; choose from {PROFILES}")
+    check_categories(config.categories, config.profile)
     out = Path(out)
     ids_written = model_ids(config.profile)
     axes = random_model_axes(config.seed, ids_written) if config.random_model_axes else None
@@ -547,6 +554,19 @@ def generate(out: str | Path, config: GeneratorConfig = GeneratorConfig(), progr
         bop_io.save_targets(tmp / "test_targets_bop19.json", targets)
         atomic.write_json(tmp / "dataset_info.json", _dataset_info(out.name, config, scene_meta))
     return out
+
+
+def check_categories(categories, profile: str) -> None:
+    """ValueError on an unknown profile or category, or a harder category (:data:`EXTRA_CATEGORIES`,
+    drawn from the realistic profile's models) asked of the tabletop profile."""
+    if profile not in PROFILES:
+        raise ValueError(f"unknown profile {profile!r}; choose from {PROFILES}")
+    bad = [c for c in categories if c not in ALL_CATEGORIES]
+    if bad:
+        raise ValueError(f"unknown categories {bad}; choose from {list(ALL_CATEGORIES)}")
+    extra = [c for c in categories if c in EXTRA_CATEGORIES]
+    if extra and profile != "realistic":
+        raise ValueError(f"categories {extra} need the realistic profile (its models)")
 
 
 def _draw_scene(category, scene_id, world, renderer, intr, meshes_by_id, config: GeneratorConfig) -> dict:
@@ -634,7 +654,10 @@ def build_parser(prog: str = "plausible generate cuboids") -> argparse.ArgumentP
         "--scenes-per-category", type=int, default=GeneratorConfig.scenes_per_category, help="scenes of each category"
     )
     ap.add_argument(
-        "--categories", default=",".join(CATEGORIES), help="comma-separated subset of " + ",".join(CATEGORIES)
+        "--categories",
+        default=",".join(CATEGORIES),
+        help=f"comma-separated subset of {','.join(ALL_CATEGORIES)} (default: the paper's; "
+        f"the harder {','.join(EXTRA_CATEGORIES)}: realistic profile only)",
     )
     cli.add_seed(ap, "the seed of random draws (per-scene streams derive from it)")
     ap.add_argument(
@@ -658,9 +681,10 @@ def build_parser(prog: str = "plausible generate cuboids") -> argparse.ArgumentP
 def config_from_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> GeneratorConfig:
     """The generator's configuration from parsed ``args`` (``ap.error`` on unknown categories)."""
     cats = tuple(c.strip() for c in args.categories.split(",") if c.strip())
-    bad = [c for c in cats if c not in CATEGORIES]
-    if bad:
-        ap.error(f"unknown categories {bad}; choose from {list(CATEGORIES)}")
+    try:
+        check_categories(cats, args.profile)
+    except ValueError as e:
+        ap.error(str(e))
     return GeneratorConfig(
         scenes_per_category=args.scenes_per_category,
         categories=cats,

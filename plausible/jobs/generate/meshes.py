@@ -6,8 +6,10 @@ Objects: duck, mug, teddy, bunny, lego (pybullet_data, remeshed into one closed 
 in its own model frame (principal axes, bounding-box centre:
 :func:`plausible.jobs.common.model_geometry.canonical_frame`, the frame ``plausible catalogue-to-models``
 gives catalogue meshes) with its symmetries (``symmetries_discrete``, ``symmetries_continuous``
-for cans). Scenes hold 2-6 objects laid out by :mod:`plausible.pipeline.synth.mesh_scenes`,
-settled by Bullet with their V-HACD shapes (boxes as boxes) and kept only when they stay at
+for cans). Scenes hold 2-6 objects laid out by :mod:`plausible.pipeline.synth.mesh_scenes`
+(``--profile crowded``: 4-6 objects pushed together, stacked, leaning and touching, none set
+down apart, at least one settled stacked or leaning; ``--objects`` changes either profile's
+count), settled by Bullet with their V-HACD shapes (boxes as boxes) and kept only when they stay at
 rest for one more second. The table, floor, legs and wall, the hand-placed camera (0.7-1.5 m),
 the perturbed extrinsics and the sensor noise are those of the cuboid generator's realistic
 profile (:mod:`plausible.pipeline.synth.surroundings`, :func:`plausible.pipeline.synth.depth_noise.apply_sensor_noise`).
@@ -22,7 +24,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -208,6 +210,9 @@ def _scene(scene_id: int, library: dict[int, _Model], specs: dict, world, check,
         T = _settle(world, check, [specs[i] for i in ids], got[0], cfg)
         if T is None:
             continue
+        relations = _relations(world, T, models)
+        if sum(r in ("stacked", "leaning") for r in relations) < cfg.layout.min_piled:
+            continue
         T_world_cam = _view(rng, T, models, intr, cfg)
         if T_world_cam is None:
             continue
@@ -218,7 +223,6 @@ def _scene(scene_id: int, library: dict[int, _Model], specs: dict, world, check,
         visib = [vis.sum() / max(sil.sum(), 1) for sil, vis in masks]
         if min(visib) < cfg.min_visible_fraction:
             continue
-        relations = _relations(world, T, models)
         noisy = depth_noise.apply_sensor_noise(clean, K, rng)
         T_given, err = surroundings.perturb_extrinsics(rng, T_world_cam)
         return {
@@ -315,6 +319,8 @@ def generate(out: str | Path, cfg: MeshGeneratorConfig = MeshGeneratorConfig(), 
                     "kinds": list(cfg.kinds),
                     "width": cfg.width,
                     "height": cfg.height,
+                    "objects": list(cfg.layout.objects),
+                    "relation_odds": dict(zip(mesh_scenes.RELATIONS, cfg.layout.relation_odds)),
                     "seconds": round(time.perf_counter() - t0, 1),
                 },
                 "models": {str(i): m.kind for i, m in library.items()},
@@ -332,7 +338,14 @@ def build_parser(prog: str = "plausible generate meshes") -> argparse.ArgumentPa
     ap.add_argument("--scenes", type=int, default=d.scenes, help="scenes (one image each)")
     ap.add_argument("--kinds", default=",".join(d.kinds), help="comma-separated subset of " + ",".join(ALL_KINDS))
     ap.add_argument(
-        "--objects", default=f"{d.layout.objects[0]}-{d.layout.objects[1]}", help="objects per scene 'lo-hi'"
+        "--profile",
+        choices=tuple(mesh_scenes.LAYOUT_PROFILES),
+        default="default",
+        help="layouts: default (2-6 objects, some apart); crowded (4-6 objects pushed together, stacked, "
+        "leaning and touching, at least one settled stacked or leaning)",
+    )
+    ap.add_argument(
+        "--objects", default=None, help="objects per scene 'lo-hi' or 'lo,hi' (default: the profile's, 2-6 or 4-6)"
     )
     ap.add_argument("--width", type=int, default=d.width, help="image width (px)")
     ap.add_argument("--height", type=int, default=d.height, help="image height (px)")
@@ -348,19 +361,22 @@ def config_from_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> M
     bad = [k for k in kinds if k not in ALL_KINDS]
     if bad or not kinds:
         ap.error(f"unknown kinds {bad}; choose from {list(ALL_KINDS)}")
-    try:
-        lo, hi = (int(x) for x in args.objects.split("-"))
-    except ValueError:
-        ap.error("--objects must look like 2-6")
-    if not 1 <= lo <= hi:
-        ap.error("--objects needs 1 <= lo <= hi")
+    layout = mesh_scenes.LAYOUT_PROFILES[args.profile]
+    if args.objects is not None:
+        try:
+            lo, hi = (int(x) for x in args.objects.replace(",", "-").split("-"))
+        except ValueError:
+            ap.error("--objects must look like 2-6")
+        if not 1 <= lo <= hi:
+            ap.error("--objects needs 1 <= lo <= hi")
+        layout = replace(layout, objects=(lo, hi))
     return MeshGeneratorConfig(
         scenes=args.scenes,
         kinds=kinds,
         seed=args.seed,
         width=args.width,
         height=args.height,
-        layout=mesh_scenes.MeshSceneConfig(objects=(lo, hi)),
+        layout=layout,
         extrinsics=not args.no_extrinsics,
     )
 
@@ -372,7 +388,7 @@ def run_from_args(ap: argparse.ArgumentParser, args: argparse.Namespace, progres
 
 
 def main(argv: list[str] | None = None, prog: str = "plausible generate meshes") -> int:
-    """Command line: ``plausible generate meshes --out DIR [--scenes N] [--kinds a,b] [--seed S]``
+    """Command line: ``plausible generate meshes --out DIR [--scenes N] [--kinds a,b] [--profile crowded] [--seed S]``
     (``-q``: no progress lines)."""
     ap = build_parser(prog)
     return cli.run_main(ap, argv, lambda args, progress: run_from_args(ap, args, progress))

@@ -4,6 +4,10 @@ Pure sampling in the world frame (z up, the table the plane z = 0, metres). Each
 given by its :class:`ObjectShape` (hull vertices and the rotation that stands it upright); the
 generator (:mod:`plausible.jobs.generate.meshes`) builds the bodies, lets pybullet settle the
 layout and keeps the scenes that came to rest.
+
+:data:`LAYOUT_PROFILES` names whole configurations: ``default`` (2-6 objects, some apart) and
+``crowded`` (4-6 objects pushed together: none set down apart, most stacked or leaning, and a
+scene kept only when at least one object settled stacked or leaning).
 """
 
 from __future__ import annotations
@@ -29,6 +33,15 @@ class MeshSceneConfig:
     gap_m: tuple = (0.0, 0.0015)  # touching: the gap left between the footprints
     lean_deg: tuple = (12.0, 30.0)  # leaning: the tilt toward the neighbour before the fall
     drop_m: float = 0.002  # everything starts this far above what it rests on
+    min_piled: int = 0  # the generator keeps a scene only when this many objects settled stacked or leaning
+
+
+LAYOUT_PROFILES = {
+    "default": MeshSceneConfig(),
+    "crowded": MeshSceneConfig(
+        objects=(4, 6), area_half_m=0.10, relation_odds=(0.0, 0.35, 0.35, 0.3), gap_m=(0.0, 0.001), min_piled=1
+    ),
+}
 
 
 @dataclass(frozen=True)
