@@ -128,8 +128,9 @@ class ParticleFilter:
 
     @property
     def sweeps_done(self) -> bool:
-        """True once the object-wise sweeps after the refinement (``FilterConfig.sweeps``) are over."""
-        return self._sweeps_done >= self.config.sweeps
+        """True once the object-wise sweeps after the refinement (``FilterConfig.sweeps``) are over
+        (at once without a refinement: ``refine_iterations`` 0 turns both off)."""
+        return self._sweeps_done >= self.config.sweeps or self.config.refine_iterations <= 0
 
     @property
     def done(self) -> bool:

@@ -37,7 +37,7 @@ def test_filter_is_deterministic_given_the_seed():
 
 
 def test_convergence_test_stops_early_on_a_plateau():
-    cfg = FilterConfig(n_particles=8, max_iterations=50, min_iterations=3, patience=3, tol_loglik=0.5)
+    cfg = FilterConfig(n_particles=8, max_iterations=50, min_iterations=3, patience=3, tol_loglik=0.5, sweeps=0)
     pts = np.zeros((10, 3)) + [0, 0, 0.05]
     pf = ParticleFilter(cfg, pts, np.array([[0.02, 0.02, 0.02]]), seeding.image_seed(0, 1, 0))
     while not pf.done:
@@ -63,14 +63,17 @@ def test_initial_iteration_draws_more_then_keeps_n():
 def test_refinement_polishes_the_estimate_and_halves_its_steps():
     target = np.array([0.05, -0.02, 0.03])
     coarse = FilterConfig(n_particles=16, max_iterations=3, refine_iterations=0)
-    fine = FilterConfig(n_particles=16, max_iterations=3, refine_iterations=20, refine_min_step_m=0.0002)
+    fine = FilterConfig(n_particles=16, max_iterations=3, refine_iterations=20, refine_min_step_m=0.0002, sweeps=0)
     a, b = _run(coarse, target), _run(fine, target)
     assert b.refining and b.done
     err_a = np.linalg.norm(a.estimate()[0][0, :3] - target)
     err_b = np.linalg.norm(b.estimate()[0][0, :3] - target)
     assert err_b < 0.002 and err_b < err_a
     refine = b.history[4:]  # after the initial draw and 3 filter iterations
-    assert len(refine) >= 2 and {len(h.loglik) for h in refine} <= {12, 12 + 8 + 2}  # local (+ global) moves (m = 1)
+    assert len(refine) >= 2 and {len(h.loglik) for h in refine} <= {
+        12,
+        12 + 8 + 2 + 4,
+    }  # local (+ global: placements, turns, tips)
 
 
 def test_rest_flat_makes_the_nearest_axis_vertical():

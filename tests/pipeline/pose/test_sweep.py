@@ -101,3 +101,28 @@ def test_a_sweep_never_returns_a_worse_scene():
         cands = sw.proposals()
         sw.update(cands, np.full(len(cands), -1.0))  # everything scores worse than the estimate
     assert sw.loglik == 0.0 and np.array_equal(sw.state, s)
+
+
+def test_the_filter_sweeps_after_its_refinement_and_keeps_the_better_scene():
+    from plausible.pipeline import seeding
+    from plausible.pipeline.pose.particle_filter import ParticleFilter
+    from plausible.pipeline.pose.scores import ShardResult
+
+    target = np.array([0.05, 0.02, 0.03])
+    pts = target + np.random.default_rng(4).uniform(-0.03, 0.03, (200, 3))
+    half = np.array([[0.03, 0.02, 0.03]])
+
+    def run(sweeps):
+        cfg = FilterConfig(n_particles=8, initial_factor=1, max_iterations=2, refine_iterations=2, sweeps=sweeps)
+        pf = ParticleFilter(cfg, pts, half, seeding.image_seed(0, 1, 0))
+        phases = []
+        while not pf.done:
+            p = pf.proposals()
+            pf.update(ShardResult.from_scores(p, -np.linalg.norm(p[:, 0, :3] - target, axis=1)))
+            phases.append(pf.sweep is not None or (pf.filter_done and pf.refine_done))
+        return pf, phases
+
+    plain, _ = run(0)
+    swept, phases = run(1)
+    assert swept.n_evaluations > plain.n_evaluations and any(phases)
+    assert swept.estimate()[1] >= plain.estimate()[1]
