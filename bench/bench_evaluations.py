@@ -1,7 +1,15 @@
 """Benchmark: particle evaluations per second and the time split (physics, rendering,
 likelihood, driver) of the pose-estimation job, for 1 and 2 workers.
 
-    python -m bench.bench_evaluations [--particles 64] [--iterations 10] [--scenes 1]
+    python -m bench.bench_evaluations [--set clutter|tabletop] [--particles N] [--iterations T] [--scenes S]
+
+``--set clutter`` (the default) measures the search the job runs by default (filter, refinement,
+object-wise sweeps) on realistic clutter of 4-6 boxes (``plausible generate cuboids --profile
+realistic --categories clutter``, generator seed 5): one evaluation is one scene hypothesis
+scored after projecting every object that moved (the unmoved ones held still,
+``FilterConfig.hold_unmoved``), and the goal is 1000 evaluations/s on 2 workers. ``--set
+tabletop`` is the earlier figure: every Table I category on the tabletop profile, PI-PF at 64
+particles x 10 iterations.
 """
 
 from __future__ import annotations
@@ -16,23 +24,36 @@ from plausible.jobs.estimate import job as estimate_poses
 from plausible.jobs.generate.cuboids import GeneratorConfig, generate
 
 
+def _scenes_and_config(tmp: Path, args):
+    """The generated dataset and the estimator configuration of ``args.set``."""
+    from dataclasses import replace
+
+    if args.set == "clutter":
+        gen = GeneratorConfig(
+            scenes_per_category=args.scenes or 2, categories=("clutter",), seed=5, profile="realistic"
+        )
+        ds = generate(tmp / "clutter", gen, progress=False)
+        return ds, estimate_poses.build_config("pipf", 0, args.particles, args.iterations)
+    ds = generate(tmp / "cuboids", GeneratorConfig(scenes_per_category=args.scenes or 1), progress=False)
+    iterations = args.iterations or 10
+    cfg = estimate_poses.build_config("pipf", 0, args.particles or 64, iterations)
+    # a fixed number of evaluations: no early stop
+    return ds, replace(cfg, filter=replace(cfg.filter, min_iterations=iterations))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the job on a generated dataset with 1 and 2 workers and print the figures."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--particles", type=int, default=64)
-    ap.add_argument("--iterations", type=int, default=10)
-    ap.add_argument("--scenes", type=int, default=1, help="scenes per category")
+    ap.add_argument("--set", choices=("clutter", "tabletop"), default="clutter", help="which scenes and search")
+    ap.add_argument("--particles", type=int, default=None, help="default: the job's (tabletop: 64)")
+    ap.add_argument("--iterations", type=int, default=None, help="default: the job's (tabletop: 10, no early stop)")
+    ap.add_argument("--scenes", type=int, default=None, help="scenes per category (default: clutter 2, tabletop 1)")
     ap.add_argument("--workers", default="1,2")
     args = ap.parse_args(argv)
     import ray
 
     tmp = Path(tempfile.mkdtemp(prefix="plausible-bench-"))
-    ds = generate(tmp / "cuboids", GeneratorConfig(scenes_per_category=args.scenes), progress=False)
-    cfg = estimate_poses.build_config("pipf", 0, args.particles, args.iterations)
-    # a fixed number of evaluations: no early stop
-    from dataclasses import replace
-
-    cfg = replace(cfg, filter=replace(cfg.filter, min_iterations=args.iterations))
+    ds, cfg = _scenes_and_config(tmp, args)
     rows = []
     for w in (int(x) for x in args.workers.split(",")):
         if ray.is_initialized():
@@ -67,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{r['share_physics']:>8.1%} {r['share_render']:>8.1%} {r['share_likelihood']:>8.1%} "
             f"{r['share_driver']:>8.1%}"
         )
+    if args.set == "clutter":
+        print(f"goal: 1000 evaluations/s on 2 workers ({args.set}, the default search)")
     if len(rows) > 1:
         print(
             f"speed-up {rows[0]['workers']} -> {rows[-1]['workers']} workers: "

@@ -123,7 +123,9 @@ class ParticleEvaluator:
         moves : dict, optional
             ``steps``, ``sigma_pos_m``, ``sigma_rot_rad`` and ``seeds`` ((k,) uint64, one per
             particle of the shard): single-site Metropolis-Hastings moves, each projected
-            before its acceptance test (PI-MCPF, PI-MCMC).
+            before its acceptance test (PI-MCPF, PI-MCMC); and/or ``bases`` ((k, m, 7), the
+            projected scene each particle was drawn from): the objects a particle left where
+            its base has them are held still in its projection (:meth:`PhysicsWorld.project`).
 
         Returns
         -------
@@ -142,10 +144,12 @@ class ParticleEvaluator:
         out = ShardResult.empty(k, len(ctx.models))
         T_cam_world = prep.T_cam_world
 
-        def score(state: np.ndarray):
+        bases = None if not moves else moves.get("bases")
+
+        def score(state: np.ndarray, base: np.ndarray | None = None):
             t0 = time.perf_counter()
             if project:
-                state, ok, _ = self.physics.project(state)
+                state, ok, _ = self.physics.project(state, base)
             else:
                 ok = True
             t1 = time.perf_counter()
@@ -162,10 +166,10 @@ class ParticleEvaluator:
             return state, ll, bool(ok)
 
         for i in range(k):
-            state, ll, ok = score(particles[i])
+            state, ll, ok = score(particles[i], None if bases is None else bases[i])
             out.evaluations += 1
             b_state, b_ll, b_ok = state, ll, ok
-            if moves and moves["steps"] > 0:
+            if moves and moves.get("steps", 0) > 0:
                 chain = mcmc.metropolis_hastings(
                     state,
                     ll,

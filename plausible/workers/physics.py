@@ -19,7 +19,7 @@ import numpy as np
 from plausible.pipeline.geometry.raycast import CORNER_SIGNS
 from plausible.pipeline.geometry.transforms import quat_to_matrix
 from plausible.pipeline.pose.config import PhysicsConfig
-from plausible.pipeline.pose.settling import drop_to_support, topple_isolated_boxes
+from plausible.pipeline.pose.settling import drop_to_support, held_objects, topple_isolated_boxes
 
 
 @contextlib.contextmanager
@@ -240,6 +240,9 @@ def extreme_points(spec: BodySpec) -> np.ndarray:
     return np.asarray(spec.hull_vertices, np.float64)
 
 
+HELD_PENETRATION_M = 0.002  # a projection with objects held that ends deeper than this in contact is redone whole
+
+
 class PhysicsWorld:
     """One pybullet DIRECT client holding a table (the plane z = 0) and a set of bodies.
 
@@ -319,6 +322,9 @@ class PhysicsWorld:
             )
             self.bodies.append(body)
         self._points = [extreme_points(s) for s in self.specs]
+        self._inertia = [
+            (info[0], info[2]) for info in (pb.getDynamicsInfo(b, -1, physicsClientId=c) for b in self.bodies)
+        ]
         if self._saved is not None:
             pb.removeState(self._saved, physicsClientId=c)
         self._saved = pb.saveState(physicsClientId=c)
@@ -355,8 +361,14 @@ class PhysicsWorld:
                 return False
         return True
 
-    def project(self, states: np.ndarray) -> tuple[np.ndarray, bool, float]:
+    def project(self, states: np.ndarray, base: np.ndarray | None = None) -> tuple[np.ndarray, bool, float]:
         """Simulate a hypothesis from rest until it is at rest again, or ``max_time_s``.
+
+        With ``base``, the projected scene the hypothesis was drawn from, the objects it left
+        where they were and that rest neither on nor against a moved one
+        (:func:`plausible.pipeline.pose.settling.held_objects`) are held static: only the moved
+        objects and those on or against them are simulated, so a move of one object in a
+        crowded scene costs about what it costs alone.
 
         With ``config.analytic_drop``, objects first fall straight down to just above what
         will hold them up (:func:`plausible.pipeline.pose.settling.drop_to_support`), and with
@@ -368,6 +380,8 @@ class PhysicsWorld:
         ----------
         states : (m, 7) float64
             World poses (x, y, z, qw, qx, qy, qz) of the bodies, in :meth:`set_bodies` order.
+        base : (m, 7) float64, optional
+            The scene ``states`` was drawn from (at rest).
 
         Returns
         -------
@@ -381,11 +395,46 @@ class PhysicsWorld:
         cfg = self._config
         self._ensure_built()
         states = np.asarray(states, dtype=np.float64)
+        held = np.zeros(len(states), bool) if base is None else held_objects(states, base, self._points)
+        start = states
         if cfg.analytic_drop:
             states = drop_to_support(states, self._points)
         if cfg.analytic_topple:
             states = topple_isolated_boxes(states, self._points, [s.half_extents for s in self.specs])
+        states[held] = start[held]
         self._set_states(states)
+        if held.any():
+            with self._static(held):
+                settled, step = self._simulate()
+            if settled and self._deepest_contact_m() <= HELD_PENETRATION_M:
+                out = self.get_states()
+                out[held] = start[held]  # static: exactly where they were, not pybullet's round trip of them
+                return out, settled, step * cfg.time_step_s
+            self._set_states(states)  # the held ones could not make room: everything simulated after all
+        settled, step = self._simulate()
+        return self.get_states(), settled, step * cfg.time_step_s
+
+    def _deepest_contact_m(self) -> float:
+        """The deepest penetration (m, >= 0) among the contacts of the last simulation step."""
+        cps = pb.getContactPoints(physicsClientId=self.client)
+        return max((-cp[8] for cp in cps), default=0.0)
+
+    @contextlib.contextmanager
+    def _static(self, held: np.ndarray):
+        """The bodies ``held`` (m,) bool made static (mass 0) for the duration, then restored."""
+        c = self.client
+        for i in np.flatnonzero(held):
+            pb.changeDynamics(self.bodies[i], -1, mass=0.0, physicsClientId=c)
+        try:
+            yield
+        finally:
+            for i in np.flatnonzero(held):
+                mass, inertia = self._inertia[i]
+                pb.changeDynamics(self.bodies[i], -1, mass=mass, localInertiaDiagonal=inertia, physicsClientId=c)
+
+    def _simulate(self) -> tuple[bool, int]:
+        """Step from the bodies' current poses until at rest or ``max_time_s``: (settled, steps)."""
+        cfg = self._config
         max_steps = int(round(cfg.max_time_s / cfg.time_step_s))
         min_steps = int(round(cfg.min_time_s / cfg.time_step_s))
         step, settled = 0, False
@@ -397,7 +446,7 @@ class PhysicsWorld:
             if step >= min_steps and self._at_rest():
                 settled = True
                 break
-        return self.get_states(), settled, step * cfg.time_step_s
+        return settled, step
 
     def _pose_static(self, states: np.ndarray) -> None:
         """The world with the bodies at ``states`` and its contacts computed, not stepped."""

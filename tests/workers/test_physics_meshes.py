@@ -41,11 +41,12 @@ def _cavity_centre(model: ObjectModel) -> np.ndarray:
 
 
 def _settle(states: np.ndarray, cache_dir: str) -> tuple[np.ndarray, bool]:
-    """Project mug + ball with the default projection, then 1 s more of Bullet's plain dynamics."""
+    """Project mug + ball with the default projection given 1 s (a mug on its side rolls to rest
+    later than the estimator's 0.4 s), then 1 s more of Bullet's plain dynamics."""
     from plausible.workers.physics import PhysicsWorld, body_spec_from_model
 
     specs = [body_spec_from_model(m, cache_dir) for m in (_mug_model(), _ball())]
-    w = PhysicsWorld()
+    w = PhysicsWorld(PhysicsConfig(max_time_s=1.0))
     w.set_bodies(specs)
     out, settled, _ = w.project(states)
     w.close()

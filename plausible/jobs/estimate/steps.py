@@ -161,8 +161,10 @@ def shard_bounds(n: int, n_shards: int) -> list[tuple[int, int]]:
 
 
 def shard_moves(moves: dict | None, a: int, b: int) -> dict | None:
-    """The MH-move request of particles ``a:b`` (their seeds travel with them)."""
-    return None if moves is None else {**moves, "seeds": moves["seeds"][a:b]}
+    """The move request of particles ``a:b``: their MH seeds and their bases travel with them."""
+    if moves is None:
+        return None
+    return {**moves, **{k: moves[k][a:b] for k in ("seeds", "bases") if k in moves}}
 
 
 def apply_results(job: ImageJob, scores: ShardResult) -> None:

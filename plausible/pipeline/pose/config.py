@@ -12,7 +12,9 @@ class PhysicsConfig:
     """Physical projection: simulate a hypothesis under gravity until it is at rest."""
 
     time_step_s: float = 1.0 / 240.0  # pybullet's default step; 1/120 leaves contacts 5-10 mm deep
-    max_time_s: float = 1.0  # the paper's h: simulate at most this long
+    max_time_s: float = 0.4  # the paper's h (1 s there): simulate at most this long. The 10 % of clutter
+    #                          hypotheses that are not at rest by 0.4 s took 59 % of the physics time at 1 s;
+    #                          what is reported is tested and re-settled for 1 s at the end (final_check)
     min_time_s: float = 0.02  # always simulate this long before the first rest test
     rest_linear_m_s: float = 0.01  # at rest: every object slower than 1 cm/s ...
     rest_angular_rad_s: float = 0.05  # ... and turning slower than ~3 deg/s
@@ -29,8 +31,9 @@ class PhysicsConfig:
     def plain(cls, **changes) -> PhysicsConfig:
         """Bullet's own dynamics, nothing done analytically: what the generators settle scenes with
         and the evaluation tests an estimate's stability with (pybullet's default solver and
-        damping, rest tested every 6 steps after 0.05 s)."""
+        damping, rest tested every 6 steps after 0.05 s, for at most 1 s)."""
         base = dict(
+            max_time_s=1.0,
             min_time_s=0.05,
             check_every_steps=6,
             solver_iterations=50,
@@ -101,6 +104,11 @@ class FilterConfig:
     sweeps: int = 1  # after the refinement: object-wise sweeps (pose.sweep; 0 or refine_iterations 0: off) ...
     sweep_keep: int = 3  # ... its best this many distinct global moves (the rest held) ...
     sweep_polish: int = 4  # ... each polished this many pattern-search rounds before they are compared
+    hold_unmoved: bool = False  # a proposal's objects left where its parent scene (projected) has them, and
+    #                             resting on or against no moved one, held still in its projection
+    #                             (pose.settling.held_objects). Off: on clutter it saved 7 % of the physics
+    #                             time (most of it is in hypotheses not at rest, not in the held bodies), and
+    #                             its accuracy went either way on two tuning sets (65/52 %, 44/69 % within)
     project: bool = True  # physical projection on (PI-PF) or off (plain PF, the ablation)
     resample: bool = True  # False: particles are independent MH chains (PI-MCMC), never resampled
     mcmc_steps: int = 0  # Metropolis-Hastings moves (each projected) per particle per iteration:

@@ -99,6 +99,7 @@ class ParticleFilter:
         self.refine_done = config.refine_iterations <= 0
         self._refine_steps = (config.refine_step_m, config.refine_step_rad)
         self._refine_count = 0
+        self._bases: np.ndarray | None = None  # (n, m, 7) the projected scene each proposal was drawn from
         self.sweep: sweep.ObjectSweep | None = None  # the object-wise sweep in progress ...
         self._sweeps_done = 0  # ... and the sweeps finished
         # the best distinct scenes scored, for the estimate's per-object margins
@@ -146,10 +147,15 @@ class ParticleFilter:
         of one object (:func:`plausible.pipeline.pose.proposals.perturb_scene`); PI-MCMC's
         chains continue where they stopped; after the filter, the refinement's candidates.
         """
+        self._bases = None
         if self.filter_done and self.refine_done:
-            return self._sweep_candidates()
+            cands = self._sweep_candidates()
+            self._bases = np.repeat(self.sweep.state[None], len(cands), axis=0)
+            return cands
         if self.filter_done:
-            return self._refinement_candidates()
+            cands = self._refinement_candidates()
+            self._bases = np.repeat(self.best_state[None], len(cands), axis=0)
+            return cands
         if self.iteration == 0:
             cfg = self.config
             self._pending_sigmas = (cfg.sigma_pos_m, cfg.sigma_rot_rad) if cfg.mcmc_steps else (0.0, 0.0)
@@ -217,6 +223,7 @@ class ParticleFilter:
             w, seeding.stream(self.seed, Stream.RESAMPLE, self.iteration), self.n_particles
         )
         self._pending_sigmas = self._annealed_sigmas()
+        self._bases = pool[idx]
         streams = (seeding.stream(self.seed, Stream.MOVE, self.iteration, i) for i in range(len(idx)))
         return np.stack(
             [
@@ -226,16 +233,21 @@ class ParticleFilter:
         )
 
     def move_request(self) -> dict | None:
-        """The per-particle MH moves the evaluator must run after projecting this iteration's
-        proposals (PI-MCPF, PI-MCMC), with one seed per particle; None for the plain filter."""
-        if not self.config.mcmc_steps or self.iteration == 0 or self.refining:  # those are only scored
-            return None
-        return {
-            "steps": int(self.config.mcmc_steps),
-            "sigma_pos_m": self._pending_sigmas[0],
-            "sigma_rot_rad": self._pending_sigmas[1],
-            "seeds": seeding.particle_seeds(self.seed, self.iteration, self.n_particles),
-        }
+        """What the evaluator does besides projecting and scoring this iteration's proposals: the
+        per-particle MH moves (PI-MCPF, PI-MCMC: ``steps``, sigmas and one seed per particle), and
+        with ``FilterConfig.hold_unmoved`` each proposal's ``bases``, the projected scene it was
+        drawn from (its unmoved objects are held still); None when neither applies."""
+        req = {}
+        if self.config.mcmc_steps and self.iteration > 0 and not self.refining:  # those are only scored
+            req = {
+                "steps": int(self.config.mcmc_steps),
+                "sigma_pos_m": self._pending_sigmas[0],
+                "sigma_rot_rad": self._pending_sigmas[1],
+                "seeds": seeding.particle_seeds(self.seed, self.iteration, self.n_particles),
+            }
+        if self.config.hold_unmoved and self._bases is not None:
+            req["bases"] = self._bases
+        return req or None
 
     def update(self, scores: ShardResult) -> IterationRecord:
         """Take this iteration's scored particles (the proposals' order).

@@ -172,3 +172,53 @@ def topple_isolated_boxes(
             continue
         out[i], lo[i], hi[i] = rolled, r_lo[0], r_hi[0]
     return out
+
+
+HELD_CONTACT_M = 0.005  # an object this near a moved one, and standing higher, rests on or leans against it
+
+
+def held_objects(
+    states: np.ndarray, base: np.ndarray, points_model: list[np.ndarray], contact_m: float = HELD_CONTACT_M
+) -> np.ndarray:
+    """Which objects a projection of ``states`` may hold still: the ones ``base`` (a projected
+    scene, at rest) already has exactly where ``states`` has them, and that rest neither on nor
+    against an object that moved.
+
+    An object moved is one whose row differs from ``base``'s. An unmoved object depends on a
+    moved one when their bounding boxes (at the base pose or the new one), grown by
+    ``contact_m``, overlap and its bottom is more than ``contact_m`` above the moved one's: it
+    may lose its support or be lifted. Dependence is followed up (what rests on a dependent
+    depends too).
+
+    Parameters
+    ----------
+    states, base : (m, 7) float64
+        World poses of the candidate scene and of the scene it was drawn from.
+    points_model : list of (k_i, 3) float64
+        Each object's extreme points in its model frame (m).
+
+    Returns
+    -------
+    (m,) bool
+        True for an object the simulation may keep static.
+    """
+    states, base = np.asarray(states, dtype=np.float64), np.asarray(base, dtype=np.float64)
+    moving = np.any(states != base, axis=1)
+    if moving.all() or not moving.any():
+        return ~moving
+    lo_b, hi_b = world_bounds(base, points_model)
+    lo_n, hi_n = world_bounds(states, points_model)
+
+    def near(k: int, lo: np.ndarray, hi: np.ndarray) -> bool:
+        return bool(np.all(lo_b[k] < hi + contact_m) and np.all(hi_b[k] > lo - contact_m))
+
+    changed = True
+    while changed:
+        changed = False
+        for k in np.flatnonzero(~moving):
+            for j in np.flatnonzero(moving):
+                higher = lo_b[k, 2] > min(lo_b[j, 2], lo_n[j, 2]) + contact_m
+                if higher and (near(k, lo_b[j], hi_b[j]) or near(k, lo_n[j], hi_n[j])):
+                    moving[k], changed = True, True
+                    break
+    return ~moving

@@ -126,3 +126,27 @@ def test_the_filter_sweeps_after_its_refinement_and_keeps_the_better_scene():
     swept, phases = run(1)
     assert swept.n_evaluations > plain.n_evaluations and any(phases)
     assert swept.estimate()[1] >= plain.estimate()[1]
+
+
+def test_with_hold_unmoved_each_proposal_travels_with_the_scene_it_was_drawn_from():
+    from plausible.pipeline import seeding
+    from plausible.pipeline.pose.particle_filter import ParticleFilter
+    from plausible.pipeline.pose.scores import ShardResult
+
+    pts = np.random.default_rng(4).uniform([-0.05, -0.05, 0.0], [0.05, 0.05, 0.05], (200, 3))
+    half = np.array([[0.03, 0.02, 0.03], [0.02, 0.02, 0.02]])
+    for hold in (True, False):
+        cfg = FilterConfig(n_particles=6, initial_factor=1, max_iterations=2, refine_iterations=1, hold_unmoved=hold)
+        pf = ParticleFilter(cfg, pts, half, seeding.image_seed(0, 1, 0))
+        first = pf.proposals()
+        assert pf.move_request() is None  # the initial draw has no parents
+        pf.update(ShardResult.from_scores(first, -np.arange(len(first), dtype=float)))
+        p = pf.proposals()
+        req = pf.move_request()
+        if not hold:
+            assert req is None
+            continue
+        assert req["bases"].shape == p.shape
+        same = np.all(req["bases"] == p, axis=2)  # (n, m): objects the move left alone
+        assert same.any() and not same.all(axis=1).any()  # every proposal moved something
+        assert all(any(np.array_equal(b, f) for f in first) for b in req["bases"])  # the resampled parents
