@@ -32,13 +32,21 @@ from plausible.pipeline.seeding import Stream
 def object_candidates(
     state: np.ndarray, j: int, evidence: SceneEvidence, rng: np.random.Generator, config: FilterConfig, hyps=None
 ) -> np.ndarray:
-    """Scenes (c, m, 7) with object ``j`` of ``state`` (m, 7) alone moved: its refinement moves
-    (:func:`plausible.pipeline.pose.refinement.object_moves`, twice the placements) and, with
-    ``hyps`` (:class:`plausible.pipeline.pose.hypotheses.Hypotheses`), each of its hypotheses."""
+    """Scenes (c, m, 7) that move object ``j`` of ``state`` (m, 7): its refinement moves
+    (:func:`plausible.pipeline.pose.refinement.object_moves`, twice the placements), its exchange
+    of places with each other object (:func:`plausible.pipeline.pose.refinement.take_place`) and,
+    with ``hyps`` (:class:`plausible.pipeline.pose.hypotheses.Hypotheses`), each of its hypotheses."""
     from dataclasses import replace
 
     wide = replace(config, refine_placements=2 * config.refine_placements)
     out = refinement.object_moves(state, j, evidence, rng, wide)
+    half = evidence.half_extents
+    for k in range(len(state)):  # j and k exchange places, each turned to the other's footprint
+        if k != j:
+            cand = np.array(state, dtype=np.float64, copy=True)
+            cand[j] = refinement.take_place(state[j], half[j], state[k], half[k])
+            cand[k] = refinement.take_place(state[k], half[k], state[j], half[j])
+            out.append(cand)
     if hyps is not None:
         for x in hyps.states[j]:
             cand = np.array(state, dtype=np.float64, copy=True)
@@ -95,6 +103,7 @@ class ObjectSweep:
         self._seeds: np.ndarray | None = None  # (s, m, 7) the candidates being polished ...
         self._seed_ll: np.ndarray | None = None  # ... and their scores
         self._round = 0
+        self._counts: list[int] = []  # polishing candidates per seed, in proposals' order
         self._steps = (config.refine_step_m, config.refine_step_rad)
 
     @property
@@ -113,7 +122,16 @@ class ObjectSweep:
         if self._seeds is None:
             rng = seeding.stream(self.seed, Stream.SWEEP, j, self.index)
             return object_candidates(self.state, j, self.evidence, rng, self.config, self.hyps)
-        return np.concatenate([one_object_moves(s, j, *self._steps) for s in self._seeds])
+        moves = [self._polish_moves(s) for s in self._seeds]
+        self._counts = [len(x) for x in moves]
+        return np.concatenate(moves)
+
+    def _polish_moves(self, seed_state: np.ndarray) -> np.ndarray:
+        """The pattern-search neighbours of a candidate: each object it moved from the sweep's
+        scene (the swept one, and the other of an exchange) moved or turned by the current steps."""
+        moved = np.flatnonzero(np.any(np.abs(seed_state - self.state) > 1e-6, axis=1))
+        moved = [j for j in moved] or [self.object]
+        return np.concatenate([one_object_moves(seed_state, j, *self._steps) for j in moved])
 
     def update(self, states: np.ndarray, loglik: np.ndarray) -> None:
         """Take the scores of :meth:`proposals`' scenes (projected ``states`` (c, m, 7), ``loglik`` (c,))."""
@@ -125,9 +143,11 @@ class ObjectSweep:
             self._steps = (self.config.refine_step_m, self.config.refine_step_rad)
         else:
             gained = False
-            per = len(loglik) // len(self._seeds)
+            start = 0
             for s in range(len(self._seeds)):
-                k = s * per + int(np.argmax(loglik[s * per : (s + 1) * per]))
+                n = self._counts[s]
+                k = start + int(np.argmax(loglik[start : start + n]))
+                start += n
                 if loglik[k] > self._seed_ll[s]:
                     self._seeds[s], self._seed_ll[s], gained = states[k], loglik[k], True
             self._round += 1

@@ -73,7 +73,7 @@ def test_a_sweep_finds_the_place_a_global_move_plus_polish_reaches():
     target = np.array([0.05, 0.2, 0.06])
 
     def score(states):
-        return -100.0 * np.linalg.norm(states[:, 1, :3] - target, axis=1) - np.linalg.norm(
+        return -100.0 * np.linalg.norm(states[:, 1, :3] - target, axis=1) - 1000.0 * np.linalg.norm(
             states[:, 0, :3] - s[0, :3], axis=1
         )
 
@@ -150,3 +150,20 @@ def test_with_hold_unmoved_each_proposal_travels_with_the_scene_it_was_drawn_fro
         same = np.all(req["bases"] == p, axis=2)  # (n, m): objects the move left alone
         assert same.any() and not same.all(axis=1).any()  # every proposal moved something
         assert all(any(np.array_equal(b, f) for f in first) for b in req["bases"])  # the resampled parents
+
+
+def test_a_sweep_exchanges_two_objects_and_polishes_both():
+    s = _scene()
+    # each object belongs 1.5 cm beside where the other one is
+    targets = np.stack([s[1, :3] + [0.015, 0.0, 0.0], s[0, :3] + [0.0, -0.015, 0.0]])
+
+    def score(states):
+        return -100.0 * np.linalg.norm(states[:, :, :2] - targets[None, :, :2], axis=2).sum(axis=1)
+
+    cfg = FilterConfig(sweep_keep=2, sweep_polish=6, refine_placements=2)
+    ev = SceneEvidence.of(np.zeros((3, 3)) + [0.9, 0.9, 0.01], HALF, np.array([0.0, -1.0, 1.0]))
+    sw = sweep.ObjectSweep(s, float(score(s[None])[0]), ev, cfg, np.random.SeedSequence(6))
+    while not sw.done:
+        cands = sw.proposals()
+        sw.update(cands, score(cands))
+    assert np.linalg.norm(sw.state[:, :2] - targets[:, :2], axis=1).max() < 0.004
