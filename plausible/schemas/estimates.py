@@ -21,6 +21,7 @@ TIME_S, LATENCY_S, SEED, PLANE_ESTIMATED = "time_s", "latency_s", "seed", "plane
 PLANE_REFINED_DEG, PLANE_REFINED_MM = "plane_refined_deg", "plane_refined_mm"
 MARGIN, CONFIDENCE, EXPLAINED_SHARE = "margin_loglik", "confidence", "explained_share"
 SUPPORTED_BY, DISPLACEMENT_1S_MM = "supported_by", "displacement_1s_mm"
+AT_REST, RESETTLED = "at_rest", "resettled"
 TABLE_OBJ_ID = 0  # what supported_by names the support plane by
 
 ESTIMATES_SCHEMA = pa.schema(
@@ -69,11 +70,19 @@ ESTIMATES_SCHEMA = pa.schema(
         pa.field(EXPLAINED_SHARE, pa.float64()),
         # what the instance rests on in the final physical state (FORMATS.md): the obj_ids of the
         # instances it rests on from above or leans on, 0 for the support plane (a box leaning on
-        # box 2 and standing on the table: [0, 2]); null on error rows and for the icp baseline
+        # box 2 and standing on the table: [0, 2]); null on error rows and where the check did not run
         pa.field(SUPPORTED_BY, pa.list_(pa.int32())),
-        # how far (mm) the instance moves in 1 s of plain simulation from the estimate at rest:
+        # how far (mm) the instance moves in 1 s of plain simulation from the reported pose at rest:
         # ~0 for a physically stable estimate (null where not tested)
         pa.field(DISPLACEMENT_1S_MM, pa.float64()),
+        # the instance stays put: displacement_1s_mm within FinalCheckConfig.rest_tol_m (5 mm);
+        # False flags a scene that still moves after its re-settling (null where not tested)
+        pa.field(AT_REST, pa.bool_()),
+        # times the image's estimate, moving more than that, was replaced by where 1 s of plain
+        # simulation left it (FinalCheckConfig.resettle_rounds at most; 0: the estimate as the
+        # filter found it, always for pf and icp); the reported poses, loglik and score are of the
+        # re-settled scene, the same on every row of the image (null where not tested)
+        pa.field(RESETTLED, pa.int32()),
     ]
 )
 

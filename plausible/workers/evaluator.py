@@ -11,7 +11,7 @@ import numpy as np
 from plausible.pipeline.geometry import camera, raycast
 from plausible.pipeline.geometry.transforms import pose7_to_matrix
 from plausible.pipeline.pose import likelihood, mcmc
-from plausible.pipeline.pose.config import LikelihoodConfig, PhysicsConfig
+from plausible.pipeline.pose.config import FinalCheckConfig, LikelihoodConfig, PhysicsConfig
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.workers.physics import PhysicsWorld, body_spec_from_model
 from plausible.workers.rendering import Renderer
@@ -31,15 +31,33 @@ class SceneContext:
     T_world_cam: np.ndarray  # (4, 4)
     likelihood: LikelihoodConfig
     physics: PhysicsConfig
+    final: FinalCheckConfig = FinalCheckConfig()  # the final estimate's rest test and re-settling
 
 
 @dataclass(frozen=True)
 class FinalCheck:
-    """What physics says of a final estimate: ``supports``, per object the indices of the objects
-    it rests or leans on (-1: the table); ``displacement_m`` (m,), how far each moves in 1 s."""
+    """What physics says of a final estimate (:meth:`ParticleEvaluator.final_check`).
 
+    ``state`` (m, 7) is the scene to report: the estimate itself, or, when it moved, where plain
+    simulation left it after ``rounds`` > 0 re-settlings (with its log-likelihood ``loglik``); the rest
+    is of that state: ``supports``, per object the indices of the objects it rests or leans on
+    (-1: the table); ``displacement_m`` (m,), how far each moves in ``rest_s``; ``at_rest`` (m,)
+    bool, that displacement within ``FinalCheckConfig.rest_tol_m``. ``estimate_displacement_m``
+    (m,) is the estimate's own displacement (the same as ``displacement_m`` when not re-settled).
+    """
+
+    state: np.ndarray
     supports: list
     displacement_m: np.ndarray
+    at_rest: np.ndarray
+    rounds: int = 0
+    loglik: float | None = None
+    estimate_displacement_m: np.ndarray | None = None
+
+    @property
+    def resettled(self) -> bool:
+        """Whether the reported state is not the estimate but where simulation left it."""
+        return self.rounds > 0
 
 
 @dataclass
@@ -104,6 +122,18 @@ class ParticleEvaluator:
             return raycast.shapes_depth(prep.background_m, prep.rays, prep.T_cam_world @ T_world_obj, prep.shapes)
         return renderer.render_depth(prep.scene, T_world_obj)
 
+    @staticmethod
+    def _log_likelihood(ctx: SceneContext, prep: _Prepared, state: np.ndarray, depth: np.ndarray) -> float:
+        """The log-likelihood of ``state`` (m, 7) whose rendered depth is ``depth``: the depth
+        agreement plus the penalty of objects out of view."""
+        lk = ctx.likelihood
+        ll = prep.observed.log_likelihood(depth, lk.sigma_m, lk.clip_m, lk.pixel_weight, lk.occluder_clip_m)
+        centres_cam = state[:, :3] @ prep.T_cam_world[:3, :3].T + prep.T_cam_world[:3, 3]
+        ll += likelihood.out_of_view_log_penalty(
+            centres_cam, prep.radii, ctx.intrinsics, lk.sigma_m, lk.clip_m, lk.pixel_weight
+        )
+        return ll
+
     def render(self, ctx: SceneContext, state: np.ndarray) -> np.ndarray:
         """Depth (h', w') float32 m of one scene state (m, 7) as the context's camera sees it."""
         prep = self._prepare(ctx)
@@ -137,10 +167,8 @@ class ParticleEvaluator:
             self.physics.config = ctx.physics
         particles = np.asarray(particles, dtype=np.float64)
         k = len(particles)
-        lk = ctx.likelihood
         self.physics.set_bodies(prep.specs)
         out = ShardResult.empty(k, len(ctx.models))
-        T_cam_world = prep.T_cam_world
 
         def score(state: np.ndarray):
             t0 = time.perf_counter()
@@ -151,11 +179,7 @@ class ParticleEvaluator:
             t1 = time.perf_counter()
             depth = self._draw(self.renderer, prep, state)
             t2 = time.perf_counter()
-            ll = prep.observed.log_likelihood(depth, lk.sigma_m, lk.clip_m, lk.pixel_weight, lk.occluder_clip_m)
-            centres_cam = state[:, :3] @ T_cam_world[:3, :3].T + T_cam_world[:3, 3]
-            ll += likelihood.out_of_view_log_penalty(
-                centres_cam, prep.radii, ctx.intrinsics, lk.sigma_m, lk.clip_m, lk.pixel_weight
-            )
+            ll = self._log_likelihood(ctx, prep, state, depth)
             out.physics_s += t1 - t0
             out.render_s += t2 - t1
             out.likelihood_s += time.perf_counter() - t2
@@ -184,17 +208,38 @@ class ParticleEvaluator:
             out.best_states[i], out.best_loglik[i], out.best_settled[i] = b_state, b_ll, b_ok
         return out
 
-    def final_check(self, ctx: SceneContext, state: np.ndarray, rest_s: float = 1.0) -> FinalCheck:
-        """The physical facts of a final estimate ``state`` (m, 7, world frame): what each object
-        rests on (:meth:`PhysicsWorld.supports`) and how far it moves in ``rest_s`` of plain
-        simulation (:meth:`PhysicsWorld.displacement`), with Bullet's own dynamics as the evaluation
-        tests stability (``PhysicsConfig.plain``); the next :meth:`evaluate` restores the context's."""
+    def final_check(self, ctx: SceneContext, state: np.ndarray) -> FinalCheck:
+        """The scene to report for a final estimate ``state`` (m, 7, world frame), and its physical
+        facts: how far each object moves in ``ctx.final.rest_s`` of plain simulation
+        (:meth:`PhysicsWorld.displacement`, with Bullet's own dynamics as the evaluation tests
+        stability: ``PhysicsConfig.plain``) and what it rests on (:meth:`PhysicsWorld.supports`).
+
+        A scene in which some object moves more than ``ctx.final.rest_tol_m`` is replaced by the
+        state the simulation left it in, and tested again, up to ``ctx.final.resettle_rounds``
+        times: an object that leaned or floated a little reports where it comes to rest. A scene
+        that still moves after that is reported in the tested state that moved least (the
+        estimate itself when none moved less), flagged by ``at_rest``. The outcome depends on
+        ``state`` and the context alone (every simulation starts from the saved world), never on
+        the worker. The next :meth:`evaluate` restores the context's physics."""
         prep = self._prepare(ctx)
+        cfg = ctx.final
         self.physics.config = PhysicsConfig.plain()
         self.physics.set_bodies(prep.specs)
-        state = np.asarray(state, dtype=np.float64)
+        tested = [np.asarray(state, dtype=np.float64).copy()]
+        moved = [self.physics.displacement(tested[0], cfg.rest_s)]
+        while moved[-1].max(initial=0.0) > cfg.rest_tol_m and len(tested) <= cfg.resettle_rounds:
+            tested.append(self.physics.get_states())  # where the test's simulation left the scene
+            moved.append(self.physics.displacement(tested[-1], cfg.rest_s))
+        # the last state, at rest; else (still moving) the one that moved least, the earliest of equals
+        rounds = len(tested) - 1
+        if moved[-1].max(initial=0.0) > cfg.rest_tol_m:
+            rounds = int(np.argmin([d.max(initial=0.0) for d in moved]))
+        state, loglik = tested[rounds], None
+        if rounds:
+            loglik = float(self._log_likelihood(ctx, prep, state, self._draw(self.renderer, prep, state)))
         supports = self.physics.supports(state)
-        return FinalCheck(supports, self.physics.displacement(state, rest_s))
+        at_rest = moved[rounds] <= cfg.rest_tol_m
+        return FinalCheck(state, supports, moved[rounds], at_rest, rounds, loglik, moved[0])
 
     def close(self) -> None:
         """Release the physics client and the renderer."""

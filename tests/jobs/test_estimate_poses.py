@@ -6,6 +6,7 @@ import json
 import shutil
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ from plausible.datasets import bop_io, results_io
 from plausible.jobs.estimate import job as estimate_poses
 from plausible.pipeline.geometry.symmetry import box_symmetries, closest_symmetric_rotation
 from plausible.pipeline.geometry.transforms import geodesic_angle
+from plausible.pipeline.pose.config import EstimatorConfig, FinalCheckConfig
 from plausible.schemas import estimates as S
 
 RERUN = Path(sys.executable).parent / "rerun"
@@ -98,6 +100,9 @@ def test_rows_say_what_each_instance_rests_on_and_that_it_stays(job_out):
     for r in rows:
         assert r[S.SUPPORTED_BY], r  # everything estimated rests on something
         assert r[S.DISPLACEMENT_1S_MM] is not None and r[S.DISPLACEMENT_1S_MM] < 5.0, r
+        # at rest: within the tolerance of the final check, which re-settles what moves more
+        assert r[S.AT_REST] is (r[S.DISPLACEMENT_1S_MM] <= FinalCheckConfig.rest_tol_m * 1000), r
+        assert r[S.RESETTLED] is not None and 0 <= r[S.RESETTLED] <= FinalCheckConfig.resettle_rounds, r
         by_scene.setdefault(r[S.SCENE_ID], []).append(r)
     for scene in (1, 2):  # touching: side by side on the table
         assert all(r[S.SUPPORTED_BY] == [0] for r in by_scene[scene]), by_scene[scene]
@@ -143,11 +148,11 @@ def test_rerun_skips_done_images(job_out, cuboid_dataset, ray_local):
     assert len(_errors(cuboid_dataset, out)) > 0  # the CSV still holds the earlier rows
 
 
+COMPARED = (S.T_M2C_MM, S.R_M2C, S.LOGLIK, *estimate_poses.FINAL_COLUMNS)  # the final check's columns too
+
+
 def _estimates(out: Path) -> dict:
-    return {
-        (r[S.SCENE_ID], r[S.OBJ_ID]): (r[S.T_M2C_MM], r[S.R_M2C], r[S.LOGLIK])
-        for r in results_io.load_all_estimates(out)
-    }
+    return {(r[S.SCENE_ID], r[S.OBJ_ID]): tuple(r[c] for c in COMPARED) for r in results_io.load_all_estimates(out)}
 
 
 def test_serial_and_ray_paths_agree(ray_local, cuboid_dataset, tmp_path):
@@ -164,6 +169,38 @@ def test_serial_and_ray_paths_agree(ray_local, cuboid_dataset, tmp_path):
     other = estimate_poses.build_config("pipf", seed=4, particles=6, iterations=2)
     estimate_poses.run(str(cuboid_dataset), str(tmp_path / "seed4"), other, serial=True, limit=2, progress=False)
     assert _estimates(tmp_path / "seed4") != serial
+
+
+def test_a_re_settled_estimate_is_what_both_paths_report(ray_local, cuboid_dataset, tmp_path):
+    """With a rest tolerance (10 um) the estimates do not meet, they are re-settled: the serial and
+    the Ray path report the same re-settled poses, in the rows and in the BOP CSV, with their own
+    log-likelihood; the filter's estimates (the default tolerance's rows) are left behind."""
+    strict = replace(EstimatorConfig(), final=FinalCheckConfig(rest_tol_m=1e-5))
+    cfg = estimate_poses.build_config("pipf", seed=3, particles=6, iterations=2, base=strict)
+    estimate_poses.run(str(cuboid_dataset), str(tmp_path / "serial"), cfg, serial=True, limit=2, progress=False)
+    estimate_poses.run(
+        str(cuboid_dataset), str(tmp_path / "ray2"), cfg, workers=2, in_flight=2, limit=2, progress=False
+    )
+    plain = estimate_poses.build_config("pipf", seed=3, particles=6, iterations=2)
+    estimate_poses.run(str(cuboid_dataset), str(tmp_path / "plain"), plain, serial=True, limit=2, progress=False)
+    serial = _estimates(tmp_path / "serial")
+    assert _estimates(tmp_path / "ray2") == serial
+    rows = results_io.load_all_estimates(tmp_path / "serial")
+    assert any(r[S.RESETTLED] >= 1 for r in rows)
+    assert all(r[S.AT_REST] is (r[S.DISPLACEMENT_1S_MM] <= 0.01) for r in rows)
+    before = {(r[S.SCENE_ID], r[S.OBJ_ID]): r for r in results_io.load_all_estimates(tmp_path / "plain")}
+    csv = results_io.load_bop_csv(results_io.bop_csv_path(tmp_path / "serial", "pipf", cuboid_dataset.name, "test"))
+    for r, c in zip(rows, csv):
+        assert (c["scene_id"], c["obj_id"]) == (r[S.SCENE_ID], r[S.OBJ_ID])
+        assert np.allclose(c["t_m"] * 1000, r[S.T_M2C_MM], atol=1e-3)  # the CSV shows the reported pose
+        b = before[(r[S.SCENE_ID], r[S.OBJ_ID])]
+        assert b[S.RESETTLED] == 0  # at the default tolerance these estimates are at rest
+        moved = np.linalg.norm(np.subtract(r[S.T_M2C_MM], b[S.T_M2C_MM]))
+        assert moved < 3.0  # a stable estimate settles by a fraction of a millimetre or so
+        if r[S.RESETTLED]:
+            assert moved > 0 and r[S.LOGLIK] != b[S.LOGLIK]
+        else:
+            assert moved == 0 and r[S.LOGLIK] == b[S.LOGLIK]
 
 
 def test_bad_inputs_get_error_rows_and_the_rest_finish(ray_local, cuboid_dataset, tmp_path):

@@ -97,7 +97,7 @@ def result_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list
     score = float(np.exp(result.loglik / n_pixels))
     rows, seen = [], {}
     margins = np.full(len(job.models), np.nan) if result.margins is None else np.asarray(result.margins, float)
-    supported_by, moved_mm = final_columns(result)
+    final = final_columns(result)
     for i, (model, state_shape, T_shape, margin) in enumerate(
         zip(job.models, result.states_world, result.T_cam_obj, margins)
     ):
@@ -134,22 +134,29 @@ def result_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list
                 S.MARGIN: None if np.isnan(margin) else float(margin),
                 S.CONFIDENCE: None if np.isnan(margin) else float(ambiguity.confidence(margin)),
                 S.EXPLAINED_SHARE: None if np.isnan(result.explained_share) else float(result.explained_share),
-                S.SUPPORTED_BY: supported_by[i],
-                S.DISPLACEMENT_1S_MM: moved_mm[i],
+                **{name: column[i] for name, column in final.items()},
             }
         )
     return rows
 
 
-def final_columns(result: estimation.ImageResult) -> tuple[list, list]:
-    """Per instance, ``supported_by`` (obj_ids, 0 for the table) and the 1 s displacement (mm)
-    from the image's final physical check; None where it was not run."""
-    n = len(result.job.models)
-    if result.final is None:
-        return [None] * n, [None] * n
+FINAL_COLUMNS = (S.SUPPORTED_BY, S.DISPLACEMENT_1S_MM, S.AT_REST, S.RESETTLED)
+
+
+def final_columns(result: estimation.ImageResult) -> dict[str, list]:
+    """The columns of the image's final physical check, per instance (:data:`FINAL_COLUMNS`):
+    ``supported_by`` (obj_ids, 0 for the table), the 1 s displacement (mm), whether that is within
+    the rest tolerance and how many times the estimate was re-settled; None where it was not run."""
+    n, final = len(result.job.models), result.final
+    if final is None:
+        return {name: [None] * n for name in FINAL_COLUMNS}
     obj_ids = [m.obj_id for m in result.job.models]
-    supported_by = [[S.TABLE_OBJ_ID if j < 0 else obj_ids[j] for j in on] for on in result.final.supports]
-    return supported_by, [float(d * 1000.0) for d in result.final.displacement_m]
+    return {
+        S.SUPPORTED_BY: [[S.TABLE_OBJ_ID if j < 0 else obj_ids[j] for j in on] for on in final.supports],
+        S.DISPLACEMENT_1S_MM: [float(d * 1000.0) for d in final.displacement_m],
+        S.AT_REST: [bool(a) for a in final.at_rest],
+        S.RESETTLED: [int(final.rounds)] * n,
+    }
 
 
 def trace_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list[dict]:

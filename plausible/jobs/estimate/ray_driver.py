@@ -269,8 +269,10 @@ class RayDriver:
 
     # ------------------------------------------------------------ the final physical check
     def _submit_check(self, slot: int, attempts: int) -> bool:
-        """Ask a live actor what the finished image's objects rest on and whether they stay put;
-        False when no actor is live to ask (the rows then go without the contact graph)."""
+        """Ask a live actor for the finished image's final check: the state to report (its
+        estimate, or where that comes to rest), what its objects rest on and whether they stay
+        put, as the serial path's; False when no actor is live to ask (the rows then go with the
+        estimate as it is, without the contact graph)."""
         im = self.active[slot]
         live = self.pool.take(1)
         if not live:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -22,7 +22,7 @@ from plausible.pipeline import seeding, table_region
 from plausible.pipeline.geometry import camera, symmetry
 from plausible.pipeline.geometry.transforms import pose7_to_matrix, transform_points
 from plausible.pipeline.pose import explanation, hypotheses, segments
-from plausible.pipeline.pose.config import EstimatorConfig
+from plausible.pipeline.pose.config import EstimatorConfig, FinalCheckConfig
 from plausible.pipeline.pose.estimator import Estimator
 from plausible.pipeline.pose.icp import RegistrationEstimator
 from plausible.pipeline.pose.particle_filter import ParticleFilter
@@ -58,12 +58,12 @@ class ImageResult:
     status: str  # "ok" or "error"
     reason: str = ""
     job: ImageJob | None = None
-    states_world: np.ndarray | None = None  # (m, 7) estimate
+    states_world: np.ndarray | None = None  # (m, 7) estimate: the final check's state when it ran
     T_cam_obj: np.ndarray | None = None  # (m, 4, 4)
     loglik: float = float("nan")
     margins: np.ndarray | None = None  # (m,) log-likelihood margin of each object's place (ambiguity)
     explained_share: float = float("nan")  # share of the observed points on the table the estimate explains
-    final: FinalCheck | None = None  # what each object rests on, how far it moves in 1 s
+    final: FinalCheck | None = None  # the reported state, what each object rests on, how far it moves in 1 s
     wall_s: float = 0.0  # latency: from starting the image to its result, waits for other images included
     work_s: float = 0.0  # the image's own work: worker seconds on its particles plus the driver's
 
@@ -146,6 +146,7 @@ def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, mode
         T_world_cam=record.T_world_cam,
         likelihood=config.likelihood,
         physics=config.physics,
+        final=final_check_config(config),
     )
     half = np.array([m.half_extents for m in instance_models])
     pts = points_world[above]
@@ -163,6 +164,15 @@ def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, mode
     job = ImageJob(key, record, instance_models, ctx, estimator, pts, t0)
     job.timings["driver_s"] += time.perf_counter() - t0
     return job
+
+
+def final_check_config(config: EstimatorConfig) -> FinalCheckConfig:
+    """The final check of the run's estimates: ``config.final``, re-settling a moving estimate
+    only for the methods that project their hypotheses (pf and icp are the ablation and the
+    baseline without physics: their estimates are only tested)."""
+    if config.filter.project:
+        return config.final
+    return replace(config.final, resettle_rounds=0)
 
 
 def pose_hypotheses(
@@ -217,15 +227,22 @@ def apply_results(job: ImageJob, scores: ShardResult) -> None:
 
 
 def final_state(job: ImageJob) -> np.ndarray:
-    """The finished image's estimate (m, 7), world frame: what :func:`finish_image` reports and
-    the final physical check is run on."""
+    """The finished image's estimate (m, 7), world frame: the most likely particle, which the
+    final physical check (``ParticleEvaluator.final_check``) is run on."""
     return job.estimator.estimate()[0]
 
 
 def finish_image(job: ImageJob, final: FinalCheck | None = None) -> ImageResult:
-    """The estimate of a finished image: the most likely particle, in world and camera frames,
-    with ``final``, the physical check of that state (``ParticleEvaluator.final_check``)."""
+    """The estimate of a finished image, in world and camera frames: the state ``final``, the
+    physical check of the most likely particle (``ParticleEvaluator.final_check``), reports (the
+    particle itself, or where it came to rest when it moved, with that state's log-likelihood),
+    else the particle. Its rows, the BOP CSV, the recording and the overlay all show this state;
+    the margins stay those of the estimator's choice."""
     state, loglik = job.estimator.estimate()
+    if final is not None:
+        state = np.asarray(final.state, dtype=np.float64)
+        if final.loglik is not None:
+            loglik = final.loglik
     T_cam_obj = job.record.T_cam_world @ pose7_to_matrix(state)
     shapes = [m.ray_shape if m.ray_shape is not None else m.half_extents for m in job.models]
     share = explanation.explained_share(job.points_world, state, shapes)

@@ -43,6 +43,19 @@ class PhysicsConfig:
 
 
 @dataclass(frozen=True)
+class FinalCheckConfig:
+    """The physical check of a final estimate (``ParticleEvaluator.final_check``): ``rest_s`` of
+    plain simulation (``PhysicsConfig.plain``, the evaluation's dynamics) from the estimate at rest
+    tells how far each object moves; a scene that moves more than ``rest_tol_m`` is replaced by the
+    state that simulation left it in and tested again, up to ``resettle_rounds`` times."""
+
+    rest_s: float = 1.0  # simulated seconds of the test (the evaluation's 1 s)
+    rest_tol_m: float = 0.005  # at rest: moves at most 5 mm in rest_s (the clutter goal; the evaluation flags > 10 mm)
+    resettle_rounds: int = 2  # a moving estimate is re-settled at most this many times (0: only tested and
+    #                           flagged); methods without projection (pf, icp) are only tested
+
+
+@dataclass(frozen=True)
 class LikelihoodConfig:
     """Depth-image likelihood: the paper's sum of squared differences over valid pixels."""
 
@@ -116,6 +129,7 @@ class EstimatorConfig:
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     likelihood: LikelihoodConfig = field(default_factory=LikelihoodConfig)
     hypotheses: HypothesisConfig = field(default_factory=HypothesisConfig)
+    final: FinalCheckConfig = field(default_factory=FinalCheckConfig)
 
     def to_dict(self) -> dict:
         """Plain nested dict (for run.json)."""
