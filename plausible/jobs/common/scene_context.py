@@ -7,7 +7,7 @@ world frame the estimator works in, the observed points above the support plane,
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -17,7 +17,7 @@ from plausible.jobs.common.world_frame import framed_image
 from plausible.pipeline import table_region
 from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.transforms import transform_points
-from plausible.pipeline.pose.config import EstimatorConfig
+from plausible.pipeline.pose.config import EstimatorConfig, FinalCheckConfig
 from plausible.pipeline.types import ImageKey, ImageRecord, ObjectModel
 from plausible.workers.evaluator import SceneContext
 
@@ -57,6 +57,15 @@ def compared_window(record: ImageRecord, points_cam: np.ndarray, cfg) -> tuple[n
     return camera.downsample_depth(crop, factor), intr.cropped(u0, v0, w, h).downsampled(factor)
 
 
+def final_check_config(config: EstimatorConfig) -> FinalCheckConfig:
+    """The final check of the run's estimates: ``config.final``, re-settling a moving estimate
+    only for the methods that project their hypotheses (pf and icp are the ablation and the
+    baseline without physics: their estimates are only tested)."""
+    if config.filter.project:
+        return config.final
+    return replace(config.final, resettle_rounds=0)
+
+
 def image_evidence(
     dataset: Dataset, key: ImageKey, config: EstimatorConfig, model_of: Callable[[int], ObjectModel]
 ) -> ImageEvidence:
@@ -88,5 +97,6 @@ def image_evidence(
         T_world_cam=record.T_world_cam,
         likelihood=config.likelihood,
         physics=config.physics,
+        final=final_check_config(config),
     )
     return ImageEvidence(record, models, ctx, valid, points_world, above)

@@ -58,12 +58,12 @@ class ImageResult:
     status: str  # "ok" or "error"
     reason: str = ""
     job: ImageJob | None = None
-    states_world: np.ndarray | None = None  # (m, 7) estimate
+    states_world: np.ndarray | None = None  # (m, 7) estimate: the final check's state when it ran
     T_cam_obj: np.ndarray | None = None  # (m, 4, 4)
     loglik: float = float("nan")
     margins: np.ndarray | None = None  # (m,) log-likelihood margin of each object's place (ambiguity)
     explained_share: float = float("nan")  # share of the observed points on the table the estimate explains
-    final: FinalCheck | None = None  # what each object rests on, how far it moves in 1 s
+    final: FinalCheck | None = None  # the reported state, what each object rests on, how far it moves in 1 s
     wall_s: float = 0.0  # latency: from starting the image to its result, waits for other images included
     work_s: float = 0.0  # the image's own work: worker seconds on its particles plus the driver's
 
@@ -178,15 +178,22 @@ def apply_results(job: ImageJob, scores: ShardResult) -> None:
 
 
 def final_state(job: ImageJob) -> np.ndarray:
-    """The finished image's estimate (m, 7), world frame: what :func:`finish_image` reports and
-    the final physical check is run on."""
+    """The finished image's estimate (m, 7), world frame: the most likely particle, which the
+    final physical check (``ParticleEvaluator.final_check``) is run on."""
     return job.estimator.estimate()[0]
 
 
 def finish_image(job: ImageJob, final: FinalCheck | None = None) -> ImageResult:
-    """The estimate of a finished image: the most likely particle, in world and camera frames,
-    with ``final``, the physical check of that state (``ParticleEvaluator.final_check``)."""
+    """The estimate of a finished image, in world and camera frames: the state ``final``, the
+    physical check of the most likely particle (``ParticleEvaluator.final_check``), reports (the
+    particle itself, or where it came to rest when it moved, with that state's log-likelihood),
+    else the particle. Its rows, the BOP CSV, the recording and the overlay all show this state;
+    the margins stay those of the estimator's choice."""
     state, loglik = job.estimator.estimate()
+    if final is not None:
+        state = np.asarray(final.state, dtype=np.float64)
+        if final.loglik is not None:
+            loglik = final.loglik
     T_cam_obj = job.record.T_cam_world @ pose7_to_matrix(state)
     shapes = [m.ray_shape if m.ray_shape is not None else m.half_extents for m in job.models]
     share = explanation.explained_share(job.points_world, state, shapes)
