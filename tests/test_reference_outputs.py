@@ -23,7 +23,10 @@ compared with the tolerance that its own computation keeps, written beside it (`
 These were checked by running the test with numpy's AVX2/FMA kernels switched off and llvmpipe
 held to 128-bit vectors (``NPY_DISABLE_CPU_FEATURES="AVX2 FMA3 F16C AVX" LP_NATIVE_VECTOR_WIDTH=128``),
 a stand-in for another CPU: the pipf clutter estimate then turns a square-faced box by 90 deg (a
-symmetry) and moves by 0.7 mm, and every check still holds. ``python tests/test_reference_outputs.py
+symmetry) and moves by 0.7 mm, and every check still holds. The pipf rows were recorded again when the search
+gained its object-wise sweeps (issue 22: the clutter scene's log-likelihood went from -41.8 to
+-27.5, the touching scene's optimum is flat along one box's yaw and moved by 4.7 deg at equal
+likelihood), on an AMD EPYC (AVX2), and passed again under that stand-in. ``python tests/test_reference_outputs.py
 --record`` rewrites the whole file.
 """
 
