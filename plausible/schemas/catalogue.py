@@ -41,6 +41,7 @@ MASS_KG, DENSITY = "mass_kg", "density_kg_m3"
 SYMMETRY_PLANES, N_PLANES_REJECTED = "symmetry_planes", "n_symmetry_planes_rejected"
 SUPPORT_PLANE = "support_plane"
 VIEWS = "views"
+FUSED_POINTS = "fused_points"
 WARNINGS, WALL_TIME_S, CONFIG_DIGEST, SEED = "warnings", "wall_time_s", "config_digest", "seed"
 
 PLANE_TYPE = pa.struct(
@@ -87,6 +88,7 @@ CATALOGUE_SCHEMA = pa.schema(
         pa.field(N_PLANES_REJECTED, pa.int32()),  # symmetry strokes whose plane was not used
         pa.field(SUPPORT_PLANE, pa.list_(pa.float64())),  # 4: (n, offset_mm), n toward the object
         pa.field(VIEWS, pa.int32()),  # images whose depth the extraction used (1: the annotated one alone)
+        pa.field(FUSED_POINTS, pa.int32()),  # points the other views' fused surface added to the selected ones
         pa.field(WARNINGS, pa.list_(pa.string())),
         pa.field(WALL_TIME_S, pa.float64(), nullable=False),  # this annotation's processing time
         pa.field(CONFIG_DIGEST, pa.string(), nullable=False),  # CatalogueConfig.digest()

@@ -37,11 +37,11 @@ def ds(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def rows(ds, tmp_path_factory):
-    """The annotations' catalogue rows with 1 view and with up to 4 (3 are there)."""
+    """The annotations' catalogue rows with 1 view, with up to 4 (3 are there) and with the default (0: all)."""
     items, _ = collect_items(StrokeDataset(str(ds), "test"))
     out = {}
-    for views in (1, 4):
-        cfg = dataclasses.replace(CatalogueConfig(), fusion=FusionConfig(views=views))
+    for views in (1, 4, 0):
+        cfg = dataclasses.replace(CatalogueConfig(), fusion=FusionConfig(views=views)) if views else CatalogueConfig()
         o = tmp_path_factory.mktemp(f"out{views}")
         w = CatalogueWorker(str(ds), "test", str(o), cfg.to_dict(), 0, keep_for_recording=False)
         out[views] = (o, [w.process(it) for it in items])
@@ -91,6 +91,14 @@ def test_fused_views_complete_the_object_and_the_row_says_how_many(rows):
             for c in (o1, o4)
         ]
         assert np.ptp(depth[1]) > np.ptp(depth[0]) + 0.01
+
+
+def test_the_job_fuses_every_posed_view_by_default_and_says_how_many_points_they_added(rows):
+    (_, one), (_, four), (_, default) = rows[1], rows[4], rows[0]
+    assert CatalogueConfig().fusion.views == 0
+    assert [r[S.VIEWS] for r in default] == [3] * CFG.annotations
+    assert all(r[S.FUSED_POINTS] > 0 for r in default) and all(r[S.FUSED_POINTS] == 0 for r in one)
+    assert [r[S.FUSED_POINTS] for r in default] == [r[S.FUSED_POINTS] for r in four]  # the same three views
 
 
 def test_the_evaluation_has_tables_by_distance_band_and_family(ds, rows):

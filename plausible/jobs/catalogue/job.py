@@ -378,7 +378,7 @@ def build_parser(prog: str = "plausible catalogue") -> argparse.ArgumentParser:
         type=int,
         default=None,
         help="fuse the depth of up to this many images of each scene with known poses (the annotated one first; "
-        "default: the configuration's fusion.views, 1 = the annotated image alone)",
+        "default: the configuration's fusion.views, 0 = every posed image; 1 = the annotated image alone)",
     )
     ap.add_argument("--no-recordings", action="store_true", help="no Rerun recordings")
     ap.add_argument("--limit", type=int, default=None, help="only the first N annotations")
@@ -392,8 +392,8 @@ def config_from_args(args: argparse.Namespace) -> CatalogueConfig:
     config = apply_config_file(paper_config() if args.paper else CatalogueConfig(), args.config)
     if args.views is None:
         return config
-    if args.views < 1:
-        raise ConfigError(f"--views must be at least 1, not {args.views}")
+    if args.views < 0:
+        raise ConfigError(f"--views must be 0 (every posed image) or more, not {args.views}")
     return dataclasses.replace(config, fusion=dataclasses.replace(config.fusion, views=args.views))
 
 

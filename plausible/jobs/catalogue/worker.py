@@ -91,16 +91,17 @@ class CatalogueWorker:
         return self._image[1], self._image[2]
 
     def _fused_surface(self, key: ImageKey, im):
-        """The scene's surface fused from up to ``fusion.views`` images (the annotated one first), in the
-        annotated camera's frame: ``(points (f, 3) m or None, views used)``; None when only one view is there
-        (or the annotated image has no known pose)."""
+        """The scene's surface fused from the scene's posed images (up to ``fusion.views`` of them, the
+        annotated one first; 0: all), in the annotated camera's frame: ``(points (f, 3) m or None, views
+        used)``; None when only one view is there (or the annotated image has no known pose)."""
         fc = self.cfg.fusion
-        if fc.views <= 1 or im.plane_estimated or im.T_world_cam is None:
+        if fc.views == 1 or im.plane_estimated or im.T_world_cam is None:
             return None, 1
         if self._fused is None:
             from plausible.workers.fusion import fuse_views
 
-            others = [i for i in self.dataset.posed_views(key.scene_id) if i != key.im_id][: fc.views - 1]
+            others = [i for i in self.dataset.posed_views(key.scene_id) if i != key.im_id]
+            others = others if fc.views == 0 else others[: fc.views - 1]
             records = [im] + [self.dataset.load_image(ImageKey(key.scene_id, i), require_targets=False) for i in others]
             if len(records) < 2:
                 self._fused = (None, 1)
@@ -205,6 +206,7 @@ class CatalogueWorker:
             S.N_PLANES_REJECTED: sum(k == "symmetry" for k, _ in strokes) - len(ex.planes),
             S.SUPPORT_PLANE: ex.support_plane[0].tolist() + [ex.support_plane[1] * mm],
             S.VIEWS: shown["views"],
+            S.FUSED_POINTS: int(ex.fused_points),
             S.WARNINGS: list(ex.warnings),
             S.WALL_TIME_S: time.perf_counter() - t0,
             S.CONFIG_DIGEST: self.digest,

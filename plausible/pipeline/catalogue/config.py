@@ -162,7 +162,8 @@ class BoxPriorConfig:
 class FusionConfig:
     """Several views of a scene fused (``workers/fusion.py``, ``pipeline/catalogue/fused.py``)."""
 
-    views: int = 1  # images of the scene whose depth is fused (1: the annotated image alone, the default)
+    views: int = 0  # images of the scene whose depth is fused, the annotated one first (0, the default: every
+    #                 image of the scene with a known camera pose; 1: the annotated image alone)
     voxel_m: float = 0.003  # TSDF voxel size
     sdf_trunc_m: float = 0.009  # TSDF truncation distance: twice the depth noise at 1.5 m; a thin plate's faces
     #                             closer than this erode each other (0.016 lost 1.5 % on the tuning scenes)
@@ -174,8 +175,8 @@ class FusionConfig:
     closure: bool = True  # ... and add mesh samples where the cloud has holes (under the object)
 
     def __post_init__(self):
-        if int(self.views) < 1:
-            raise ValueError(f"fusion.views must be at least 1, not {self.views!r}")
+        if int(self.views) < 0:
+            raise ValueError(f"fusion.views must be 0 (every posed image) or more, not {self.views!r}")
 
 
 @dataclass(frozen=True)

@@ -97,6 +97,8 @@ class Extraction:
     properties : MeshProperties
     warnings : list of str
     timings_s : dict
+    fused_points : int
+        Points the surface fused from the other views added to the selected ones (0 without one).
     """
 
     points_cam: np.ndarray
@@ -116,6 +118,7 @@ class Extraction:
     properties: MeshProperties
     warnings: list = field(default_factory=list)
     timings_s: dict = field(default_factory=dict)
+    fused_points: int = 0
 
 
 @dataclass
@@ -148,6 +151,7 @@ class _State:
     geometric_pts: np.ndarray | None = None  # (g, 3) m: their 3D points
     hull: selection.Hull | None = None
     segment: np.ndarray | None = None  # (s, 3) m: the selected, cleaned observed points
+    fused_points: int = 0  # of those, the ones the fused surface of the other views added
     box: box_prior.Box | None = None  # the box the segment shows, when it shows one
     fitted: list = field(default_factory=list)  # (stroke index, SymmetryPlane) per fitted symmetry stroke
     completed: np.ndarray | None = None  # (s + r, 3) m: segment and its accepted reflections
@@ -306,9 +310,11 @@ def _select_segment(st: _State) -> None:
         seg = seg[_large_components(seg, st.geometric, st.intr, sc)]
     if st.fused_cam is not None and len(seg):
         fc = st.cfg.fusion
+        before = len(seg)
         seg = fused.grow_segment(
             seg, st.fused_cam, st.plane, sc.plane_clearance_m, fc.grow_radius_m, fc.reach_m, st.cfg.reflection.voxel_m
         )
+        st.fused_points = len(seg) - before
     if len(seg) < sc.min_segment_points:
         raise ExtractionError(
             "empty_segment",
@@ -677,4 +683,5 @@ def _result(st: _State) -> Extraction:
         properties=st.properties,
         warnings=st.warnings,
         timings_s=st.timings,
+        fused_points=st.fused_points,
     )
