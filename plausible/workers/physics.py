@@ -406,18 +406,13 @@ class PhysicsWorld:
         if held.any():
             with self._static(held):
                 settled, step = self._simulate()
-            if settled and self._deepest_contact_m() <= HELD_PENETRATION_M:
+            if settled and self._contact_depths().max(initial=0.0) <= HELD_PENETRATION_M:
                 out = self.get_states()
                 out[held] = start[held]  # static: exactly where they were, not pybullet's round trip of them
                 return out, settled, step * cfg.time_step_s
             self._set_states(states)  # the held ones could not make room: everything simulated after all
         settled, step = self._simulate()
         return self.get_states(), settled, step * cfg.time_step_s
-
-    def _deepest_contact_m(self) -> float:
-        """The deepest penetration (m, >= 0) among the contacts of the last simulation step."""
-        cps = pb.getContactPoints(physicsClientId=self.client)
-        return max((-cp[8] for cp in cps), default=0.0)
 
     @contextlib.contextmanager
     def _static(self, held: np.ndarray):
@@ -461,6 +456,11 @@ class PhysicsWorld:
         (m,) float64
         """
         self._pose_static(states)
+        return self._contact_depths()
+
+    def _contact_depths(self) -> np.ndarray:
+        """(m,) the deepest penetration (m, >= 0) of each body among the contacts pybullet holds now
+        (after a collision pass or a simulation step)."""
         depth = np.zeros(len(self.bodies))
         index = {b: i for i, b in enumerate(self.bodies)}
         for cp in pb.getContactPoints(physicsClientId=self.client):

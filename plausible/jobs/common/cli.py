@@ -96,6 +96,18 @@ def add_no_progress(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def int_range(ap: argparse.ArgumentParser, text: str, name: str, example: str = "1-3") -> tuple[int, int]:
+    """``lo-hi`` of option ``name`` as two ints; ``ap.error`` (exit 2) when it is not of the form
+    of ``example`` or not ``1 <= lo <= hi``."""
+    try:
+        lo, hi = (int(x) for x in text.split("-"))
+    except ValueError:
+        ap.error(f"{name} must look like {example}")
+    if not 1 <= lo <= hi:
+        ap.error(f"{name} needs 1 <= lo <= hi")
+    return lo, hi
+
+
 def run_main(
     ap: argparse.ArgumentParser,
     argv: list[str] | None,

@@ -105,7 +105,7 @@ def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, mode
     seed = seeding.image_seed(config.seed, key.scene_id, key.im_id)
     ev = image_evidence(dataset, key, config, models.get)
     record, instance_models, points_world, above = ev.record, ev.models, ev.points_world, ev.above
-    rests = [models.rests(obj_id) for obj_id, count in record.targets for _ in range(int(count))]
+    rests = [models.rests(m.obj_id) for m in instance_models]
     half = np.array([m.half_extents for m in instance_models])
     pts = points_world[above]
     if len(pts) > MAX_PROPOSAL_POINTS:

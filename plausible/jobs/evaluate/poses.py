@@ -74,7 +74,7 @@ def evaluate(
     estimates = results_io.estimates_by_image(out_dir)  # the committed estimates, read once
     models = _Models(ds)
     physics = _Plausibility() if plausibility else None
-    gaps = GapScorer(ds, out_dir) if search_gap else None
+    gaps = GapScorer(ds, out_dir, models.shape) if search_gap else None
     instances, images = [], []
     try:
         for (scene_id, im_id), est in sorted(by_image.items()):

@@ -16,6 +16,7 @@ model's diameter) is a
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +26,7 @@ from plausible.jobs.common.scene_context import ImageEvidence, image_evidence
 from plausible.pipeline.config_overrides import with_overrides
 from plausible.pipeline.geometry.transforms import make_transform, matrix_to_pose7
 from plausible.pipeline.pose.config import EstimatorConfig
-from plausible.pipeline.types import ImageKey
+from plausible.pipeline.types import ImageKey, ObjectModel
 
 SEARCH_TOL = 1.0  # log-likelihood: a truth better than the estimate by more than this is a search failure
 RIGHT_CM, RIGHT_DEG, RIGHT_ADD_S = 1.0, 5.0, 0.1  # an instance is right within these (ADD-S: of the diameter)
@@ -77,26 +78,24 @@ def states_in_slots(ev: ImageEvidence, poses_cam: list[tuple[int, np.ndarray, np
 
 
 class GapScorer:
-    """Scores images' ground truths and estimates with one run's likelihood (one evaluator, in process)."""
+    """Scores images' ground truths and estimates with one run's likelihood (one evaluator, in process).
 
-    def __init__(self, ds: Dataset, out_dir: str | Path):
+    ``model_of(obj_id)`` gives a model in its shape's frame (the caller's cache of
+    :meth:`plausible.datasets.dataset.Dataset.load_shape_model`)."""
+
+    def __init__(self, ds: Dataset, out_dir: str | Path, model_of: Callable[[int], ObjectModel]):
         from plausible.workers.evaluator import ParticleEvaluator
 
         self.ds = ds
         self.config = run_config(out_dir)
         self.evaluator = ParticleEvaluator(self.config.physics)
-        self._models: dict = {}
-
-    def _model(self, obj_id: int):
-        if obj_id not in self._models:
-            self._models[obj_id] = self.ds.load_shape_model(obj_id)
-        return self._models[obj_id]
+        self.model_of = model_of
 
     def of_image(self, key: ImageKey, est: list[dict]) -> dict:
         """``loglik_truth``, ``loglik_estimate`` and ``search_gap`` of image ``key`` with its BOP CSV
         rows ``est`` (None each, with ``search_gap_note``, when the truth or the estimate does
         not fill the listed instances)."""
-        ev = image_evidence(self.ds, key, self.config, self._model)
+        ev = image_evidence(self.ds, key, self.config, self.model_of)
         truth = states_in_slots(ev, [(g.obj_id, g.R_m2c, g.t_m2c_m) for g in ev.record.gt])
         estimate = states_in_slots(ev, [(e["obj_id"], e["R"], e["t_m"]) for e in est])
         if truth is None or estimate is None:

@@ -362,14 +362,8 @@ def config_from_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> M
     if bad or not kinds:
         ap.error(f"unknown kinds {bad}; choose from {list(ALL_KINDS)}")
     layout = mesh_scenes.LAYOUT_PROFILES[args.profile]
-    if args.objects is not None:
-        try:
-            lo, hi = (int(x) for x in args.objects.replace(",", "-").split("-"))
-        except ValueError:
-            ap.error("--objects must look like 2-6")
-        if not 1 <= lo <= hi:
-            ap.error("--objects needs 1 <= lo <= hi")
-        layout = replace(layout, objects=(lo, hi))
+    if args.objects is not None:  # 'lo-hi' or 'lo,hi'
+        layout = replace(layout, objects=cli.int_range(ap, args.objects.replace(",", "-"), "--objects", "2-6"))
     return MeshGeneratorConfig(
         scenes=args.scenes,
         kinds=kinds,

@@ -523,16 +523,6 @@ def _dataset_info(name: str, run: _Run, seconds: float) -> dict:
     }
 
 
-def _range(text: str, name: str, ap) -> tuple[int, int]:
-    try:
-        lo, hi = (int(x) for x in text.split("-"))
-    except ValueError:
-        ap.error(f"{name} must look like 1-3")
-    if not 1 <= lo <= hi:
-        ap.error(f"{name} needs 1 <= lo <= hi")
-    return lo, hi
-
-
 def build_parser(prog: str = "plausible generate strokes") -> argparse.ArgumentParser:
     """The generator's options (``--help``)."""
     ap = cli.job_parser(prog, __doc__)
@@ -578,11 +568,11 @@ def config_from_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> S
         min_pixels=int(d.min_pixels * scale**2),
     )
     if args.objects_per_scene:
-        cfg = replace(cfg, objects_per_scene=_range(args.objects_per_scene, "--objects-per-scene", ap))
+        cfg = replace(cfg, objects_per_scene=cli.int_range(ap, args.objects_per_scene, "--objects-per-scene"))
     if args.images_per_scene:
         cfg = replace(cfg, images_per_scene=args.images_per_scene, views_per_scene=None)
     if args.views_per_scene:
-        cfg = replace(cfg, views_per_scene=_range(args.views_per_scene, "--views-per-scene", ap))
+        cfg = replace(cfg, views_per_scene=cli.int_range(ap, args.views_per_scene, "--views-per-scene"))
     return cfg
 
 

@@ -371,12 +371,13 @@ def seed_scenes(
     return out
 
 
-def hypothesis_moves(state: np.ndarray, hyps: Hypotheses) -> np.ndarray:
+def hypothesis_moves(state: np.ndarray, hyps: Hypotheses, objects=None) -> np.ndarray:
     """Scenes (c, m, 7) that put one object of ``state`` (m, 7) at one of its hypotheses, the
-    others held: the refinement's jumps between the places the evidence suggests."""
+    others held: the refinement's jumps between the places the evidence suggests (for each of
+    ``objects``, default all)."""
     out = []
-    for j, s in enumerate(hyps.states):
-        for x in s:
+    for j in range(len(hyps.states)) if objects is None else objects:
+        for x in hyps.states[j]:
             cand = np.array(state, dtype=np.float64, copy=True)
             cand[j] = x
             out.append(cand)

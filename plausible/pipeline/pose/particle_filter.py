@@ -99,7 +99,7 @@ class ParticleFilter:
         self.refine_done = config.refine_iterations <= 0
         self._refine_steps = (config.refine_step_m, config.refine_step_rad)
         self._refine_count = 0
-        self._bases: np.ndarray | None = None  # (n, m, 7) the projected scene each proposal was drawn from
+        self._bases: np.ndarray | None = None  # (n, m, 7) with hold_unmoved: the scene each proposal was drawn from
         self.sweep: sweep.ObjectSweep | None = None  # the object-wise sweep in progress ...
         self._sweeps_done = 0  # ... and the sweeps finished
         # the best distinct scenes scored, for the estimate's per-object margins
@@ -150,11 +150,11 @@ class ParticleFilter:
         self._bases = None
         if self.filter_done and self.refine_done:
             cands = self._sweep_candidates()
-            self._bases = np.repeat(self.sweep.state[None], len(cands), axis=0)
+            self._hold_from(self.sweep.state, len(cands))
             return cands
         if self.filter_done:
             cands = self._refinement_candidates()
-            self._bases = np.repeat(self.best_state[None], len(cands), axis=0)
+            self._hold_from(self.best_state, len(cands))
             return cands
         if self.iteration == 0:
             cfg = self.config
@@ -170,6 +170,11 @@ class ParticleFilter:
         return diffusion.annealed_sigmas(
             self.iteration, cfg.sigma_pos_m, cfg.sigma_rot_rad, cfg.anneal, cfg.min_sigma_pos_m, cfg.min_sigma_rot_rad
         )
+
+    def _hold_from(self, scene: np.ndarray, n: int) -> None:
+        """With ``FilterConfig.hold_unmoved``: all ``n`` proposals were drawn from ``scene`` (m, 7)."""
+        if self.config.hold_unmoved:
+            self._bases = np.repeat(scene[None], n, axis=0)
 
     def _refinement_candidates(self) -> np.ndarray:
         """The refinement of the best scene: its local moves, and every ``refine_global_every``
@@ -223,7 +228,8 @@ class ParticleFilter:
             w, seeding.stream(self.seed, Stream.RESAMPLE, self.iteration), self.n_particles
         )
         self._pending_sigmas = self._annealed_sigmas()
-        self._bases = pool[idx]
+        if self.config.hold_unmoved:
+            self._bases = pool[idx]
         streams = (seeding.stream(self.seed, Stream.MOVE, self.iteration, i) for i in range(len(idx)))
         return np.stack(
             [
@@ -245,7 +251,7 @@ class ParticleFilter:
                 "sigma_rot_rad": self._pending_sigmas[1],
                 "seeds": seeding.particle_seeds(self.seed, self.iteration, self.n_particles),
             }
-        if self.config.hold_unmoved and self._bases is not None:
+        if self._bases is not None:
             req["bases"] = self._bases
         return req or None
 

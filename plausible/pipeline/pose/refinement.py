@@ -26,13 +26,14 @@ from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.initialization import world_aabb_half_extents
 
 
-def local_moves(state: np.ndarray, step_pos_m: float, step_rot_rad: float) -> np.ndarray:
-    """Candidate scenes (12 m, m, 7) around ``state`` (m, 7): one object moved or turned per candidate."""
+def local_moves(state: np.ndarray, step_pos_m: float, step_rot_rad: float, objects=None) -> np.ndarray:
+    """Candidate scenes (12 k, m, 7) around ``state`` (m, 7): one object moved or turned per
+    candidate, for each of ``objects`` (k indices; default all m, in order)."""
     state = np.asarray(state, dtype=np.float64)
-    m = len(state)
-    out = np.repeat(state[None], 12 * m, axis=0)
+    objects = range(len(state)) if objects is None else objects
+    out = np.repeat(state[None], 12 * len(objects), axis=0)
     k = 0
-    for j in range(m):
+    for j in objects:
         for axis in range(3):
             for sign in (1.0, -1.0):
                 out[k, j, axis] += sign * step_pos_m
@@ -176,13 +177,16 @@ def exchanges(state: np.ndarray, evidence: SceneEvidence) -> list[np.ndarray]:
     if m <= CYCLES_UP_TO:
         for a, b, c in itertools.combinations(range(m), 3):
             groups += [[a, b, c], [a, c, b]]
-    out = []
-    for g in groups:
-        cand = state.copy()
-        for i, j in zip(g, g[1:] + g[:1]):  # i takes j's place
-            cand[i] = take_place(state[i], half[i], state[j], half[j])
-        out.append(cand)
-    return out
+    return [exchange(state, half, g) for g in groups]
+
+
+def exchange(state: np.ndarray, half_extents: np.ndarray, group: list[int]) -> np.ndarray:
+    """The scene (m, 7) with the objects of ``group`` going round: each takes the place of the
+    next one (the last the first's), turned to fit its footprint (:func:`take_place`)."""
+    cand = np.array(state, dtype=np.float64, copy=True)
+    for i, j in zip(group, group[1:] + group[:1]):  # i takes j's place
+        cand[i] = take_place(state[i], half_extents[i], state[j], half_extents[j])
+    return cand
 
 
 def tip_overs(state: np.ndarray, j: int, half_j: np.ndarray) -> list[np.ndarray]:

@@ -38,26 +38,14 @@ def object_candidates(
     with ``hyps`` (:class:`plausible.pipeline.pose.hypotheses.Hypotheses`), each of its hypotheses."""
     from dataclasses import replace
 
+    from plausible.pipeline.pose.hypotheses import hypothesis_moves
+
     wide = replace(config, refine_placements=2 * config.refine_placements)
     out = refinement.object_moves(state, j, evidence, rng, wide)
-    half = evidence.half_extents
-    for k in range(len(state)):  # j and k exchange places, each turned to the other's footprint
-        if k != j:
-            cand = np.array(state, dtype=np.float64, copy=True)
-            cand[j] = refinement.take_place(state[j], half[j], state[k], half[k])
-            cand[k] = refinement.take_place(state[k], half[k], state[j], half[j])
-            out.append(cand)
+    out += [refinement.exchange(state, evidence.half_extents, [j, k]) for k in range(len(state)) if k != j]
     if hyps is not None:
-        for x in hyps.states[j]:
-            cand = np.array(state, dtype=np.float64, copy=True)
-            cand[j] = x
-            out.append(cand)
+        out += list(hypothesis_moves(state, hyps, [j]))
     return np.array(out)
-
-
-def one_object_moves(state: np.ndarray, j: int, step_m: float, step_rad: float) -> np.ndarray:
-    """The 12 pattern-search neighbours (12, m, 7) of ``state`` that move or turn object ``j``."""
-    return refinement.local_moves(state, step_m, step_rad)[12 * j : 12 * (j + 1)]
 
 
 def explained_order(state: np.ndarray, evidence: SceneEvidence, tol_m: float) -> list[int]:
@@ -130,8 +118,7 @@ class ObjectSweep:
         """The pattern-search neighbours of a candidate: each object it moved from the sweep's
         scene (the swept one, and the other of an exchange) moved or turned by the current steps."""
         moved = np.flatnonzero(np.any(np.abs(seed_state - self.state) > 1e-6, axis=1))
-        moved = [j for j in moved] or [self.object]
-        return np.concatenate([one_object_moves(seed_state, j, *self._steps) for j in moved])
+        return refinement.local_moves(seed_state, *self._steps, objects=list(moved) or [self.object])
 
     def update(self, states: np.ndarray, loglik: np.ndarray) -> None:
         """Take the scores of :meth:`proposals`' scenes (projected ``states`` (c, m, 7), ``loglik`` (c,))."""
