@@ -400,12 +400,20 @@ def _realistic_view(rng, table, shapes, T_world_obj, intr, cfg: RealisticConfig)
     )
 
 
-def realistic_rgb(renderer, intr, T_world_cam, meshes, colors, T_all, rng, sigma: float) -> np.ndarray:
-    """The colour image (h, w, 3) uint8 of ``meshes`` (trimesh, m) at ``T_all`` (k, 4, 4) in their
-    ``colors`` (k RGB in [0, 1]): a room's light from above (tilted at random) casting shadows, a
-    weaker one at the camera, ambient light, and sensor noise of ``sigma`` (of 255)."""
+def room_light(rng: np.random.Generator) -> tuple[np.ndarray, float]:
+    """A room's light from above, tilted at random: ``(T_world_light (4, 4), intensity)`` (it
+    shines down its -z)."""
     tilt = rng.normal(size=3) * np.array([0.35, 0.35, 0.0])
-    T_light = make_transform(quat_to_matrix(rotvec_to_quat(tilt)), np.zeros(3))  # shines down, along -z
+    T_light = make_transform(quat_to_matrix(rotvec_to_quat(tilt)), np.zeros(3))
+    return T_light, float(rng.uniform(1.0, 1.8))
+
+
+def realistic_rgb(renderer, intr, T_world_cam, meshes, colors, T_all, rng, sigma: float, light=None) -> np.ndarray:
+    """The colour image (h, w, 3) uint8 of ``meshes`` (trimesh, m) at ``T_all`` (k, 4, 4) in their
+    ``colors`` (k RGB in [0, 1]): a room's light from above casting shadows (``light``, or one
+    drawn by :func:`room_light`), a weaker one at the camera, ambient light, and sensor noise of
+    ``sigma`` (of 255)."""
+    T_light, intensity = room_light(rng) if light is None else light
     scene = renderer.make_scene(
         meshes,
         intr,
@@ -414,7 +422,7 @@ def realistic_rgb(renderer, intr, T_world_cam, meshes, colors, T_all, rng, sigma
         colors=colors,
         ambient=0.12,
         light_intensity=0.6,
-        lights=((T_light, float(rng.uniform(1.0, 1.8))),),
+        lights=((T_light, intensity),),
     )
     rgb, _ = renderer.render_rgbd(scene, T_all, shadows=True)
     noisy = rgb.astype(np.float64) + rng.normal(0.0, sigma, rgb.shape)
