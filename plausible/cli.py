@@ -11,6 +11,7 @@
     plausible generate cuboids --out DIR              # synthetic BOP datasets
     plausible generate strokes --out DIR
     plausible generate meshes --out DIR
+    plausible generate sequences --out DIR
 
 ``plausible COMMAND --help`` lists a command's options; ``python -m plausible`` is the same. Every
 command shares ``-q/-v`` and one set of exit statuses (:mod:`plausible.jobs.common.cli`).
@@ -53,6 +54,10 @@ COMMANDS = {
     "generate cuboids": ("plausible.jobs.generate.cuboids", "generate box scenes in the paper's Table I categories"),
     "generate strokes": ("plausible.jobs.generate.strokes", "generate stroke-annotated scenes of varied objects"),
     "generate meshes": ("plausible.jobs.generate.meshes", "generate cluttered scenes of meshes (stacked, leaning)"),
+    "generate sequences": (
+        "plausible.jobs.generate.sequences",
+        "generate manipulation sequences: boxes picked, placed, pushed, stacked between frames",
+    ),
 }
 
 
