@@ -110,12 +110,13 @@ def bop_csv_path(out_dir: str | os.PathLike, method: str, dataset: str, split: s
 
 
 def save_bop_csv(path: str | os.PathLike, rows: Iterable[dict]) -> None:
-    """Write the BOP results CSV of the ``ok`` rows, atomically (R: 9 numbers, t: 3 numbers in mm)."""
+    """Write the BOP results CSV of the ``ok`` rows of instances present (all but those away in a sequence's
+    frame), atomically (R: 9 numbers, t: 3 numbers in mm)."""
     with atomic.atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f, lineterminator="\n")
         w.writerow(BOP_HEADER)
         for r in rows:
-            if r[S.STATUS] != S.STATUS_OK:
+            if r[S.STATUS] != S.STATUS_OK or r.get(S.PRESENT) is False:
                 continue
             w.writerow(
                 [
@@ -130,7 +131,7 @@ def save_bop_csv(path: str | os.PathLike, rows: Iterable[dict]) -> None:
             )
 
 
-CSV_COLUMNS = (S.SCENE_ID, S.IM_ID, S.STATUS, S.OBJ_ID, S.SCORE, S.R_M2C, S.T_M2C_MM, S.TIME_S)
+CSV_COLUMNS = (S.SCENE_ID, S.IM_ID, S.STATUS, S.OBJ_ID, S.SCORE, S.R_M2C, S.T_M2C_MM, S.TIME_S, S.PRESENT)
 
 
 def rebuild_bop_csv(out_dir: str | os.PathLike, path: str | os.PathLike, batch_rows: int = 2048) -> int:
@@ -144,7 +145,9 @@ def rebuild_bop_csv(out_dir: str | os.PathLike, path: str | os.PathLike, batch_r
     def rows() -> Iterator[dict]:
         nonlocal written
         for table in committed_estimates_in_order(out_dir, list(CSV_COLUMNS)):
-            table = table.filter(pa.compute.equal(table.column(S.STATUS), S.STATUS_OK))
+            ok = pa.compute.equal(table.column(S.STATUS), S.STATUS_OK)
+            away = pa.compute.fill_null(pa.compute.equal(table.column(S.PRESENT), False), False)
+            table = table.filter(pa.compute.and_(ok, pa.compute.invert(away)))  # an instance away has no row
             written += table.num_rows
             for batch in table.to_batches(max_chunksize=batch_rows):
                 yield from batch.to_pylist()

@@ -22,6 +22,8 @@ PLANE_REFINED_DEG, PLANE_REFINED_MM = "plane_refined_deg", "plane_refined_mm"
 MARGIN, CONFIDENCE, EXPLAINED_SHARE = "margin_loglik", "confidence", "explained_share"
 SUPPORTED_BY, DISPLACEMENT_1S_MM = "supported_by", "displacement_1s_mm"
 AT_REST, RESETTLED = "at_rest", "resettled"
+PRESENT, EVENT = "present", "event"
+EVENTS = ("none", "moved", "added", "removed")  # EVENT's values (FORMATS.md, "Sequences")
 TABLE_OBJ_ID = 0  # what supported_by names the support plane by
 
 ESTIMATES_SCHEMA = pa.schema(
@@ -83,6 +85,11 @@ ESTIMATES_SCHEMA = pa.schema(
         # filter found it, always for pf and icp); the reported poses, loglik and score are of the
         # re-settled scene, the same on every row of the image (null where not tested)
         pa.field(RESETTLED, pa.int32()),
+        # sequences (FORMATS.md): whether the instance is in the scene in this frame (always true outside
+        # sequences; an instance not present has no pose here and no BOP CSV row), and what happened to it
+        # since the previous frame: "none", "moved", "added" or "removed" (null on error rows)
+        pa.field(PRESENT, pa.bool_()),
+        pa.field(EVENT, pa.string()),
     ]
 )
 
@@ -98,4 +105,7 @@ def validate(table: pa.Table, schema: pa.Schema = ESTIMATES_SCHEMA) -> pa.Table:
     bad = set(status) - {STATUS_OK, STATUS_ERROR}
     if bad:
         raise SchemaError(f"field {STATUS}: unknown values {sorted(bad)}")
+    events = set(table.column(EVENT).to_pylist()) - set(EVENTS) - {None}
+    if events:
+        raise SchemaError(f"field {EVENT}: unknown values {sorted(events)}")
     return table

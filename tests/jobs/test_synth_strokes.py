@@ -96,3 +96,31 @@ def test_the_close_profile_rejects_the_realistic_shape_families(capsys):
     with pytest.raises(SystemExit):
         main(["--out", "/tmp/never", "--profile", "close", "--kinds", "box,hex_prism"])
     assert "hex_prism" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["capsule", "can", "bottle", "blob"])
+def test_the_anyview_families_are_closed_solids_of_household_size(kind):
+    from plausible.jobs.generate import shapes
+
+    for seed in range(3):
+        mesh, sym = shapes.random_shape(kind, np.random.default_rng(seed))
+        assert mesh.is_watertight and mesh.volume > 0
+        assert 0.03 < float(np.linalg.norm(mesh.extents)) < 0.45
+        if kind in shapes.REVOLUTION_KINDS:  # about model z: a quarter turn maps the mesh onto itself
+            v = np.asarray(mesh.vertices)
+            turned = v @ np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]).T
+            from scipy.spatial import cKDTree
+
+            assert np.max(cKDTree(v).query(turned)[0]) < 0.1 * np.linalg.norm(mesh.extents)
+            assert len(sym.axes) == 1
+    a, b = (shapes.random_shape("blob", np.random.default_rng(s))[0] for s in (0, 1))
+    assert not np.allclose(a.extents, b.extents)  # each blob its own shape
+
+
+def test_anyview_multi_draws_every_camera_on_its_own():
+    from plausible.jobs.generate.strokes import PROFILES
+
+    p = PROFILES["anyview_multi"]
+    assert p.view_azimuths == "random" and p.views_per_scene == (4, 4)
+    assert p.camera_distance_m == (0.7, 1.3) and p.camera_elevation_deg == (35.0, 70.0)
+    assert {"capsule", "can", "bottle", "blob"} <= set(p.kinds)

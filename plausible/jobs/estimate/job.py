@@ -98,11 +98,16 @@ def result_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list
     rows, seen = [], {}
     margins = np.full(len(job.models), np.nan) if result.margins is None else np.asarray(result.margins, float)
     final = final_columns(result)
+    present = np.ones(len(job.models), bool) if result.present is None else result.present
+    events = result.events or ["none"] * len(job.models)
     for i, (model, state_shape, T_shape, margin) in enumerate(
         zip(job.models, result.states_world, result.T_cam_obj, margins)
     ):
         inst = seen.get(model.obj_id, 0)
         seen[model.obj_id] = inst + 1
+        if not present[i]:  # away in this frame of a sequence: no pose
+            rows.append(_away_row(base, model.obj_id, inst, events[i], score, result.loglik))
+            continue
         T = model.T_shape_to_model(T_shape)  # the dataset's model frame, at the file boundary
         state = matrix_to_pose7(model.T_shape_to_model(pose7_to_matrix(state_shape)))
         rpy = matrix_to_rpy(quat_to_matrix(state[3:7]))
@@ -135,9 +140,26 @@ def result_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list
                 S.CONFIDENCE: None if np.isnan(margin) else float(ambiguity.confidence(margin)),
                 S.EXPLAINED_SHARE: None if np.isnan(result.explained_share) else float(result.explained_share),
                 **{name: column[i] for name, column in final.items()},
+                S.PRESENT: True,
+                S.EVENT: events[i],
             }
         )
     return rows
+
+
+def _away_row(base: dict, obj_id: int, inst: int, event: str, score: float, loglik: float) -> dict:
+    """The row of an instance away from a sequence's frame: no pose, no physical check, ``present`` false."""
+    return {
+        **base,
+        S.STATUS: S.STATUS_OK,
+        S.REASON: "",
+        S.OBJ_ID: obj_id,
+        S.INSTANCE: inst,
+        S.SCORE: score,
+        S.LOGLIK: float(loglik),
+        S.PRESENT: False,
+        S.EVENT: event,
+    }
 
 
 FINAL_COLUMNS = (S.SUPPORTED_BY, S.DISPLACEMENT_1S_MM, S.AT_REST, S.RESETTLED)
@@ -298,13 +320,52 @@ def _store_header(config: EstimatorConfig, dataset: Dataset) -> dict:
     }
 
 
-def _start_workers(dataset, todo, config, serial, workers, in_flight, ray_address, on_iteration):
+def _feeder(dataset: Dataset, config: EstimatorConfig, out: Path, todo: list[ImageKey], done: dict):
+    """What hands the drivers the images to estimate: all at once, or, when the run tracks sequences
+    (:func:`plausible.jobs.estimate.sequence.tracks`), frame by frame per scene, a resumed scene's first
+    frame left starting from its last committed frame before it."""
+    from plausible.jobs.estimate import sequence
+
+    if not sequence.tracks(dataset, config):
+        return sequence.ListFeeder(todo)
+    first_todo: dict[int, int] = {}
+    for k in todo:
+        first_todo[k.scene_id] = min(first_todo.get(k.scene_id, k.im_id), k.im_id)
+    before = {ImageKey(s, i) for s, i in done if s in first_todo and i < first_todo[s] and done[(s, i)] == S.STATUS_OK}
+    if not before:
+        return sequence.FrameFeeder(todo)
+    return sequence.FrameFeeder(todo, _committed_priors(dataset, config, out, before))
+
+
+def _committed_priors(dataset: Dataset, config: EstimatorConfig, out: Path, keys: set) -> dict:
+    """The priors of resumed scenes from the committed rows of ``keys`` (their last frame per scene)."""
+    from plausible.jobs.common import world_frame
+    from plausible.jobs.estimate import sequence
+
+    rows: dict[ImageKey, list] = {}
+    for table in output_store.committed_estimates_in_order(out, list(S.ESTIMATES_SCHEMA.names)):
+        for r in table.to_pylist():
+            key = ImageKey(r[S.SCENE_ID], r[S.IM_ID])
+            if key in keys and r[S.STATUS] == S.STATUS_OK:
+                rows.setdefault(key, []).append(r)
+    models = estimation.ModelCache(dataset)
+
+    def instances(key: ImageKey) -> list:
+        return [models.get(o) for o, n in dataset.targets(key) for _ in range(int(n))]
+
+    def framed(key: ImageKey):
+        return world_frame.framed_image(dataset, key, config.seed, config.refine_given_plane)
+
+    return sequence.priors_from_rows(dataset, rows, instances, framed)
+
+
+def _start_workers(dataset, feeder, config, serial, workers, in_flight, ray_address, on_iteration):
     """``(results iterator, recorder, number of workers, closers)`` of the serial or the Ray path."""
     if serial:
         from plausible.workers.evaluator import ParticleEvaluator
 
         evaluator = ParticleEvaluator(config.physics)
-        results = estimation.run_serial(dataset, todo, config, evaluator, on_iteration)
+        results = estimation.run_serial(dataset, feeder, config, evaluator, on_iteration)
         return results, LocalRecorder(dataset), 1, [evaluator.close]
     import ray
 
@@ -317,7 +378,7 @@ def _start_workers(dataset, todo, config, serial, workers, in_flight, ray_addres
     in_flight = in_flight or ray_driver.default_in_flight(config.filter.n_particles, n_workers)
     driver = ray_driver.RayDriver(dataset, config, pool, in_flight)
     recorder = ray_driver.RayRecorder(dataset, config, max_pending=in_flight)
-    return driver.run(todo, on_iteration), recorder, n_workers, [pool.close]
+    return driver.run(feeder, on_iteration), recorder, n_workers, [pool.close]
 
 
 def run(
@@ -360,13 +421,14 @@ def run(
         store.release_failed((k.scene_id, k.im_id) for k in keys)  # failed images are retried
         done = store.committed()
         todo = [k for k in keys if (k.scene_id, k.im_id) not in done]
+        feeder = _feeder(dataset, config, out, todo, done)
         if done and not csv_path.exists():
             results_io.rebuild_bop_csv(out, csv_path)
         totals = RunTotals(skipped=len(keys) - len(todo))
         recorder, closers, interrupt = None, [], None
         try:
             results, recorder, n_workers, closers = _start_workers(
-                dataset, todo, config, serial, workers, in_flight, ray_address, on_iteration
+                dataset, feeder, config, serial, workers, in_flight, ray_address, on_iteration
             )
             t_compute = time.perf_counter()  # the workers are up: from here on, images are estimated
             _consume(results, store, recorder, totals, config, dataset, (rec_mode, rec_sample), progress, len(todo))
@@ -380,6 +442,7 @@ def run(
             raise interrupt
         results_io.rebuild_bop_csv(out, csv_path)
         summary = _summary(dataset, config, n_workers, serial, totals, t_run, t_compute, csv_path.relative_to(out))
+        summary["sequence"] = feeder.sequence
         summary["recordings"] = rec_mode if rec_mode != "sample" else f"sample:{len(rec_sample)}"
         atomic.write_json(out / "run.json", summary)
     return summary
@@ -508,6 +571,13 @@ def build_parser(prog: str = "plausible estimate") -> argparse.ArgumentParser:
         'run.json\'s "config" (unknown fields are errors); --method, --seed, --particles and '
         "--iterations apply after it",
     )
+    ap.add_argument(
+        "--sequence",
+        choices=("auto", "on", "off"),
+        default=None,
+        help="estimate each scene's images as consecutive frames, each from the last (auto, the default: when "
+        'dataset_info.json says "sequence": true)',
+    )
     ap.add_argument("--limit", type=int, default=None, help="only the first N images")
     ap.add_argument("--serial", action="store_true", help="no Ray: the in-process reference path")
     ap.add_argument(
@@ -534,6 +604,8 @@ def run_from_args(args: argparse.Namespace, progress: bool) -> int:
     """The job for parsed ``args``: configuration, run, the closing line; the exit status."""
     base = apply_config_file(EstimatorConfig(), args.config)
     config = build_config(args.method, args.seed, args.particles, args.iterations, base)
+    if args.sequence is not None:
+        config = replace(config, sequence=replace(config.sequence, mode=args.sequence))
     ray_address = None if args.serial else session.resolve_address(args.ray_address)
     summary = run(
         args.dataset,

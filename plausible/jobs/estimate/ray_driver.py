@@ -23,7 +23,7 @@ import math
 import tempfile
 import time
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -63,13 +63,14 @@ def _dataset(box: list) -> tuple[Dataset, estimation.ModelCache]:
 
 
 @ray.remote(num_cpus=0, max_retries=TASK_RETRIES)
-def prepare_task(box: list, key: ImageKey, config: EstimatorConfig):
+def prepare_task(box: list, key: ImageKey, config: EstimatorConfig, prior=None, sequence: bool = False):
     """An image's :class:`estimation.ImageJob` without its depth image (the driver needs only the
-    filter, the compared window and the world frame), or its error :class:`estimation.ImageResult`."""
+    filter, the compared window and the world frame), or its error :class:`estimation.ImageResult`;
+    a frame of a sequence with the previous frame's ``prior`` (:func:`estimation.prepare_image`)."""
     t0 = time.perf_counter()
     try:
         ds, models = _dataset(box)
-        job = estimation.prepare_image(ds, key, config, models)
+        job = estimation.prepare_image(ds, key, config, models, prior, sequence)
     except Exception as e:  # the image's error row, as the serial path gives it
         return estimation.error_result(key, e, t0)
     job.record = dataclasses.replace(job.record, depth_m=None)
@@ -147,17 +148,26 @@ class RayDriver:
         self.checks: dict = {}  # final_check ObjectRef -> (slot, attempts) of a finished image
         self._slot = 0
 
-    def run(self, keys: Iterable[ImageKey], on_iteration: Callable | None = None) -> Iterator[estimation.ImageResult]:
-        """Every image's result, in the order they finish."""
-        keys = iter(keys)
+    def run(self, feeder, on_iteration: Callable | None = None) -> Iterator[estimation.ImageResult]:
+        """Every image's result, in the order they finish.
+
+        ``feeder`` hands out the images (:class:`plausible.jobs.estimate.sequence.ListFeeder`; a
+        sequence run's :class:`~plausible.jobs.estimate.sequence.FrameFeeder` holds a scene's next frame
+        back until its previous one is finished, then gives it with that frame's prior); it is told
+        of every result before the result is yielded."""
+        from plausible.jobs.estimate.sequence import WAIT, ListFeeder
+
+        feeder = feeder if hasattr(feeder, "take") else ListFeeder(feeder)
         exhausted = False
         while True:
             while not exhausted and len(self.prepared) + len(self.active) < 2 * self.in_flight:
-                key = next(keys, None)
+                key = feeder.take()
                 if key is None:
                     exhausted = True
                     break
-                ref = prepare_task.remote(self.box, key, self.config)
+                if key is WAIT:
+                    break
+                ref = prepare_task.remote(self.box, key, self.config, feeder.prior(key), feeder.sequence)
                 self.prepared.append((key, time.perf_counter(), ref))
             self._resubmit_orphans()
             waitable = list(self.pending) + list(self.pool.probes) + list(self.checks)
@@ -174,9 +184,14 @@ class RayDriver:
             ready = set(ready)
             for ref in [r for r in self.pool.probes if r in ready]:
                 self.pool.answered(ref)
-            yield from self._start_prepared(ready)
-            yield from self._take_shards([r for r in ready if r in self.pending], on_iteration)
-            yield from self._take_checks([r for r in ready if r in self.checks])
+            finished = [
+                *self._start_prepared(ready),
+                *self._take_shards([r for r in ready if r in self.pending], on_iteration),
+                *self._take_checks([r for r in ready if r in self.checks]),
+            ]
+            for result in finished:
+                feeder.finished(result)
+                yield result
 
     # ------------------------------------------------------------ images
     def _start_prepared(self, ready: set) -> Iterator[estimation.ImageResult]:

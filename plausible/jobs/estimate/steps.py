@@ -10,7 +10,7 @@ drivers use exactly these steps, so they give the same estimates from the same s
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,8 +21,8 @@ from plausible.jobs.common.scene_context import image_evidence
 from plausible.pipeline import seeding
 from plausible.pipeline.geometry import symmetry
 from plausible.pipeline.geometry.transforms import pose7_to_matrix
-from plausible.pipeline.pose import explanation, hypotheses, segments
-from plausible.pipeline.pose.config import EstimatorConfig
+from plausible.pipeline.pose import explanation, hypotheses, segments, tracking
+from plausible.pipeline.pose.config import EstimatorConfig, TrackingConfig
 from plausible.pipeline.pose.estimator import Estimator
 from plausible.pipeline.pose.icp import RegistrationEstimator
 from plausible.pipeline.pose.particle_filter import ParticleFilter
@@ -48,6 +48,10 @@ class ImageJob:
     timings: dict = field(
         default_factory=lambda: {"physics_s": 0.0, "render_s": 0.0, "likelihood_s": 0.0, "driver_s": 0.0}
     )
+    sequence: bool = False  # a frame of a sequence: it reports events and hands its scene on
+    carried: np.ndarray | None = None  # (m, 7) the previous frame's scene in this frame's world (tracked frames)
+    tracking: TrackingConfig | None = None  # the run's, for the events (frames of a sequence)
+    explain_tol_m: float = 0.01  # an observed point this close to an object is explained by it
 
 
 @dataclass
@@ -66,6 +70,9 @@ class ImageResult:
     final: FinalCheck | None = None  # the reported state, what each object rests on, how far it moves in 1 s
     wall_s: float = 0.0  # latency: from starting the image to its result, waits for other images included
     work_s: float = 0.0  # the image's own work: worker seconds on its particles plus the driver's
+    present: np.ndarray | None = None  # (m,) bool: which instances are in the scene (all but in sequences)
+    events: list | None = None  # per instance, tracking.EVENTS since the previous frame (None: not a sequence)
+    frame_prior: tracking.FramePrior | None = None  # what a frame of a sequence hands the next one
 
 
 class ModelCache:
@@ -99,8 +106,18 @@ class ModelCache:
         return self._models[obj_id]
 
 
-def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, models: ModelCache) -> ImageJob:
-    """Load an image and set up its filter. Raises DatasetError (naming the file) on bad input."""
+def prepare_image(
+    dataset: Dataset,
+    key: ImageKey,
+    config: EstimatorConfig,
+    models: ModelCache,
+    prior: tracking.FramePrior | None = None,
+    sequence: bool = False,
+) -> ImageJob:
+    """Load an image and set up its estimator. Raises DatasetError (naming the file) on bad input.
+
+    A frame of a sequence (``sequence``) with the previous frame's ``prior`` is tracked from it
+    (:func:`tracker`); the first frame, and every image outside sequences, gets the method's own."""
     t0 = time.perf_counter()
     seed = seeding.image_seed(config.seed, key.scene_id, key.im_id)
     ev = image_evidence(dataset, key, config, models.get)
@@ -110,18 +127,55 @@ def prepare_image(dataset: Dataset, key: ImageKey, config: EstimatorConfig, mode
     pts = points_world[above]
     if len(pts) > MAX_PROPOSAL_POINTS:
         pts = pts[seeding.stream(seed, Stream.SUBSAMPLE).choice(len(pts), MAX_PROPOSAL_POINTS, replace=False)]
+    carried = None
     if config.method == "icp":
         estimator = RegistrationEstimator(pts, half, seed, record.T_world_cam[:3, 3])
     else:
         patches = observed_patches(record, ev.valid, points_world, above) if config.filter.segment_prob > 0 else None
         syms = [symmetry.object_symmetries(m) for m in instance_models]
         hyps = pose_hypotheses(record, points_world[above], instance_models, rests, config, seed)
-        estimator = ParticleFilter(
-            config.filter, pts, half, seed, record.T_world_cam[:3, 3], patches, syms, rests, hyps
-        )
-    job = ImageJob(key, record, instance_models, ev.context, estimator, pts, t0)
+        if sequence and prior is not None:
+            carried = tracking.carry(prior, record.T_world_cam, not record.plane_estimated)
+            estimator = tracker(record, instance_models, carried, prior, pts, patches, rests, hyps, config, seed)
+        else:
+            estimator = ParticleFilter(
+                config.filter, pts, half, seed, record.T_world_cam[:3, 3], patches, syms, rests, hyps
+            )
+    job = ImageJob(
+        key, record, instance_models, ev.context, estimator, pts, t0,
+        sequence=sequence, carried=carried, tracking=config.sequence, explain_tol_m=config.filter.explain_tol_m,
+    )  # fmt: skip
     job.timings["driver_s"] += time.perf_counter() - t0
     return job
+
+
+def tracker(record, models, carried, prior, pts, patches, rests, hyps, config: EstimatorConfig, seed):
+    """The :class:`plausible.pipeline.pose.tracking.SceneTracker` of a frame: the previous frame's scene
+    ``carried`` into this frame's world, its objects this frame's depth sees through as suspects, and
+    the objects away looked for when more observed points ``pts`` are unexplained than before."""
+    from plausible.pipeline.pose.evidence import SceneEvidence
+
+    tc = config.sequence
+    half = np.array([m.half_extents for m in models])
+    rng = seeding.stream(seed, Stream.SUBSAMPLE, 1)
+    samples = [sequence_samples(m, rng) for m in models]
+    T_cam_obj = record.T_cam_world @ pose7_to_matrix(carried)
+    shares = tracking.seen_through_share(T_cam_obj, samples, record.depth_m, record.intrinsics, tc.seen_through_tol_m)
+    suspects = tracking.suspects_of(shares, tc)
+    unexplained = tracking.unexplained_points(pts, carried, half, config.filter.explain_tol_m)
+    before = unexplained if prior.unexplained is None else prior.unexplained
+    look = unexplained > before + tc.added_points
+    evidence = SceneEvidence.of(
+        pts, half, record.T_world_cam[:3, 3], patches, rests, use_patches=config.filter.segment_prob > 0
+    )
+    return tracking.SceneTracker(carried, suspects, look, evidence, config.filter, tc, seed, hyps)
+
+
+def sequence_samples(model: ObjectModel, rng: np.random.Generator):
+    """Surface points and normals of a model for the seen-through test (its shape frame)."""
+    from plausible.jobs.estimate.sequence import surface_samples
+
+    return surface_samples(model, rng)
 
 
 def pose_hypotheses(
@@ -198,7 +252,7 @@ def finish_image(job: ImageJob, final: FinalCheck | None = None) -> ImageResult:
     shapes = [m.ray_shape if m.ray_shape is not None else m.half_extents for m in job.models]
     share = explanation.explained_share(job.points_world, state, shapes)
     work_s = sum(job.timings[k] for k in ("physics_s", "render_s", "likelihood_s", "driver_s"))
-    return ImageResult(
+    result = ImageResult(
         job.key,
         "ok",
         job=job,
@@ -210,6 +264,22 @@ def finish_image(job: ImageJob, final: FinalCheck | None = None) -> ImageResult:
         final=final,
         wall_s=time.perf_counter() - job.t_start,
         work_s=work_s,
+        present=~tracking.is_parked(state),
+    )
+    if job.sequence:
+        _frame_report(job, result)
+    return result
+
+
+def _frame_report(job: ImageJob, result: ImageResult) -> None:
+    """A frame's events since the previous frame and what it hands the next one."""
+    syms = [symmetry.object_symmetries(m) for m in job.models]
+    searched = getattr(job.estimator, "searched", None)
+    result.events = tracking.frame_events(job.carried, result.states_world, syms, job.tracking, searched)
+    half = np.array([m.half_extents for m in job.models])
+    unexplained = tracking.unexplained_points(job.points_world, result.states_world, half, job.explain_tol_m)
+    result.frame_prior = tracking.FramePrior(
+        np.array(result.states_world), job.record.T_world_cam, not job.record.plane_estimated, unexplained
     )
 
 
@@ -229,15 +299,21 @@ def _proposals(job: ImageJob) -> tuple[np.ndarray, dict | None]:
 
 
 def run_serial(
-    dataset: Dataset, keys: Iterable[ImageKey], config: EstimatorConfig, evaluator, on_iteration: Callable | None = None
+    dataset: Dataset, feeder, config: EstimatorConfig, evaluator, on_iteration: Callable | None = None
 ) -> Iterator[ImageResult]:
-    """The reference path: every image, every particle, in this process, one after another."""
+    """The reference path: every image, every particle, in this process, one after another.
+
+    ``feeder`` hands out the images (:class:`plausible.jobs.estimate.sequence.ListFeeder`, or the
+    :class:`~plausible.jobs.estimate.sequence.FrameFeeder` of a sequence run, with each frame's prior)."""
+    from plausible.jobs.estimate.sequence import ListFeeder
+
+    feeder = feeder if hasattr(feeder, "take") else ListFeeder(feeder)
     models = ModelCache(dataset)
     project = config.filter.project
-    for key in keys:
+    while (key := feeder.take()) is not None:
         t0 = time.perf_counter()
         try:
-            job = prepare_image(dataset, key, config, models)
+            job = prepare_image(dataset, key, config, models, feeder.prior(key), feeder.sequence)
             while not job.estimator.done:
                 particles, moves = _proposals(job)
                 apply_results(job, evaluator.evaluate(job.context, particles, project, moves))
@@ -246,6 +322,8 @@ def run_serial(
             t_check = time.perf_counter()
             final = evaluator.final_check(job.context, final_state(job))
             job.timings["physics_s"] += time.perf_counter() - t_check
-            yield finish_image(job, final)
+            result = finish_image(job, final)
         except Exception as e:  # one bad image never stops the run
-            yield error_result(key, e, t0)
+            result = error_result(key, e, t0)
+        feeder.finished(result)
+        yield result

@@ -279,7 +279,11 @@ def summaries(instances: list[dict], images: list[dict]) -> dict:
 def _estimate_row_value(rows: list[dict] | None, bop_row: dict, field: str):
     """``field`` of the estimates row a BOP CSV row came from (same obj_id, nearest translation);
     None when there is none or it has no value."""
-    cands = [r for r in rows or [] if r.get("status") == "ok" and r.get("obj_id") == bop_row["obj_id"]]
+    cands = [
+        r
+        for r in rows or []
+        if r.get("status") == "ok" and r.get("obj_id") == bop_row["obj_id"] and r.get("t_m2c_mm") is not None
+    ]
     if not cands:
         return None
     t_mm = np.asarray(bop_row["t_m"]) * 1000.0

@@ -1,10 +1,12 @@
 """The shape families of the realistic stroke generator, each drawn at a random size (5-40 cm).
 
 Boxes of several aspect ratios, cubes, thin plates, hexagonal and triangular prisms, cones,
-cylinders, spheres and a shape-sorter toy (a box with a round, a square and a triangular hole
-in its top: concave), built with trimesh (the toy as a voxel solid, iso-surfaced), each with
-its mirror planes and axes of revolution in the model frame (metres, centred on its bounding
-box). Meshes of pybullet_data (mug, duck, ...) are drawn at a random diameter by the generator.
+cylinders, spheres, a shape-sorter toy (a box with a round, a square and a triangular hole
+in its top: concave), capsules, tall thin cans, bottles (a body, a shoulder and a neck, revolved)
+and organic blobs (a sphere stretched and bumped by low-frequency waves), built with trimesh (the
+toy as a voxel solid, iso-surfaced), each with its mirror planes and axes of revolution in the
+model frame (metres, centred on its bounding box). Meshes of pybullet_data (mug, duck, ...) are
+drawn at a random diameter by the generator.
 """
 
 from __future__ import annotations
@@ -15,7 +17,9 @@ from scipy import ndimage
 from plausible.pipeline.geometry.mesh import is_watertight, largest_shell, marching_tetrahedra
 from plausible.pipeline.synth.mirror_symmetry import MirrorSymmetry
 
-SHAPE_KINDS = ("cube", "plate", "hex_prism", "tri_prism", "cone", "shape_sorter")
+SHAPE_KINDS = ("cube", "plate", "hex_prism", "tri_prism", "cone", "shape_sorter", "capsule", "can", "bottle", "blob")
+# Kinds whose model has an axis of revolution (model z): BOP's continuous symmetry.
+REVOLUTION_KINDS = ("cylinder", "sphere", "cone", "capsule", "can", "bottle")
 MESH_DIAMETER_M = (0.08, 0.30)  # diameters of the pybullet_data meshes in the realistic profile
 
 
@@ -67,6 +71,39 @@ def _shape_sorter(size: np.ndarray, rng: np.random.Generator):
     return trimesh.Trimesh(v, f, process=False), MirrorSymmetry(planes=((e[1], 0.0),))
 
 
+def _revolution_symmetry() -> MirrorSymmetry:
+    """A body of revolution about model z: the axis and two vertical mirror planes through it."""
+    e = np.eye(3)
+    return MirrorSymmetry(planes=((e[0], 0.0), (e[1], 0.0)), axes=((e[2], np.zeros(3)),))
+
+
+def _bottle(rng: np.random.Generator):
+    """A bottle standing on model z: a body, a shoulder and a neck, revolved (48 sections)."""
+    import trimesh
+
+    r, h = rng.uniform(0.025, 0.06), rng.uniform(0.15, 0.32)
+    body, neck = rng.uniform(0.5, 0.7), rng.uniform(0.3, 0.45)
+    profile = np.array([[0, 0], [r, 0], [r, body * h], [neck * r, (body + 0.2) * h], [neck * r, h], [0, h]], np.float64)
+    return trimesh.creation.revolve(profile, sections=48), _revolution_symmetry()
+
+
+def _blob(rng: np.random.Generator):
+    """An organic blob: an icosphere stretched to random semi-axes (3-12 cm) and bumped radially by
+    three low-frequency waves (up to 15 %); no symmetry."""
+    import trimesh
+
+    sphere = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
+    u = np.asarray(sphere.vertices)
+    bump = np.ones(len(u))
+    for _ in range(3):
+        k = rng.normal(size=3)
+        bump += rng.uniform(0.04, 0.15) * np.sin(
+            rng.uniform(1.5, 3.0) * u @ (k / np.linalg.norm(k)) + rng.uniform(0, 6.3)
+        )
+    semi = np.sort(rng.uniform(0.03, 0.12, 3))[::-1]
+    return trimesh.Trimesh(u * bump[:, None] * semi, sphere.faces, process=False), MirrorSymmetry()
+
+
 def random_shape(kind: str, rng: np.random.Generator):
     """A model of a shape family at a random size: (trimesh in metres, MirrorSymmetry).
 
@@ -74,7 +111,7 @@ def random_shape(kind: str, rng: np.random.Generator):
     ----------
     kind : str
         ``box``, ``cube``, ``plate``, ``hex_prism``, ``tri_prism``, ``cone``, ``cylinder``, ``sphere`` or
-        ``shape_sorter``.
+        ``shape_sorter``, ``capsule``, ``can``, ``bottle`` or ``blob``.
     rng : numpy.random.Generator
         Draws the size.
     """
@@ -110,6 +147,19 @@ def random_shape(kind: str, rng: np.random.Generator):
             planes=tuple((e[i], 0.0) for i in range(3)), axes=tuple((e[i], np.zeros(3)) for i in range(3))
         )
         return mesh, sym
+    if kind == "capsule":
+        r = rng.uniform(0.02, 0.06)
+        mesh = trimesh.creation.capsule(height=rng.uniform(0.5, 3.0) * 2 * r, radius=r, count=[32, 32])
+        return mesh, _revolution_symmetry()
+    if kind == "can":  # tall and thin
+        r = rng.uniform(0.02, 0.045)
+        mesh = trimesh.creation.cylinder(radius=r, height=rng.uniform(3.0, 6.0) * r, sections=64)
+        e = np.eye(3)
+        return mesh, MirrorSymmetry(planes=((e[2], 0.0),), axes=((e[2], np.zeros(3)),))
+    if kind == "bottle":
+        return _bottle(rng)
+    if kind == "blob":
+        return _blob(rng)
     if kind == "shape_sorter":
         a = rng.uniform(0.12, 0.30)
         return _shape_sorter(np.array([a, a * rng.uniform(0.7, 1.0), rng.uniform(0.08, 0.18)]), rng)

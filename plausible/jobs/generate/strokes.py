@@ -16,7 +16,9 @@ Profiles (``PROFILES``, ``--profile``): ``realistic`` (the command line's defaul
 0.7-1.5 m from the scene and draws every model at a random size of its shape family, 5-40 cm
 (:mod:`plausible.jobs.generate.shapes`: boxes, cubes, plates, prisms, cones, a shape sorter, ...);
 ``multiview`` adds 2-4 posed views around the table per scene, strokes on the first only (the
-others are there to be fused); ``close`` (the dataclass defaults) is the earlier 0.4-0.6 m view
+others are there to be fused); ``anyview`` puts the camera 0.7-1.3 m away at 35-70 deg and adds
+capsules, tall cans, bottles and organic blobs; ``anyview_multi`` gives it 4 views per scene from
+cameras drawn independently (any azimuth); ``close`` (the dataclass defaults) is the earlier 0.4-0.6 m view
 of fixed-size objects.
 
 Run ``plausible generate strokes --out DIR --annotations 50`` (``--help`` for options).
@@ -102,6 +104,8 @@ class StrokeGeneratorConfig:
     #                                        centre height)
     views_per_scene: tuple | None = None  # (lo, hi): that many views around the table, strokes on the first
     #                                       only (the others for fusion); None: images_per_scene, all annotated
+    view_azimuths: str = "around"  # "around": the views spread evenly around the scene (+-20 deg); "random":
+    #                                each view's azimuth drawn on its own, anywhere
     profile: str = "close"  # the name recorded in dataset_info.json
 
 
@@ -124,6 +128,20 @@ PROFILES = {
     ),
 }
 PROFILES["multiview"] = replace(PROFILES["realistic"], views_per_scene=(2, 4), profile="multiview")
+# ``anyview``: the camera 0.7-1.3 m away at 35-70 deg, any azimuth, and the families the realistic profile
+# lacks (capsules, tall cans, bottles, organic blobs) besides its own; ``anyview_multi``: 4 views of each
+# scene, each camera drawn on its own (any azimuth), strokes on the first.
+ANYVIEW_KINDS = REALISTIC_KINDS + ("capsule", "can", "bottle", "blob", "blob", "cylinder")
+PROFILES["anyview"] = replace(
+    PROFILES["realistic"],
+    kinds=ANYVIEW_KINDS,
+    camera_distance_m=(0.7, 1.3),
+    camera_elevation_deg=(35.0, 70.0),
+    profile="anyview",
+)
+PROFILES["anyview_multi"] = replace(
+    PROFILES["anyview"], views_per_scene=(4, 4), view_azimuths="random", profile="anyview_multi"
+)
 
 
 def camera_matrix(width: int, height: int) -> np.ndarray:
@@ -220,7 +238,7 @@ def write_models(root: Path, models: dict[int, tuple]) -> None:
             "size_y": size[1],
             "size_z": size[2],
         }
-        if kind in ("cylinder", "sphere", "cone"):
+        if kind in synth_shapes.REVOLUTION_KINDS:
             info[obj_id]["symmetries_continuous"] = [{"axis": [0, 0, 1], "offset": [0, 0, 0]}]
         phys[obj_id] = {
             "name": kind,
@@ -413,7 +431,8 @@ def _scene(run: _Run, scene_id: int, progress: bool) -> None:
     for im_id in range(n_views):
         if run.n_ann >= cfg.annotations and not (multiview and scene.cameras):
             break
-        azimuth = az0 + 2 * np.pi * im_id / n_views if multiview else None
+        around = multiview and cfg.view_azimuths == "around"
+        azimuth = az0 + 2 * np.pi * im_id / n_views if around else None
         view = _view(run, rng, ids, colors, T_world_obj, centre, azimuth)
         if view is None:
             continue
@@ -514,6 +533,8 @@ def _dataset_info(name: str, run: _Run, seconds: float) -> dict:
             "views_per_scene": list(cfg.views_per_scene) if cfg.views_per_scene else None,
             "profile": cfg.profile,
             "camera_distance_m": list(cfg.camera_distance_m),
+            "camera_elevation_deg": list(cfg.camera_elevation_deg),
+            "view_azimuths": cfg.view_azimuths,
             "width": cfg.width,
             "height": cfg.height,
             "seconds": round(seconds, 1),
@@ -532,7 +553,9 @@ def build_parser(prog: str = "plausible generate strokes") -> argparse.ArgumentP
         choices=sorted(PROFILES),
         default="realistic",
         help="realistic: camera 0.7-1.5 m, every shape family at 5-40 cm; close: 0.4-0.6 m, fixed sizes (the "
-        "earlier default); multiview: realistic with 2-4 views per scene, strokes on the first",
+        "earlier default); multiview: realistic with 2-4 views around each scene, strokes on the first; anyview: "
+        "camera 0.7-1.3 m at 35-70 deg, more families (capsules, cans, bottles, blobs); anyview_multi: anyview "
+        "with 4 views per scene from cameras drawn independently",
     )
     ap.add_argument("--annotations", type=int, default=50, help="annotated objects to generate")
     ap.add_argument("--kinds", default=None, help="comma-separated subset of " + ",".join(ALL_KINDS))
@@ -556,7 +579,7 @@ def config_from_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> S
     if bad or not kinds:
         ap.error(f"unknown kinds {bad}; choose from {list(ALL_KINDS)}")
     if not d.random_sizes and any(k in synth_shapes.SHAPE_KINDS for k in kinds):
-        ap.error(f"kinds {list(synth_shapes.SHAPE_KINDS)} need --profile realistic or multiview")
+        ap.error(f"kinds {list(synth_shapes.SHAPE_KINDS)} need a profile with random sizes (not close)")
     scale = args.width / 640.0
     cfg = replace(
         d,

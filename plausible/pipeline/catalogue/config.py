@@ -159,6 +159,23 @@ class BoxPriorConfig:
 
 
 @dataclass(frozen=True)
+class RevolutionConfig:
+    """A body of revolution completed about its axis (``pipeline/catalogue/revolution.py``)."""
+
+    enabled: bool = True
+    bin_m: float = 0.004  # the visible points are cut into slices this thick along the axis, a circle each
+    noise_m: float = 0.0015  # the depth noise at 1 m: the scale of the fit's robust loss
+    max_rms_m: float = 0.0025  # the inliers lie this close to their circles (RMS) ...
+    max_rms_ratio: float = 0.03  # ... and this close relative to the circles' mean radius (or noise_m at the
+    #                              object's depth: the noise grows with the square of the depth) ...
+    min_inliers: float = 0.85  # ... at least this share of the outer side's points (a mug's handle is not) ...
+    min_arc_deg: float = 70.0  # ... over at least this arc about the axis ...
+    max_radius_m: float = 0.25  # ... on circles no wider than this
+    spacing_m: float = 0.002  # spacing of the completed circles' points
+    replace_reflections: bool = True  # an accepted body of revolution replaces the mirror planes' reflections
+
+
+@dataclass(frozen=True)
 class FusionConfig:
     """Several views of a scene fused (``workers/fusion.py``, ``pipeline/catalogue/fused.py``)."""
 
@@ -192,6 +209,7 @@ class CatalogueConfig:
     closure: ClosureConfig = field(default_factory=ClosureConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
     box: BoxPriorConfig = field(default_factory=BoxPriorConfig)
+    revolution: RevolutionConfig = field(default_factory=RevolutionConfig)
     output_voxel_m: float = 0.0015  # voxel downsampling of the saved completed cloud
 
     def to_dict(self) -> dict:

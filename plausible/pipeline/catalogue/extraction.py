@@ -29,6 +29,7 @@ from plausible.pipeline.catalogue import (
     meshing,
     mls,
     reflection,
+    revolution,
     rim_prior,
     selection,
     strokes,
@@ -42,8 +43,9 @@ from plausible.pipeline.geometry.voxel_grid import voxel_downsample
 
 GEOMETRIC, SYMMETRY = "geometric", "symmetry"
 # Where each point of the completed cloud comes from (the ``source`` property of points PLYs).
-SOURCE_OBSERVED, SOURCE_REFLECTED, SOURCE_SUPPORT, SOURCE_CLOSURE = 0, 1, 2, 3
-SOURCE_NAMES = ("observed", "reflected", "support", "closure")
+SOURCE_OBSERVED, SOURCE_REFLECTED, SOURCE_SUPPORT, SOURCE_CLOSURE, SOURCE_REVOLVED = 0, 1, 2, 3, 4
+SOURCE_NAMES = ("observed", "reflected", "support", "closure", "revolved")
+_REVOLVED_CODE = 1 << 20  # ``source`` of revolved points before the labels (reflections count planes from 1)
 FAILURES = {
     "no_geometric_stroke": "the annotation has no geometric stroke",
     "strokes_off_image": "a stroke lies entirely off the image",
@@ -152,6 +154,7 @@ class _State:
     hull: selection.Hull | None = None
     segment: np.ndarray | None = None  # (s, 3) m: the selected, cleaned observed points
     fused_points: int = 0  # of those, the ones the fused surface of the other views added
+    revolution_fit: revolution.RevolutionFit | None = None  # the accepted body of revolution, or None
     box: box_prior.Box | None = None  # the box the segment shows, when it shows one
     fitted: list = field(default_factory=list)  # (stroke index, SymmetryPlane) per fitted symmetry stroke
     completed: np.ndarray | None = None  # (s + r, 3) m: segment and its accepted reflections
@@ -437,6 +440,54 @@ def _reflect(st: _State) -> None:
     st.reflected = st.completed[st.source > 0]
 
 
+def _revolve(st: _State) -> None:
+    """Complete a body of revolution about its axis (``revolution.enabled``; not for a box).
+
+    Reads ``segment``, ``plane``, ``completed``, ``source``, ``depth_m``. When the segment lies on circles
+    about a standing or lying axis (:func:`plausible.pipeline.catalogue.revolution.best_fit`), sets
+    ``revolution_fit`` and appends the circles' points and the discs that close them (a standing profile
+    continued down to the table), outside observed free space and 1 mm or more above the support plane, to
+    ``completed`` (``source`` ``_REVOLVED_CODE``), in place of the mirror planes' reflections
+    (``revolution.replace_reflections``).
+    """
+    rv = st.cfg.revolution
+    if not rv.enabled or st.box is not None or len(st.segment) < 30:
+        return
+    n_plane, d_plane = st.plane
+    kw = dict(
+        max_rms=rv.max_rms_m,
+        max_rms_ratio=rv.max_rms_ratio,
+        min_inliers=rv.min_inliers,
+        min_arc_rad=np.deg2rad(rv.min_arc_deg),
+        max_radius_m=rv.max_radius_m,
+    )
+    normals = mls.estimate_normals(st.segment, st.cfg.reflection.normal_neighbours, viewpoint=np.zeros(3))
+    fit = revolution.best_fit(st.segment, n_plane, rv.bin_m, rv.noise_m, kw, normals)
+    if fit is None:
+        return
+    standing = abs(fit.axis @ n_plane) > 0.9
+    floor_m = 0.001  # revolved points stop this far above the table
+    ring = [revolution.end_disc(fit, rv.spacing_m, top=True)]
+    if standing:  # the profile continued down to the table, and closed there
+        fit = revolution.extend_to(fit, revolution.height_at_plane(fit, st.plane), rv.bin_m)
+        floor = revolution.height_at_plane(fit, (n_plane, d_plane - floor_m))
+        ring.append(revolution.end_disc(fit, rv.spacing_m, top=False, height_m=floor))
+    else:
+        ring.append(revolution.end_disc(fit, rv.spacing_m, top=False))
+    ring = np.concatenate([revolution.revolve(fit, rv.spacing_m)] + ring)
+    ring = ring[ring @ n_plane + d_plane > 0.5 * floor_m]
+    ring = ring[~free_space.in_free_space(ring, st.depth_m, st.intr, st.cfg.reflection.free_space_margin_m)]
+    st.revolution_fit = fit
+    axis = "standing" if standing else "lying"
+    st.warnings.append(
+        f"body of revolution ({axis} axis, radius {1000 * fit.mean_radius_m:.0f} mm, RMS {1000 * fit.rms_m:.1f} mm): "
+        f"{len(ring)} points revolved"
+    )
+    keep = st.source == 0 if rv.replace_reflections else np.ones(len(st.source), bool)
+    st.completed = np.concatenate([st.completed[keep], ring])
+    st.source = np.concatenate([st.source[keep], np.full(len(ring), _REVOLVED_CODE)])
+
+
 def _add_contact_footprint(st: _State) -> None:
     """Add points on the contact footprint, where the object meets the support plane (``support.enabled``).
 
@@ -465,7 +516,8 @@ def _add_contact_footprint(st: _State) -> None:
         )
     st.support_pts = support_pts
     st.cloud = np.concatenate([st.completed, support_pts])
-    st.labels = np.concatenate([np.minimum(st.source, SOURCE_REFLECTED), np.full(len(support_pts), SOURCE_SUPPORT)])
+    labels = np.where(st.source == _REVOLVED_CODE, SOURCE_REVOLVED, np.minimum(st.source, SOURCE_REFLECTED))
+    st.labels = np.concatenate([labels, np.full(len(support_pts), SOURCE_SUPPORT)])
 
 
 def _smooth_mls(st: _State) -> None:
@@ -527,8 +579,9 @@ def _back_guess(st: _State) -> np.ndarray:
 def _close_mesh(st: _State) -> None:
     """Make the closed mesh (inflated silhouette or hull, rim prior, resting point) and its properties.
 
-    Reads ``points``, ``segment``, ``plane``, ``accepted``, ``depth_m``; with a fused surface an open shell
-    is closed by the carved hull (the inflated silhouette is one view's). Sets ``mesh`` (vertices (v, 3) m,
+    Reads ``points``, ``segment``, ``plane``, ``accepted``, ``depth_m``, ``revolution_fit``; with a fused
+    surface (the inflated silhouette is one view's) or a body of revolution (its circles are its back) an
+    open shell is closed by the carved hull. Sets ``mesh`` (vertices (v, 3) m,
     camera frame; faces (f, 3) int64; method) and ``properties`` (mass from ``mesh.density_kg_m3``).
 
     Raises
@@ -544,7 +597,7 @@ def _close_mesh(st: _State) -> None:
         return
     guess = _back_guess(st)
     inflation = None
-    if cfg.mesh.solid == "inflated" and st.fused_cam is None:
+    if cfg.mesh.solid == "inflated" and st.fused_cam is None and st.revolution_fit is None:
         maps = rim_prior.inflation_maps(st.segment, st.intr, cfg.reflection.voxel_m, cfg.mesh.cavity_depth_m)
         inflation = (maps, st.plane) if maps is not None else None
     try:
@@ -607,6 +660,7 @@ STAGES: tuple[tuple[str, Callable[[_State], None]], ...] = (
     ("selection", _fit_box),
     ("reflection", _fit_symmetry_planes),
     ("reflection", _reflect),
+    ("revolution", _revolve),
     ("support", _add_contact_footprint),
     ("mls", _smooth_mls),
     ("mesh", _close_mesh),

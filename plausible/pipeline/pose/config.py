@@ -129,6 +129,26 @@ class FilterConfig:
 
 
 @dataclass(frozen=True)
+class TrackingConfig:
+    """Sequences: each frame estimated from the last one's scene (``pipeline/pose/tracking.py``)."""
+
+    mode: str = "auto"  # "auto": frame by frame in datasets marked "sequence": true (FORMATS.md), else every
+    #                     image alone; "on": every scene's images are frames in im_id order; "off": never
+    seen_through_tol_m: float = 0.015  # the depth reads this much farther than an object's surface: seen through
+    changed_share: float = 0.2  # an object seen through on this share of its visible surface may have moved
+    refine_rounds: int = 3  # pattern-search rounds on every present object of the carried scene ...
+    refine_step_m: float = 0.004  # ... with these first steps, halved when a round gains nothing
+    refine_step_rad: float = 0.04
+    added_points: int = 150  # away objects are looked for when this many more observed points are unexplained
+    moved_m: float = 0.01  # an object present in two frames moved: more than this ...
+    moved_deg: float = 5.0  # ... or this far turned (up to its symmetries)
+
+    def __post_init__(self):
+        if self.mode not in ("auto", "on", "off"):
+            raise ValueError(f"sequence.mode must be 'auto', 'on' or 'off', not {self.mode!r}")
+
+
+@dataclass(frozen=True)
 class EstimatorConfig:
     """Everything an estimation run is configured with."""
 
@@ -141,6 +161,7 @@ class EstimatorConfig:
     likelihood: LikelihoodConfig = field(default_factory=LikelihoodConfig)
     hypotheses: HypothesisConfig = field(default_factory=HypothesisConfig)
     final: FinalCheckConfig = field(default_factory=FinalCheckConfig)
+    sequence: TrackingConfig = field(default_factory=TrackingConfig)
 
     def to_dict(self) -> dict:
         """Plain nested dict (for run.json)."""

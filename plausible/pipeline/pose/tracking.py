@@ -1,0 +1,368 @@
+"""Tracking a scene over consecutive frames: the last frame's estimate is the next frame's prior.
+
+Between two frames of a manipulation sequence most objects stay where they were; one may be
+moved (pushed, put down elsewhere, stacked), taken away or put back. So frame t+1 is not
+searched from scratch: :class:`SceneTracker` starts from frame t's estimate carried into frame
+t+1's world frame and
+
+1. scores it as it is, and with each *suspect* object taken away;
+2. refines every present object by a short pattern search (a camera pose known to a few
+   millimetres, a box nudged);
+3. sweeps the suspect objects (:class:`plausible.pipeline.pose.sweep.ObjectSweep`, the rest
+   held): their global moves, their removal, and, for objects that are away while the frame
+   shows more unexplained points than the last one, their placements on those points.
+
+An object is suspect when the new depth sees through its camera-facing surface
+(:func:`seen_through_share`): where it was, the camera now sees what is behind it. An object
+that is away is *parked*: far outside every camera's view on the table plane
+(:func:`parked_pose`), where physics and rendering leave it alone and the likelihood does not
+see it. Events are the differences between two frames' reports (:func:`frame_events`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from plausible.pipeline.geometry import camera, checks
+from plausible.pipeline.geometry.transforms import geodesic_angle, pose7_to_matrix, quat_to_matrix
+from plausible.pipeline.pose import proposals, refinement, sweep
+from plausible.pipeline.pose.config import FilterConfig, TrackingConfig
+from plausible.pipeline.pose.estimator import IterationRecord
+from plausible.pipeline.pose.evidence import SceneEvidence
+from plausible.pipeline.pose.scores import ShardResult
+
+PARK_RADIUS_M = 50.0  # an object farther than this from the world origin is parked (not in the scene)
+PARK_SPACING_M = 10.0  # parked objects stand this far apart, beyond PARK_RADIUS_M
+EVENTS = ("none", "moved", "added", "removed")
+
+
+def parked_pose(j: int, half_extents: np.ndarray) -> np.ndarray:
+    """(7,) the pose where object ``j`` waits while it is away: upright on the table plane, 2 PARK_RADIUS_M
+    plus ``j`` PARK_SPACING_M from the origin (world frame, m; ``half_extents`` (3,) m its box's half sizes)."""
+    return np.array([2 * PARK_RADIUS_M + PARK_SPACING_M * j, 0.0, float(half_extents[2]), 1.0, 0.0, 0.0, 0.0])
+
+
+def is_parked(states: np.ndarray) -> np.ndarray:
+    """(m,) bool: which objects of ``states`` (m, 7) are parked (away)."""
+    s = np.asarray(states, np.float64)
+    return np.linalg.norm(s[..., :2], axis=-1) > PARK_RADIUS_M
+
+
+def park(state: np.ndarray, j: int, half_extents: np.ndarray) -> np.ndarray:
+    """A copy of ``state`` (m, 7) with object ``j`` parked (``half_extents`` (m, 3))."""
+    out = np.array(state, dtype=np.float64)
+    out[j] = parked_pose(j, half_extents[j])
+    return out
+
+
+def seen_through_share(
+    T_cam_obj: np.ndarray,
+    samples: list,
+    depth_m: np.ndarray,
+    intr: camera.Intrinsics,
+    tol_m: float,
+    min_samples: int = 20,
+) -> np.ndarray:
+    """(m,) float: per object, the share of its camera-facing surface samples over which the depth
+    image reads more than ``tol_m`` farther (the camera sees through where the object is said to be);
+    NaN where fewer than ``min_samples`` of them fall on readings.
+
+    Parameters
+    ----------
+    T_cam_obj : (m, 4, 4) float64
+        The objects' poses in the camera frame (m).
+    samples : list of ((k, 3), (k, 3)) float64
+        Per object, points on its surface and their outward normals, in its own frame (m).
+    depth_m : (h, w) float, m, 0 = no reading
+    intr : Intrinsics
+    tol_m : float
+    """
+    T = checks.poses("T_cam_obj", T_cam_obj)
+    out = np.full(len(T), np.nan)
+    h, w = depth_m.shape
+    for j, (pts, nrm) in enumerate(samples):
+        p = pts @ T[j, :3, :3].T + T[j, :3, 3]
+        n = nrm @ T[j, :3, :3].T
+        front = (np.einsum("ij,ij->i", n, -p) > 0) & (p[:, 2] > 0.05)
+        if front.sum() < min_samples:
+            continue
+        uv = np.round(camera.project(p[front], intr)).astype(np.int64)
+        inb = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+        z_obs = np.zeros(len(uv))
+        z_obs[inb] = depth_m[uv[inb, 1], uv[inb, 0]]
+        read = z_obs > 0
+        if read.sum() < min_samples:
+            continue
+        out[j] = float(np.mean(z_obs[read] > p[front][read, 2] + tol_m))
+    return out
+
+
+def moved_objects(
+    before: np.ndarray, after: np.ndarray, symmetries: list, pos_tol_m: float, rot_tol_rad: float
+) -> np.ndarray:
+    """(m,) bool: objects present in both states (m, 7) whose position changed by more than ``pos_tol_m``
+    or whose orientation by more than ``rot_tol_rad``, up to their symmetry rotations (``symmetries``:
+    per object (s, 3, 3))."""
+    b, a = np.asarray(before, np.float64), np.asarray(after, np.float64)
+    both = ~is_parked(b) & ~is_parked(a)
+    out = np.zeros(len(a), bool)
+    for j in np.flatnonzero(both):
+        if np.linalg.norm(a[j, :3] - b[j, :3]) > pos_tol_m:
+            out[j] = True
+            continue
+        Rb, Ra = quat_to_matrix(b[j, 3:7]), quat_to_matrix(a[j, 3:7])
+        angle = min(geodesic_angle(Rb @ S, Ra) for S in symmetries[j])
+        out[j] = angle > rot_tol_rad
+    return out
+
+
+def frame_events(
+    before: np.ndarray | None,
+    after: np.ndarray,
+    symmetries: list,
+    config: TrackingConfig,
+    searched: np.ndarray | None = None,
+) -> list[str]:
+    """Per object, what happened between two frames' reported states (m, 7), both in the later frame's
+    world: ``added`` (parked before, present now), ``removed``, ``moved`` (:func:`moved_objects`) or
+    ``none``; all ``none`` for a first frame (``before`` None).
+
+    ``searched`` (m,) bool, optional: the objects the tracker searched globally (its suspects and the
+    objects it looked for); only they can have moved: the others were only refined, and what the
+    refinement corrects is the estimate, not the scene."""
+    if before is None:
+        return ["none"] * len(after)
+    was, now = ~is_parked(before), ~is_parked(after)
+    moved = moved_objects(before, after, symmetries, config.moved_m, np.deg2rad(config.moved_deg))
+    if searched is not None:
+        moved &= np.asarray(searched, bool)
+    out = []
+    for j in range(len(after)):
+        if was[j] and not now[j]:
+            out.append("removed")
+        elif now[j] and not was[j]:
+            out.append("added")
+        else:
+            out.append("moved" if moved[j] else "none")
+    return out
+
+
+def unexplained_points(points: np.ndarray, state: np.ndarray, half_extents: np.ndarray, tol_m: float) -> int:
+    """How many observed points (k, 3) no present object of ``state`` (m, 7) explains (within ``tol_m``)."""
+    present = ~is_parked(state)
+    if not present.any():
+        return len(points)
+    return int(np.count_nonzero(~proposals.explained(points, state[present], half_extents[present], tol_m)))
+
+
+@dataclass(frozen=True)
+class FramePrior:
+    """What a frame hands the next one (world frame of that frame, m).
+
+    Attributes
+    ----------
+    states_world : (m, 7) float64
+        The frame's reported scene; parked objects were away.
+    T_world_cam : (4, 4) float64
+        The frame's camera pose in its world frame.
+    extrinsics_given : bool
+        The frame's world frame came from its given ``cam_R_w2c``/``cam_t_w2c`` (shared by the frames of
+        the scene); else from its own support plane (the camera then held still between frames).
+    unexplained : int
+        Observed points above the table its estimate left unexplained.
+    """
+
+    states_world: np.ndarray
+    T_world_cam: np.ndarray
+    extrinsics_given: bool
+    unexplained: int
+
+
+def carry(prior: FramePrior, T_world_cam: np.ndarray, extrinsics_given: bool) -> np.ndarray:
+    """(m, 7) the prior's scene in the next frame's world frame: unchanged when both frames have the scene's
+    given world frame, else moved with the camera held still (``x_world' = T_world'_cam T_cam_world x_world``).
+    Parked objects stay parked."""
+    from plausible.pipeline.geometry.transforms import matrix_to_pose7
+
+    s = np.array(prior.states_world, dtype=np.float64)
+    if prior.extrinsics_given and extrinsics_given:
+        return s
+    M = np.asarray(T_world_cam, np.float64) @ np.linalg.inv(prior.T_world_cam)
+    away = is_parked(s)
+    out = matrix_to_pose7(M @ pose7_to_matrix(s))
+    out[away] = s[away]
+    return out
+
+
+class SceneTracker:
+    """A frame of a sequence estimated from the previous frame's scene (see the module docstring);
+    the drivers' :class:`plausible.pipeline.pose.estimator.Estimator`.
+
+    Parameters
+    ----------
+    prior_state : (m, 7) float64
+        The previous frame's scene carried into this frame's world frame (:func:`carry`).
+    suspects : (m,) bool
+        Present objects this frame's depth sees through (:func:`seen_through_share`).
+    look_for_added : bool
+        Whether parked objects are looked for (the frame shows more unexplained points than the last).
+    evidence : SceneEvidence
+        This frame's observed points, the objects' sizes, patches and rests.
+    config : FilterConfig
+        The sweep's settings (``sweep_keep``, ``sweep_polish``, ``refine_*``, ``explain_tol_m``).
+    tracking : TrackingConfig
+    seed : numpy.random.SeedSequence
+        The frame's seed.
+    hyps : Hypotheses, optional
+    """
+
+    def __init__(
+        self,
+        prior_state: np.ndarray,
+        suspects: np.ndarray,
+        look_for_added: bool,
+        evidence: SceneEvidence,
+        config: FilterConfig,
+        tracking: TrackingConfig,
+        seed,
+        hyps=None,
+    ):
+        self.prior = np.array(prior_state, dtype=np.float64)
+        self.evidence, self.config, self.tracking, self.seed, self.hyps = evidence, config, tracking, seed, hyps
+        present = ~is_parked(self.prior)
+        self.suspects = [int(j) for j in np.flatnonzero(np.asarray(suspects, bool) & present)]
+        self.parked = [int(j) for j in np.flatnonzero(~present)] if look_for_added else []
+        self.iteration = 0
+        self.n_evaluations = 0
+        self.converged = True  # a tracked frame is a local search: it ends, it does not run out
+        self.best_settled = False
+        self.best_state: np.ndarray | None = None
+        self.best_loglik = -np.inf
+        self.history: list[IterationRecord] = []
+        self._phase = "carry"
+        self._round = 0
+        self._steps = (tracking.refine_step_m, tracking.refine_step_rad)
+        self._sweep: sweep.ObjectSweep | None = None
+
+    @property
+    def searched(self) -> np.ndarray:
+        """(m,) bool: the objects searched globally (the suspects, and the objects away looked for)."""
+        out = np.zeros(len(self.prior), bool)
+        out[self.suspects + self.parked] = True
+        return out
+
+    @property
+    def done(self) -> bool:
+        """True once the carried scene is scored, refined and its suspects swept."""
+        return self._phase == "done"
+
+    def proposals(self) -> np.ndarray:
+        """Scenes (c, m, 7) to project and score in this round."""
+        if self._phase == "carry":
+            half = self.evidence.half_extents
+            return np.stack([self.prior] + [park(self.prior, j, half) for j in self.suspects])
+        if self._phase == "refine":
+            present = [int(j) for j in np.flatnonzero(~is_parked(self.best_state))]
+            return refinement.local_moves(self.best_state, *self._steps, objects=present)
+        return self._sweep.proposals()
+
+    def move_request(self) -> dict | None:
+        """No per-particle moves: every proposal is only projected and scored."""
+        return None
+
+    def update(self, scores: ShardResult) -> IterationRecord:
+        """Take the round's scores (the proposals' order) and go on to the next phase when this one ends."""
+        self.n_evaluations += int(scores.evaluations)
+        previous = self.best_loglik
+        k = int(np.argmax(scores.best_loglik))
+        if scores.best_loglik[k] > self.best_loglik:
+            self.best_loglik = float(scores.best_loglik[k])
+            self.best_state = np.array(scores.best_states[k], dtype=np.float64)
+            self.best_settled = bool(scores.best_settled[k])
+        phase = self._phase
+        if phase == "sweep":
+            self._sweep.update(scores.best_states, scores.best_loglik)
+            if self._sweep.done:
+                self._phase = "done"
+        elif phase == "refine":
+            self._round += 1
+            if not self.best_loglik > previous:
+                self._steps = (self._steps[0] / 2, self._steps[1] / 2)
+            if self._round >= self.tracking.refine_rounds:
+                self._start_sweep()
+        elif self.tracking.refine_rounds > 0:
+            self._phase = "refine"
+        else:
+            self._start_sweep()
+        rec = IterationRecord(
+            self.iteration,
+            scores.states,
+            scores.loglik,
+            scores.settled,
+            self.best_loglik,
+            1.0,
+            float(len(scores.loglik)),
+            0.0,
+            0.0,
+            best_state=self.best_state.copy(),
+            evaluations=self.n_evaluations,
+            phase=f"track-{phase}",
+        )
+        self.history.append(rec)
+        self.iteration += 1
+        return rec
+
+    def _start_sweep(self) -> None:
+        """Sweep the suspects and the parked objects looked for, the rest held; done at once without them."""
+        order = self.suspects + self.parked
+        if not order:
+            self._phase = "done"
+            return
+        self._sweep = TrackingSweep(
+            self.best_state, self.best_loglik, self.evidence, self.config, self.seed, self.hyps, order
+        )
+        self._phase = "sweep"
+
+    def estimate(self) -> tuple[np.ndarray, float]:
+        """The most likely scene scored, (m, 7), and its log-likelihood."""
+        if self.best_state is None:
+            raise RuntimeError("no scene has been scored yet")
+        return self.best_state.copy(), self.best_loglik
+
+    def margins(self) -> np.ndarray:
+        """(m,) NaN: the tracker scores no alternative places to compare with."""
+        return np.full(len(self.prior), np.nan)
+
+
+class TrackingSweep(sweep.ObjectSweep):
+    """An object-wise sweep over the given objects, in that order, whose candidates for a present object
+    include its removal (parked)."""
+
+    def __init__(self, state, loglik, evidence, config, seed, hyps, objects: list[int]):
+        super().__init__(state, loglik, evidence, config, seed, hyps, index=0)
+        self.order = list(objects)
+
+    def proposals(self) -> np.ndarray:
+        """The swept object's global candidates (and its removal), then its polishing rounds."""
+        cands = super().proposals()
+        j = self.object
+        if self._seeds is None and not is_parked(self.state[j : j + 1])[0]:
+            cands = np.concatenate([cands, park(self.state, j, self.evidence.half_extents)[None]])
+        return cands
+
+    def _polish_moves(self, seed_state: np.ndarray) -> np.ndarray:
+        """Pattern-search neighbours of a candidate's moved objects that are present (a removal is not polished)."""
+        moved = np.flatnonzero(np.any(np.abs(seed_state - self.state) > 1e-6, axis=1))
+        moved = [int(j) for j in moved if not is_parked(seed_state[j : j + 1])[0]]
+        if not moved:
+            return seed_state[None].copy()
+        return refinement.local_moves(seed_state, *self._steps, objects=moved)
+
+
+def suspects_of(shares: np.ndarray, config: TrackingConfig) -> np.ndarray:
+    """(m,) bool: objects seen through on more than ``config.changed_share`` of their visible surface (not
+    those the depth cannot judge, NaN: out of the image or over holes)."""
+    s = np.asarray(shares, np.float64)
+    return np.nan_to_num(s, nan=0.0) > config.changed_share
