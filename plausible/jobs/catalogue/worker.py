@@ -19,6 +19,7 @@ from plausible.datasets.stroke_dataset import StrokeDataset
 from plausible.pipeline import seeding, support_plane
 from plausible.pipeline.catalogue.config import CatalogueConfig
 from plausible.pipeline.catalogue.extraction import ExtractionError, extract_object
+from plausible.pipeline.catalogue.fused import OtherView
 from plausible.pipeline.geometry import mesh
 from plausible.pipeline.types import ImageKey
 from plausible.schemas import catalogue as S
@@ -78,7 +79,7 @@ class CatalogueWorker:
         self.digest = self.cfg.digest()
         self.seed = int(seed)
         self._image = None  # (ImageKey, StrokeImage, cloud) of the last image
-        self._fused = None  # (fused points (f, 3) m or None, views) of the last image, once asked for
+        self._fused = None  # (fused points (f, 3) m or None, views, other views) of the last image, once asked for
         self._kept: dict[str, dict] = {}  # annotation_id -> what the recording shows
         self.keep = bool(keep_for_recording)
 
@@ -93,10 +94,11 @@ class CatalogueWorker:
     def _fused_surface(self, key: ImageKey, im):
         """The scene's surface fused from the scene's posed images (up to ``fusion.views`` of them, the
         annotated one first; 0: all), in the annotated camera's frame: ``(points (f, 3) m or None, views
-        used)``; None when only one view is there (or the annotated image has no known pose)."""
+        used, the other views (fused.OtherView) for carving)``; no points when only one view is there (or
+        the annotated image has no known pose)."""
         fc = self.cfg.fusion
         if fc.views == 1 or im.plane_estimated or im.T_world_cam is None:
-            return None, 1
+            return None, 1, ()
         if self._fused is None:
             from plausible.workers.fusion import fuse_views
 
@@ -104,7 +106,7 @@ class CatalogueWorker:
             others = others if fc.views == 0 else others[: fc.views - 1]
             records = [im] + [self.dataset.load_image(ImageKey(key.scene_id, i), require_targets=False) for i in others]
             if len(records) < 2:
-                self._fused = (None, 1)
+                self._fused = (None, 1, ())
             else:
                 surface = fuse_views(
                     [r.depth_m for r in records],
@@ -116,7 +118,11 @@ class CatalogueWorker:
                     fc.max_depth_m,
                     fc.min_height_m,
                 )
-                self._fused = (surface.points_cam, surface.views)
+                others = tuple(
+                    OtherView(r.depth_m, r.intrinsics, np.linalg.inv(r.T_world_cam) @ im.T_world_cam)
+                    for r in records[1:]
+                )
+                self._fused = (surface.points_cam, surface.views, others)
         return self._fused
 
     def where(self) -> tuple[int, str]:
@@ -157,14 +163,14 @@ class CatalogueWorker:
         key = ImageKey(item["scene_id"], item["im_id"])
         try:
             im, cloud = self._load(key)
-            fused_cam, n_views = self._fused_surface(key, im)
+            fused_cam, n_views, others = self._fused_surface(key, im)
         except (DatasetError, ValueError) as e:
             return failure_row(item, "bad_image", str(e), self.digest, self.seed, time.perf_counter() - t0), {}
         strokes = [(k, np.asarray(p, np.float64).reshape(-1, 2)) for k, p in item["strokes"]]
         rng = seeding.annotation_rng(self.seed, key.scene_id, key.im_id, item.get("index", 0))
         n, d = im.support_plane_cam
         try:
-            ex = extract_object(strokes, cloud, im.intrinsics, n, d, self.cfg, rng, fused_cam=fused_cam)
+            ex = extract_object(strokes, cloud, im.intrinsics, n, d, self.cfg, rng, fused_cam=fused_cam, views=others)
         except ExtractionError as e:
             row = failure_row(item, e.code, str(e), self.digest, self.seed, time.perf_counter() - t0)
             return row, {"strokes_uv": strokes, "failure": f"{e.code}: {e}"}

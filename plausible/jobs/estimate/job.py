@@ -431,7 +431,10 @@ def run(
                 dataset, feeder, config, serial, workers, in_flight, ray_address, on_iteration
             )
             t_compute = time.perf_counter()  # the workers are up: from here on, images are estimated
-            _consume(results, store, recorder, totals, config, dataset, (rec_mode, rec_sample), progress, len(todo))
+            timeline = _timeline(feeder, rec_mode, out, todo, config, dataset)
+            _consume(
+                results, store, recorder, totals, config, dataset, (rec_mode, rec_sample), progress, len(todo), timeline
+            )
         except KeyboardInterrupt as e:  # Ctrl-C: stop now, keep what is whole
             interrupt = e
         finally:
@@ -466,8 +469,22 @@ def _stop_interrupted(store, recorder, out: Path, csv_path: Path, keys: list[Ima
     )  # fmt: skip
 
 
-def _consume(results, store, recorder, totals, config, dataset, selection, progress, n_todo) -> None:
-    """Commit the results as they come: rows buffered, recordings written, batches committed."""
+def _timeline(feeder, rec_mode: str, out: Path, todo: list[ImageKey], config: EstimatorConfig, dataset: Dataset):
+    """The scene recordings of a sequence run (:class:`plausible.jobs.estimate.sequence_recording.SceneTimeline`),
+    unless recordings are off (``none``) or the run does not track; None then."""
+    if not feeder.sequence or rec_mode == "none":
+        return None
+    from plausible.jobs.estimate.sequence_recording import SceneTimeline
+
+    last: dict[int, int] = {}
+    for k in todo:
+        last[k.scene_id] = max(last.get(k.scene_id, k.im_id), k.im_id)
+    return SceneTimeline(out, f"{dataset.name}-{dataset.split}-{config.method}-seed{config.seed}", last)
+
+
+def _consume(results, store, recorder, totals, config, dataset, selection, progress, n_todo, timeline=None) -> None:
+    """Commit the results as they come: rows buffered, recordings written (and, in a sequence run, each
+    scene's recording once its last frame is in), batches committed."""
     bar = None
     if progress:
         from tqdm import tqdm
@@ -485,6 +502,8 @@ def _consume(results, store, recorder, totals, config, dataset, selection, progr
             if wants_recording(*selection, result):
                 name = f"{dataset.name}-{dataset.split}-{key.name}-{config.method}-seed{config.seed}"
                 recorder.record(recording.recording_path(store.out, key.scene_id, key.im_id), name, result)
+            if timeline is not None:
+                timeline.add(result)
             store.add(
                 (key.scene_id, key.im_id),
                 result.status,

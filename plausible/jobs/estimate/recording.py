@@ -56,6 +56,9 @@ CLOUD_COLOR = [150, 150, 150]
 PHASE_TEXT = {
     "filter": "filter",
     "refinement": "refinement",
+    "track-carry": "tracked: the last frame's scene, and each suspect taken away",
+    "track-refine": "tracked: every present object refined",
+    "track-sweep": "tracked: the suspects swept",
 }
 
 # Corner k of a box has signs raycast.CORNER_SIGNS[k] (x slowest, z fastest); _OUTLINE visits all 12
@@ -103,6 +106,15 @@ def _boxes(states: np.ndarray, half_extents: np.ndarray, color, labels=None, rad
         show_labels=labels is not None,
         fill_mode="MajorWireframe",
     )
+
+
+def _in_scene(states: np.ndarray, half_extents: np.ndarray, color, radius: float) -> rr.Boxes3D:
+    """The boxes of ``states`` (k, 7) that are in the scene (a sequence's objects away are not drawn)."""
+    from plausible.pipeline.pose.tracking import is_parked
+
+    states, half = np.asarray(states).reshape(-1, 7), np.asarray(half_extents).reshape(-1, 3)
+    here = ~is_parked(states)
+    return _boxes(states[here], half[here], color, radius=radius)
 
 
 def box_corners(T: np.ndarray, half_extents: np.ndarray) -> np.ndarray:
@@ -291,11 +303,13 @@ def write_image_recording(
             rec.log(RENDERED, rr.DepthImage(rendered, meter=1.0, depth_range=depth_range), static=True)
             rec.log(RESIDUAL, rr.Image(residual_image(rendered, depth)), static=True)
         _log_cloud(rec, record, depth, rgb, bounds)
-        _log_scene_boxes(rec, record, boxes, result.states_world, tops_cam)
+        _log_scene_boxes(rec, record, boxes, np.asarray(result.states_world)[present_mask(result)], tops_cam)
         n_pixels = max(int(np.count_nonzero(job.context.observed_depth_m)), 1)
         # only the particle filter has phases; other estimators (ICP) are named by what they do
-        phase_text = PHASE_TEXT if hasattr(job.estimator, "refining") else {"filter": "registration"}
-        _log_history(rec, job.estimator.history, boxes.half, n_pixels, phase_text)
+        tracked = hasattr(job.estimator, "searched")
+        phase_text = PHASE_TEXT if hasattr(job.estimator, "refining") or tracked else {"filter": "registration"}
+        half_all = np.array([m.half_extents for m in job.models])  # particles hold every instance
+        _log_history(rec, job.estimator.history, half_all, n_pixels, phase_text)
         rec.flush()
         rec.disconnect()
 
@@ -323,15 +337,22 @@ class _SceneBoxes:
 
     @classmethod
     def of(cls, job, result) -> _SceneBoxes:
-        """The boxes of ``job``'s estimate ``result`` and of its image's ground truth."""
+        """The boxes of ``job``'s estimate ``result`` (the instances present) and of its image's ground truth."""
         gt_models = [job_model(job, g.obj_id) for g in job.record.gt]
+        here = present_mask(result)
         return cls(
-            half=np.array([m.half_extents for m in job.models]),
-            labels=[f"obj {m.obj_id}" for m in job.models],
-            T_cam_est=np.asarray(result.T_cam_obj).reshape(-1, 4, 4),
+            half=np.array([m.half_extents for m, p in zip(job.models, here) if p]).reshape(-1, 3),
+            labels=[f"obj {m.obj_id}" for m, p in zip(job.models, here) if p],
+            T_cam_est=np.asarray(result.T_cam_obj).reshape(-1, 4, 4)[here],
             gt_T=[m.T_model_to_shape(g.T_cam_obj) for m, g in zip(gt_models, job.record.gt)],
             gt_half=[m.half_extents for m in gt_models],
         )
+
+
+def present_mask(result) -> np.ndarray:
+    """(m,) bool: the instances of ``result`` in the scene (all but those away in a sequence's frame)."""
+    n = len(np.asarray(result.states_world).reshape(-1, 7))
+    return np.ones(n, bool) if result.present is None else np.asarray(result.present, bool)
 
 
 def _framing(job, boxes: _SceneBoxes) -> tuple[rrb.EyeControls3D, tuple | None, float]:
@@ -479,9 +500,9 @@ def _log_history(
             phase = it_phase
         n = it.particles.shape[0]
         color = PARTICLE_COLORS.get(it_phase, PARTICLE_COLORS["filter"])
-        rec.log(PARTICLES, _boxes(it.particles.reshape(-1, 7), np.tile(half, (n, 1)), color, radius=0.0004))
+        rec.log(PARTICLES, _in_scene(it.particles.reshape(-1, 7), np.tile(half, (n, 1)), color, 0.0004))
         best = it.particles[int(np.argmax(it.loglik))]
-        rec.log(ITERATION_BEST, _boxes(best, half, ITERATION_BEST_COLOR, radius=0.0008))
+        rec.log(ITERATION_BEST, _in_scene(best, half, ITERATION_BEST_COLOR, 0.0008))
         rec.log(f"{LOGLIK}/best_so_far", rr.Scalars(it.best_loglik))
         rec.log(f"{LOGLIK}/iteration_best", rr.Scalars(float(np.max(it.loglik))))
         rec.log(f"{LOGLIK}/iteration_mean", rr.Scalars(float(np.mean(it.loglik))))

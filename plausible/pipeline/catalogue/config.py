@@ -190,6 +190,7 @@ class FusionConfig:
     min_height_m: float = 0.003  # readings lower than this above the table are not integrated
     reflect: bool = False  # with a fused surface, still reflect through the symmetry strokes' planes
     closure: bool = True  # ... and add mesh samples where the cloud has holes (under the object)
+    carve_views: bool = True  # the closed mesh is carved by what every other view saw through too
 
     def __post_init__(self):
         if int(self.views) < 0:

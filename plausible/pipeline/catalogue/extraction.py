@@ -139,6 +139,7 @@ class _State:
     cfg: CatalogueConfig
     rng: np.random.Generator
     fused_cam: np.ndarray | None = None  # (f, 3) m: the surface fused from several views, or None
+    views: tuple = ()  # fused.OtherView of the other posed images, for carving the closed mesh
     depth_m: np.ndarray = field(init=False)  # (h, w) float64 m, 0 = no reading
     warnings: list[str] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
@@ -153,6 +154,8 @@ class _State:
     geometric_pts: np.ndarray | None = None  # (g, 3) m: their 3D points
     hull: selection.Hull | None = None
     segment: np.ndarray | None = None  # (s, 3) m: the selected, cleaned observed points
+    view_segment: np.ndarray | None = None  # (s', 3) m: those of the annotated view alone (before fusion)
+    fused_object: np.ndarray | None = None  # (o, 3) m: the object's points on the fused surface alone
     fused_points: int = 0  # of those, the ones the fused surface of the other views added
     revolution_fit: revolution.RevolutionFit | None = None  # the accepted body of revolution, or None
     box: box_prior.Box | None = None  # the box the segment shows, when it shows one
@@ -311,10 +314,11 @@ def _select_segment(st: _State) -> None:
     seg, _ = voxel_downsample(seg, st.cfg.reflection.voxel_m)
     if len(seg):
         seg = seg[_large_components(seg, st.geometric, st.intr, sc)]
+    st.view_segment = seg
     if st.fused_cam is not None and len(seg):
         fc = st.cfg.fusion
         before = len(seg)
-        seg = fused.grow_segment(
+        seg, st.fused_object = fused.grow_segment(
             seg, st.fused_cam, st.plane, sc.plane_clearance_m, fc.grow_radius_m, fc.reach_m, st.cfg.reflection.voxel_m
         )
         st.fused_points = len(seg) - before
@@ -443,15 +447,16 @@ def _reflect(st: _State) -> None:
 def _revolve(st: _State) -> None:
     """Complete a body of revolution about its axis (``revolution.enabled``; not for a box).
 
-    Reads ``segment``, ``plane``, ``completed``, ``source``, ``depth_m``. When the segment lies on circles
-    about a standing or lying axis (:func:`plausible.pipeline.catalogue.revolution.best_fit`), sets
+    Reads ``view_segment`` (the annotated view's points) and ``fused_object`` (its fused surface),
+    ``plane``, ``completed``, ``source``, ``depth_m``. When either lies on circles about a standing or
+    lying axis (:func:`plausible.pipeline.catalogue.revolution.best_fit`), sets
     ``revolution_fit`` and appends the circles' points and the discs that close them (a standing profile
     continued down to the table), outside observed free space and 1 mm or more above the support plane, to
     ``completed`` (``source`` ``_REVOLVED_CODE``), in place of the mirror planes' reflections
     (``revolution.replace_reflections``).
     """
     rv = st.cfg.revolution
-    if not rv.enabled or st.box is not None or len(st.segment) < 30:
+    if not rv.enabled or st.box is not None:
         return
     n_plane, d_plane = st.plane
     kw = dict(
@@ -461,8 +466,13 @@ def _revolve(st: _State) -> None:
         min_arc_rad=np.deg2rad(rv.min_arc_deg),
         max_radius_m=rv.max_radius_m,
     )
-    normals = mls.estimate_normals(st.segment, st.cfg.reflection.normal_neighbours, viewpoint=np.zeros(3))
-    fit = revolution.best_fit(st.segment, n_plane, rv.bin_m, rv.noise_m, kw, normals)
+    fit = None
+    # the annotated view's points first; with fusion, then the object's fused surface (smoother, more of
+    # the round side)
+    for seg in [st.view_segment, st.fused_object]:
+        if fit is None and seg is not None and len(seg) >= 30:
+            normals = mls.estimate_normals(seg, st.cfg.reflection.normal_neighbours, viewpoint=np.zeros(3))
+            fit = revolution.best_fit(seg, n_plane, rv.bin_m, rv.noise_m, kw, normals)
     if fit is None:
         return
     standing = abs(fit.axis @ n_plane) > 0.9
@@ -608,6 +618,7 @@ def _close_mesh(st: _State) -> None:
             st.intr,
             [(p.normal, p.d) for p in st.accepted],
             inflation,
+            st.views if cfg.fusion.carve_views else (),
         )
         st.properties = mesh_properties(verts, faces, cfg.mesh.density_kg_m3)
     except MeshingError as e:
@@ -660,7 +671,7 @@ STAGES: tuple[tuple[str, Callable[[_State], None]], ...] = (
     ("selection", _fit_box),
     ("reflection", _fit_symmetry_planes),
     ("reflection", _reflect),
-    ("revolution", _revolve),
+    ("reflection", _revolve),  # symmetry completion: the mirror planes, then the axis of revolution
     ("support", _add_contact_footprint),
     ("mls", _smooth_mls),
     ("mesh", _close_mesh),
@@ -677,6 +688,7 @@ def extract_object(
     cfg: CatalogueConfig,
     rng: np.random.Generator,
     fused_cam: np.ndarray | None = None,
+    views: tuple = (),
 ) -> Extraction:
     """Extract one object from its strokes (runs ``STAGES`` in order).
 
@@ -696,6 +708,8 @@ def extract_object(
         The scene's surface fused from several views (:mod:`plausible.workers.fusion`), in this image's
         camera frame: the selected points grow over it (:func:`plausible.pipeline.catalogue.fused.grow_segment`).
         None (the default): this image's depth alone.
+    views : tuple of plausible.pipeline.catalogue.fused.OtherView
+        The scene's other posed images: the closed mesh is carved by what each of them saw through.
 
     Raises
     ------
@@ -707,7 +721,7 @@ def extract_object(
     cloud_cam = checks.organized_cloud("cloud_cam", cloud_cam)
     plane_normal_cam = checks.vector("plane_normal_cam", plane_normal_cam)
     fused_cam = None if fused_cam is None else checks.points("fused_cam", fused_cam)
-    st = _State(stroke_list, cloud_cam, intr, plane_normal_cam, plane_d, cfg, rng, fused_cam)
+    st = _State(stroke_list, cloud_cam, intr, plane_normal_cam, plane_d, cfg, rng, fused_cam, tuple(views))
     for key, stage in STAGES:
         t = time.perf_counter()
         stage(st)

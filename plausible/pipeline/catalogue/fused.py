@@ -2,19 +2,40 @@
 views' depth, integrated with their known poses, give (:mod:`plausible.workers.fusion`).
 
 The strokes are drawn on one view, so the selection (strokes, hull, support plane) runs on that
-view's depth; the fused surface then supplies the object's points, the sides that view missed
-included: the connected pieces of the fused surface above the support plane that touch the
-selected points. Observed points the fusion lacks are kept.
+view's depth; the fused surface then supplies the sides that view missed: the points of the
+connected pieces of the fused surface above the support plane that touch the selected points,
+where the selected points are not. The closed mesh is carved by what every view saw through
+(:class:`OtherView`, :func:`plausible.pipeline.catalogue.meshing.closed_mesh`).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.voxel_grid import voxel_downsample
+
+
+@dataclass(frozen=True)
+class OtherView:
+    """Another posed image of the scene, for carving what it saw through.
+
+    Attributes
+    ----------
+    depth_m : (h, w) float, m, 0 = no reading
+    intrinsics : Intrinsics
+    T_view_cam : (4, 4) float64
+        Maps the annotated image's camera frame to this view's (m): ``x_view = T @ x_cam``.
+    """
+
+    depth_m: np.ndarray
+    intrinsics: camera.Intrinsics
+    T_view_cam: np.ndarray
 
 
 def grow_segment(
@@ -26,7 +47,7 @@ def grow_segment(
     reach_m: float,
     voxel_m: float,
 ) -> np.ndarray:
-    """The object's points on the fused surface, plus the selected points it lacks.
+    """The selected points, plus the object's points on the fused surface that they lack (its other sides).
 
     Parameters
     ----------
@@ -48,18 +69,22 @@ def grow_segment(
 
     Returns
     -------
-    (k, 3) float64, m
+    grown : (k, 3) float64, m
+        The selected points and the fused points they lack.
+    fused_object : (o, 3) float64, m
+        The object's points on the fused surface alone (empty when none touches the selected points).
     """
     seg = np.asarray(segment_cam, np.float64)
     fused = np.asarray(fused_cam, np.float64)
     n, d = plane
+    none = np.zeros((0, 3))
     if not len(fused) or not len(seg):
-        return seg
+        return seg, none
     centre = 0.5 * (seg.min(axis=0) + seg.max(axis=0))
     r = 0.5 * float(np.linalg.norm(seg.max(axis=0) - seg.min(axis=0))) + reach_m
     fused = fused[(np.linalg.norm(fused - centre, axis=1) < r) & (fused @ n + d > clearance_m)]
     if not len(fused):
-        return seg
+        return seg, none
     fused, _ = voxel_downsample(fused, voxel_m)
     pairs = cKDTree(fused).query_pairs(radius_m, output_type="ndarray")
     g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(fused), len(fused)))
@@ -67,7 +92,8 @@ def grow_segment(
     touching = cKDTree(seg).query(fused)[0] < radius_m
     obj = fused[np.isin(labels, np.unique(labels[touching]))]
     if not len(obj):
-        return seg
-    missing = cKDTree(obj).query(seg)[0] > radius_m
-    out, _ = voxel_downsample(np.concatenate([obj, seg[missing]]), voxel_m)
-    return out
+        return seg, none
+    # The annotated view's own readings stay: the fused surface is coarser (its voxel) and thins what is
+    # thinner than its truncation (a plate); it adds what the annotated view did not see.
+    new = obj[cKDTree(seg).query(obj)[0] > radius_m]
+    return (np.concatenate([seg, voxel_downsample(new, voxel_m)[0]]) if len(new) else seg), obj

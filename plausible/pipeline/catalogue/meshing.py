@@ -78,6 +78,7 @@ def carve_free_space(
     margin_m: float,
     planes: list | None = None,
     table: tuple | None = None,
+    frame: np.ndarray | None = None,
 ) -> None:
     """Empty, in place, the solid voxels the camera saw through, or whose mirror image it saw through.
 
@@ -96,10 +97,14 @@ def carve_free_space(
         The support plane and its tolerance: over a pixel that sees the table, everything above
         the table in front of it is free, with no margin
         (:func:`plausible.pipeline.catalogue.free_space.above_seen_table`).
+    frame : (4, 4) float64, optional
+        The camera of ``depth_m`` is another view: this maps the grid's frame to that camera's.
     """
     flat = solid.reshape(-1)
     idx = np.flatnonzero(flat)
     c = grid.origin + grid.voxel * np.stack(np.unravel_index(idx, grid.shape), axis=1)
+    if frame is not None:
+        c = c @ np.asarray(frame)[:3, :3].T + np.asarray(frame)[:3, 3]
 
     def free_at(q: np.ndarray) -> np.ndarray:
         free = in_free_space(q, depth_m, intr, margin_m)
@@ -190,6 +195,7 @@ def closed_mesh(
     intr: camera.Intrinsics | None = None,
     planes: list | None = None,
     inflation: tuple | None = None,
+    views: tuple = (),
 ) -> tuple[np.ndarray, np.ndarray, str]:
     """A watertight mesh around a completed cloud (see the module docstring).
 
@@ -205,6 +211,8 @@ def closed_mesh(
     inflation : (plausible.pipeline.catalogue.rim_prior.InflationMaps, ((3,) float64, float)), optional
         The object's inflation maps and the support plane: an open shell is then closed by
         :func:`interval_solid` instead of the convex hull.
+    views : tuple of plausible.pipeline.catalogue.fused.OtherView
+        Other posed views of the scene: what closes an open shell is carved by what each saw through too.
 
     Returns
     -------
@@ -222,7 +230,7 @@ def closed_mesh(
     pts = checks.points("points", points)
     pts = pts[np.isfinite(pts).all(axis=1)]
     hull = _volume_hull(pts)
-    solid, grid, method = _solid(pts, hull, cfg, depth_m, intr, planes, inflation)
+    solid, grid, method = _solid(pts, hull, cfg, depth_m, intr, planes, inflation, views)
     surface = _iso_surface(solid, grid, cfg.smooth_sigma_voxels)
     if surface is not None:
         return (*surface, method)
@@ -250,6 +258,7 @@ def _solid(
     intr: camera.Intrinsics | None,
     planes: list | None,
     inflation: tuple | None,
+    views: tuple = (),
 ) -> tuple[np.ndarray, Grid, str]:
     """The occupancy (nx, ny, nz) bool of the object on its grid, and how it was made: the closed
     shell of the points (``"shell"``), or when the shell is open (it encloses nothing, or a crust
@@ -264,6 +273,8 @@ def _solid(
         return solid, grid, "shell"
     if inflation is None or intr is None:
         carved = carved_hull_solid(pts, grid, depth_m, intr, cfg.free_space_margin_m, planes)
+        for v in views:
+            carve_free_space(carved, grid, v.depth_m, v.intrinsics, cfg.free_space_margin_m, frame=v.T_view_cam)
         return carved | solid, grid, "carved_hull"
     maps, support = inflation
     inflated = interval_solid(pts, grid, intr, maps, support, grid.voxel)

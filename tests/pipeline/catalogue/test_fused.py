@@ -21,13 +21,19 @@ def test_the_segment_grows_over_its_object_only():
     fused = np.concatenate([a, b, table])
     front = a[a[:, 0] < -0.03]  # what one view selected
     extra = np.array([[0.0, 0.0, 0.2]])  # a selected point the fusion lacks
-    out = grow_segment(np.concatenate([front, extra]), fused, UP, 0.006, 0.008, 0.3, 0.002)
-    assert (out[:, 0] > 0.0).sum() > 0.4 * len(out)  # the far side of a
+    seg = np.concatenate([front, extra])
+    out, obj = grow_segment(seg, fused, UP, 0.006, 0.008, 0.3, 0.002)
+    from scipy.spatial import cKDTree
+
+    far = a[(a[:, 0] > 0.0) & (a[:, 2] > 0.012)]  # above the table clearance
+    assert np.max(cKDTree(out).query(far)[0]) < 0.004  # the far side of a, covered
     assert np.all(np.linalg.norm(out[:, :2] - [0.15, 0.0], axis=1) > 0.04)  # nothing of b
     assert out[:, 2].min() > 0.006 and np.any(np.all(np.isclose(out, extra), axis=1))
+    assert np.allclose(out[: len(seg)], seg)  # the selected points stay as they were
+    assert np.all(np.abs(np.linalg.norm(obj - [0.0, 0.0, 0.05], axis=1) - 0.05) < 0.003)  # the fused object: a
 
 
 def test_without_fused_points_near_it_the_segment_is_unchanged():
     seg = np.array([[0.0, 0.0, 0.1], [0.001, 0.0, 0.1]])
-    out = grow_segment(seg, np.array([[1.0, 1.0, 1.0]]), UP, 0.006, 0.008, 0.3, 0.002)
-    assert np.allclose(out, seg)
+    out, obj = grow_segment(seg, np.array([[1.0, 1.0, 1.0]]), UP, 0.006, 0.008, 0.3, 0.002)
+    assert np.allclose(out, seg) and len(obj) == 0

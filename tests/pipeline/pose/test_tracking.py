@@ -1,0 +1,153 @@
+"""Tracking over frames (pure functions, a fake score): parking, the seen-through test, events, the tracker."""
+
+import numpy as np
+import pytest
+
+from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry.symmetry import box_symmetries
+from plausible.pipeline.geometry.transforms import make_transform, matrix_to_quat, pose7_to_matrix, rpy_to_matrix
+from plausible.pipeline.pose import tracking
+from plausible.pipeline.pose.config import FilterConfig, TrackingConfig
+from plausible.pipeline.pose.evidence import SceneEvidence
+from plausible.pipeline.pose.scores import ShardResult
+
+HALF = np.array([[0.06, 0.04, 0.02], [0.03, 0.03, 0.05], [0.05, 0.02, 0.02]])
+SYMS = [box_symmetries(2 * h) for h in HALF]
+
+
+def _state(xyz, yaw=0.0) -> np.ndarray:
+    return np.concatenate([xyz, matrix_to_quat(rpy_to_matrix(np.array([0.0, 0.0, yaw])))])
+
+
+def _scene() -> np.ndarray:
+    return np.stack([_state([0.0, 0.0, 0.02]), _state([0.2, 0.0, 0.05], 0.4), _state([0.0, 0.2, 0.02], 1.0)])
+
+
+def test_parked_objects_are_far_apart_on_the_table_and_recognised():
+    s = tracking.park(_scene(), 1, HALF)
+    assert list(tracking.is_parked(s)) == [False, True, False]
+    assert np.isclose(s[1, 2], HALF[1, 2])  # standing on the table plane
+    both = tracking.park(s, 2, HALF)
+    assert np.linalg.norm(both[1, :3] - both[2, :3]) >= tracking.PARK_SPACING_M
+
+
+def _box_samples(half: np.ndarray, n: int = 400):
+    """Points on a box's faces and their normals (its frame)."""
+    rng = np.random.default_rng(0)
+    pts, nrm = [], []
+    for ax in range(3):
+        for s in (-1.0, 1.0):
+            q = rng.uniform(-half, half, (n // 6, 3))
+            q[:, ax] = s * half[ax]
+            e = np.zeros(3)
+            e[ax] = s
+            pts.append(q)
+            nrm.append(np.tile(e, (n // 6, 1)))
+    return np.concatenate(pts), np.concatenate(nrm)
+
+
+def test_the_depth_sees_through_an_object_that_is_gone_not_through_one_hidden_or_there():
+    intr = camera.Intrinsics(500.0, 500.0, 159.5, 119.5, 320, 240)
+    T = make_transform(np.eye(3), np.array([0.0, 0.0, 0.8]))[None]  # a box 80 cm in front of the camera
+    samples = [_box_samples(HALF[0])]
+    wall = np.full((240, 320), 1.2)  # the camera sees a wall 1.2 m away: the box is gone
+    there = wall.copy()
+    there[60:180, 60:260] = 0.8 - HALF[0, 2]  # ... its near face
+    hidden = np.full((240, 320), 0.5)  # something nearer covers it
+    share = lambda d: tracking.seen_through_share(T, samples, d, intr, 0.015)[0]  # noqa: E731
+    assert share(wall) > 0.95
+    assert share(there) < 0.05
+    assert share(hidden) == 0.0
+    assert np.isnan(tracking.seen_through_share(T, samples, np.zeros((240, 320)), intr, 0.015)[0])  # no readings
+    cfg = TrackingConfig()
+    assert list(tracking.suspects_of(np.array([0.5, 0.1, np.nan]), cfg)) == [True, False, False]
+
+
+def test_events_say_what_changed_and_a_symmetric_turn_is_no_move():
+    before = _scene()
+    after = before.copy()
+    after[0, 3:7] = matrix_to_quat(rpy_to_matrix(np.array([0.0, 0.0, np.pi])))  # a half turn of a box: the same
+    after[1, 0] += 0.05  # pushed 5 cm
+    after = tracking.park(after, 2, HALF)  # picked up
+    cfg = TrackingConfig()
+    assert tracking.frame_events(before, after, SYMS, cfg) == ["none", "moved", "removed"]
+    assert tracking.frame_events(after, before, SYMS, cfg) == ["none", "moved", "added"]
+    assert tracking.frame_events(None, after, SYMS, cfg) == ["none"] * 3
+    turned = before.copy()
+    turned[2, 3:7] = matrix_to_quat(rpy_to_matrix(np.array([0.0, 0.0, 1.0 + np.deg2rad(10)])))
+    assert tracking.frame_events(before, turned, SYMS, cfg) == ["none", "none", "moved"]
+    # an object the tracker did not search was only refined: what changed is the estimate, not the scene
+    assert tracking.frame_events(before, turned, SYMS, cfg, np.array([True, True, False])) == ["none"] * 3
+
+
+def test_the_scene_is_carried_with_the_world_frame_or_with_a_still_camera():
+    s = tracking.park(_scene(), 2, HALF)
+    T_wc = make_transform(rpy_to_matrix(np.array([-2.2, 0.0, 0.3])), np.array([0.5, -0.6, 0.7]))
+    prior = tracking.FramePrior(s, T_wc, True, 10)
+    assert np.allclose(tracking.carry(prior, np.eye(4), True), s)  # the scene's world frame: as it was
+    T_wc2 = make_transform(rpy_to_matrix(np.array([-2.2, 0.0, 0.5])), np.array([0.4, -0.5, 0.7]))
+    moved = tracking.carry(tracking.FramePrior(s, T_wc, False, 10), T_wc2, False)
+    for j in (0, 1):  # the same place relative to the camera
+        a = np.linalg.inv(T_wc) @ pose7_to_matrix(s[j])
+        b = np.linalg.inv(T_wc2) @ pose7_to_matrix(moved[j])
+        assert np.allclose(a, b, atol=1e-9)
+    assert np.allclose(moved[2], s[2])  # parked stays parked
+
+
+def _scores(cands: np.ndarray, target: np.ndarray) -> ShardResult:
+    """A fake likelihood: minus the distance of each scene's objects to the target's (parked counts as far)."""
+    d = np.linalg.norm(cands[:, :, :3] - target[None, :, :3], axis=2).sum(axis=1)
+    return ShardResult.from_scores(cands, -100.0 * d)
+
+
+def _run(tracker, target, limit=200) -> int:
+    rounds = 0
+    while not tracker.done and rounds < limit:
+        tracker.update(_scores(tracker.proposals(), target))
+        rounds += 1
+    return rounds
+
+
+def _evidence(target: np.ndarray) -> SceneEvidence:
+    """Observed points on the target's present boxes (tops and sides)."""
+    rng = np.random.default_rng(1)
+    pts = []
+    for j in np.flatnonzero(~tracking.is_parked(target)):
+        q = rng.uniform(-HALF[j], HALF[j], (200, 3))
+        q[:, 2] = HALF[j, 2]
+        pts.append((pose7_to_matrix(target[j])[:3, :3] @ q.T).T + target[j, :3])
+    return SceneEvidence.of(np.concatenate(pts), HALF, np.array([0.0, -1.0, 1.0]))
+
+
+def test_the_tracker_keeps_what_stayed_finds_a_removal_and_a_move():
+    prior = _scene()
+    target = tracking.park(prior, 2, HALF)  # object 2 picked up
+    target[1, :2] = [0.35, -0.1]  # object 1 put down elsewhere
+    cfg = FilterConfig(sweep_keep=2, sweep_polish=2)
+    tr = tracking.SceneTracker(
+        prior, np.array([False, True, True]), False, _evidence(target), cfg, TrackingConfig(), np.random.SeedSequence(3)
+    )
+    _run(tr, target)
+    assert tr.done and list(tr.searched) == [False, True, True]
+    best, ll = tr.estimate()
+    assert tracking.is_parked(best)[2] and not tracking.is_parked(best)[1]
+    assert np.linalg.norm(best[1, :2] - target[1, :2]) < 0.03
+    assert np.linalg.norm(best[0, :3] - prior[0, :3]) < 0.01  # the one that stayed stays
+    assert tr.n_evaluations < 1500
+    assert np.isnan(tr.margins()).all()
+
+
+def test_a_still_scene_costs_a_carry_and_a_refinement():
+    prior = _scene()
+    tr = tracking.SceneTracker(
+        prior, np.zeros(3, bool), False, _evidence(prior), FilterConfig(), TrackingConfig(), np.random.SeedSequence(4)
+    )
+    rounds = _run(tr, prior)
+    assert rounds == 1 + TrackingConfig().refine_rounds
+    assert np.allclose(tr.estimate()[0], prior)
+    assert tr.n_evaluations == 1 + TrackingConfig().refine_rounds * 12 * 3
+
+
+def test_the_tracking_mode_is_checked():
+    with pytest.raises(ValueError, match="sequence.mode"):
+        TrackingConfig(mode="sometimes")
