@@ -124,6 +124,14 @@ bench-clutter: $(STAMP) ## issue 13's measurement on held-out realistic clutter,
 	$(PY) -m bench.bench_clutter --out $(if $(filter out/run,$(OUT)),out/bench-clutter,$(OUT)) --seed $(CLUTTER_SEED) \
 	  --scenes-per-category $(SCENES) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS)
 
+.PHONY: bench-sequences
+FRAMES ?=
+OBJECTS ?=
+bench-sequences: $(STAMP) ## issue 24: sequences tracked frame by frame vs every frame alone (2 workers each), errors, evaluations and time per frame, events, presence: SEED SCENES (default 3 here) FRAMES (10) OBJECTS (4) WORKERS OUT (default out/bench-sequences) ARGS='--particles N --iterations T --per-frame --width 320 --height 240'
+	$(PY) -m bench.bench_sequences --out $(if $(filter out/run,$(OUT)),out/bench-sequences,$(OUT)) --seed $(SEED) \
+	  $(if $(filter command line environment,$(origin SCENES)),--scenes $(SCENES)) $(if $(FRAMES),--frames $(FRAMES)) \
+	  $(if $(OBJECTS),--objects $(OBJECTS)) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS)
+
 clean: ## remove outputs and generated data (keeps .venv)
 	rm -rf out data .pytest_cache
 

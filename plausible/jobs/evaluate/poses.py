@@ -8,6 +8,12 @@ paper's Table I, against the ground-truth rotation closest to the estimate among
 model's symmetries; the symmetric geodesic rotation error; ADD-S; the share within 1 cm and
 5 degrees; physical plausibility of each estimated scene (largest penetration, displacement
 after 1 s of simulation, unsupported objects); wall time and particle evaluations per image.
+On a sequence dataset whose scenes have ``scene_events.json`` (FORMATS.md, "Sequences"), also
+event detection (per event kind and per action: true and false positives, false negatives,
+precision, recall; an event counts as detected only in the frame it happens, so one reported a
+frame late is a miss and an invented event) and presence (instances reported present that the
+frame's ground truth does not hold, and instances it holds reported away), from the estimates
+rows (:mod:`plausible.pipeline.evaluation.events`).
 Writes ``OUT/eval/<method>.json`` and prints the table.
 """
 
@@ -20,10 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from plausible.datasets import atomic, models_io, results_io
+from plausible.datasets import atomic, bop_io, models_io, results_io
 from plausible.datasets.dataset import Dataset, in_shape_frame
 from plausible.jobs.common import cli, world_frame
 from plausible.jobs.evaluate.search_gap import GapScorer, failure_counts, instance_right, outcome
+from plausible.pipeline.evaluation import events as event_counts
 from plausible.pipeline.evaluation import pose_errors
 from plausible.pipeline.geometry.transforms import make_transform, matrix_to_pose7
 from plausible.pipeline.pose.config import PhysicsConfig
@@ -64,6 +71,8 @@ def evaluate(
     ``by_role`` and ``all`` summaries, and the ``instances`` and ``images`` they summarise. With
     ``search_gap``, each image also has the ground truth's and the estimate's log-likelihood
     and its ``outcome`` (right, search or model failure: :mod:`plausible.jobs.evaluate.search_gap`).
+    When the dataset's scenes have ``scene_events.json``, also ``events`` and ``presence``
+    (:func:`sequence_summaries`).
     Raises FileNotFoundError naming the CSV when there is none.
     """
     ds = Dataset(dataset_dir, split)
@@ -95,6 +104,7 @@ def evaluate(
                 worker.close()
     report = {"method": method, "dataset": ds.name, "split": split, "csv": str(csv_path)}
     report.update(summaries(instances, images))
+    report.update(sequence_summaries(ds, estimates))
     atomic.write_json(Path(out_dir) / "eval" / f"{method}.json", report)
     return report
 
@@ -103,6 +113,36 @@ def scene_info(ds: Dataset) -> dict:
     """``dataset_info.json``'s ``scenes`` (category and object roles per scene id), ``{}`` without one."""
     info_path = ds.root / "dataset_info.json"
     return json.loads(info_path.read_text()).get("scenes", {}) if info_path.exists() else {}
+
+
+def scene_events(ds: Dataset) -> dict[int, dict]:
+    """``scene_id -> {"<im_id>": [{"obj_id", "event", "action"}]}`` of every scene of the split that
+    has a ``scene_events.json`` (the sequence generator's; FORMATS.md, "Sequences"), ``{}`` when none has."""
+    split = ds.root / ds.split
+    out = {}
+    for path in sorted(split.glob("*/scene_events.json")):
+        if path.parent.name.isdigit():
+            out[int(path.parent.name)] = json.loads(path.read_text())
+    return out
+
+
+def sequence_summaries(ds: Dataset, estimates: dict[tuple[int, int], list[dict]]) -> dict:
+    """``events`` (:func:`plausible.pipeline.evaluation.events.event_summary`) and ``presence``
+    (:func:`~plausible.pipeline.evaluation.events.presence_summary`) of the frames of the scenes
+    with a ``scene_events.json`` that the run has estimates rows for (an image that failed: its
+    events missed, its instances unreported); ``{}`` when no scene has one."""
+    truth = scene_events(ds)
+    frames = {k for k in estimates if k[0] in truth}
+    if not frames:
+        return {}
+    rows = [r for k in sorted(frames) for r in estimates[k]]
+    held = {}
+    for scene_id in sorted({s for s, _ in frames}):
+        path = ds.scene_dir(scene_id) / "scene_gt.json"
+        gt = bop_io.load_scene_gt(path) if path.exists() else {}
+        held.update({(s, i): [g.obj_id for g in gt.get(i, [])] for s, i in frames if s == scene_id})
+    events = event_counts.event_summary(event_counts.truth_events(truth, frames), event_counts.reported_events(rows))
+    return {"events": events, "presence": event_counts.presence_summary(held, rows)}
 
 
 def rows_by_image(rows: list[dict]) -> dict[tuple[int, int], list[dict]]:
@@ -182,9 +222,10 @@ def image_row(key: ImageKey, meta: dict, est: list[dict], er: list[dict] | None)
         "time_s": est[0]["time"],
     }
     if er:
-        image["evaluations"] = int(er[0]["evaluations"] or 0)
-        image["iterations"] = int(er[0]["iterations"] or 0)
-        image["explained_share"] = er[0].get("explained_share")
+        first = next((r for r in er if r.get("evaluations") is not None), er[0])  # rows away have none
+        image["evaluations"] = int(first["evaluations"] or 0)
+        image["iterations"] = int(first["iterations"] or 0)
+        image["explained_share"] = first.get("explained_share")
     return image
 
 
@@ -352,7 +393,39 @@ def format_table(report: dict) -> str:
         shown = ", ".join(f"{x['scene_id']:06d}_{x['im_id']:06d} {x['explained_share']:.0%}" for x in low[:12])
         more = f" and {len(low) - 12} more" if len(low) > 12 else ""
         lines.append(f"images explained below {LOW_EXPLAINED:.0%}: {shown}{more}")
+    if "events" in report:
+        lines += ["", *sequence_table(report)]
     return "\n".join(lines)
+
+
+def _share(x: float | None) -> str:
+    return "-" if x is None else f"{x:.0%}"
+
+
+def sequence_table(report: dict) -> list[str]:
+    """The lines of a sequence report's event detection (per kind, per action, all) and presence."""
+    ev, pr = report["events"], report["presence"]
+    lines = [
+        "events, detected in the frame they happen (one reported a frame late counts as missed and as invented):",
+        f"{'event':<16} {'truth':>5} {'tp':>5} {'fp':>5} {'fn':>5} {'prec':>5} {'recall':>6}",
+    ]
+    groups = list(ev["by_event"].items()) + [(f"[{a}]", c) for a, c in ev["by_action"].items()] + [("ALL", ev["all"])]
+    for name, c in groups:
+        lines.append(
+            f"{name:<16} {c['truth']:>5} {c['tp']:>5} {c['fp']:>5} {c['fn']:>5} "
+            f"{_share(c['precision']):>5} {_share(c['recall']):>6}"
+        )
+    lines.append(
+        "[action]: the robot's action; an invented event counts under its frame's action ([none]: nothing happened); "
+        f"missed events reported one frame late: {ev['late']}"
+    )
+    lines.append(
+        f"presence over {pr['frames']} frames: {pr['truth_instances']} instances in the ground truth; "
+        f"reported present {pr['reported_present']} ({pr['present_not_in_truth']} not in the frame's ground truth), "
+        f"reported away {pr['reported_away']} ({pr['away_in_truth']} in the ground truth); "
+        f"{pr['unreported']} with no row (failed images)"
+    )
+    return lines
 
 
 def build_parser(prog: str = "plausible evaluate") -> argparse.ArgumentParser:

@@ -1,0 +1,61 @@
+"""bench_sequences: the figures of a run from constructed rows, and one tiny real bench run."""
+
+import math
+
+from bench import bench_sequences as bench
+
+
+def _row(im, obj, evals, t, event="none", present=True):
+    return {
+        "scene_id": 1,
+        "im_id": im,
+        "obj_id": obj,
+        "status": "ok",
+        "evaluations": evals if present else None,
+        "time_s": t,
+        "event": event,
+        "present": present,
+    }
+
+
+def _inst(im, pos_cm, rot_deg):
+    return {"scene_id": 1, "im_id": im, "position_error_cm": pos_cm, "rotation_error_deg": rot_deg}
+
+
+def test_the_figures_leave_out_each_scenes_first_frame():
+    estimates = {
+        (1, 0): [_row(0, 2, 1000, 10.0), _row(0, 3, 1000, 10.0)],
+        (1, 1): [_row(1, 2, 100, 1.0), _row(1, 3, None, 1.0, "removed", present=False)],
+        (1, 2): [_row(2, 2, 300, 3.0), _row(2, 3, None, 3.0, present=False)],
+        (1, 3): [{"scene_id": 1, "im_id": 3, "obj_id": None, "status": "error", "time_s": 0.1, "event": None}],
+    }
+    report = {
+        "instances": [_inst(0, 9.0, 90.0), _inst(0, 9.0, 90.0), _inst(1, 0.5, 2.0), _inst(2, 2.0, 2.0)],
+        "presence": {"present_not_in_truth": 1, "away_in_truth": 2, "unreported": 0},
+    }
+    f = bench.run_figures(report, estimates)
+    assert f["frames"] == 2 and f["failed"] == 1 and f["instances"] == 2
+    assert f["position_cm"] == 1.25 and f["within"] == 0.5
+    assert f["evaluations"] == 200 and f["time_s"] == 2.0  # a row away has no evaluations
+    assert f["first_evaluations"] == 1000 and f["present_not_in_truth"] == 1
+    alone = {**f, "evaluations": 800.0, "time_s": 8.0}
+    table = bench.runs_table({"tracked": f, "alone": alone}, {"tracked": 10.0, "alone": 40.0})
+    assert table.splitlines()[-1].startswith("| tracked / alone | | | | | | 0.25 | 0.25 | 0.25 |")
+    assert bench.frame_work(estimates)[(1, 1)]["events"] == [(3, "removed")]
+    assert math.isnan(bench.run_figures({"instances": []}, {})["position_cm"])
+
+
+def test_a_tiny_bench_run_prints_both_runs_the_events_and_every_frame(tmp_path, capsys):
+    args = ["--seed", "3", "--scenes", "1", "--frames", "4", "--objects", "3", "--width", "320", "--height", "240"]
+    args += ["--particles", "16", "--iterations", "2", "--per-frame"]
+    args += ["--out", str(tmp_path / "out"), "--dataset", str(tmp_path / "data" / "seq")]
+    assert bench.main(args) == 0
+    text = capsys.readouterr().out
+    assert text == (tmp_path / "out" / "bench_sequences.md").read_text()
+    lines = text.splitlines()
+    runs = {ln.split("|")[1].strip(): ln for ln in lines if ln.startswith(("| tracked", "| alone"))}
+    assert set(runs) == {"tracked", "alone", "tracked / alone"}
+    assert runs["tracked"].split("|")[2].strip() == "3"  # frames after the first
+    assert "## Events of the tracked run" in text and any(ln.startswith("| all |") for ln in lines)
+    assert sum(ln.startswith("| 1 | ") for ln in lines) == 4  # one line per frame
+    assert (tmp_path / "data" / "seq" / "dataset_info.json").exists()
