@@ -81,3 +81,18 @@ def test_an_invented_event_is_a_false_positive(sequence_run):
 def test_a_dataset_without_scene_events_has_no_sequence_report(tmp_path):
     (tmp_path / "test" / "000001").mkdir(parents=True)
     assert evaluate_poses.sequence_summaries(Dataset(tmp_path), {(1, 0): []}) == {}
+
+
+def test_a_broken_scene_events_file_is_named(tmp_path):
+    from plausible.datasets.bop_io import DatasetError
+    from plausible.datasets.dataset import Dataset
+    from plausible.jobs.evaluate.poses import scene_events
+
+    (tmp_path / "test" / "000001").mkdir(parents=True)
+    bad = tmp_path / "test" / "000001" / "scene_events.json"
+    bad.write_text('{"0": [')
+    with pytest.raises(DatasetError, match="000001/scene_events.json: not valid JSON"):
+        scene_events(Dataset(tmp_path))
+    bad.write_text("[1, 2]")
+    with pytest.raises(DatasetError, match="expected"):
+        scene_events(Dataset(tmp_path))

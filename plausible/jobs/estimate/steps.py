@@ -168,7 +168,7 @@ def tracker(record, models, carried, prior, pts, patches, rests, hyps, config: E
     evidence = SceneEvidence.of(
         pts, half, record.T_world_cam[:3, 3], patches, rests, use_patches=config.filter.segment_prob > 0
     )
-    return tracking.SceneTracker(carried, suspects, look, evidence, config.filter, tc, seed, hyps)
+    return tracking.SceneTracker(carried, suspects, look, evidence, config.filter, tc, seed, hyps, record.key.im_id)
 
 
 def sequence_samples(model: ObjectModel, rng: np.random.Generator):

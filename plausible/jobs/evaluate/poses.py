@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from plausible.datasets import atomic, bop_io, models_io, results_io
+from plausible.datasets.bop_io import DatasetError
 from plausible.datasets.dataset import Dataset, in_shape_frame
 from plausible.jobs.common import cli, world_frame
 from plausible.jobs.evaluate.search_gap import GapScorer, failure_counts, instance_right, outcome
@@ -121,8 +122,15 @@ def scene_events(ds: Dataset) -> dict[int, dict]:
     split = ds.root / ds.split
     out = {}
     for path in sorted(split.glob("*/scene_events.json")):
-        if path.parent.name.isdigit():
-            out[int(path.parent.name)] = json.loads(path.read_text())
+        if not path.parent.name.isdigit():
+            continue
+        try:
+            events = json.loads(path.read_text())
+        except ValueError as e:
+            raise DatasetError(f"{path}: not valid JSON ({e})") from e
+        if not isinstance(events, dict) or not all(isinstance(v, list) for v in events.values()):
+            raise DatasetError(f'{path}: expected {{"<im_id>": [{{"obj_id", "event", "action"}}, ...]}}')
+        out[int(path.parent.name)] = events
     return out
 
 
@@ -461,7 +469,7 @@ def run_from_args(args: argparse.Namespace, progress: bool) -> int:
 def main(argv: list[str] | None = None, prog: str = "plausible evaluate") -> int:
     """Command line (:mod:`plausible.jobs.common.cli`): exit 0, or 2 when the dataset is bad or
     the run has no BOP CSV."""
-    return cli.run_main(build_parser(prog), argv, run_from_args, errors=(FileNotFoundError,))
+    return cli.run_main(build_parser(prog), argv, run_from_args, errors=(FileNotFoundError, DatasetError))
 
 
 if __name__ == "__main__":

@@ -128,25 +128,10 @@ def fit_revolution(
     h0 = float(h.min())
     bins = np.floor((h - h0) / bin_m).astype(np.int64)
     n_bins = int(bins.max()) + 1
-    keep = np.ones(len(p), bool)
-    outer = np.ones(len(p), bool)  # the points on the outer side (all, without normals)
-    centre = _kasa(q)
-    for it in range(3):
-        qk, bk = q[keep], bins[keep]
-
-        def residual(c, qk=qk, bk=bk):
-            return np.linalg.norm(qk - c, axis=1) - _bin_radii(qk, c, bk, n_bins)[bk]
-
-        centre = least_squares(residual, centre, loss="soft_l1", f_scale=noise_m).x
-        radial = q - centre
-        res = np.abs(np.linalg.norm(radial, axis=1) - _bin_radii(q[keep], centre, bins[keep], n_bins)[bins])
-        rms = float(np.sqrt(np.mean(res[keep] ** 2)))
-        keep = res < min(max(3.0 * rms, noise_m), 0.005)
-        if nrm is not None and it == 0:  # the outer side only: normals point away from the axis
-            outer = np.einsum("ij,ij->i", nrm @ E.T, radial) >= 0.0
-        keep &= outer
-        if keep.sum() < 30:
-            return None
+    fitted = _fit_centre(q, bins, n_bins, noise_m, None if nrm is None else nrm @ E.T)
+    if fitted is None:
+        return None
+    centre, keep, outer = fitted
     counts = np.bincount(bins[keep], minlength=n_bins)
     radii = _bin_radii(q[keep], centre, bins[keep], n_bins)
     full = counts >= 5
@@ -167,6 +152,32 @@ def fit_revolution(
         arc_rad=_arc(ang),
         facing=_faces_camera(radii[full].mean(), -centre),
     )
+
+
+def _fit_centre(q: np.ndarray, bins: np.ndarray, n_bins: int, noise_m: float, normals_2d: np.ndarray | None):
+    """The circles' centre (2,) fitted to the 2D points ``q`` (k, 2) in their height ``bins``, three rounds
+    of a soft-L1 fit on the inliers of the last; with ``normals_2d`` (k, 2) the outer side only after the
+    first. Returns ``(centre, inliers (k,) bool, outer side (k,) bool)``, or None with fewer than 30 inliers."""
+    keep = np.ones(len(q), bool)
+    outer = np.ones(len(q), bool)
+    centre = _kasa(q)
+    for it in range(3):
+        qk, bk = q[keep], bins[keep]
+
+        def residual(c, qk=qk, bk=bk):
+            return np.linalg.norm(qk - c, axis=1) - _bin_radii(qk, c, bk, n_bins)[bk]
+
+        centre = least_squares(residual, centre, loss="soft_l1", f_scale=noise_m).x
+        radial = q - centre
+        res = np.abs(np.linalg.norm(radial, axis=1) - _bin_radii(q[keep], centre, bins[keep], n_bins)[bins])
+        rms = float(np.sqrt(np.mean(res[keep] ** 2)))
+        keep = res < min(max(3.0 * rms, noise_m), 0.005)
+        if normals_2d is not None and it == 0:  # the outer side only: normals point away from the axis
+            outer = np.einsum("ij,ij->i", normals_2d, radial) >= 0.0
+        keep &= outer
+        if keep.sum() < 30:
+            return None
+    return centre, keep, outer
 
 
 def _arc(angles: np.ndarray, step_rad: float = np.deg2rad(10.0)) -> float:

@@ -140,6 +140,8 @@ class TrackingConfig:
     refine_step_m: float = 0.004  # ... with these first steps, halved when a round gains nothing
     refine_step_rad: float = 0.04
     added_points: int = 150  # away objects are looked for when this many more observed points are unexplained
+    revisit: int = 1  # a frame with no suspect sweeps this many of its objects instead, in turn (over the still
+    #                   frames the estimate gets the search a single image gets; what that changes is no event)
     moved_m: float = 0.01  # an object present in two frames moved: more than this ...
     moved_deg: float = 5.0  # ... or this far turned (up to its symmetries)
 

@@ -10,7 +10,10 @@ t+1's world frame and
    millimetres, a box nudged);
 3. sweeps the suspect objects (:class:`plausible.pipeline.pose.sweep.ObjectSweep`, the rest
    held): their global moves, their removal, and, for objects that are away while the frame
-   shows more unexplained points than the last one, their placements on those points.
+   shows more unexplained points than the last one, their placements on those points; in a frame
+   with nothing to search, ``TrackingConfig.revisit`` of the other objects instead, in turn from
+   frame to frame, so that over the still frames every object gets the global search a single
+   image gives it (what that corrects is the estimate, not the scene: no event).
 
 An object is suspect when the new depth sees through its camera-facing surface
 (:func:`seen_through_share`): where it was, the camera now sees what is behind it. An object
@@ -216,6 +219,9 @@ class SceneTracker:
     seed : numpy.random.SeedSequence
         The frame's seed.
     hyps : Hypotheses, optional
+    turn : int
+        Which of the present objects that are not suspect this frame revisits (``tracking.revisit`` of them,
+        from this index on, in turn: the frame's index in its sequence).
     """
 
     def __init__(
@@ -228,12 +234,18 @@ class SceneTracker:
         tracking: TrackingConfig,
         seed,
         hyps=None,
+        turn: int = 0,
     ):
         self.prior = np.array(prior_state, dtype=np.float64)
         self.evidence, self.config, self.tracking, self.seed, self.hyps = evidence, config, tracking, seed, hyps
         present = ~is_parked(self.prior)
         self.suspects = [int(j) for j in np.flatnonzero(np.asarray(suspects, bool) & present)]
         self.parked = [int(j) for j in np.flatnonzero(~present)] if look_for_added else []
+        calm = [int(j) for j in np.flatnonzero(present) if j not in self.suspects]
+        n = (
+            min(tracking.revisit, len(calm)) if not (self.suspects or self.parked) else 0
+        )  # a still frame's spare search
+        self.revisited = [calm[(turn + k) % len(calm)] for k in range(n)]
         self.iteration = 0
         self.n_evaluations = 0
         self.converged = True  # a tracked frame is a local search: it ends, it does not run out
@@ -315,8 +327,9 @@ class SceneTracker:
         return rec
 
     def _start_sweep(self) -> None:
-        """Sweep the suspects and the parked objects looked for, the rest held; done at once without them."""
-        order = self.suspects + self.parked
+        """Sweep the suspects, the parked objects looked for and the objects revisited, the rest held; done at
+        once without them."""
+        order = self.suspects + self.parked + self.revisited
         if not order:
             self._phase = "done"
             return
@@ -336,9 +349,27 @@ class SceneTracker:
         return np.full(len(self.prior), np.nan)
 
 
+YAW_SCAN_DEG = (15.0, 30.0, 45.0)  # a swept object is also turned by these about the vertical, both ways
+
+
+def yaw_scan(state: np.ndarray, j: int, degrees=YAW_SCAN_DEG) -> list[np.ndarray]:
+    """Scenes (m, 7) with object ``j`` of ``state`` turned about the world vertical by each of ``degrees``,
+    both ways: the turns between the pattern search's steps and the sweep's quarter turns."""
+    from plausible.pipeline.geometry.transforms import quat_multiply, quat_normalize
+
+    out = []
+    for deg in degrees:
+        for sign in (1.0, -1.0):
+            half = np.deg2rad(sign * deg) / 2.0
+            s = np.array(state, dtype=np.float64)
+            s[j, 3:7] = quat_normalize(quat_multiply(np.array([np.cos(half), 0.0, 0.0, np.sin(half)]), s[j, 3:7]))
+            out.append(s)
+    return out
+
+
 class TrackingSweep(sweep.ObjectSweep):
     """An object-wise sweep over the given objects, in that order, whose candidates for a present object
-    include its removal (parked)."""
+    include its removal (parked) and turns about the vertical (:func:`yaw_scan`)."""
 
     def __init__(self, state, loglik, evidence, config, seed, hyps, objects: list[int]):
         super().__init__(state, loglik, evidence, config, seed, hyps, index=0)
@@ -349,7 +380,8 @@ class TrackingSweep(sweep.ObjectSweep):
         cands = super().proposals()
         j = self.object
         if self._seeds is None and not is_parked(self.state[j : j + 1])[0]:
-            cands = np.concatenate([cands, park(self.state, j, self.evidence.half_extents)[None]])
+            extra = [park(self.state, j, self.evidence.half_extents)] + yaw_scan(self.state, j)
+            cands = np.concatenate([cands, np.stack(extra)])
         return cands
 
     def _polish_moves(self, seed_state: np.ndarray) -> np.ndarray:

@@ -139,15 +139,45 @@ def test_the_tracker_keeps_what_stayed_finds_a_removal_and_a_move():
 
 def test_a_still_scene_costs_a_carry_and_a_refinement():
     prior = _scene()
+    cfg = TrackingConfig(revisit=0)
     tr = tracking.SceneTracker(
-        prior, np.zeros(3, bool), False, _evidence(prior), FilterConfig(), TrackingConfig(), np.random.SeedSequence(4)
+        prior, np.zeros(3, bool), False, _evidence(prior), FilterConfig(), cfg, np.random.SeedSequence(4)
     )
     rounds = _run(tr, prior)
-    assert rounds == 1 + TrackingConfig().refine_rounds
+    assert rounds == 1 + cfg.refine_rounds
     assert np.allclose(tr.estimate()[0], prior)
-    assert tr.n_evaluations == 1 + TrackingConfig().refine_rounds * 12 * 3
+    assert tr.n_evaluations == 1 + cfg.refine_rounds * 12 * 3
+
+
+def test_a_still_frame_revisits_an_object_in_turn_and_corrects_it_without_an_event():
+    truth = _scene()
+    prior = truth.copy()
+    prior[2, :2] += [0.12, 0.05]  # the last frame put object 2 wrong (the scene did not change)
+    cfg, tc = FilterConfig(sweep_keep=2, sweep_polish=2), TrackingConfig()
+    still, busy = np.zeros(3, bool), np.array([True, False, False])
+    ev, seed = _evidence(truth), np.random.SeedSequence(5)
+    turns = [tracking.SceneTracker(prior, still, False, ev, cfg, tc, seed, turn=t).revisited for t in range(4)]
+    assert turns == [[0], [1], [2], [0]]  # each in turn
+    assert tracking.SceneTracker(prior, busy, False, ev, cfg, tc, seed).revisited == []  # a busy frame: its suspects
+    tr = tracking.SceneTracker(prior, still, False, ev, cfg, tc, seed, turn=2)
+    _run(tr, truth)
+    assert np.linalg.norm(tr.estimate()[0][2, :2] - truth[2, :2]) < 0.03
+    assert not tr.searched.any()  # a correction, not an event
 
 
 def test_the_tracking_mode_is_checked():
     with pytest.raises(ValueError, match="sequence.mode"):
         TrackingConfig(mode="sometimes")
+
+
+def test_the_yaw_scan_turns_one_object_about_the_vertical():
+    from plausible.pipeline.geometry.transforms import geodesic_angle, quat_to_matrix
+
+    s = _scene()
+    turned = tracking.yaw_scan(s, 1)
+    assert len(turned) == 2 * len(tracking.YAW_SCAN_DEG)
+    got = sorted(np.rad2deg(geodesic_angle(quat_to_matrix(s[1, 3:7]), quat_to_matrix(t[1, 3:7]))) for t in turned)
+    assert np.allclose(got, sorted(2 * list(tracking.YAW_SCAN_DEG)), atol=1e-6)
+    for t in turned:
+        assert np.allclose(t[[0, 2]], s[[0, 2]]) and np.allclose(t[1, :3], s[1, :3])
+        assert np.isclose(quat_to_matrix(t[1, 3:7])[2, 2], 1.0)  # still upright
