@@ -136,9 +136,11 @@ class TrackingConfig:
     #                     image alone; "on": every scene's images are frames in im_id order; "off": never
     seen_through_tol_m: float = 0.015  # the depth reads this much farther than an object's surface: seen through
     changed_share: float = 0.2  # an object seen through on this share of its visible surface may have moved
-    refine_rounds: int = 3  # pattern-search rounds on every present object of the carried scene ...
+    refine_rounds: int = 2  # pattern-search rounds on every present object of the carried scene ...
     refine_step_m: float = 0.004  # ... with these first steps, halved when a round gains nothing
     refine_step_rad: float = 0.04
+    sweep_keep: int = 2  # a swept object's best this many distinct global moves ...
+    sweep_polish: int = 3  # ... each polished this many pattern-search rounds (FilterConfig's, for one frame)
     added_points: int = 150  # away objects are looked for when this many more observed points are unexplained
     revisit: int = 1  # a frame with no suspect sweeps this many of its objects instead, in turn (over the still
     #                   frames the estimate gets the search a single image gets; what that changes is no event)

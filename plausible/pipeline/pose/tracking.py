@@ -333,9 +333,10 @@ class SceneTracker:
         if not order:
             self._phase = "done"
             return
-        self._sweep = TrackingSweep(
-            self.best_state, self.best_loglik, self.evidence, self.config, self.seed, self.hyps, order
-        )
+        from dataclasses import replace
+
+        cfg = replace(self.config, sweep_keep=self.tracking.sweep_keep, sweep_polish=self.tracking.sweep_polish)
+        self._sweep = TrackingSweep(self.best_state, self.best_loglik, self.evidence, cfg, self.seed, self.hyps, order)
         self._phase = "sweep"
 
     def estimate(self) -> tuple[np.ndarray, float]:
