@@ -88,10 +88,11 @@ def datasets(
     return {"with": with_ext, "without": without_ext}
 
 
-def estimate(dataset: Path, out: Path, args) -> float:
-    """``plausible estimate`` on ``dataset`` into ``out`` (a subprocess: the command users run);
-    returns its wall time (s). Exit status 3 (some images failed) is a result, not an error."""
-    cmd = [sys.executable, "-m", "plausible", "estimate", "--dataset", str(dataset), "--out", str(out)]
+def estimate(dataset: Path, out: Path, args, extra: tuple = ()) -> float:
+    """``plausible estimate`` on ``dataset`` into ``out`` (a subprocess: the command users run), with
+    ``args``' method, seed, workers and budget and the ``extra`` options; returns its wall time (s).
+    Exit status 3 (some images failed) is a result, not an error."""
+    cmd = [sys.executable, "-m", "plausible", "estimate", "--dataset", str(dataset), "--out", str(out), *extra]
     cmd += ["--method", args.method, "--seed", str(args.run_seed), "--recordings", "none", "--no-progress"]
     for flag in ("workers", "particles", "iterations"):
         if getattr(args, flag) is not None:

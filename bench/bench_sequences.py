@@ -29,11 +29,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shutil
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -87,20 +84,11 @@ def dataset(args) -> Path:
 
 
 def estimate(data: Path, out: Path, sequence: str, args) -> float:
-    """``plausible estimate --sequence on|off`` on ``data`` into ``out`` (a subprocess: the command
-    users run); returns its wall time (s). Exit status 3 (some frames failed) is a result."""
-    cmd = [sys.executable, "-m", "plausible", "estimate", "--dataset", str(data), "--out", str(out)]
-    cmd += ["--method", args.method, "--seed", str(args.run_seed), "--sequence", sequence]
-    cmd += ["--workers", str(args.workers), "--recordings", "none", "--no-progress"]
-    for flag in ("particles", "iterations"):
-        if getattr(args, flag) is not None:
-            cmd += [f"--{flag}", str(getattr(args, flag))]
-    print(" ".join(cmd), file=sys.stderr)
-    t0 = time.perf_counter()
-    rc = subprocess.run(cmd, env={**os.environ, "PYOPENGL_PLATFORM": "egl"}).returncode
-    if rc not in (0, 3):
-        raise SystemExit(f"plausible estimate exited with {rc} on {data}")
-    return time.perf_counter() - t0
+    """``plausible estimate --sequence on|off`` on ``data`` into ``out`` (:func:`bench.bench_clutter.estimate`);
+    returns its wall time (s)."""
+    from bench.bench_clutter import estimate as run_estimate
+
+    return run_estimate(data, out, args, ("--sequence", sequence))
 
 
 def _mean(xs) -> float:
