@@ -32,3 +32,27 @@ def cuboid_dataset(tmp_path_factory) -> Path:
     return generate(
         out, GeneratorConfig(scenes_per_category=2, categories=("touching", "stacked"), seed=0), progress=False
     )
+
+
+SEQUENCE_FRAMES = 5  # frames of the shared tracked sequence run
+
+
+@pytest.fixture(scope="session")
+def sequence_run(ray_local, tmp_path_factory):
+    """A generated sequence (1 scene, 3 boxes, every frame an action, 320x240, seed 5) and the estimate
+    job's tracked run on it (16 particles, 2 iterations, 2 workers, every recording):
+    ``(dataset root, OUT, summary)``."""
+    from plausible.jobs.estimate import job
+    from plausible.jobs.generate import sequences as gen
+    from plausible.pipeline.synth.sequences import SequenceConfig
+
+    frames = (SEQUENCE_FRAMES, SEQUENCE_FRAMES)
+    cfg = gen.SequenceGeneratorConfig(
+        scenes=1, objects=(3, 3), width=320, height=240, seed=5,
+        sequence=SequenceConfig(frames=frames, still_probability=0.0),
+    )  # fmt: skip
+    root = gen.generate(tmp_path_factory.mktemp("data") / "seq", cfg, progress=False)
+    out = tmp_path_factory.mktemp("out") / "tracked"
+    config = job.build_config("pipf", 0, 16, 2)
+    summary = job.run(str(root), str(out), config, workers=2, progress=False, recordings="all")
+    return root, out, summary

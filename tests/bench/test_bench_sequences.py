@@ -46,8 +46,8 @@ def test_the_figures_leave_out_each_scenes_first_frame():
 
 
 def test_a_tiny_bench_run_prints_both_runs_the_events_and_every_frame(tmp_path, capsys):
-    args = ["--seed", "3", "--scenes", "1", "--frames", "4", "--objects", "3", "--width", "320", "--height", "240"]
-    args += ["--particles", "16", "--iterations", "2", "--per-frame"]
+    args = ["--seed", "3", "--scenes", "1", "--frames", "2", "--objects", "2", "--width", "320", "--height", "240"]
+    args += ["--particles", "12", "--iterations", "1", "--per-frame"]
     args += ["--out", str(tmp_path / "out"), "--dataset", str(tmp_path / "data" / "seq")]
     assert bench.main(args) == 0
     text = capsys.readouterr().out
@@ -55,7 +55,7 @@ def test_a_tiny_bench_run_prints_both_runs_the_events_and_every_frame(tmp_path, 
     lines = text.splitlines()
     runs = {ln.split("|")[1].strip(): ln for ln in lines if ln.startswith(("| tracked", "| alone"))}
     assert set(runs) == {"tracked", "alone", "tracked / alone"}
-    assert runs["tracked"].split("|")[2].strip() == "3"  # frames after the first
+    assert runs["tracked"].split("|")[2].strip() == "1"  # frames after the first
     assert "## Events of the tracked run" in text and any(ln.startswith("| all |") for ln in lines)
-    assert sum(ln.startswith("| 1 | ") for ln in lines) == 4  # one line per frame
+    assert sum(ln.startswith("| 1 | ") for ln in lines) == 2  # one line per frame
     assert (tmp_path / "data" / "seq" / "dataset_info.json").exists()

@@ -7,26 +7,16 @@ import pytest
 
 from plausible.datasets import results_io
 from plausible.datasets.dataset import Dataset
-from plausible.jobs.estimate import job as estimate_poses
 from plausible.jobs.evaluate import poses as evaluate_poses
-from plausible.jobs.generate import sequences as gen
-from plausible.pipeline.synth.sequences import SequenceConfig
 from plausible.schemas import estimates as S
 
-FRAMES = 5
+FRAMES = 5  # the shared run's (tests/conftest.py: SEQUENCE_FRAMES)
 
 
 @pytest.fixture(scope="module")
-def sequence_run(ray_local, tmp_path_factory):
-    """1 scene of 3 boxes x 5 frames at 320x240, tracked on a tiny budget, and its evaluation."""
-    root = tmp_path_factory.mktemp("data") / "seq"
-    cfg = gen.SequenceGeneratorConfig(
-        scenes=1, objects=(3, 3), seed=3, width=320, height=240, sequence=SequenceConfig(frames=(FRAMES, FRAMES))
-    )
-    gen.generate(root, cfg, progress=False)
-    out = tmp_path_factory.mktemp("est")
-    config = estimate_poses.build_config("pipf", seed=0, particles=16, iterations=2)
-    estimate_poses.run(str(root), str(out), config, workers=2, progress=False, recordings="none")
+def evaluated(sequence_run):
+    """The shared tracked sequence run (tests/conftest.py) and its evaluation."""
+    root, out, _ = sequence_run
     return root, out, evaluate_poses.evaluate(str(root), str(out))
 
 
@@ -35,8 +25,8 @@ def _truth_events(root):
     return [(int(t), e["obj_id"], e["event"], e["action"]) for t, evs in events.items() for e in evs]
 
 
-def test_the_report_counts_events_and_presence_and_they_add_up(sequence_run):
-    root, out, rep = sequence_run
+def test_the_report_counts_events_and_presence_and_they_add_up(evaluated):
+    root, out, rep = evaluated
     truth = _truth_events(root)
     ev, pr = rep["events"], rep["presence"]
     assert ev["all"]["truth"] == len(truth)
@@ -57,11 +47,11 @@ def test_the_report_counts_events_and_presence_and_they_add_up(sequence_run):
     assert pr["reported_present"] == rep["all"]["n"] + pr["present_not_in_truth"]  # the matched BOP CSV rows
     assert json.loads((out / "eval" / "pipf.json").read_text())["events"]["all"] == ev["all"]
     table = evaluate_poses.format_table(rep)
-    assert "events, detected in the frame they happen" in table and "presence over 5 frames" in table
+    assert "events, detected in the frame they happen" in table and f"presence over {FRAMES} frames" in table
 
 
-def test_an_invented_event_is_a_false_positive(sequence_run):
-    root, out, rep = sequence_run
+def test_an_invented_event_is_a_false_positive(evaluated):
+    root, out, rep = evaluated
     estimates = copy.deepcopy(results_io.estimates_by_image(out))
     happened = {(t, o) for t, o, *_ in _truth_events(root)}
     frame, row = next(

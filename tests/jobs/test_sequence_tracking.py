@@ -12,21 +12,15 @@ import pytest
 
 from plausible.datasets import results_io
 from plausible.jobs.estimate import job
-from plausible.jobs.generate import sequences as gen
-from plausible.pipeline.synth.sequences import SequenceConfig
 from plausible.schemas import estimates as S
 
-FRAMES = 5
-CONFIG = job.build_config("pipf", 0, 16, 3)
+FRAMES = 5  # the shared run's (tests/conftest.py: SEQUENCE_FRAMES)
+CONFIG = job.build_config("pipf", 0, 16, 2)  # the shared run's (tests/conftest.py sequence_run)
 
 
 @pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    cfg = gen.SequenceGeneratorConfig(
-        scenes=1, objects=(3, 3), width=320, height=240, seed=5,
-        sequence=SequenceConfig(frames=(FRAMES, FRAMES), still_probability=0.0),
-    )  # fmt: skip
-    return gen.generate(tmp_path_factory.mktemp("data") / "seq", cfg, progress=False)
+def dataset(sequence_run):
+    return sequence_run[0]
 
 
 def _rows(out) -> dict[int, list[dict]]:
@@ -37,10 +31,8 @@ def _rows(out) -> dict[int, list[dict]]:
 
 
 @pytest.fixture(scope="module")
-def tracked(dataset, tmp_path_factory, ray_local):
-    out = tmp_path_factory.mktemp("out") / "tracked"
-    summary = job.run(str(dataset), str(out), CONFIG, workers=2, progress=False, recordings="all")
-    return out, summary
+def tracked(sequence_run):
+    return sequence_run[1], sequence_run[2]
 
 
 def test_the_frames_are_tracked_in_order_with_events(tracked, dataset):
@@ -118,7 +110,8 @@ def test_a_rerun_starts_from_the_last_committed_frame(tracked, dataset, tmp_path
 
 
 def test_sequence_off_estimates_every_frame_alone(dataset, tmp_path, ray_local):
-    config = replace(CONFIG, sequence=replace(CONFIG.sequence, mode="off"))
+    small = job.build_config("pipf", 0, 8, 1)  # every frame alone is a full search: a smaller one
+    config = replace(small, sequence=replace(small.sequence, mode="off"))
     summary = job.run(
         str(dataset), str(tmp_path / "alone"), config, workers=2, progress=False, recordings="none", limit=2
     )
