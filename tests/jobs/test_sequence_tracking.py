@@ -119,3 +119,16 @@ def test_sequence_off_estimates_every_frame_alone(dataset, tmp_path, ray_local):
     assert summary["sequence"] is False
     assert all(r[S.PRESENT] and r[S.EVENT] == "none" for rs in rows.values() for r in rs)
     assert rows[1][0][S.EVALUATIONS] > rows[0][0][S.EVALUATIONS] / 3  # a full search, not a track
+
+
+def test_the_overlays_draw_the_instances_present(tracked, dataset):
+    from plausible.jobs.evaluate import overlay
+
+    out, _ = tracked
+    paths = overlay.run(str(dataset), str(out))
+    assert len(paths) == FRAMES and all(p.stat().st_size > 0 for p in paths)
+    rows = _rows(out)
+    lines = overlay.legend_lines([r for r in rows[1] if r[S.PRESENT]], {})
+    assert len(lines) == sum(r[S.PRESENT] for r in rows[1])
+    moved = [r for r in rows[1] if r[S.PRESENT] and r[S.EVENT] != "none"]
+    assert sum(f"({r[S.EVENT]})" in ln for r in moved for ln in lines) == len(moved)

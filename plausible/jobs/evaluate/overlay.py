@@ -113,7 +113,8 @@ def draw_outlines(image: np.ndarray, labels: np.ndarray, color=(255, 255, 255)) 
 
 
 def legend_lines(rows: list[dict], names: dict[int, str]) -> list[str]:
-    """One line per instance: ``obj 8 009_gelatin_box: on table, obj 14``."""
+    """One line per instance: ``obj 8 009_gelatin_box: on table, obj 14``, and in a sequence's frame
+    what happened to it since the previous frame (``obj 3: on obj 5 (moved)``)."""
     lines = []
     for r in rows:
         name = names.get(int(r["obj_id"]), "")
@@ -122,6 +123,8 @@ def legend_lines(rows: list[dict], names: dict[int, str]) -> list[str]:
         if sup is not None:
             on = ", ".join("table" if int(s) == 0 else f"obj {int(s)}" for s in sup) or "nothing"
             what += f": on {on}"
+        if r.get("event") not in (None, "none"):
+            what += f" ({r['event']})"
         lines.append(what)
     return lines
 
@@ -183,7 +186,8 @@ def run(dataset_dir: str, out_dir: str, split: str = "test", images: set | None 
         for (scene_id, im_id), rows in sorted(by_image.items()):
             if images is not None and (scene_id, im_id) not in images:
                 continue
-            ok = [r for r in rows if r.get("status") == "ok"]
+            # an instance away from a sequence's frame has no pose: nothing to draw
+            ok = [r for r in rows if r.get("status") == "ok" and r.get("present") is not False]
             if not ok:
                 log.warning("scene %d image %d: no estimate (%s)", scene_id, im_id, rows[0].get("reason", ""))
                 continue
