@@ -356,7 +356,7 @@ def _committed_priors(dataset: Dataset, config: EstimatorConfig, out: Path, keys
     def framed(key: ImageKey):
         return world_frame.framed_image(dataset, key, config.seed, config.refine_given_plane)
 
-    return sequence.priors_from_rows(dataset, rows, instances, framed)
+    return sequence.priors_from_rows(rows, instances, framed)
 
 
 def _start_workers(dataset, feeder, config, serial, workers, in_flight, ray_address, on_iteration):
@@ -431,7 +431,7 @@ def run(
                 dataset, feeder, config, serial, workers, in_flight, ray_address, on_iteration
             )
             t_compute = time.perf_counter()  # the workers are up: from here on, images are estimated
-            timeline = _timeline(feeder, rec_mode, out, todo, config, dataset)
+            timeline = _timeline(feeder, rec_mode, out, config, dataset)
             _consume(
                 results, store, recorder, totals, config, dataset, (rec_mode, rec_sample), progress, len(todo), timeline
             )
@@ -469,17 +469,15 @@ def _stop_interrupted(store, recorder, out: Path, csv_path: Path, keys: list[Ima
     )  # fmt: skip
 
 
-def _timeline(feeder, rec_mode: str, out: Path, todo: list[ImageKey], config: EstimatorConfig, dataset: Dataset):
+def _timeline(feeder, rec_mode: str, out: Path, config: EstimatorConfig, dataset: Dataset):
     """The scene recordings of a sequence run (:class:`plausible.jobs.estimate.sequence_recording.SceneTimeline`),
-    unless recordings are off (``none``) or the run does not track; None then."""
+    each written once its scene's last frame to estimate (``feeder.last``) is in, unless recordings are off
+    (``none``) or the run does not track; None then."""
     if not feeder.sequence or rec_mode == "none":
         return None
     from plausible.jobs.estimate.sequence_recording import SceneTimeline
 
-    last: dict[int, int] = {}
-    for k in todo:
-        last[k.scene_id] = max(last.get(k.scene_id, k.im_id), k.im_id)
-    return SceneTimeline(out, f"{dataset.name}-{dataset.split}-{config.method}-seed{config.seed}", last)
+    return SceneTimeline(out, f"{dataset.name}-{dataset.split}-{config.method}-seed{config.seed}", feeder.last)
 
 
 def _consume(results, store, recorder, totals, config, dataset, selection, progress, n_todo, timeline=None) -> None:

@@ -155,9 +155,9 @@ class RayDriver:
         sequence run's :class:`~plausible.jobs.estimate.sequence.FrameFeeder` holds a scene's next frame
         back until its previous one is finished, then gives it with that frame's prior); it is told
         of every result before the result is yielded."""
-        from plausible.jobs.estimate.sequence import WAIT, ListFeeder
+        from plausible.jobs.estimate.sequence import WAIT, as_feeder
 
-        feeder = feeder if hasattr(feeder, "take") else ListFeeder(feeder)
+        feeder = as_feeder(feeder)
         exhausted = False
         while True:
             while not exhausted and len(self.prepared) + len(self.active) < 2 * self.in_flight:

@@ -59,6 +59,11 @@ def surface_samples(model: ObjectModel, rng: np.random.Generator, n: int = SURFA
     return pts, nrm
 
 
+def as_feeder(keys_or_feeder):
+    """A feeder as the drivers take it: the one given, or a :class:`ListFeeder` of the image keys given."""
+    return keys_or_feeder if hasattr(keys_or_feeder, "take") else ListFeeder(keys_or_feeder)
+
+
 class ListFeeder:
     """The images of a run that does not track: all at once, in order, none with a prior."""
 
@@ -96,6 +101,7 @@ class FrameFeeder:
         self._queue: dict[int, list[ImageKey]] = defaultdict(list)
         for k in sorted(keys, key=lambda k: (k.scene_id, k.im_id)):
             self._queue[k.scene_id].append(k)
+        self.last = {s: q[-1].im_id for s, q in self._queue.items()}  # each scene's last frame to estimate
         self._busy: set[int] = set()
         self._priors: dict[int, tracking.FramePrior | None] = {s: p for s, (_, p) in (priors or {}).items()}
         self._order = sorted(self._queue)
@@ -122,7 +128,7 @@ class FrameFeeder:
         self._priors[s] = getattr(result, "frame_prior", None) if result.status == S.STATUS_OK else None
 
 
-def priors_from_rows(dataset: Dataset, rows_by_key: dict, models: list, framed) -> dict:
+def priors_from_rows(rows_by_key: dict, models, framed) -> dict:
     """``scene_id -> (im_id, FramePrior)`` of each scene's last committed frame, from its estimates rows.
 
     Parameters

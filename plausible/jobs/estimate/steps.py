@@ -153,12 +153,13 @@ def tracker(record, models, carried, prior, pts, patches, rests, hyps, config: E
     """The :class:`plausible.pipeline.pose.tracking.SceneTracker` of a frame: the previous frame's scene
     ``carried`` into this frame's world, its objects this frame's depth sees through as suspects, and
     the objects away looked for when more observed points ``pts`` are unexplained than before."""
+    from plausible.jobs.estimate.sequence import surface_samples
     from plausible.pipeline.pose.evidence import SceneEvidence
 
     tc = config.sequence
     half = np.array([m.half_extents for m in models])
     rng = seeding.stream(seed, Stream.SUBSAMPLE, 1)
-    samples = [sequence_samples(m, rng) for m in models]
+    samples = [surface_samples(m, rng) for m in models]
     T_cam_obj = record.T_cam_world @ pose7_to_matrix(carried)
     shares = tracking.seen_through_share(T_cam_obj, samples, record.depth_m, record.intrinsics, tc.seen_through_tol_m)
     suspects = tracking.suspects_of(shares, tc)
@@ -169,13 +170,6 @@ def tracker(record, models, carried, prior, pts, patches, rests, hyps, config: E
         pts, half, record.T_world_cam[:3, 3], patches, rests, use_patches=config.filter.segment_prob > 0
     )
     return tracking.SceneTracker(carried, suspects, look, evidence, config.filter, tc, seed, hyps, record.key.im_id)
-
-
-def sequence_samples(model: ObjectModel, rng: np.random.Generator):
-    """Surface points and normals of a model for the seen-through test (its shape frame)."""
-    from plausible.jobs.estimate.sequence import surface_samples
-
-    return surface_samples(model, rng)
 
 
 def pose_hypotheses(
@@ -305,9 +299,9 @@ def run_serial(
 
     ``feeder`` hands out the images (:class:`plausible.jobs.estimate.sequence.ListFeeder`, or the
     :class:`~plausible.jobs.estimate.sequence.FrameFeeder` of a sequence run, with each frame's prior)."""
-    from plausible.jobs.estimate.sequence import ListFeeder
+    from plausible.jobs.estimate.sequence import as_feeder
 
-    feeder = feeder if hasattr(feeder, "take") else ListFeeder(feeder)
+    feeder = as_feeder(feeder)
     models = ModelCache(dataset)
     project = config.filter.project
     while (key := feeder.take()) is not None:

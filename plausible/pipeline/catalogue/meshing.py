@@ -32,6 +32,7 @@ from plausible.pipeline.geometry.mesh import (
     signed_volume,
     vertex_normals,
 )
+from plausible.pipeline.geometry.transforms import transform_points
 from plausible.pipeline.geometry.voxel_grid import Grid, make_grid, occupancy, shell_solid, voxel_downsample
 
 
@@ -98,15 +99,16 @@ def carve_free_space(
         the table in front of it is free, with no margin
         (:func:`plausible.pipeline.catalogue.free_space.above_seen_table`).
     frame : (4, 4) float64, optional
-        The camera of ``depth_m`` is another view: this maps the grid's frame to that camera's.
+        The camera of ``depth_m`` is another view: this maps the grid's frame to that camera's (``table``, when
+        given, is in that camera's frame).
     """
     flat = solid.reshape(-1)
     idx = np.flatnonzero(flat)
     c = grid.origin + grid.voxel * np.stack(np.unravel_index(idx, grid.shape), axis=1)
-    if frame is not None:
-        c = c @ np.asarray(frame)[:3, :3].T + np.asarray(frame)[:3, 3]
 
-    def free_at(q: np.ndarray) -> np.ndarray:
+    def free_at(q: np.ndarray) -> np.ndarray:  # q in the grid's frame (a mirror image too)
+        if frame is not None:
+            q = transform_points(frame, q)
         free = in_free_space(q, depth_m, intr, margin_m)
         if table is not None:
             free |= above_seen_table(q, depth_m, intr, table[0], table[1])

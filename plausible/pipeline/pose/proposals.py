@@ -134,10 +134,16 @@ def surface_aligned_pose(
     return np.concatenate([centre, matrix_to_quat(R)])
 
 
+def turn_about_vertical(q: np.ndarray, angle_rad: float) -> np.ndarray:
+    """``q`` (w, x, y, z) turned by ``angle_rad`` about the world vertical."""
+    half = 0.5 * angle_rad
+    dq = np.array([np.cos(half), 0.0, 0.0, np.sin(half)])
+    return quat_normalize(quat_multiply(dq, q))
+
+
 def quarter_turn(q: np.ndarray, sign: float) -> np.ndarray:
     """``q`` (w, x, y, z) turned by ``sign`` x 90 degrees about the world vertical."""
-    dq = np.array([np.cos(np.pi / 4), 0.0, 0.0, sign * np.sin(np.pi / 4)])
-    return quat_normalize(quat_multiply(dq, q))
+    return turn_about_vertical(q, sign * np.pi / 2)
 
 
 XY_JITTER_M = 0.01  # a placement's centre is drawn this far (sigma) around its anchor point

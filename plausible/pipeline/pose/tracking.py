@@ -29,7 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from plausible.pipeline.geometry import camera, checks
-from plausible.pipeline.geometry.transforms import geodesic_angle, pose7_to_matrix, quat_to_matrix
+from plausible.pipeline.geometry.symmetry import closest_symmetric_rotation
+from plausible.pipeline.geometry.transforms import geodesic_angle, matrix_to_pose7, pose7_to_matrix, quat_to_matrix
 from plausible.pipeline.pose import proposals, refinement, sweep
 from plausible.pipeline.pose.config import FilterConfig, TrackingConfig
 from plausible.pipeline.pose.estimator import IterationRecord
@@ -116,8 +117,7 @@ def moved_objects(
             out[j] = True
             continue
         Rb, Ra = quat_to_matrix(b[j, 3:7]), quat_to_matrix(a[j, 3:7])
-        angle = min(geodesic_angle(Rb @ S, Ra) for S in symmetries[j])
-        out[j] = angle > rot_tol_rad
+        out[j] = geodesic_angle(closest_symmetric_rotation(Ra, Rb, symmetries[j]), Ra) > rot_tol_rad
     return out
 
 
@@ -187,8 +187,6 @@ def carry(prior: FramePrior, T_world_cam: np.ndarray, extrinsics_given: bool) ->
     """(m, 7) the prior's scene in the next frame's world frame: unchanged when both frames have the scene's
     given world frame, else moved with the camera held still (``x_world' = T_world'_cam T_cam_world x_world``).
     Parked objects stay parked."""
-    from plausible.pipeline.geometry.transforms import matrix_to_pose7
-
     s = np.array(prior.states_world, dtype=np.float64)
     if prior.extrinsics_given and extrinsics_given:
         return s
@@ -356,14 +354,11 @@ YAW_SCAN_DEG = (15.0, 30.0, 45.0)  # a swept object is also turned by these abou
 def yaw_scan(state: np.ndarray, j: int, degrees=YAW_SCAN_DEG) -> list[np.ndarray]:
     """Scenes (m, 7) with object ``j`` of ``state`` turned about the world vertical by each of ``degrees``,
     both ways: the turns between the pattern search's steps and the sweep's quarter turns."""
-    from plausible.pipeline.geometry.transforms import quat_multiply, quat_normalize
-
     out = []
     for deg in degrees:
         for sign in (1.0, -1.0):
-            half = np.deg2rad(sign * deg) / 2.0
             s = np.array(state, dtype=np.float64)
-            s[j, 3:7] = quat_normalize(quat_multiply(np.array([np.cos(half), 0.0, 0.0, np.sin(half)]), s[j, 3:7]))
+            s[j, 3:7] = proposals.turn_about_vertical(s[j, 3:7], np.deg2rad(sign * deg))
             out.append(s)
     return out
 
