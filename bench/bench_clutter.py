@@ -21,8 +21,13 @@ the time per image (s), each beside the issue's goal, and the wrong images split
 failures (the ground truth scores better with the estimator's likelihood) and model failures
 (:mod:`plausible.jobs.evaluate.search_gap`).
 
-Seeds 1000-1999 are the measurement seeds: measure on them, never tune on them (tune on seeds
-below 1000). ``--reuse`` keeps the datasets and estimates already in OUT (the estimation job
+Seeds 1000-1999 are the held-out seeds (:mod:`bench.seeds`): measure on them, never tune on them
+(tune on seeds 0-999); the page says which the seed used is. Every image of the set counts in
+every denominator: an image the job could not estimate (exit status 3 says some failed) has its
+own column, its instances count as outside 1 cm and 5 deg, and a mean error that leaves out
+instances with no estimate is marked X whatever its value.
+
+``--reuse`` keeps the datasets and estimates already in OUT (the estimation job
 skips images done) and only evaluates again.
 """
 
@@ -39,10 +44,11 @@ from pathlib import Path
 
 import numpy as np
 
+from bench import seeds
 from plausible.datasets.dataset import Dataset
 from plausible.jobs.evaluate import poses as evaluate_poses
 from plausible.jobs.evaluate.report import ordered_categories
-from plausible.jobs.generate.cuboids import MEASUREMENT_SEEDS, GeneratorConfig, generate, strip_extrinsics
+from plausible.jobs.generate.cuboids import GeneratorConfig, generate, strip_extrinsics
 from plausible.pipeline.synth.cuboid_scenes import ALL_CATEGORIES, CATEGORIES
 
 GOALS = {"visible_cm": 1.0, "visible_deg": 5.0, "hidden_cm": 2.0, "displacement_mm": 5.0}
@@ -152,43 +158,90 @@ def table_errors(dataset: Path, run: Path) -> dict[tuple[int, int], dict]:
     return out
 
 
-def category_rows(report: dict, per_image: dict | None = None) -> list[dict]:
-    """Per category (and all): the figures of the table, from an evaluation report and the
-    :func:`row_columns` of its run."""
+def truth_images(dataset: Path) -> list[dict]:
+    """Every image of the dataset (what each bench denominator counts): ``scene_id``, ``im_id``,
+    ``category`` and the ``roles`` of its ground-truth instances (``dataset_info.json``)."""
+    from plausible.datasets import bop_io
+
+    ds = Dataset(dataset)
+    scenes = evaluate_poses.scene_info(ds)
+    out = []
+    for key in ds.image_keys():
+        meta = scenes.get(str(key.scene_id), {})
+        gt = bop_io.load_scene_gt(ds.scene_dir(key.scene_id) / "scene_gt.json").get(key.im_id, [])
+        roles = meta.get("roles", ["object"] * len(gt))
+        category = meta.get("category", "all")
+        out.append({"scene_id": key.scene_id, "im_id": key.im_id, "category": category, "roles": roles})
+    return out
+
+
+def _visible(role: str) -> bool:
+    return role != "hidden support"
+
+
+def instance_counts(truth: list[dict], report: dict) -> dict:
+    """Of the images ``truth`` (:func:`truth_images`) and the evaluation ``report`` of a run on
+    them: ``images``, ``failed`` (images the run has no estimate of: an error row, or none; each
+    is wrong in every count), ``visible`` and ``hidden`` (ground-truth instances, failed images'
+    included), ``visible_matched``, ``hidden_matched`` (instances with an estimate) and
+    ``within`` (visible instances within 1 cm and 5 deg; an instance with no estimate is not)."""
+    done = {(x["scene_id"], x["im_id"]) for x in report["images"]}
+    keys = {(t["scene_id"], t["im_id"]) for t in truth}
+    inst = [x for x in report["instances"] if (x["scene_id"], x["im_id"]) in keys]
+    vis = [x for x in inst if _visible(x["role"])]
+    return {
+        "images": len(truth),
+        "failed": sum((t["scene_id"], t["im_id"]) not in done for t in truth),
+        "visible": sum(_visible(r) for t in truth for r in t["roles"]),
+        "hidden": sum(not _visible(r) for t in truth for r in t["roles"]),
+        "visible_matched": len(vis),
+        "hidden_matched": len(inst) - len(vis),
+        "within": sum((x["position_error_cm"] < 1.0) and (x["rotation_error_deg"] < 5.0) for x in vis),
+    }
+
+
+def _category_figures(cat: str, report: dict, per_image: dict, truth: list[dict]) -> dict:
+    """One row of :func:`category_rows`."""
+    keys = {(t["scene_id"], t["im_id"]) for t in truth}
+    inst = [x for x in report["instances"] if (x["scene_id"], x["im_id"]) in keys]
+    imgs = [x for x in report["images"] if (x["scene_id"], x["im_id"]) in keys]
+    vis = [x for x in inst if _visible(x["role"])]
+    hid = [x for x in inst if not _visible(x["role"])]
+    disp = [x["max_displacement_mm"] for x in imgs if "max_displacement_mm" in x]
+    extra = [per_image.get((x["scene_id"], x["im_id"]), {}) for x in imgs]
+    counts = instance_counts(truth, report)
+    return {
+        "category": cat,
+        **counts,
+        "visible_cm": _mean([x["position_error_cm"] for x in vis]),
+        "visible_deg": _mean([x["rotation_error_deg"] for x in vis]),
+        "hidden_cm": _mean([x["position_error_cm"] for x in hid]),
+        "hidden_deg": _mean([x["rotation_error_deg"] for x in hid]),
+        "within_share": counts["within"] / counts["visible"] if counts["visible"] else float("nan"),
+        "disp_mm": _mean(disp),
+        "disp_max_mm": float(np.max(disp)) if disp else float("nan"),
+        "explained": _mean([e["explained"] for e in extra if e.get("explained", float("nan")) == e.get("explained")]),
+        "confidence": _mean(
+            [e["confidence"] for e in extra if e.get("confidence", float("nan")) == e.get("confidence")]
+        ),
+        "table_deg": _mean([e["table_deg"] for e in extra if "table_deg" in e]),
+        "table_mm": _mean([abs(e["table_mm"]) for e in extra if "table_mm" in e]),
+        "time_s": _mean([x["time_s"] for x in imgs]),
+        "search_failures": sum(x.get("outcome") == "search" for x in imgs),
+        "model_failures": sum(x.get("outcome") == "model" for x in imgs),
+    }
+
+
+def category_rows(report: dict, truth: list[dict], per_image: dict | None = None) -> list[dict]:
+    """Per category (and all): the figures of the table, from an evaluation report, the dataset's
+    images ``truth`` (:func:`truth_images`: every denominator counts them all, failed ones included)
+    and the :func:`row_columns` of its run. The mean errors are over the instances with an estimate;
+    the counts say how many of the ground truth's those are."""
     per_image = per_image or {}
     rows = []
-    for cat in ordered_categories(report["by_category"]) + ["ALL"]:
-        inst = [x for x in report["instances"] if cat == "ALL" or x["category"] == cat]
-        imgs = [x for x in report["images"] if cat == "ALL" or x["category"] == cat]
-        vis = [x for x in inst if x["role"] != "hidden support"]
-        hid = [x for x in inst if x["role"] == "hidden support"]
-        disp = [x["max_displacement_mm"] for x in imgs if "max_displacement_mm" in x]
-        extra = [per_image.get((x["scene_id"], x["im_id"]), {}) for x in imgs]
-        expl = [e["explained"] for e in extra if e.get("explained", float("nan")) == e.get("explained")]
-        conf = [e["confidence"] for e in extra if e.get("confidence", float("nan")) == e.get("confidence")]
-        tdeg = [e["table_deg"] for e in extra if "table_deg" in e]
-        tmm = [abs(e["table_mm"]) for e in extra if "table_mm" in e]
-        rows.append(
-            {
-                "category": cat,
-                "images": len(imgs),
-                "visible": len(vis),
-                "visible_cm": _mean([x["position_error_cm"] for x in vis]),
-                "visible_deg": _mean([x["rotation_error_deg"] for x in vis]),
-                "hidden_cm": _mean([x["position_error_cm"] for x in hid]),
-                "hidden_deg": _mean([x["rotation_error_deg"] for x in hid]),
-                "within": _mean([(x["position_error_cm"] < 1.0) and (x["rotation_error_deg"] < 5.0) for x in vis]),
-                "disp_mm": _mean(disp),
-                "disp_max_mm": float(np.max(disp)) if disp else float("nan"),
-                "explained": _mean(expl),
-                "confidence": _mean(conf),
-                "table_deg": _mean(tdeg),
-                "table_mm": _mean(tmm),
-                "time_s": _mean([x["time_s"] for x in imgs]),
-                "search_failures": sum(x.get("outcome") == "search" for x in imgs),
-                "model_failures": sum(x.get("outcome") == "model" for x in imgs),
-            }
-        )
+    for cat in ordered_categories({t["category"] for t in truth}) + ["ALL"]:
+        group = [t for t in truth if cat == "ALL" or t["category"] == cat]
+        rows.append(_category_figures(cat, report, per_image, group))
     return rows
 
 
@@ -200,21 +253,29 @@ def _mark(x: float, goal: float) -> str:
     return "" if x != x else (" ok" if x <= goal else " X")
 
 
+def _error_mark(x: float, goal: float, matched: int, total: int) -> str:
+    """A mean error's goal mark: X as well when some instances have no estimate (the mean leaves them out)."""
+    return " X" if matched < total and x == x else _mark(x, goal)
+
+
 def markdown_table(rows: list[dict]) -> str:
     """The table of one setting, goals marked (ok / X)."""
     head = (
-        "| category | images | visible | visible pos. cm (<= 1) | rot. deg (<= 5) | hidden pos. cm (<= 2) "
-        "| hidden rot. deg | within 1 cm & 5 deg | displacement 1 s mm, mean / max (<= 5) | explained within 1 cm "
+        "| category | images | failed images | visible: estimated / in truth | visible pos. cm (<= 1) "
+        "| rot. deg (<= 5) | hidden: estimated / in truth | hidden pos. cm (<= 2) | hidden rot. deg "
+        "| within 1 cm & 5 deg (of all in truth) | displacement 1 s mm, mean / max (<= 5) | explained within 1 cm "
         "| confidence | table off, deg / mm | s / image | search / model failures |"
     )
-    lines = [head, "|" + "---|" * 14]
+    lines = [head, "|" + "---|" * 16]
     for r in rows:
+        vis, hid = (r["visible_matched"], r["visible"]), (r["hidden_matched"], r["hidden"])
         lines.append(
-            f"| {r['category']} | {r['images']} | {r['visible']} "
-            f"| {_f(r['visible_cm'], '.2f')}{_mark(r['visible_cm'], GOALS['visible_cm'])} "
-            f"| {_f(r['visible_deg'], '.1f')}{_mark(r['visible_deg'], GOALS['visible_deg'])} "
-            f"| {_f(r['hidden_cm'], '.2f')}{_mark(r['hidden_cm'], GOALS['hidden_cm'])} "
-            f"| {_f(r['hidden_deg'], '.1f')} | {_f(r['within'], '.0%')} "
+            f"| {r['category']} | {r['images']} | {r['failed']} | {vis[0]} / {vis[1]} "
+            f"| {_f(r['visible_cm'], '.2f')}{_error_mark(r['visible_cm'], GOALS['visible_cm'], *vis)} "
+            f"| {_f(r['visible_deg'], '.1f')}{_error_mark(r['visible_deg'], GOALS['visible_deg'], *vis)} "
+            f"| {hid[0]} / {hid[1]} "
+            f"| {_f(r['hidden_cm'], '.2f')}{_error_mark(r['hidden_cm'], GOALS['hidden_cm'], *hid)} "
+            f"| {_f(r['hidden_deg'], '.1f')} | {_f(r['within_share'], '.0%')} ({r['within']} / {r['visible']}) "
             f"| {_f(r['disp_mm'], '.1f')} / {_f(r['disp_max_mm'], '.1f')}"
             f"{_mark(r['disp_max_mm'], GOALS['displacement_mm'])} "
             f"| {_f(r['explained'], '.0%')} | {_f(r['confidence'], '.2f')} "
@@ -224,11 +285,13 @@ def markdown_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Generate (or reuse), estimate with and without extrinsics, evaluate, print and write the tables."""
+def build_parser() -> argparse.ArgumentParser:
+    """The bench's options."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="out/bench-clutter", help="where the data, runs and bench_clutter.md go")
-    ap.add_argument("--seed", type=int, default=1000, help="the held-out set's generator seed (1000-1999)")
+    ap.add_argument(
+        "--seed", type=int, default=seeds.DEFAULT, help="the set's generator seed (held out: 1000-1999; tuning: 0-999)"
+    )
     ap.add_argument("--scenes-per-category", type=int, default=5, help="scenes of each category (>= 5 to measure)")
     ap.add_argument("--method", default="pipf")
     ap.add_argument("--run-seed", type=int, default=0, help="the estimator's seed")
@@ -245,9 +308,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--random-model-axes", action="store_true", help="models' frames turned arbitrarily against the boxes' axes"
     )
+    return ap
+
+
+def run_setting(dataset: Path, run: Path, args) -> str:
+    """Estimate ``dataset`` into ``run``, evaluate it and return the setting's part of the page."""
+    if not args.reuse and run.exists():
+        shutil.rmtree(run)  # a run's estimates of another set would be skipped, not redone
+    wall = estimate(dataset, run, args)
+    report = evaluate_poses.evaluate(str(dataset), str(run), args.method)
+    per_image = row_columns(run)
+    for k, v in table_errors(dataset, run).items():
+        per_image.setdefault(k, {}).update(v)
+    rows = category_rows(report, truth_images(dataset), per_image)
+    failed = rows[-1]["failed"]
+    note = f"; {failed} of {rows[-1]['images']} images failed (no estimate: wrong in every count)" if failed else ""
+    return f"wall time of the estimation job: {wall:.0f} s{note}\n\n{markdown_table(rows)}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Generate (or reuse), estimate with and without extrinsics, evaluate, print and write the tables."""
+    ap = build_parser()
     args = ap.parse_args(argv)
-    if args.seed not in MEASUREMENT_SEEDS:
-        print(f"warning: seed {args.seed} is not a measurement seed (1000-1999)", file=sys.stderr)
+    seeds.warn_unless_held_out(args.seed, "generator seed")
     if args.scenes_per_category < 5:
         print("warning: fewer than 5 scenes per category is a check, not a measurement", file=sys.stderr)
     categories = tuple(c.strip() for c in args.categories.split(",") if c.strip())
@@ -260,20 +343,14 @@ def main(argv: list[str] | None = None) -> int:
     parts = [
         f"# Realistic clutter, seed {args.seed}, {args.scenes_per_category} scenes per category"
         + ("" if categories == CATEGORIES else f" ({', '.join(categories)})"),
-        f"\nmethod {args.method}, {budget}, run seed {args.run_seed}; dataset {data['with']}",
+        f"\n{seeds.seed_note(args.seed, 'generator seed')}; method {args.method}, {budget}, "
+        f"run seed {args.run_seed}; dataset {data['with']}",
     ]
     for setting in [s.strip() for s in args.settings.split(",") if s.strip()]:
         run = out / (setting + ("-axes" if args.random_model_axes else "") + set_suffix(categories))
-        if not args.reuse and run.exists():
-            shutil.rmtree(run)  # a run's estimates of another set would be skipped, not redone
-        wall = estimate(data[setting], run, args)
-        report = evaluate_poses.evaluate(str(data[setting]), str(run), args.method)
-        per_image = row_columns(run)
-        for k, v in table_errors(data[setting], run).items():
-            per_image.setdefault(k, {}).update(v)
-        table = markdown_table(category_rows(report, per_image))
-        parts.append(f"\n## {SETTINGS[setting]}\n\nwall time of the estimation job: {wall:.0f} s\n\n{table}")
-        print(f"\n{SETTINGS[setting]}\n{table}")
+        part = run_setting(data[setting], run, args)
+        parts.append(f"\n## {SETTINGS[setting]}\n\n{part}")
+        print(f"\n{SETTINGS[setting]}\n{part}")
     path = out / f"bench_clutter{set_suffix(categories)}.md"
     path.write_text("\n".join(parts) + "\n")
     print(f"\nwrote {path}")
