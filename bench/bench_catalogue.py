@@ -3,11 +3,12 @@
 Prints the evaluation tables (per kind of object, per shape family, per camera-to-object distance
 band: similarity, F-score at 5 mm, Chamfer, ...) and the job's wall time per annotation. The
 data come from the stroke generator's ``--profile`` (``realistic`` by default: the camera 0.7-1.5 m
-away, every shape family at 5-40 cm) with the data seed ``--seed`` (tune on one seed, measure on
-another). ``--views 1,2,4`` generates scenes of 4 views with known poses (strokes on the first) and
+away, every shape family at 5-40 cm) with the data seed ``--seed``: a held-out one (1000-1999,
+:mod:`bench.seeds`, the default 1000) to measure, a tuning one (0-999) to tune; the output says which.
+``--views 1,2,4`` generates scenes of 4 views with known poses (strokes on the first) and
 builds the catalogue once per number of fused views, then prints the runs side by side; with
 ``--paper`` also the paper's Algorithm 1 alone (plain stroke hull, no support footprint, no
-closure) on the same data. ``python -m bench.bench_catalogue --annotations 50 --seed 2 [--views 1,2,4]``.
+closure) on the same data. ``python -m bench.bench_catalogue --annotations 50 --seed 1000 [--views 1,2,4]``.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import sys
 import time
 from pathlib import Path
 
+from bench import seeds
 from plausible.jobs.catalogue import job as build_catalogue
 from plausible.jobs.evaluate import catalogue as eval_catalogue
 from plausible.jobs.generate.strokes import PROFILES, generate
@@ -46,7 +48,9 @@ def main(argv: list[str] | None = None) -> int:
     """Command line of the benchmark."""
     ap = argparse.ArgumentParser(prog="python -m bench.bench_catalogue", description=__doc__.split("\n\n")[0])
     ap.add_argument("--annotations", type=int, default=50)
-    ap.add_argument("--seed", type=int, default=0, help="the data seed (and the job's)")
+    ap.add_argument(
+        "--seed", type=int, default=seeds.DEFAULT, help="data and job seed (held out: 1000-1999; tuning: 0-999)"
+    )
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--profile", choices=sorted(PROFILES), default="realistic", help="the stroke generator's profile")
     ap.add_argument(
@@ -58,6 +62,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="output directory (default out/bench_catalogue_...)")
     ap.add_argument("--paper", action="store_true", help="also run the paper's Algorithm 1 alone")
     args = ap.parse_args(argv)
+    seeds.warn_unless_held_out(args.seed, "data seed")
+    note = seeds.seed_note(args.seed, "data seed")
+    print(f"# catalogue: {note}, profile {args.profile}, {args.annotations} annotations")
     views = sorted({int(v) for v in args.views.split(",") if v.strip()})
     if not views or views[0] < 1:
         ap.error("--views needs numbers >= 1, e.g. 1,2,4")

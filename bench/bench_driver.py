@@ -9,6 +9,8 @@ manifest lines), then the BOP CSV is written from the committed files, then a re
 and reads its manifest to decide what to skip. Each size runs in a fresh process, so its peak
 memory (``ru_maxrss``, less the process's after the imports) is its own. The goal: time and
 memory growing linearly with the number of images (the driver holding only in-flight state).
+The stub's poses come from seed :data:`STUB_SEED`; no estimate is measured, so neither of
+:mod:`bench.seeds`' ranges applies (the output says so).
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
+
+STUB_SEED = 0  # the stub's poses (driver time and memory only: no estimate is measured)
 
 
 def _stub_result(scene: int, models: list, n_iterations: int, rng: np.random.Generator):
@@ -70,7 +74,7 @@ def measure(n: int, n_objects: int, n_iterations: int, out: Path, models_from: s
     config = estimate_poses.build_config("pipf", 0, 64, n_iterations)
     header = {"method": "pipf", "seed": 0, "config_digest": "bench", "dataset": "bench", "split": "test"}
     dataset = SimpleNamespace(name="bench", split="test")
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(STUB_SEED)
     results = (_stub_result(i, models, n_iterations, rng) for i in range(n))  # never all held at once
     t0 = time.perf_counter()
     with output_store.OutputStore(out, header) as store:
@@ -116,6 +120,7 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory(prefix="plausible-bench-driver-") as d:
             print(json.dumps(measure(args.one, args.objects, args.iterations, Path(d) / "out", args.models_from)))
         return 0
+    print(f"stub images from seed {STUB_SEED}: no estimate is measured, so no seed range applies (bench.seeds)")
     rows = []
     for n in (int(x) for x in args.sizes.split(",")):
         cmd = [sys.executable, "-m", "bench.bench_driver", "--one", str(n), "--objects", str(args.objects),

@@ -2,14 +2,17 @@
 likelihood, driver) of the pose-estimation job, for 1 and 2 workers.
 
     python -m bench.bench_evaluations [--set clutter|tabletop] [--particles N] [--iterations T] [--scenes S]
+        [--seed 1000]
 
 ``--set clutter`` (the default) measures the search the job runs by default (filter, refinement,
 object-wise sweeps) on realistic clutter of 4-6 boxes (``plausible generate cuboids --profile
-realistic --categories clutter``, generator seed 5): one evaluation is one scene hypothesis
-scored after projecting every object that moved (the unmoved ones held still,
-``FilterConfig.hold_unmoved``), and the goal is 1000 evaluations/s on 2 workers. ``--set
-tabletop`` is the earlier figure: every Table I category on the tabletop profile, PI-PF at 64
-particles x 10 iterations.
+realistic --categories clutter``): one evaluation is one scene hypothesis scored after projecting
+every object of it with physics (``FilterConfig.hold_unmoved`` is off by default: no object is
+held still), and the goal is 1000 evaluations/s on 2 workers. ``--set tabletop`` is the earlier
+figure: every Table I category on the tabletop profile, PI-PF at 64 particles x 10 iterations.
+The scenes come from the generator seed ``--seed``: a held-out one (1000-1999, :mod:`bench.seeds`,
+the default 1000) unless it says otherwise; the figures before issue 29 were measured on seed 5
+(clutter) and 0 (tabletop), tuning seeds. The output says which seed was used.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from bench import seeds
 from plausible.jobs.estimate import job as estimate_poses
 from plausible.jobs.generate.cuboids import GeneratorConfig, generate
 
@@ -30,11 +34,12 @@ def _scenes_and_config(tmp: Path, args):
 
     if args.set == "clutter":
         gen = GeneratorConfig(
-            scenes_per_category=args.scenes or 2, categories=("clutter",), seed=5, profile="realistic"
+            scenes_per_category=args.scenes or 2, categories=("clutter",), seed=args.seed, profile="realistic"
         )
         ds = generate(tmp / "clutter", gen, progress=False)
         return ds, estimate_poses.build_config("pipf", 0, args.particles, args.iterations)
-    ds = generate(tmp / "cuboids", GeneratorConfig(scenes_per_category=args.scenes or 1), progress=False)
+    gen = GeneratorConfig(scenes_per_category=args.scenes or 1, seed=args.seed)
+    ds = generate(tmp / "cuboids", gen, progress=False)
     iterations = args.iterations or 10
     cfg = estimate_poses.build_config("pipf", 0, args.particles or 64, iterations)
     # a fixed number of evaluations: no early stop
@@ -49,7 +54,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--iterations", type=int, default=None, help="default: the job's (tabletop: 10, no early stop)")
     ap.add_argument("--scenes", type=int, default=None, help="scenes per category (default: clutter 2, tabletop 1)")
     ap.add_argument("--workers", default="1,2")
+    ap.add_argument(
+        "--seed", type=int, default=seeds.DEFAULT, help="generator seed (held out: 1000-1999; tuning: 0-999)"
+    )
     args = ap.parse_args(argv)
+    seeds.warn_unless_held_out(args.seed, "generator seed")
     import ray
 
     tmp = Path(tempfile.mkdtemp(prefix="plausible-bench-"))
@@ -78,6 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     ray.shutdown()
     print(json.dumps(rows, indent=2))
+    print(f"{args.set}: {seeds.seed_note(args.seed, 'generator seed')}; every object projected (hold_unmoved off)")
     print(
         f"{'workers':>8} {'evals/s':>9} {'wall s':>8} {'busy':>6} {'physics':>8} {'render':>8} {'likelih.':>8} "
         f"{'driver':>8}   (evals/s from the workers being up; busy: share of worker time evaluating)"

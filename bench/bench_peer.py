@@ -10,7 +10,7 @@ the projected reference particle (the first sample), compared over every pixel o
 Both run pinned to one CPU with single-threaded llvmpipe/OpenMP/OpenBLAS; the peer runs only
 when ``blender`` (with its ``python3-numpy``) is installed.
 
-    python -m bench.bench_peer [--resolutions 160x120,640x480] [--particles N] [--seed 0]
+    python -m bench.bench_peer [--resolutions 160x120,640x480] [--particles N] [--seed 1000]
                                [--cpu C] [--no-peer] [--peer-dir DIR] [--json FILE]
 
 The last line of stdout is one JSON object with every figure.
@@ -37,6 +37,8 @@ from dataclasses import asdict, replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+
+from bench import seeds  # noqa: E402
 
 TABLE_TOP_M = 0.0
 BOXES = (  # name, full extents (x, y, z) in m, mass in kg: the peer's
@@ -562,7 +564,7 @@ PEER_CHECK_ROWS = (  # (label, cell of the peer's checks dict)
 
 def print_report(report: dict) -> None:
     """Human-readable table of ``report`` (the JSON object) on stdout."""
-    print(f"per-core benchmark, CPU {report['cpu']} ({report['cpu_model']}), seed {report['seed']}")
+    print(f"per-core benchmark, CPU {report['cpu']} ({report['cpu_model']}), {report['seed_note']}")
     print(f"project: default PhysicsConfig {report['config']['physics']}")
     print(f"         default LikelihoodConfig {report['config']['likelihood']}")
     print(f"         likelihood over the full image ({report['config']['note']})")
@@ -647,7 +649,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--particles", type=int, default=None, help="particles per resolution (default 40 at 160x120, 20 otherwise)"
     )
-    ap.add_argument("--seed", type=int, default=0, help="particle sampler seed (the peer's --seed)")
+    ap.add_argument(
+        "--seed", type=int, default=seeds.DEFAULT, help="particle sampler seed, the peer's too (held out: 1000-1999)"
+    )
     ap.add_argument("--cpu", type=int, default=None, help="CPU to pin to (default: the last allowed one)")
     ap.add_argument("--no-peer", action="store_true", help="do not run the Blender peer")
     ap.add_argument("--peer-dir", type=Path, default=DEFAULT_PEER_DIR, help="directory of pipf_blender.py")
@@ -667,6 +671,7 @@ def main(argv: list[str] | None = None) -> int:
         "cpu": cpu,
         "cpu_model": cpu_model(),
         "seed": args.seed,
+        "seed_note": seeds.seed_note(args.seed, "particle sampler seed"),
         "threads_env": {v: os.environ[v] for v in ("LP_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
         "config": {
             "physics": asdict(PhysicsConfig()),

@@ -37,6 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
+from bench import seeds
+
 SAMPLES = 100  # samples of the driver's CPU time and memory per run
 
 
@@ -213,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--per-scene", type=int, default=100, help="images per repeated scene")
     ap.add_argument("--stride", type=int, default=4, help="the depth images' pixel stride (4: 160 x 120)")
     ap.add_argument("--work", default=None, help="folder for the datasets and outputs (default: a temporary one)")
-    ap.add_argument("--seed", type=int, default=0, help="the base images' generator seed")
+    ap.add_argument("--seed", type=int, default=seeds.DEFAULT, help="base images' generator seed (held out: 1000-1999)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--one", type=int, default=None, help=argparse.SUPPRESS)  # the child's size
     args = ap.parse_args(argv)
@@ -226,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(r))
         return 0
     sizes = [int(x) for x in args.sizes.split(",")]
+    seeds.warn_unless_held_out(args.seed, "generator seed")
+    print(f"base images: {seeds.seed_note(args.seed, 'generator seed')}")
     repeat_dataset(base_dataset(work / "base", args.seed), work / "dataset", max(sizes), args.per_scene, args.stride)
     rows = []
     for n in sizes:

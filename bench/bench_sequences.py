@@ -1,6 +1,6 @@
 """Measurement on manipulation sequences: tracking frame by frame against every frame alone (issue 24).
 
-    python -m bench.bench_sequences [--seed 0] [--scenes 3] [--frames 10] [--objects 4]
+    python -m bench.bench_sequences [--seed 1000] [--scenes 3] [--frames 10] [--objects 4]
         [--width 640 --height 480] [--camera fixed|moving] [--workers 2] [--particles N --iterations T]
         [--method pipf] [--out out/bench-sequences] [--dataset DIR] [--reuse] [--per-frame]
 
@@ -12,17 +12,21 @@ budget, evaluates both (``plausible evaluate``, without the physics and search-g
 prints a markdown table, also written to ``OUT/bench_sequences.md``:
 
 per run, over the frames after each scene's first (the first frame is estimated alone in both
-runs), the matched instances' mean position error (cm) and symmetric rotation error (deg), their
-share within 1 cm and 5 deg, the mean particle evaluations and work seconds per frame (the
-estimates' ``evaluations`` and ``time_s`` columns) and their ratio tracked / alone, the wall
-time of the whole estimation job (Ray's start included), and the presence errors (instances
-reported present that the frame's ground truth does not hold, instances it holds reported away);
+runs), the matched instances' mean position error (cm) and symmetric rotation error (deg), the
+share within 1 cm and 5 deg of every instance counted: every one the frames' ground truth holds
+and every one reported present that it does not, so that an instance reported away when present,
+one reported present when away and one of a failed frame each count as wrong; the mean particle
+evaluations and work seconds per frame (the estimates' ``evaluations`` and ``time_s`` columns)
+and their ratio tracked / alone, the wall time of the whole estimation job (Ray's start
+included), and the presence errors (instances reported present that the frame's ground truth
+does not hold, instances it holds reported away, instances of frames that failed);
 then the tracked run's event detection per event kind and per action (precision and recall; an
 event is detected only in the frame it happens: one reported a frame late counts as a miss and
 an invented event). ``--per-frame`` adds one line per frame of each scene.
 
-This measures; it does not tune. ``--reuse`` keeps the runs already in OUT (the job skips the
-frames done) and only evaluates again.
+This measures; it does not tune: the generator's seed is a held-out one (1000-1999,
+:mod:`bench.seeds`) unless ``--seed`` says otherwise, and the page says which. ``--reuse`` keeps
+the runs already in OUT (the job skips the frames done) and only evaluates again.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench import seeds
 from plausible.datasets import results_io
 from plausible.datasets.dataset import Dataset
 from plausible.jobs.evaluate import poses as evaluate_poses
@@ -120,32 +125,60 @@ def first_frames(keys) -> set[tuple[int, int]]:
     return {(s, i) for s, i in first.items()}
 
 
-def run_figures(report: dict, estimates: dict[tuple[int, int], list[dict]]) -> dict:
-    """A run's figures over the frames after each scene's first: errors of the matched instances,
-    the share within 1 cm and 5 deg, evaluations and work seconds per frame; the presence errors
-    over every frame (:func:`plausible.jobs.evaluate.poses.sequence_summaries`), and the first
-    frames' evaluations and seconds."""
-    work = frame_work(estimates)
-    first = first_frames(estimates)
-    later = [x for x in report["instances"] if (x["scene_id"], x["im_id"]) not in first]
-    pos = [x["position_error_cm"] for x in later]
-    rot = [x["rotation_error_deg"] for x in later]
-    frames = [w for k, w in work.items() if k not in first]
-    pr = report.get("presence", {})
+def held_instances(data: Path) -> dict[tuple[int, int], list[int]]:
+    """``(scene_id, im_id) -> obj_ids`` of the instances each frame of the dataset holds (its ``scene_gt``)."""
+    from plausible.datasets import bop_io
+
+    ds = Dataset(data)
+    out = {}
+    for key in ds.image_keys():
+        gt = bop_io.load_scene_gt(ds.scene_dir(key.scene_id) / "scene_gt.json").get(key.im_id, [])
+        out[(key.scene_id, key.im_id)] = [g.obj_id for g in gt]
+    return out
+
+
+def instance_counts(held: dict, estimates: dict, instances: list[dict]) -> dict:
+    """Of the frames ``held`` (``(scene_id, im_id) -> obj_ids`` in the truth), the run's ``estimates``
+    rows and the matched ``instances`` (the evaluation's): the presence counts
+    (:func:`plausible.pipeline.evaluation.events.presence_summary`: ``present_not_in_truth``,
+    ``away_in_truth``, ``unreported``), ``matched``, ``within`` (matched within 1 cm and 5 deg) and
+    ``counted``: every instance the truth holds plus every one reported present that it does not
+    (``truth_instances + present_not_in_truth``), the share's denominator, in which an instance
+    reported away, one of a failed frame and one invented are wrong."""
+    rows = [r for k in held for r in estimates.get(k, [])]
+    presence = events.presence_summary(held, rows)
+    inst = [x for x in instances if (x["scene_id"], x["im_id"]) in held]
+    within = sum((x["position_error_cm"] < 1.0) and (x["rotation_error_deg"] < 5.0) for x in inst)
     return {
-        "frames": len(frames),
-        "failed": len(estimates) - len(work),
-        "instances": len(later),
-        "position_cm": _mean(pos),
-        "rotation_deg": _mean(rot),
-        "within": _mean([(p < 1.0) and (r < 5.0) for p, r in zip(pos, rot)]),
+        **{k: presence[k] for k in ("truth_instances", "present_not_in_truth", "away_in_truth", "unreported")},
+        "matched": len(inst),
+        "within": within,
+        "counted": presence["truth_instances"] + presence["present_not_in_truth"],
+    }
+
+
+def run_figures(report: dict, estimates: dict[tuple[int, int], list[dict]], held: dict) -> dict:
+    """A run's figures over the frames after each scene's first (of the truth ``held``,
+    :func:`held_instances`): the matched instances' mean errors, the share within 1 cm and 5 deg of
+    every instance counted (:func:`instance_counts`), the presence errors, evaluations and work
+    seconds per frame estimated; and the first frames' evaluations and seconds."""
+    work = frame_work(estimates)
+    first = first_frames(held)
+    later = {k: v for k, v in held.items() if k not in first}
+    inst = [x for x in report["instances"] if (x["scene_id"], x["im_id"]) in later]
+    counts = instance_counts(later, estimates, inst)
+    frames = [w for k, w in work.items() if k in later]
+    return {
+        "frames": len(later),
+        "failed": sum(k not in work for k in later),
+        **counts,
+        "position_cm": _mean([x["position_error_cm"] for x in inst]),
+        "rotation_deg": _mean([x["rotation_error_deg"] for x in inst]),
+        "within_share": counts["within"] / counts["counted"] if counts["counted"] else float("nan"),
         "evaluations": _mean([w["evaluations"] for w in frames]),
         "time_s": _mean([w["time_s"] for w in frames]),
         "first_evaluations": _mean([w["evaluations"] for k, w in work.items() if k in first]),
         "first_time_s": _mean([w["time_s"] for k, w in work.items() if k in first]),
-        "present_not_in_truth": pr.get("present_not_in_truth", 0),
-        "away_in_truth": pr.get("away_in_truth", 0),
-        "unreported": pr.get("unreported", 0),
     }
 
 
@@ -164,24 +197,25 @@ def _ratio(a: float, b: float) -> float:
 def runs_table(figures: dict[str, dict], walls: dict[str, float]) -> str:
     """One row per run and one of the ratios tracked / alone."""
     lines = [
-        "| run | frames after the first | instances | pos. cm | rot. deg | within 1 cm & 5 deg "
-        "| evaluations / frame | work s / frame | wall s (whole run) | present, not in truth "
-        "| in truth, reported away |",
-        "|" + "---|" * 11,
+        "| run | frames after the first | instances counted (in truth + invented) | matched | pos. cm | rot. deg "
+        "| within 1 cm & 5 deg (of all counted) | evaluations / frame | work s / frame | wall s (whole run) "
+        "| present, not in truth | in truth, reported away | in truth, no row (failed) |",
+        "|" + "---|" * 13,
     ]
     for name, f in figures.items():
         failed = f" ({f['failed']} failed)" if f["failed"] else ""
         lines.append(
-            f"| {name} | {f['frames']}{failed} | {f['instances']} | {_f(f['position_cm'], '.2f')} "
-            f"| {_f(f['rotation_deg'], '.1f')} | {_f(f['within'], '.0%')} | {_f(f['evaluations'], '.0f')} "
-            f"| {_f(f['time_s'], '.2f')} | {walls[name]:.0f} | {f['present_not_in_truth']} | {f['away_in_truth']} |"
+            f"| {name} | {f['frames']}{failed} | {f['counted']} | {f['matched']} | {_f(f['position_cm'], '.2f')} "
+            f"| {_f(f['rotation_deg'], '.1f')} | {_f(f['within_share'], '.0%')} ({f['within']} / {f['counted']}) "
+            f"| {_f(f['evaluations'], '.0f')} | {_f(f['time_s'], '.2f')} | {walls[name]:.0f} "
+            f"| {f['present_not_in_truth']} | {f['away_in_truth']} | {f['unreported']} |"
         )
     if {"tracked", "alone"} <= set(figures):
         t, a = figures["tracked"], figures["alone"]
         lines.append(
-            f"| tracked / alone | | | | | | {_f(_ratio(t['evaluations'], a['evaluations']), '.2f')} "
+            f"| tracked / alone | | | | | | | {_f(_ratio(t['evaluations'], a['evaluations']), '.2f')} "
             f"| {_f(_ratio(t['time_s'], a['time_s']), '.2f')} | {_f(_ratio(walls['tracked'], walls['alone']), '.2f')} "
-            "| | |"
+            "| | | |"
         )
     return "\n".join(lines)
 
@@ -236,7 +270,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="out/bench-sequences", help="where the runs and bench_sequences.md go")
     ap.add_argument("--dataset", default=None, help="the sequence dataset (default data/bench-sequences/<options>)")
-    ap.add_argument("--seed", type=int, default=0, help="the generator's seed")
+    ap.add_argument(
+        "--seed", type=int, default=seeds.DEFAULT, help="the generator's seed (held out: 1000-1999; tuning: 0-999)"
+    )
     ap.add_argument("--scenes", type=int, default=3, help="scenes (one sequence each)")
     ap.add_argument("--frames", type=int, default=10, help="frames per scene")
     ap.add_argument("--objects", type=int, default=4, help="boxes per scene")
@@ -256,8 +292,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Generate (or reuse), estimate tracked and alone, evaluate both, print and write the tables."""
     args = build_parser().parse_args(argv)
+    seeds.warn_unless_held_out(args.seed, "generator seed")
     out = Path(args.out)
     data = dataset(args)
+    held = held_instances(data)
     walls, reports, estimates, figures = {}, {}, {}, {}
     for name, sequence in RUNS.items():
         run = out / name
@@ -266,18 +304,20 @@ def main(argv: list[str] | None = None) -> int:
         walls[name] = estimate(data, run, sequence, args)
         reports[name] = evaluate_poses.evaluate(str(data), str(run), args.method, plausibility=False, search_gap=False)
         estimates[name] = results_io.estimates_by_image(run)
-        figures[name] = run_figures(reports[name], estimates[name])
+        figures[name] = run_figures(reports[name], estimates[name], held)
     budget = f"particles {args.particles or 'default'}, iterations {args.iterations or 'default'}"
     t, a = figures["tracked"], figures["alone"]
     parts = [
         f"# Sequences: tracked vs every frame alone, seed {args.seed}, {_n(args.scenes, 'scene')} x "
         f"{_n(args.frames, 'frame')}, {_n(args.objects, 'box')}",
-        f"\nmethod {args.method}, {budget}, {args.workers} workers, run seed {args.run_seed}, "
+        f"\n{seeds.seed_note(args.seed, 'generator seed')}; method {args.method}, {budget}, "
+        f"{args.workers} workers, run seed {args.run_seed}, "
         f"{args.width}x{args.height}, camera {args.camera}; dataset {data}",
         "\nFrames after each scene's first (the first is estimated alone in both runs: "
         f"{_f(t['first_evaluations'], '.0f')} / {_f(a['first_evaluations'], '.0f')} evaluations, "
         f"{_f(t['first_time_s'], '.2f')} / {_f(a['first_time_s'], '.2f')} s tracked / alone); "
-        "presence over every frame; wall time of the whole job, Ray's start included.\n",
+        "every instance the truth holds and every one reported present that it does not is counted, "
+        "wrong when reported away, invented or of a failed frame; wall time of the whole job, Ray's start included.\n",
         runs_table(figures, walls),
     ]
     if "events" in reports["tracked"]:

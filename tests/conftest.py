@@ -3,12 +3,34 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import pytest
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+
+
+# Python leaves SIGINT ignored when it starts with SIGINT ignored (a background job of a script, and
+# everything it starts, inherits that), and a Ctrl-C test's child then never sees its Ctrl-C: the
+# wrapper puts SIGINT back to its default, then execs the command (which installs its own handler).
+SIGINT_DEFAULT = (
+    "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+    "os.execv(sys.executable, [sys.executable, *sys.argv[1:]])"
+)
+
+
+@pytest.fixture
+def interruptible():
+    """``wrap(cmd)``: the Python command ``[sys.executable, ...]`` started with SIGINT at its default,
+    whatever this process's disposition is (same process id, same arguments once started)."""
+
+    def wrap(cmd: list[str]) -> list[str]:
+        assert cmd[0] == sys.executable, cmd
+        return [sys.executable, "-c", SIGINT_DEFAULT, *cmd[1:]]
+
+    return wrap
 
 
 @pytest.fixture(scope="session")

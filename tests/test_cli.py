@@ -90,11 +90,11 @@ def test_evaluate_without_a_bop_csv_is_a_usage_error(cuboid_dataset, tmp_path, c
     assert "error: " in (err := capsys.readouterr().err) and "pipf_cuboids-test.csv" in err
 
 
-def test_ctrl_c_exits_130_and_leaves_no_partial_output(tmp_path):
+def test_ctrl_c_exits_130_and_leaves_no_partial_output(tmp_path, interruptible):
     out = tmp_path / "cuboids"
     cmd = [sys.executable, "-m", "plausible", "generate", "cuboids", "--out", str(out), "--profile", "tabletop"]
     proc = subprocess.Popen(
-        [*cmd, "--scenes-per-category", "50"],
+        interruptible([*cmd, "--scenes-per-category", "50"]),  # SIGINT at its default, as in a terminal
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},

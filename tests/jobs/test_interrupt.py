@@ -77,10 +77,13 @@ def undisturbed(dataset, config_file, tmp_path_factory) -> dict:
     return {"rows": _rows(out), "recordings": sorted(p.name for p in (out / "recordings").glob("*.rrd"))}
 
 
-def _interrupt_after_first_commit(cmd: list[str], out: Path) -> tuple[subprocess.CompletedProcess, float]:
-    """Run ``cmd`` in its own process group, Ctrl-C it (SIGINT to the group, as a terminal does)
-    once an image is committed; its outcome and the seconds from the signal to its exit."""
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
+def _interrupt_after_first_commit(
+    cmd: list[str], out: Path, interruptible
+) -> tuple[subprocess.CompletedProcess, float]:
+    """Run ``cmd`` in its own process group with SIGINT at its default (as in a terminal, whatever
+    this process's is), Ctrl-C it (SIGINT to the group, as a terminal does) once an image is
+    committed; its outcome and the seconds from the signal to its exit."""
+    proc = subprocess.Popen(interruptible(cmd), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
                             start_new_session=True)  # fmt: skip
     try:
         while _commits(out) == 0 and proc.poll() is None:
@@ -113,11 +116,11 @@ def _check_whole_commits(out: Path, reference_rows: list[dict]) -> set:
 
 
 def test_ctrl_c_stops_a_loaded_run_leaving_whole_commits_and_a_rerun_completes_it(
-    dataset, config_file, undisturbed, tmp_path
+    dataset, config_file, undisturbed, tmp_path, interruptible
 ):
     out = tmp_path / "out"
     cmd = _command(dataset, out, config_file)
-    stopped, stop_s = _interrupt_after_first_commit(cmd, out)
+    stopped, stop_s = _interrupt_after_first_commit(cmd, out, interruptible)
     assert stopped.returncode == EXIT_INTERRUPTED, f"stopped in {stop_s:.1f} s: {stopped.stderr[-3000:]}"
     assert "interrupted:" in stopped.stderr and "the same command goes on" in stopped.stderr
     committed = _check_whole_commits(out, undisturbed["rows"])
