@@ -98,8 +98,11 @@ format: $(STAMP) ## apply ruff's fixes and formatting
 	$(VENV)/bin/ruff check --fix plausible tests bench
 	$(VENV)/bin/ruff format plausible tests bench
 
-bench: $(STAMP) ## benchmark particle evaluations/s and the time split, 1 and 2 workers
-	$(PY) -m bench.bench_evaluations $(ARGS)
+# The benches measure on held-out seeds (1000-1999, bench/seeds.py; tune on 0-999) and say which they used.
+BENCH_SEED ?= 1000
+
+bench: $(STAMP) ## benchmark particle evaluations/s (each scene hypothesis projected whole: hold_unmoved is off) and the time split, 1 and 2 workers, on BENCH_SEED's clutter
+	$(PY) -m bench.bench_evaluations --seed $(BENCH_SEED) $(ARGS)
 
 .PHONY: bench-driver
 bench-driver: $(STAMP) ## the driver and output path on 1k/10k/100k synthetic images (stub, no physics): time, peak memory
@@ -107,8 +110,8 @@ bench-driver: $(STAMP) ## the driver and output path on 1k/10k/100k synthetic im
 	$(PY) -m bench.bench_driver --models-from $(SAMPLE) $(ARGS)
 
 .PHONY: bench-scheduler
-bench-scheduler: $(STAMP) ## the real estimate job through the Ray driver on 1k/10k repeated images (cheap PF budget, WORKERS, default 2): driver CPU/image, driver RSS, 10k/1k ratios (tens of minutes on 2 cores)
-	$(PY) -m bench.bench_scheduler $(if $(WORKERS),--workers $(WORKERS)) $(ARGS)
+bench-scheduler: $(STAMP) ## the real estimate job through the Ray driver on 1k/10k repeated images (cheap PF budget, WORKERS, default 2, BENCH_SEED): driver CPU/image, driver RSS, 10k/1k ratios (tens of minutes on 2 cores)
+	$(PY) -m bench.bench_scheduler --seed $(BENCH_SEED) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS)
 
 .PHONY: bench-peer
 bench-peer: $(STAMP) ## evals/s per core on the Blender peer's scene vs the peer (runs when `apt-get install -y blender python3-numpy` is done; PEER_INSTALL=1 does it)
@@ -116,19 +119,19 @@ bench-peer: $(STAMP) ## evals/s per core on the Blender peer's scene vs the peer
 	  SUDO=""; [ "$$(id -u)" = 0 ] || SUDO=sudo; \
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq blender python3-numpy; \
 	fi
-	LP_NUM_THREADS=1 OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) -m bench.bench_peer --seed $(SEED) $(ARGS)
+	LP_NUM_THREADS=1 OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) -m bench.bench_peer --seed $(BENCH_SEED) $(ARGS)
 
 .PHONY: bench-clutter
-CLUTTER_SEED ?= 1000
-bench-clutter: $(STAMP) ## issue 13's measurement on held-out realistic clutter, with and without extrinsics: CLUTTER_SEED (1000-1999: measure, never tune) SCENES WORKERS OUT (default out/bench-clutter) ARGS='--particles N --iterations T --reuse'
+CLUTTER_SEED ?= $(BENCH_SEED)
+bench-clutter: $(STAMP) ## issue 13's measurement on held-out realistic clutter, with and without extrinsics, failed images counted wrong: CLUTTER_SEED (1000-1999: measure, never tune) SCENES WORKERS OUT (default out/bench-clutter) ARGS='--particles N --iterations T --reuse'
 	$(PY) -m bench.bench_clutter --out $(if $(filter out/run,$(OUT)),out/bench-clutter,$(OUT)) --seed $(CLUTTER_SEED) \
 	  --scenes-per-category $(SCENES) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS)
 
 .PHONY: bench-sequences
 FRAMES ?=
 OBJECTS ?=
-bench-sequences: $(STAMP) ## issue 24: sequences tracked frame by frame vs every frame alone (2 workers each), errors, evaluations and time per frame, events, presence: SEED SCENES (default 3 here) FRAMES (10) OBJECTS (4) WORKERS OUT (default out/bench-sequences) ARGS='--particles N --iterations T --per-frame --width 320 --height 240'
-	$(PY) -m bench.bench_sequences --out $(if $(filter out/run,$(OUT)),out/bench-sequences,$(OUT)) --seed $(SEED) \
+bench-sequences: $(STAMP) ## issue 24: sequences tracked frame by frame vs every frame alone (2 workers each), errors (an instance reported away, invented or failed counts wrong), evaluations and time per frame, events, presence: BENCH_SEED (held out: 1000-1999) SCENES (default 3 here) FRAMES (10) OBJECTS (4) WORKERS OUT (default out/bench-sequences) ARGS='--particles N --iterations T --per-frame --width 320 --height 240'
+	$(PY) -m bench.bench_sequences --out $(if $(filter out/run,$(OUT)),out/bench-sequences,$(OUT)) --seed $(BENCH_SEED) \
 	  $(if $(filter command line environment,$(origin SCENES)),--scenes $(SCENES)) $(if $(FRAMES),--frames $(FRAMES)) \
 	  $(if $(OBJECTS),--objects $(OBJECTS)) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS)
 
@@ -156,8 +159,8 @@ run-catalogue: $(STAMP) ## build the object catalogue: DATASET=dir (default: gen
 eval-catalogue: $(STAMP) ## score a catalogue against ground truth: DATASET=dir OUT=dir -> OUT/catalogue/eval.md
 	$(PLAUSIBLE) evaluate-catalogue --dataset $(or $(DATASET),$(CAT_DATA)) --out $(OUT) --split $(SPLIT)
 
-bench-catalogue: $(STAMP) ## generate ANNOTATIONS annotations (PROFILE=realistic|close|multiview|anyview|anyview_multi, SEED), build the catalogue with VIEWS=1,2,4 fused views, print the tables
-	$(PY) -m bench.bench_catalogue --annotations $(ANNOTATIONS) --seed $(SEED) $(if $(WORKERS),--workers $(WORKERS)) \
+bench-catalogue: $(STAMP) ## generate ANNOTATIONS annotations (PROFILE=realistic|close|multiview|anyview|anyview_multi, BENCH_SEED), build the catalogue with VIEWS=1,2,4 fused views, print the tables
+	$(PY) -m bench.bench_catalogue --annotations $(ANNOTATIONS) --seed $(BENCH_SEED) $(if $(WORKERS),--workers $(WORKERS)) \
 	  $(if $(PROFILE),--profile $(PROFILE)) $(if $(VIEWS),--views $(VIEWS)) $(ARGS)
 
 # --- the stroke-drawing page (plausible/jobs/catalogue/annotate/): people annotate, the catalogue job extracts
