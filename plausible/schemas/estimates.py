@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pyarrow as pa
 
+from plausible.pipeline.events import EVENTS  # noqa: F401  (EVENT's values, FORMATS.md "Sequences")
 from plausible.schemas.validation import SchemaError, check_table  # noqa: F401  (SchemaError is part of this API)
 
 STATUS_OK = "ok"
@@ -23,7 +24,6 @@ MARGIN, CONFIDENCE, EXPLAINED_SHARE = "margin_loglik", "confidence", "explained_
 SUPPORTED_BY, DISPLACEMENT_1S_MM = "supported_by", "displacement_1s_mm"
 AT_REST, RESETTLED = "at_rest", "resettled"
 PRESENT, EVENT = "present", "event"
-EVENTS = ("none", "moved", "added", "removed")  # EVENT's values (FORMATS.md, "Sequences")
 TABLE_OBJ_ID = 0  # what supported_by names the support plane by
 
 ESTIMATES_SCHEMA = pa.schema(

@@ -218,7 +218,9 @@ def _act(rng, world, renderer, intr, stage: _Stage, prev: _Frame, t: int, cfg) -
     seen = _observe(renderer, intr, stage, t, present, T, cfg)
     if seen is None:
         return None
-    events = sq.frame_events(stage.ids[:n], prev.present[:n], prev.T_world_obj[:n], present[:n], T[:n], action.kind, sc)
+    events = sq.frame_events(
+        stage.ids[:n], stage.shapes[:n], prev.present[:n], prev.T_world_obj[:n], present[:n], T[:n], action.kind, sc
+    )
     return _Frame(present, T, action.kind, events, *seen)
 
 

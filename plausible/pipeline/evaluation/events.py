@@ -21,7 +21,8 @@ from __future__ import annotations
 
 from collections import Counter
 
-EVENT_KINDS = ("moved", "added", "removed")  # the events that are something happening ("none" is not)
+from plausible.pipeline.events import EVENT_KINDS
+
 NO_ACTION = "none"  # the action of a frame where nothing happened
 
 

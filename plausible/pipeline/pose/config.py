@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
+from plausible.pipeline.events import MovedRule
 from plausible.pipeline.pose.hypotheses import HypothesisConfig
 
 
@@ -144,8 +145,7 @@ class TrackingConfig:
     added_points: int = 150  # away objects are looked for when this many more observed points are unexplained
     revisit: int = 1  # a frame with no suspect sweeps this many of its objects instead, in turn (over the still
     #                   frames the estimate gets the search a single image gets; what that changes is no event)
-    moved_m: float = 0.01  # an object present in two frames moved: more than this ...
-    moved_deg: float = 5.0  # ... or this far turned (up to its symmetries)
+    moved: MovedRule = field(default_factory=MovedRule)  # when a present object moved (pipeline/events.py)
 
     def __post_init__(self):
         if self.mode not in ("auto", "on", "off"):

@@ -28,9 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plausible.pipeline import events
 from plausible.pipeline.geometry import camera, checks
-from plausible.pipeline.geometry.symmetry import closest_symmetric_rotation
-from plausible.pipeline.geometry.transforms import geodesic_angle, matrix_to_pose7, pose7_to_matrix, quat_to_matrix
+from plausible.pipeline.geometry.transforms import matrix_to_pose7, pose7_to_matrix
 from plausible.pipeline.pose import proposals, refinement, sweep
 from plausible.pipeline.pose.config import FilterConfig, TrackingConfig
 from plausible.pipeline.pose.estimator import IterationRecord
@@ -39,7 +39,6 @@ from plausible.pipeline.pose.scores import ShardResult
 
 PARK_RADIUS_M = 50.0  # an object farther than this from the world origin is parked (not in the scene)
 PARK_SPACING_M = 10.0  # parked objects stand this far apart, beyond PARK_RADIUS_M
-EVENTS = ("none", "moved", "added", "removed")
 
 
 def parked_pose(j: int, half_extents: np.ndarray) -> np.ndarray:
@@ -103,21 +102,14 @@ def seen_through_share(
     return out
 
 
-def moved_objects(
-    before: np.ndarray, after: np.ndarray, symmetries: list, pos_tol_m: float, rot_tol_rad: float
-) -> np.ndarray:
-    """(m,) bool: objects present in both states (m, 7) whose position changed by more than ``pos_tol_m``
-    or whose orientation by more than ``rot_tol_rad``, up to their symmetry rotations (``symmetries``:
-    per object (s, 3, 3))."""
+def moved_objects(before: np.ndarray, after: np.ndarray, symmetries: list, rule: events.MovedRule) -> np.ndarray:
+    """(m,) bool: objects present in both states (m, 7) that moved by ``rule``
+    (:func:`plausible.pipeline.events.is_moved`, up to their ``symmetries``: per object (s, 3, 3))."""
     b, a = np.asarray(before, np.float64), np.asarray(after, np.float64)
     both = ~is_parked(b) & ~is_parked(a)
     out = np.zeros(len(a), bool)
     for j in np.flatnonzero(both):
-        if np.linalg.norm(a[j, :3] - b[j, :3]) > pos_tol_m:
-            out[j] = True
-            continue
-        Rb, Ra = quat_to_matrix(b[j, 3:7]), quat_to_matrix(a[j, 3:7])
-        out[j] = geodesic_angle(closest_symmetric_rotation(Ra, Rb, symmetries[j]), Ra) > rot_tol_rad
+        out[j] = events.is_moved(pose7_to_matrix(b[j]), pose7_to_matrix(a[j]), symmetries[j], rule)
     return out
 
 
@@ -136,9 +128,9 @@ def frame_events(
     objects it looked for); only they can have moved: the others were only refined, and what the
     refinement corrects is the estimate, not the scene."""
     if before is None:
-        return ["none"] * len(after)
+        return [events.NONE] * len(after)
     was, now = ~is_parked(before), ~is_parked(after)
-    moved = moved_objects(before, after, symmetries, config.moved_m, np.deg2rad(config.moved_deg))
+    moved = moved_objects(before, after, symmetries, config.moved)
     if searched is not None:
         moved &= np.asarray(searched, bool)
     out = []
@@ -148,7 +140,7 @@ def frame_events(
         elif now[j] and not was[j]:
             out.append("added")
         else:
-            out.append("moved" if moved[j] else "none")
+            out.append("moved" if moved[j] else events.NONE)
     return out
 
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plausible.pipeline.geometry.symmetry import box_symmetries, cylinder_symmetries
 from plausible.pipeline.geometry.transforms import make_transform
 
 
@@ -57,6 +58,17 @@ def sample_distractor(rng: np.random.Generator, config: DistractorConfig = Distr
             "cylinder", (float(rng.uniform(*config.cylinder_radius_m)), float(rng.uniform(*config.cylinder_height_m)))
         )
     return Shape("sphere", (float(rng.uniform(*config.sphere_radius_m)),))
+
+
+def symmetries(shape: Shape) -> np.ndarray:
+    """(s, 3, 3) the rotations (own frame) that map ``shape`` onto itself, the identity first: a box's
+    (:func:`~plausible.pipeline.geometry.symmetry.box_symmetries`), a cylinder's about its z axis; a
+    sphere's only the identity (no turn of a sphere is seen, nor reported)."""
+    if shape.kind == "box":
+        return box_symmetries(np.asarray(shape.dims_m, np.float64))
+    if shape.kind == "cylinder":
+        return cylinder_symmetries(2)
+    return np.eye(3)[None]
 
 
 def support(shape: Shape, R_world: np.ndarray, direction: np.ndarray) -> float:

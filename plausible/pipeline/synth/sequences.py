@@ -16,24 +16,25 @@ acted on (:func:`choose_action`):
   (:func:`push_pose`);
 - ``stack``: the box is put onto another one (:func:`stack_pose`).
 
-:func:`frame_events` derives the ``moved``/``added``/``removed`` events from two frames.
+:func:`frame_events` derives the ``moved``/``added``/``removed`` events from two frames (the
+vocabulary and the ``moved`` rule of :mod:`plausible.pipeline.events`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from plausible.pipeline.events import MovedRule, is_moved
 from plausible.pipeline.geometry.camera import Intrinsics
 from plausible.pipeline.geometry.transforms import geodesic_angle, invert_transform, make_transform, rpy_to_matrix
 from plausible.pipeline.synth import surroundings
-from plausible.pipeline.synth.distractors import Shape, min_distance, support, surface_points
+from plausible.pipeline.synth.distractors import Shape, min_distance, support, surface_points, symmetries
 from plausible.pipeline.synth.surroundings import CameraConfig, Table
 from plausible.pipeline.synth.views import look_at
 
 ACTIONS = ("pick", "place", "push", "stack")
-EVENTS = ("moved", "added", "removed")
 UP = np.array([0.0, 0.0, 1.0])
 # A box's faces down: (roll, pitch) of the model frame before the yaw; the first two upright
 # (the model's z vertical), the other four on a side (its y or its x vertical).
@@ -63,8 +64,7 @@ class SequenceConfig:
     table_margin_m: float = 0.03  # ... and its footprint this far inside the table's edges
     stack_offset_m: float = 0.02  # a stacked box's centre within this of its support's (horizontally)
     on_table_m: float = 0.003  # a box whose lowest point is below this rests on the table
-    min_move_m: float = 0.01  # a present box acted on moves more than this ...
-    min_turn_deg: float = 5.0  # ... or turns more than this (a ``moved`` event)
+    moved: MovedRule = field(default_factory=MovedRule)  # a present box acted on moves past this (``moved``)
     rest_tol_m: float = 0.002  # a box not acted on moves at most this while the scene settles ...
     rest_tol_deg: float = 1.0  # ... and turns at most this
     tries: int = 40  # draws of a pose before a proposal gives up
@@ -366,13 +366,7 @@ def result_ok(
             return False
     elif low > cfg.on_table_m:
         return False
-    return not was_present or is_moved(T_before[i], T_after[i], cfg)
-
-
-def is_moved(T_a: np.ndarray, T_b: np.ndarray, cfg: SequenceConfig = SequenceConfig()) -> bool:
-    """Whether an object went from ``T_a`` to ``T_b`` (4, 4) farther than a ``moved`` event's thresholds."""
-    d, a = pose_change(T_a, T_b)
-    return d > cfg.min_move_m or a > cfg.min_turn_deg
+    return not was_present or is_moved(T_before[i], T_after[i], symmetries(shape), cfg.moved)
 
 
 def untouched_still(
@@ -389,6 +383,7 @@ def untouched_still(
 
 def frame_events(
     obj_ids: list[int],
+    shapes: list[Shape],
     present_before: np.ndarray,
     T_before: np.ndarray,
     present_after: np.ndarray,
@@ -397,12 +392,14 @@ def frame_events(
     cfg: SequenceConfig = SequenceConfig(),
 ) -> list[dict]:
     """The events between two frames: ``removed`` (present before, not after), ``added`` (the
-    reverse), ``moved`` (present in both, :func:`is_moved`), each
+    reverse), ``moved`` (present in both, :func:`plausible.pipeline.events.is_moved` up to the
+    shape's symmetries), each
     ``{"obj_id", "event", "action"}`` with the frame's ``action`` kind; ``[]`` when nothing changed.
 
     Parameters
     ----------
     obj_ids : list of k int
+    shapes : list of k Shape
     present_before, present_after : (k,) bool
     T_before, T_after : (k, 4, 4) float64
         World poses (m); an absent object's row is ignored.
@@ -415,7 +412,7 @@ def frame_events(
             event = "removed"
         elif present_after[i] and not present_before[i]:
             event = "added"
-        elif present_after[i] and is_moved(T_before[i], T_after[i], cfg):
+        elif present_after[i] and is_moved(T_before[i], T_after[i], symmetries(shapes[i]), cfg.moved):
             event = "moved"
         else:
             continue

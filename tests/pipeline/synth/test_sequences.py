@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 
+from plausible.pipeline import events
 from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.transforms import geodesic_angle, invert_transform, make_transform
 from plausible.pipeline.synth import sequences as sq
 from plausible.pipeline.synth import surroundings as su
-from plausible.pipeline.synth.distractors import Shape, min_distance
+from plausible.pipeline.synth.distractors import Shape, min_distance, symmetries
 
 BOX = Shape("box", (0.12, 0.08, 0.06))
 SMALL = Shape("box", (0.06, 0.045, 0.03))
@@ -76,7 +77,7 @@ def test_a_push_slides_or_turns_the_box_on_the_table_by_the_asked_amounts():
         assert d < 1e-9 or CFG.push_distance_m[0] - 1e-9 <= d <= CFG.push_distance_m[1] + 1e-9
         assert turn < 1e-6 or CFG.push_turn_deg[0] - 1e-6 <= turn <= CFG.push_turn_deg[1] + 1e-6
         assert d > 0.01 or turn > 5.0
-        assert sq.is_moved(T0, T, CFG)
+        assert events.is_moved(T0, T, symmetries(BOX), CFG.moved)
 
 
 def test_a_push_keeps_its_path_clear():
@@ -157,18 +158,23 @@ def test_events_come_from_two_frames_poses():
     T1[1, 0, 3] += 0.03  # pushed 3 cm
     T1[2, 0, 3] += 0.001  # drifted 1 mm: no event
     before, after = np.array([True, True, True, True]), np.array([False, True, True, True])
-    events = sq.frame_events([5, 6, 7, 8], before, T0, after, T1, "push", CFG)
-    assert events == [
+    found = sq.frame_events([5, 6, 7, 8], [BOX] * 4, before, T0, after, T1, "push", CFG)
+    assert found == [
         {"obj_id": 5, "event": "removed", "action": "push"},
         {"obj_id": 6, "event": "moved", "action": "push"},
     ]
-    assert sq.frame_events([5, 6, 7, 8], after, T1, before, T1, "place", CFG) == [
+    assert sq.frame_events([5, 6, 7, 8], [BOX] * 4, after, T1, before, T1, "place", CFG) == [
         {"obj_id": 5, "event": "added", "action": "place"}
     ]
     turned = T0.copy()
     turned[3, :3, :3] = sq.yaw_matrix(np.deg2rad(6.0)) @ T0[3, :3, :3]
-    assert [e["obj_id"] for e in sq.frame_events([5, 6, 7, 8], before, T0, before, turned, "push", CFG)] == [8]
-    assert sq.frame_events([5, 6, 7, 8], before, T0, before, T0, None, CFG) == []
+    assert [e["obj_id"] for e in sq.frame_events([5, 6, 7, 8], [BOX] * 4, before, T0, before, turned, "push", CFG)] == [
+        8
+    ]
+    assert sq.frame_events([5, 6, 7, 8], [BOX] * 4, before, T0, before, T0, None, CFG) == []
+    half = T0.copy()  # a box turned half about the vertical looks as it did: no event (the tracker's rule)
+    half[3, :3, :3] = sq.yaw_matrix(np.pi) @ T0[3, :3, :3]
+    assert sq.frame_events([5, 6, 7, 8], [BOX] * 4, before, T0, before, half, "push", CFG) == []
 
 
 def test_untouched_boxes_must_stay_within_the_tolerance():
