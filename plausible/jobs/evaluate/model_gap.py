@@ -18,7 +18,6 @@ gap (aligned - true), and each registration's residual.
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import shutil
 import sys
@@ -30,6 +29,7 @@ from plausible.datasets import atomic, models_io, results_io
 from plausible.datasets.dataset import Dataset
 from plausible.jobs.common import cli
 from plausible.jobs.evaluate import poses as evaluate_poses
+from plausible.pipeline.geometry import box_faces
 from plausible.pipeline.geometry.transforms import make_transform
 from plausible.schemas import estimates as S
 
@@ -46,17 +46,6 @@ def _load(path: Path) -> dict:
         return json.loads(path.read_text())
     except (OSError, ValueError) as e:
         raise SystemExit(f"{path}: cannot read the evaluation ({e}); run `make eval` first") from e
-
-
-def _proper_axis_rotations() -> list[np.ndarray]:
-    out = []
-    for perm in itertools.permutations(range(3)):
-        for signs in itertools.product((1.0, -1.0), repeat=3):
-            R = np.zeros((3, 3))
-            R[range(3), perm] = signs
-            if np.linalg.det(R) > 0:
-                out.append(R)
-    return out
 
 
 def align_model(catalogue, true, samples: int = 1500) -> tuple[np.ndarray, float]:
@@ -77,7 +66,7 @@ def align_model(catalogue, true, samples: int = 1500) -> tuple[np.ndarray, float
 
     src, dst = surface(true), surface(catalogue)
     best = (np.eye(4), np.inf)
-    for R0 in _proper_axis_rotations():
+    for R0 in box_faces.axis_rotations().transpose(0, 2, 1):  # the 24 axis-aligned starts
         T, _, cost = trimesh.registration.icp(src, dst, initial=make_transform(R0, np.zeros(3)), max_iterations=30)
         if cost < best[1]:
             best = (np.asarray(T, np.float64), float(cost))

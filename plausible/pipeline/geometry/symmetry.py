@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 
+from plausible.pipeline.geometry import box_faces
 from plausible.pipeline.geometry.transforms import geodesic_angle
 
 
@@ -23,15 +22,9 @@ def box_symmetries(size: np.ndarray, tol: float = 1e-3) -> np.ndarray:
     """
     size = np.asarray(size, dtype=np.float64)
     out = [np.eye(3)]
-    for perm in itertools.permutations(range(3)):
-        if any(abs(size[perm[i]] - size[i]) > tol for i in range(3)):
-            continue
-        for signs in itertools.product((1.0, -1.0), repeat=3):
-            R = np.zeros((3, 3))
-            for i in range(3):
-                R[i, perm[i]] = signs[i]
-            if np.linalg.det(R) > 0 and not np.allclose(R, np.eye(3)):
-                out.append(R)
+    for R in box_faces.axis_rotations().transpose(0, 2, 1):  # signed permutations: |R| @ size permutes the sides
+        if np.all(np.abs(np.abs(R) @ size - size) <= tol) and not np.allclose(R, np.eye(3)):
+            out.append(R)
     return np.array(out)
 
 

@@ -23,9 +23,9 @@ from scipy import ndimage, sparse
 from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
-from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry import box_faces, camera
 from plausible.pipeline.geometry.sampling import sample_surface_with_faces
-from plausible.pipeline.geometry.transforms import matrix_to_quat, rotation_between
+from plausible.pipeline.geometry.transforms import matrix_to_quat
 
 
 @dataclass(frozen=True)
@@ -135,17 +135,6 @@ def segments(points_world: np.ndarray, cfg: HypothesisConfig = HypothesisConfig(
     return [thin[labels == c] for c in order]
 
 
-def face_rests() -> np.ndarray:
-    """(6, 3, 3) the rotations that put each of a box's faces (+-x, +-y, +-z) down."""
-    out = []
-    for axis in range(3):
-        for sign in (1.0, -1.0):
-            down = np.zeros(3)
-            down[axis] = sign
-            out.append(rotation_between(down, np.array([0.0, 0.0, -1.0])))
-    return np.array(out)
-
-
 def _rz(yaw: float) -> np.ndarray:
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -173,7 +162,7 @@ def model_samples(
     normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
     if rests is None:
-        R = face_rests()
+        R = box_faces.face_down_rotations()
     else:
         R = np.asarray(rests[0], np.float64)[np.asarray(rests[1]) >= min_prob]
     return _Model(pts, normals, R)

@@ -6,16 +6,16 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from plausible.pipeline import seeding
-from plausible.pipeline.geometry import checks
+from plausible.pipeline.geometry import box_faces, checks
 from plausible.pipeline.geometry.transforms import matrix_to_quat
 from plausible.pipeline.pose import resampling
 from plausible.pipeline.pose.estimator import IterationRecord
-from plausible.pipeline.pose.initialization import face_down_rotations, world_aabb_half_extents
+from plausible.pipeline.pose.initialization import world_aabb_half_extents
 from plausible.pipeline.pose.proposals import explained
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.pipeline.seeding import Stream
 
-_UP_AXES = face_down_rotations()[[0, 2, 4]]  # body z, x or y up (a box's other faces are symmetric to these)
+_UP_AXES = box_faces.face_down_rotations(("-z", "+x", "-y"))  # body z, x or y up (the other faces: symmetric)
 
 
 def box_surface_points(half_extents: np.ndarray, spacing_m: float = 0.008) -> tuple[np.ndarray, np.ndarray]:

@@ -1,26 +1,9 @@
-"""Box geometry of resting objects: the six face-down rotations and the world AABB of a rotated box."""
+"""Box geometry of resting objects: the world AABB of a rotated box (its face-down rotations:
+:mod:`plausible.pipeline.geometry.box_faces`)."""
 
 from __future__ import annotations
 
 import numpy as np
-
-# The six rotations that put each body axis (+-x, +-y, +-z) up: a box resting on a face.
-_FACE_UP = np.array(
-    [
-        np.eye(3),
-        [[1, 0, 0], [0, -1, 0], [0, 0, -1]],
-        [[0, 0, 1], [0, 1, 0], [-1, 0, 0]],
-        [[0, 0, -1], [0, 1, 0], [1, 0, 0]],
-        [[1, 0, 0], [0, 0, -1], [0, 1, 0]],
-        [[1, 0, 0], [0, 0, 1], [0, -1, 0]],
-    ],
-    dtype=np.float64,
-)
-
-
-def face_down_rotations() -> np.ndarray:
-    """(6, 3, 3) rotations resting a body on each of its six axis-aligned faces."""
-    return _FACE_UP.copy()
 
 
 def world_aabb_half_extents(half_extents: np.ndarray, R_world_obj: np.ndarray) -> np.ndarray:

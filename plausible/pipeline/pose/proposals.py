@@ -11,7 +11,7 @@ generator):
 - *quarter turn*: keep the position, turn by +-90 degrees about the vertical (a box whose
   sides are swapped is a deep local optimum that small rotations do not leave);
 - *swap*: exchange the horizontal positions of two objects (two boxes each in the other's
-  place is another deep optimum);
+  place is another deep optimum; :mod:`plausible.pipeline.pose.swaps`);
 - *diffusion*: the annealed Gaussian of :mod:`plausible.pipeline.pose.diffusion`.
 
 A placement may also come from the planar patches of the observed surface
@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from plausible.pipeline.geometry import box_faces
 from plausible.pipeline.geometry.transforms import (
     matrix_to_quat,
     quat_multiply,
@@ -32,12 +33,12 @@ from plausible.pipeline.geometry.transforms import (
     quat_to_matrix,
     rotvec_to_quat,
 )
-from plausible.pipeline.pose import segments
+from plausible.pipeline.pose import segments, swaps
 from plausible.pipeline.pose.config import FilterConfig
 from plausible.pipeline.pose.evidence import SceneEvidence
-from plausible.pipeline.pose.initialization import face_down_rotations, world_aabb_half_extents
+from plausible.pipeline.pose.initialization import world_aabb_half_extents
 
-_FACES = face_down_rotations()
+_FACES = box_faces.face_down_rotations(("-z", "+z", "+x", "-x", "-y", "+y"))  # the order of the draws
 
 
 def box_distances(points: np.ndarray, state: np.ndarray, half_extents: np.ndarray) -> np.ndarray:
@@ -345,31 +346,20 @@ def perturb_scene(
     sigma_pos_m: float,
     sigma_rot_rad: float,
 ) -> np.ndarray:
-    """Move a scene hypothesis (m, 7): with ``config.swap_prob`` two objects swap places;
+    """Move a scene hypothesis (m, 7): with ``config.swap_prob`` two objects swap places
+    (:func:`plausible.pipeline.pose.swaps.random_swap`);
     otherwise each object moves with ``config.move_fraction`` (at least one does) by
     :func:`move_object`, the diffusion with these sigmas (m, rad)."""
     state = np.asarray(state, dtype=np.float64)
     m = len(state)
     if m >= 2 and rng.random() < config.swap_prob:
-        return swap_places(state, evidence.half_extents, rng)
+        return swaps.random_swap(state, evidence.half_extents, rng)
     move = rng.random(m) < config.move_fraction
     if not move.any():
         move[rng.integers(0, m)] = True
     out = state.copy()
     for j in np.flatnonzero(move):
         out = move_object(out, j, evidence, rng, config, (sigma_pos_m, sigma_rot_rad))
-    return out
-
-
-def swap_places(state: np.ndarray, half_extents: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """The scene (m, 7), copied, with two random objects in each other's horizontal place, each
-    started above whatever is there (the projection settles it)."""
-    out = state.copy()
-    a, b = rng.choice(len(state), size=2, replace=False)
-    out[[a, b], :2] = state[[b, a], :2]
-    for j in (a, b):
-        aabb = world_aabb_half_extents(half_extents[j], quat_to_matrix(out[j, 3:7]))
-        out[j, 2] = max(state[a, 2], state[b, 2]) + aabb[2]
     return out
 
 

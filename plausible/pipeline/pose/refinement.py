@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from plausible.pipeline.geometry import box_faces
 from plausible.pipeline.geometry.transforms import (
     matrix_to_quat,
     quat_multiply,
@@ -21,6 +22,7 @@ from plausible.pipeline.geometry.transforms import (
     quat_to_matrix,
     rotvec_to_quat,
 )
+from plausible.pipeline.pose import swaps
 from plausible.pipeline.pose.config import FilterConfig
 from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.initialization import world_aabb_half_extents
@@ -58,7 +60,7 @@ def global_moves(
     out = []
     for j in range(len(state)):
         out += object_moves(state, j, evidence, rng, config)
-    out += _swaps(state)
+    out += swaps.pair_swaps(state)
     out += exchanges(state, evidence)
     out += hidden_supports(state, evidence, rng)
     return np.array(out)
@@ -91,19 +93,6 @@ def object_moves(
     return out
 
 
-def _swaps(state: np.ndarray) -> list[np.ndarray]:
-    """Per pair of objects, the scene with their horizontal positions swapped, each raised by
-    their height difference (and 2 mm)."""
-    out = []
-    for a in range(len(state)):
-        for b in range(a + 1, len(state)):
-            cand = state.copy()
-            cand[[a, b], :2] = state[[b, a], :2]
-            cand[[a, b], 2] = state[[a, b], 2] + abs(state[a, 2] - state[b, 2]) + 0.002
-            out.append(cand)
-    return out
-
-
 def hidden_supports(state: np.ndarray, evidence: SceneEvidence, rng: np.random.Generator) -> list[np.ndarray]:
     """Per ordered pair (j, k) of objects, the scene with object ``j`` on the table under the
     middle of object ``k`` (in a random resting rotation), ``k`` laid flat on it."""
@@ -131,21 +120,7 @@ def hidden_supports(state: np.ndarray, evidence: SceneEvidence, rng: np.random.G
 CYCLES_UP_TO = 6  # exchanges of places also go round cycles of three objects in scenes this small
 
 
-def _box_rotations() -> np.ndarray:
-    """(24, 3, 3) the proper rotations that map a box's axes onto its axes (signed permutations)."""
-    import itertools
-
-    out = []
-    for perm in itertools.permutations(range(3)):
-        for signs in itertools.product((1.0, -1.0), repeat=3):
-            P = np.zeros((3, 3))
-            P[list(perm), range(3)] = signs
-            if np.linalg.det(P) > 0:
-                out.append(P)
-    return np.array(out)
-
-
-BOX_ROTATIONS = _box_rotations()
+BOX_ROTATIONS = box_faces.axis_rotations()
 
 
 def take_place(state_a: np.ndarray, half_a: np.ndarray, state_b: np.ndarray, half_b: np.ndarray) -> np.ndarray:

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from plausible.pipeline.events import MovedRule, is_moved
+from plausible.pipeline.geometry import box_faces
 from plausible.pipeline.geometry.camera import Intrinsics
 from plausible.pipeline.geometry.transforms import geodesic_angle, invert_transform, make_transform, rpy_to_matrix
 from plausible.pipeline.synth import surroundings
@@ -36,9 +37,9 @@ from plausible.pipeline.synth.views import look_at
 
 ACTIONS = ("pick", "place", "push", "stack")
 UP = np.array([0.0, 0.0, 1.0])
-# A box's faces down: (roll, pitch) of the model frame before the yaw; the first two upright
-# (the model's z vertical), the other four on a side (its y or its x vertical).
-FACES_RP = ((0.0, 0.0), (np.pi, 0.0), (np.pi / 2, 0.0), (-np.pi / 2, 0.0), (0.0, np.pi / 2), (0.0, -np.pi / 2))
+# A box's faces down, the order of the draws: the first two upright (the model's z vertical), the
+# other four on a side (its y or its x vertical).
+FACES_DOWN = box_faces.face_down_rotations(box_faces.UPRIGHT + ("-y", "+y", "+x", "-x"))
 
 
 @dataclass(frozen=True)
@@ -148,9 +149,9 @@ def on_table(shapes: list[Shape], T_world_obj: np.ndarray, tol_m: float = 0.003)
 def box_rotation(rng: np.random.Generator, side_probability: float) -> np.ndarray:
     """``R_world_obj`` (3, 3) of a box put down upright (model z vertical, either way up) or, with
     ``side_probability``, on a side (its x or y vertical), at a uniform yaw."""
-    faces = FACES_RP[2:] if rng.random() < side_probability else FACES_RP[:2]
-    roll, pitch = faces[int(rng.integers(len(faces)))]
-    return yaw_matrix(rng.uniform(0.0, 2 * np.pi)) @ rpy_to_matrix(np.array([roll, pitch, 0.0]))
+    faces = FACES_DOWN[2:] if rng.random() < side_probability else FACES_DOWN[:2]
+    R_face = faces[int(rng.integers(len(faces)))]
+    return yaw_matrix(rng.uniform(0.0, 2 * np.pi)) @ R_face
 
 
 def standing_pose(shape: Shape, R_world_obj: np.ndarray, xy_m: np.ndarray, floor_z_m: float = 0.0) -> np.ndarray:

@@ -66,14 +66,6 @@ def test_segments_refuse_points_of_another_shape():
         H.segments(np.zeros((10, 2)))
 
 
-def test_face_rests_put_each_face_down():
-    R = H.face_rests()
-    assert R.shape == (6, 3, 3)
-    assert np.allclose(np.einsum("kij,kil->kjl", R, R), np.eye(3), atol=1e-12)  # rotations
-    down = np.array([R_k.T @ [0, 0, -1] for R_k in R])  # the model axis each puts down
-    assert np.allclose(np.abs(down).sum(axis=1), 1.0) and len({tuple(np.round(d)) for d in down}) == 6
-
-
 def test_the_best_fit_of_a_box_is_its_true_pose_up_to_symmetry():
     depth, pts = _observed()
     evidence = H.DepthEvidence.of(depth, INTR, T_CAM_WORLD)
