@@ -38,8 +38,8 @@ from plausible.pipeline.synth.views import look_at
 ACTIONS = ("pick", "place", "push", "stack")
 UP = np.array([0.0, 0.0, 1.0])
 # A box's faces down, the order of the draws: the first two upright (the model's z vertical), the
-# other four on a side (its y or its x vertical).
-FACES_DOWN = box_faces.face_down_rotations(box_faces.UPRIGHT + ("-y", "+y", "+x", "-x"))
+# other four on a side (its y or its x vertical); as (roll, pitch), composed with the yaw as drawn.
+FACES_DOWN_RP = tuple(box_faces.FACE_DOWN_RP[f] for f in box_faces.UPRIGHT + ("-y", "+y", "+x", "-x"))
 
 
 @dataclass(frozen=True)
@@ -149,9 +149,9 @@ def on_table(shapes: list[Shape], T_world_obj: np.ndarray, tol_m: float = 0.003)
 def box_rotation(rng: np.random.Generator, side_probability: float) -> np.ndarray:
     """``R_world_obj`` (3, 3) of a box put down upright (model z vertical, either way up) or, with
     ``side_probability``, on a side (its x or y vertical), at a uniform yaw."""
-    faces = FACES_DOWN[2:] if rng.random() < side_probability else FACES_DOWN[:2]
-    R_face = faces[int(rng.integers(len(faces)))]
-    return yaw_matrix(rng.uniform(0.0, 2 * np.pi)) @ R_face
+    faces = FACES_DOWN_RP[2:] if rng.random() < side_probability else FACES_DOWN_RP[:2]
+    roll, pitch = faces[int(rng.integers(len(faces)))]
+    return yaw_matrix(rng.uniform(0.0, 2 * np.pi)) @ rpy_to_matrix(np.array([roll, pitch, 0.0]))
 
 
 def standing_pose(shape: Shape, R_world_obj: np.ndarray, xy_m: np.ndarray, floor_z_m: float = 0.0) -> np.ndarray:
