@@ -278,7 +278,7 @@ def rest_check(specs: list, states: np.ndarray, duration_s: float) -> dict:
     import pybullet as pb
 
     from plausible.pipeline.pose.config import PhysicsConfig
-    from plausible.workers.physics import PhysicsWorld
+    from plausible.workers.physics.world import PhysicsWorld
 
     # Bullet's own dynamics, nothing analytic: the projection's shortcuts do not judge themselves
     cfg = PhysicsConfig.plain(max_time_s=duration_s, min_time_s=duration_s)
@@ -308,7 +308,7 @@ def reprojection_check(physics_config, specs: list, particles: np.ndarray, state
         ``max_state_diff_m`` largest position difference, ``sim_time_s`` (k,) simulated
         seconds per particle, ``settled`` (k,) bool.
     """
-    from plausible.workers.physics import PhysicsWorld
+    from plausible.workers.physics.world import PhysicsWorld
 
     world = PhysicsWorld(physics_config)
     world.set_bodies(specs)
@@ -325,7 +325,7 @@ def reprojection_check(physics_config, specs: list, particles: np.ndarray, state
 def support_gaps_m(specs: list, states: np.ndarray) -> np.ndarray:
     """Largest gap (m) between a box and whatever holds it up (table or box beneath), per particle."""
     from plausible.pipeline.pose.config import PhysicsConfig
-    from plausible.workers.physics import PhysicsWorld
+    from plausible.workers.physics.world import PhysicsWorld
 
     world = PhysicsWorld(PhysicsConfig.plain())
     world.set_bodies(specs)
@@ -360,10 +360,10 @@ def bench_ours(width: int, height: int, n_particles: int, seed: int) -> dict:
     """
     from plausible.pipeline.pose.config import LikelihoodConfig, PhysicsConfig
     from plausible.workers.evaluator import ParticleEvaluator, SceneContext
-    from plausible.workers.physics import body_spec_from_model
+    from plausible.workers.physics.collision_shapes import CollisionShapes
 
     models = box_models()
-    specs = [body_spec_from_model(m) for m in models]
+    specs = [CollisionShapes().body_spec(m) for m in models]  # boxes: no decomposition to keep
     intr, T_world_cam = peer_camera(width, height)
     physics_config, likelihood_config = PhysicsConfig(), LikelihoodConfig()
     rng = np.random.default_rng(seed)

@@ -8,13 +8,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plausible.pipeline.geometry import camera, raycast
+from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.transforms import pose7_to_matrix
 from plausible.pipeline.pose import likelihood, mcmc
 from plausible.pipeline.pose.config import FinalCheckConfig, LikelihoodConfig, PhysicsConfig
 from plausible.pipeline.pose.scores import ShardResult
-from plausible.workers.physics import PhysicsWorld, body_spec_from_model
-from plausible.workers.rendering import Renderer
+from plausible.workers.physics.world import PhysicsWorld
+from plausible.workers.rendering import ObjectDepth, ObjectsView
 
 
 @dataclass(frozen=True)
@@ -68,10 +68,7 @@ class _Prepared:
     observed: likelihood.ObservedDepth
     T_cam_world: np.ndarray  # (4, 4)
     radii: np.ndarray  # (m,) object half diagonals, m
-    scene: object = None  # plausible.workers.rendering.RenderScene (pyrender path)
-    rays: raycast.RayGrid | None = None  # ray-casting path (scenes of boxes and cylinders) ...
-    background_m: np.ndarray | None = None  # ... (h', w') depth of the table alone
-    shapes: list | None = None  # ... ObjectModel.ray_shape of each object
+    view: ObjectsView  # how its objects are drawn (ray cast boxes and cylinders, else pyrender)
 
 
 class ParticleEvaluator:
@@ -84,43 +81,29 @@ class ParticleEvaluator:
 
     def __init__(self, physics: PhysicsConfig = PhysicsConfig()):
         self.physics = PhysicsWorld(physics)
-        self.renderer: Renderer | None = None
+        self.depth = ObjectDepth()
         self._cache: OrderedDict[str, _Prepared] = OrderedDict()
 
     def _prepare(self, ctx: SceneContext) -> _Prepared:
         if ctx.key in self._cache:
             self._cache.move_to_end(ctx.key)
             return self._cache[ctx.key]
-        intr = ctx.intrinsics
-        T_cam_world = np.linalg.inv(ctx.T_world_cam)
+        specs = [self.physics.shapes.body_spec(m) for m in ctx.models]
+        view = self.depth.view(ctx.models, ctx.intrinsics, ctx.T_world_cam, ctx.likelihood.renderer == "auto")
         prep = _Prepared(
-            [body_spec_from_model(m) for m in ctx.models],
+            specs,
             likelihood.ObservedDepth.of(ctx.observed_depth_m),
-            T_cam_world,
+            view.T_cam_world,
             np.array([0.5 * np.linalg.norm(m.size) for m in ctx.models]),
+            view,
         )
-        if ctx.likelihood.renderer == "auto" and all(m.ray_shape is not None for m in ctx.models):
-            prep.rays = raycast.RayGrid.of(intr)
-            prep.background_m = raycast.table_depth(prep.rays, T_cam_world, raycast.TABLE_HALF_SIZE_M)
-            prep.shapes = [m.ray_shape for m in ctx.models]
-        else:
-            import trimesh
-
-            if self.renderer is None:
-                self.renderer = Renderer(intr.width, intr.height)
-            meshes = [trimesh.Trimesh(m.vertices, m.faces, process=False) for m in ctx.models]
-            prep.scene = self.renderer.make_scene(meshes, intr, ctx.T_world_cam)
         self._cache[ctx.key] = prep
         while len(self._cache) > self.CACHE_IMAGES:
             self._cache.popitem(last=False)
         return prep
 
-    @staticmethod
-    def _draw(renderer, prep: _Prepared, state: np.ndarray) -> np.ndarray:
-        T_world_obj = pose7_to_matrix(state)
-        if prep.rays is not None:
-            return raycast.shapes_depth(prep.background_m, prep.rays, prep.T_cam_world @ T_world_obj, prep.shapes)
-        return renderer.render_depth(prep.scene, T_world_obj)
+    def _draw(self, prep: _Prepared, state: np.ndarray) -> np.ndarray:
+        return self.depth.draw(prep.view, pose7_to_matrix(state))
 
     @staticmethod
     def _log_likelihood(ctx: SceneContext, prep: _Prepared, state: np.ndarray, depth: np.ndarray) -> float:
@@ -137,7 +120,7 @@ class ParticleEvaluator:
     def render(self, ctx: SceneContext, state: np.ndarray) -> np.ndarray:
         """Depth (h', w') float32 m of one scene state (m, 7) as the context's camera sees it."""
         prep = self._prepare(ctx)
-        return self._draw(self.renderer, prep, state)
+        return self._draw(prep, state)
 
     def evaluate(
         self, ctx: SceneContext, particles: np.ndarray, project: bool = True, moves: dict | None = None
@@ -181,7 +164,7 @@ class ParticleEvaluator:
             else:
                 ok = True
             t1 = time.perf_counter()
-            depth = self._draw(self.renderer, prep, state)
+            depth = self._draw(prep, state)
             t2 = time.perf_counter()
             ll = self._log_likelihood(ctx, prep, state, depth)
             out.physics_s += t1 - t0
@@ -240,7 +223,7 @@ class ParticleEvaluator:
             rounds = int(np.argmin([d.max(initial=0.0) for d in moved]))
         state, loglik = tested[rounds], None
         if rounds:
-            loglik = float(self._log_likelihood(ctx, prep, state, self._draw(self.renderer, prep, state)))
+            loglik = float(self._log_likelihood(ctx, prep, state, self._draw(prep, state)))
         supports = self.physics.supports(state)
         at_rest = moved[rounds] <= cfg.rest_tol_m
         return FinalCheck(state, supports, moved[rounds], at_rest, rounds, loglik, moved[0])
@@ -248,5 +231,4 @@ class ParticleEvaluator:
     def close(self) -> None:
         """Release the physics client and the renderer."""
         self.physics.close()
-        if self.renderer is not None:
-            self.renderer.close()
+        self.depth.close()

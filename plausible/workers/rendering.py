@@ -1,11 +1,14 @@
-"""Headless depth and colour rendering of posed meshes with pyrender (EGL)."""
+"""Headless depth and colour rendering of posed meshes with pyrender (EGL), and the one depth
+renderer of posed object models (:class:`ObjectDepth`: ray cast boxes and cylinders, pyrender else)."""
 
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 
 import numpy as np
 
+from plausible.pipeline.geometry import raycast
 from plausible.pipeline.geometry.camera import Intrinsics
 from plausible.pipeline.geometry.raycast import TABLE_HALF_SIZE_M
 
@@ -128,3 +131,53 @@ class Renderer:
         if self._renderer is not None:
             self._renderer.delete()
             self._renderer = None
+
+
+@dataclass
+class ObjectsView:
+    """How one image's objects are drawn (:meth:`ObjectDepth.view`): by ray casting (``rays``, the
+    table's depth ``background_m`` and each object's ``ObjectModel.ray_shape``) or in a pyrender
+    ``scene`` (the table and the models' meshes)."""
+
+    T_cam_world: np.ndarray  # (4, 4)
+    rays: raycast.RayGrid | None = None
+    background_m: np.ndarray | None = None  # (h, w) m, 0 where a ray misses the table
+    shapes: list | None = None
+    scene: RenderScene | None = None
+
+
+class ObjectDepth:
+    """Depth images of posed object models on the table, one way for every shape: exact ray
+    casting when every model has a ray shape (boxes, cylinders), else pyrender's meshes (its EGL
+    context made on first need and owned here). The particle evaluator scores with it and the
+    report draws with it."""
+
+    def __init__(self):
+        self.renderer: Renderer | None = None
+
+    def view(self, models, intr: Intrinsics, T_world_cam: np.ndarray, ray_cast: bool = True) -> ObjectsView:
+        """What drawing ``models`` (``ObjectModel`` per object) seen with ``intr`` from
+        ``T_world_cam`` (4, 4) needs; ray cast when ``ray_cast`` and every model has a ray shape."""
+        T_cam_world = np.linalg.inv(T_world_cam)
+        if ray_cast and all(m.ray_shape is not None for m in models):
+            rays = raycast.RayGrid.of(intr)
+            background = raycast.table_depth(rays, T_cam_world, raycast.TABLE_HALF_SIZE_M)
+            return ObjectsView(T_cam_world, rays, background, [m.ray_shape for m in models])
+        import trimesh
+
+        if self.renderer is None:
+            self.renderer = Renderer(intr.width, intr.height)
+        meshes = [trimesh.Trimesh(m.vertices, m.faces, process=False) for m in models]
+        return ObjectsView(T_cam_world, scene=self.renderer.make_scene(meshes, intr, T_world_cam))
+
+    def draw(self, view: ObjectsView, T_world_obj: np.ndarray) -> np.ndarray:
+        """Depth (h, w) float32 m (0 = nothing) of the objects at ``T_world_obj`` (m, 4, 4)."""
+        if view.rays is not None:
+            return raycast.shapes_depth(view.background_m, view.rays, view.T_cam_world @ T_world_obj, view.shapes)
+        return self.renderer.render_depth(view.scene, T_world_obj)
+
+    def close(self) -> None:
+        """Release the EGL context, when one was made."""
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None

@@ -9,12 +9,13 @@ import pytest
 
 from plausible.datasets import bop_io
 from plausible.datasets.dataset import Dataset
-from plausible.jobs.generate import cuboids
+from plausible.jobs.generate import realistic_scene
 from plausible.jobs.generate import sequences as gen
 from plausible.pipeline.geometry.transforms import geodesic_angle, invert_transform, matrix_to_pose7
 from plausible.pipeline.pose.config import PhysicsConfig
 from plausible.pipeline.synth.cuboid_scenes import box_size_m
 from plausible.pipeline.synth.distractors import Shape
+from plausible.pipeline.synth.realistic import RealisticConfig
 from plausible.pipeline.synth.sequences import SequenceConfig
 from plausible.pipeline.types import ImageKey
 
@@ -32,7 +33,7 @@ def _config(**changes) -> gen.SequenceGeneratorConfig:
 def dataset(request, tmp_path_factory):
     cfg = _config(camera=request.param)
     if request.param == "moving":  # with distractors in every scene, and nothing ever still
-        realistic = cuboids.RealisticConfig(distractors=replace(cuboids.RealisticConfig().distractors, probability=1.0))
+        realistic = RealisticConfig(distractors=replace(RealisticConfig().distractors, probability=1.0))
         cfg = replace(cfg, distractors=True, realistic=realistic, sequence=replace(cfg.sequence, still_probability=0.0))
     return gen.generate(tmp_path_factory.mktemp("data") / f"seq_{request.param}", cfg, progress=False), cfg
 
@@ -122,19 +123,21 @@ def check_at_rest(ds: Dataset, scene_id: int, world) -> None:
     """Every frame's boxes (and distractors) above the table and at rest as written."""
     info = json.loads((ds.root / "dataset_info.json").read_text())["scenes"][str(scene_id)]
     others = [Shape(c["kind"], tuple(x / 1000 for x in c["dims_mm"])) for c in info["companions"]]
-    other_specs = [cuboids.shape_body(cuboids.shape_mesh(s), s) for s in others]
+    other_specs = [realistic_scene.shape_body(realistic_scene.shape_mesh(s), s) for s in others]
     T_others = [np.reshape(c["T_world"], (4, 4)) for c in info["companions"]]
     for t, by_id in _world_poses(ds, scene_id).items():
         ids = sorted(by_id)
         assert min(_lowest_z(by_id[i], box_size_m(i)) for i in ids) > -0.001  # nothing below the table
         boxes = [Shape("box", tuple(box_size_m(i))) for i in ids]
-        world.set_bodies([cuboids.shape_body(cuboids.model_mesh(i), b) for i, b in zip(ids, boxes)] + other_specs)
+        world.set_bodies(
+            [realistic_scene.shape_body(realistic_scene.model_mesh(i), b) for i, b in zip(ids, boxes)] + other_specs
+        )
         moved = world.displacement(matrix_to_pose7(np.stack([by_id[i] for i in ids] + T_others)), 1.0)
         assert moved.max() < 0.003, (t, moved)  # supported: at rest as written
 
 
 def test_every_frame_is_at_rest_on_the_table(dataset):
-    from plausible.workers.physics import PhysicsWorld
+    from plausible.workers.physics.world import PhysicsWorld
 
     world = PhysicsWorld(PhysicsConfig.plain())
     try:

@@ -11,7 +11,7 @@ from plausible.jobs.generate import cuboids, meshes
 from plausible.pipeline.geometry.transforms import invert_transform, make_transform, matrix_to_pose7
 from plausible.pipeline.pose.config import PhysicsConfig
 from plausible.pipeline.synth import cuboid_scenes as cs
-from plausible.workers.physics import PhysicsWorld, body_spec_from_model
+from plausible.workers.physics.world import PhysicsWorld
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +53,7 @@ def test_harder_cuboid_scenes_stack_up_to_three_high_and_are_at_rest(harder):
         meta = scenes[str(key.scene_id)]
         ids, roles = meta["obj_ids"], meta["roles"]
         states = _true_world_states(ds, key, meta)
-        world.set_bodies([body_spec_from_model(ds.load_model(i)) for i in ids])
+        world.set_bodies([world.shapes.body_spec(ds.load_model(i)) for i in ids])
         after, settled, _ = world.project(states)
         assert settled and np.max(np.linalg.norm(after[:, :3] - states[:, :3], axis=1)) < 0.005, key
         tallest = _tallest_stack(ids, states)

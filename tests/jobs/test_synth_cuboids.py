@@ -5,12 +5,13 @@ import pytest
 
 from plausible.datasets import bop_io
 from plausible.datasets.dataset import Dataset
-from plausible.jobs.generate.cuboids import GeneratorConfig, _spec, generate, main, strip_extrinsics
+from plausible.jobs.generate.cuboids import GeneratorConfig, generate, main, strip_extrinsics
+from plausible.jobs.generate.realistic_scene import model_body
 from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.transforms import geodesic_angle, invert_transform, matrix_to_pose7
 from plausible.pipeline.pose.config import PhysicsConfig
 from plausible.pipeline.types import ImageKey
-from plausible.workers.physics import PhysicsWorld, body_spec_from_model
+from plausible.workers.physics.world import PhysicsWorld
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +34,7 @@ def test_every_category_is_physically_settled(tmp_path):
     for key in ds.image_keys():
         rec = ds.load_image(key)
         states = _world_states(rec)
-        world.set_bodies([_spec(g.obj_id) for g in rec.gt])
+        world.set_bodies([model_body(g.obj_id) for g in rec.gt])
         after, settled, _ = world.project(states)
         assert settled, key
         assert np.max(np.linalg.norm(after[:, :3] - states[:, :3], axis=1)) < 0.003, key
@@ -69,7 +70,7 @@ def test_realistic_scenes_settle_on_a_finite_table_with_the_floor_beyond(realist
         T_cw_true[:3, 3] = np.array(cam["cam_t_w2c_true"]) / 1000.0
         rec.T_world_cam = invert_transform(T_cw_true)
         states = _world_states(rec)
-        world.set_bodies([body_spec_from_model(ds.load_model(g.obj_id)) for g in rec.gt])
+        world.set_bodies([world.shapes.body_spec(ds.load_model(g.obj_id)) for g in rec.gt])
         after, settled, _ = world.project(states)
         assert settled and np.max(np.linalg.norm(after[:, :3] - states[:, :3], axis=1)) < 0.005, key
         table = meta["surroundings"]

@@ -36,7 +36,7 @@ def test_models_are_centred_with_their_symmetries(mesh_dataset):
 
 
 def test_scenes_are_at_rest_and_complete(mesh_dataset):
-    from plausible.workers.physics import PhysicsWorld, body_spec_from_model
+    from plausible.workers.physics.world import PhysicsWorld
 
     ds = Dataset(mesh_dataset)
     meta = json.loads((mesh_dataset / "dataset_info.json").read_text())["scenes"]
@@ -52,7 +52,7 @@ def test_scenes_are_at_rest_and_complete(mesh_dataset):
         T_wc = np.eye(4)
         T_wc[:3, :3], T_wc[:3, 3] = T_true.T, -T_true.T @ t_true
         states = np.stack([matrix_to_pose7(T_wc @ g.T_cam_obj) for g in rec.gt])
-        world.set_bodies([body_spec_from_model(ds.load_model(g.obj_id)) for g in rec.gt])
+        world.set_bodies([world.shapes.body_spec(ds.load_model(g.obj_id)) for g in rec.gt])
         after, _, _ = world.project(states)
         assert np.linalg.norm(after[:, :3] - states[:, :3], axis=1).max() < 0.003  # the truth is at rest
         assert states[:, 2].min() > 0 and np.all(np.abs(states[:, :2]) < 0.3)

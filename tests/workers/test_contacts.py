@@ -3,7 +3,8 @@
 import numpy as np
 
 from plausible.pipeline.geometry.transforms import matrix_to_quat
-from plausible.workers.physics import BodySpec, PhysicsWorld
+from plausible.workers.physics.collision_shapes import BodySpec
+from plausible.workers.physics.world import PhysicsWorld
 
 H = [0.05, 0.04, 0.03]  # half extents (m)
 

@@ -3,7 +3,8 @@
 import numpy as np
 
 from plausible.pipeline.pose.settling import held_objects
-from plausible.workers.physics import BodySpec, PhysicsWorld, extreme_points
+from plausible.workers.physics.collision_shapes import BodySpec, extreme_points
+from plausible.workers.physics.world import PhysicsWorld
 
 H = np.array([0.05, 0.04, 0.03])  # half extents (m)
 

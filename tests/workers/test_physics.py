@@ -2,7 +2,8 @@ import numpy as np
 
 from plausible.pipeline.geometry.transforms import quat_to_matrix
 from plausible.pipeline.pose.config import PhysicsConfig
-from plausible.workers.physics import BodySpec, PhysicsWorld
+from plausible.workers.physics.collision_shapes import BodySpec
+from plausible.workers.physics.world import PhysicsWorld
 
 
 def _box(h):

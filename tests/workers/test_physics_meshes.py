@@ -43,17 +43,17 @@ def _cavity_centre(model: ObjectModel) -> np.ndarray:
 def _settle(states: np.ndarray, cache_dir: str) -> tuple[np.ndarray, bool]:
     """Project mug + ball with the default projection given 1 s (a mug on its side rolls to rest
     later than the estimator's 0.4 s), then 1 s more of Bullet's plain dynamics."""
-    from plausible.workers.physics import PhysicsWorld, body_spec_from_model
+    from plausible.workers.physics.world import PhysicsWorld
 
-    specs = [body_spec_from_model(m, cache_dir) for m in (_mug_model(), _ball())]
-    w = PhysicsWorld(PhysicsConfig(max_time_s=1.0))
+    w = PhysicsWorld(PhysicsConfig(max_time_s=1.0), collision_cache=cache_dir)
+    specs = [w.shapes.body_spec(m) for m in (_mug_model(), _ball())]
     w.set_bodies(specs)
     out, settled, _ = w.project(states)
-    w.close()
     check = PhysicsWorld(PhysicsConfig.plain(max_time_s=1.0, min_time_s=1.0))
     check.set_bodies(specs)
     after, _, _ = check.project(out)
     check.close()
+    w.close()
     return after, settled and np.linalg.norm(after[:, :3] - out[:, :3], axis=1).max() < 0.005
 
 
@@ -93,12 +93,14 @@ def test_a_ball_in_a_mug_stays_in_it_upright_and_on_its_side(ray_local, tmp_path
 
 
 def test_the_decomposition_is_cached_and_differs_from_the_hull(tmp_path):
-    from plausible.workers.physics import body_spec_from_model, convex_decomposition
+    from plausible.workers.physics.collision_shapes import CollisionShapes
 
     model = _mug_model()
-    spec = body_spec_from_model(model, tmp_path)
-    dec = convex_decomposition(model.vertices, model.faces, tmp_path, "obj_000001")
+    shapes = CollisionShapes(tmp_path)
+    spec = shapes.body_spec(model)
+    dec = shapes.decomposition(model.vertices, model.faces, "obj_000001")
     assert Path(spec.collision_obj) == dec.path and dec.path.parent == tmp_path
     assert len(dec.parts) >= 4  # a cup and a handle are not one convex piece
     mtime = dec.path.stat().st_mtime_ns
-    assert convex_decomposition(model.vertices, model.faces, tmp_path, "obj_000001").path.stat().st_mtime_ns == mtime
+    again = CollisionShapes(tmp_path).decomposition(model.vertices, model.faces, "obj_000001")  # another owner
+    assert again.path.stat().st_mtime_ns == mtime and len(again.parts) == len(dec.parts)  # read, not redone

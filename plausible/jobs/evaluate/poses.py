@@ -241,15 +241,13 @@ class _Plausibility:
     """Physical plausibility of estimated scenes: penetration, support and 1 s of simulation."""
 
     def __init__(self):
-        from plausible.workers.physics import PhysicsWorld
+        from plausible.workers.physics.world import PhysicsWorld
 
         self.world = PhysicsWorld(PhysicsConfig.plain(max_time_s=1.0, min_time_s=1.0))
 
     def of_image(self, rec, est: list[dict], models: _Models) -> dict:
         """``max_penetration_mm``, ``max_displacement_mm`` (after 1 s) and ``unsupported`` (objects
         more than :data:`UNSUPPORTED_GAP_M` from anything below) of the image's estimates ``est``."""
-        from plausible.workers.physics import body_spec_from_model
-
         shapes = [models.shape(e["obj_id"]) for e in est]
         states = np.stack(
             [
@@ -257,7 +255,7 @@ class _Plausibility:
                 for m, e in zip(shapes, est)
             ]
         )
-        self.world.set_bodies([body_spec_from_model(m) for m in shapes])
+        self.world.set_bodies([self.world.shapes.body_spec(m) for m in shapes])
         pen = self.world.penetration_depths(states)
         gaps = self.world.support_gaps(states)
         after, _, _ = self.world.project(states)

@@ -40,15 +40,24 @@ from plausible.datasets.bop_io import CameraRecord
 from plausible.jobs.common import cli
 from plausible.jobs.generate import bop_scene
 from plausible.jobs.generate.bop_scene import DEPTH_SCALE, image_gt_info, whole_silhouette  # noqa: F401 (still importable from here)
+from plausible.jobs.generate.realistic_scene import (
+    model_body,
+    model_ids,
+    model_mesh,
+    model_shape,
+    realistic_rgb,
+    shape_body,
+    shape_mesh,
+    write_models,
+)
 from plausible.pipeline import seeding
-from plausible.pipeline.geometry import camera, symmetry
+from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.transforms import (
     invert_transform,
     make_transform,
     matrix_to_pose7,
     pose7_to_matrix,
     quat_to_matrix,
-    rotvec_to_quat,
 )
 from plausible.pipeline.pose.config import PhysicsConfig
 from plausible.pipeline.synth import depth_noise, distractors, surroundings
@@ -57,47 +66,21 @@ from plausible.pipeline.synth.cuboid_scenes import (
     BOXES_MM,
     CATEGORIES,
     CYLINDERS_MM,
-    EXTRA_BOXES_MM,
     EXTRA_CATEGORIES,
     REALISTIC_POOLS,
     acceptable,
     box_size_m,
-    cylinder_dims_m,
     initial_layout,
-    is_cylinder,
     tilt_deg,
 )
-from plausible.pipeline.synth.depth_noise import SensorNoise
-from plausible.pipeline.synth.distractors import DistractorConfig, Shape
-from plausible.pipeline.synth.surroundings import CameraConfig, ExtrinsicsError, SurroundingsConfig
+from plausible.pipeline.synth.distractors import Shape
+from plausible.pipeline.synth.realistic import HEIGHT, K_DEFAULT, WIDTH, RealisticConfig
 from plausible.pipeline.synth.views import look_at
-from plausible.workers.physics import BodySpec, PhysicsWorld
+from plausible.workers.physics.world import PhysicsWorld
 from plausible.workers.rendering import Renderer
 
 PROFILES = ("realistic", "tabletop")
-DENSITY_KG_M3 = 400.0
-FRICTION = 0.6
-WIDTH, HEIGHT = 640, 480
-K_DEFAULT = np.array([[572.4, 0.0, 319.5], [0.0, 573.6, 239.5], [0.0, 0.0, 1.0]])
 MEASUREMENT_SEEDS = range(1000, 2000)  # held out for measurements (bench/bench_clutter.py): never tune on them
-
-
-@dataclass(frozen=True)
-class RealisticConfig:
-    """The ``realistic`` profile's draws: surroundings, camera, extrinsics error, companions, sensor."""
-
-    surroundings: SurroundingsConfig = field(default_factory=SurroundingsConfig)
-    camera: CameraConfig = field(default_factory=CameraConfig)
-    extrinsics_error: ExtrinsicsError = field(default_factory=ExtrinsicsError)
-    distractors: DistractorConfig = field(default_factory=DistractorConfig)
-    sensor: SensorNoise = field(default_factory=SensorNoise)
-    can_probability: float = 0.4  # touching, slant and clutter scenes get a listed can or tin
-    can_categories: tuple = ("touching", "slant", "clutter")
-    can_touching_probability: float = 0.6  # ... in contact with a box
-    contact_m: float = 0.003  # a companion nearer than this to a listed object touches it
-    border_margin_px: int = 4  # listed objects stay this far inside the image
-    min_floor_fraction: float = 0.04  # camera draws showing less floor than this are retried (a few times)
-    rgb_noise: float = 3.0  # sigma of the colour image's noise (of 255)
 
 
 @dataclass(frozen=True)
@@ -114,13 +97,6 @@ class GeneratorConfig:
     extrinsics: bool = True  # write cam_R_w2c / cam_t_w2c (realistic: perturbed; the truth in dataset_info)
     random_model_axes: bool = False  # models' frames turned arbitrarily against the boxes' axes
     realistic: RealisticConfig = field(default_factory=RealisticConfig)
-
-
-def _spec(obj_id: int) -> BodySpec:
-    if is_cylinder(obj_id):
-        return shape_body(model_mesh(obj_id), _target_shape(obj_id))
-    size = box_size_m(obj_id)
-    return BodySpec(size / 2, None, np.zeros(3), float(np.prod(size) * DENSITY_KG_M3), FRICTION, 0.0)
 
 
 def _visibility(renderer: Renderer, meshes, intr, T_world_cam, T_world_obj, full_depth) -> tuple[list, list]:
@@ -141,95 +117,11 @@ def random_model_axes(seed: int, obj_ids) -> dict[int, np.ndarray]:
     return out
 
 
-def model_ids(profile: str) -> list[int]:
-    """The obj_ids a profile writes into ``models/``."""
-    if profile == "tabletop":
-        return list(BOXES_MM)
-    return list(BOXES_MM) + list(EXTRA_BOXES_MM) + list(CYLINDERS_MM)
-
-
-def model_mesh(obj_id: int):
-    """The model's mesh (trimesh, metres) in its box-aligned frame: a box, or a cylinder along z."""
-    import trimesh
-
-    if is_cylinder(obj_id):
-        r, h = cylinder_dims_m(obj_id)
-        return trimesh.creation.cylinder(radius=r, height=h, sections=48)
-    return trimesh.creation.box(box_size_m(obj_id))
-
-
-def _name(obj_id: int) -> str:
-    return {**BOXES_MM, **EXTRA_BOXES_MM, **CYLINDERS_MM}[obj_id][0]
-
-
-def _sym4(R: np.ndarray) -> list:
-    T = np.eye(4)
-    T[:3, :3] = R
-    return T.reshape(-1).tolist()
-
-
-def _model_symmetries(obj_id: int, R_mb: np.ndarray) -> dict:
-    """``symmetries_discrete`` (and a cylinder's ``symmetries_continuous``) in the model frame."""
-    if is_cylinder(obj_id):
-        flip = R_mb @ np.diag([1.0, -1.0, -1.0]) @ R_mb.T  # upside down
-        return {
-            "symmetries_discrete": [_sym4(flip)],
-            "symmetries_continuous": [{"axis": (R_mb @ [0.0, 0.0, 1.0]).tolist(), "offset": [0.0, 0.0, 0.0]}],
-        }
-    syms = [R_mb @ R @ R_mb.T for R in symmetry.box_symmetries(box_size_m(obj_id))[1:]]
-    return {"symmetries_discrete": [_sym4(R) for R in syms]}
-
-
-def write_models(root: Path, obj_ids=None, axes: dict | None = None) -> None:
-    """``models/``: PLYs (mm, centred), models_info.json with symmetries, models_physics.json.
-
-    ``obj_ids`` default to the tabletop boxes; ``axes`` (obj_id -> ``R_model_box``) turns a
-    model's mesh (and its symmetries) against the box's axes.
-    """
-    info, phys = {}, {}
-    for obj_id in list(BOXES_MM) if obj_ids is None else obj_ids:
-        R_mb = np.eye(3) if axes is None else axes[obj_id]
-        mesh = model_mesh(obj_id)
-        if is_cylinder(obj_id):
-            r, h = cylinder_dims_m(obj_id)
-            volume = float(np.pi * r * r * h)
-        else:
-            volume = float(np.prod(box_size_m(obj_id)))
-        if axes is not None:
-            mesh.apply_transform(make_transform(R_mb, np.zeros(3)))
-        bop_io.save_mesh(bop_io.model_path(root, obj_id), mesh)
-        lo, hi = mesh.bounds * 1000.0
-        size = hi - lo
-        entry = {
-            "diameter": float(np.max(np.linalg.norm(mesh.vertices[:, None] - mesh.vertices[None], axis=-1)) * 1000.0),
-            "min_x": float(lo[0]),
-            "min_y": float(lo[1]),
-            "min_z": float(lo[2]),
-            "size_x": float(size[0]),
-            "size_y": float(size[1]),
-            "size_z": float(size[2]),
-        }
-        if obj_ids is None:  # the tabletop profile's files, exactly as they always were
-            size_mm = np.array(BOXES_MM[obj_id][1:])
-            entry = {"diameter": float(np.linalg.norm(size_mm))}
-            entry.update({f"min_{a}": -size_mm[i] / 2 for i, a in enumerate("xyz")})
-            entry.update({f"size_{a}": size_mm[i] for i, a in enumerate("xyz")})
-        info[obj_id] = {**entry, **_model_symmetries(obj_id, R_mb)}
-        phys[obj_id] = {
-            "name": _name(obj_id),
-            "mass_kg": float(volume * DENSITY_KG_M3),
-            "friction": FRICTION,
-            "restitution": 0.0,
-        }
-    bop_io.save_models_info(root / "models" / "models_info.json", info)
-    bop_io.save_models_physics(root / "models" / "models_physics.json", phys)
-
-
 def _tabletop_scene(category, rng, world, renderer, intr, meshes_by_id, config) -> dict:
     """One tabletop scene, drawn and settled as the generator always has (the reference outputs)."""
     for attempt in range(200):  # noqa: B007 (reported after the loop)
         ids, poses, roles = initial_layout(category, rng)
-        world.set_bodies([_spec(i) for i in ids])
+        world.set_bodies([model_body(i) for i in ids])
         settled_states, ok, _ = world.project(poses)
         moved = float(np.max(np.linalg.norm(settled_states[:, :3] - poses[:, :3], axis=1)))
         centre = np.mean(settled_states[:, :3], axis=0)
@@ -266,40 +158,13 @@ def _tabletop_scene(category, rng, world, renderer, intr, meshes_by_id, config) 
     }
 
 
-def shape_mesh(shape: Shape):
-    """The trimesh (metres, centred) of a :class:`~plausible.pipeline.synth.distractors.Shape`
-    (a sphere as an icosphere of 320 faces)."""
-    import trimesh
-
-    if shape.kind == "box":
-        return trimesh.creation.box(shape.dims_m)
-    if shape.kind == "cylinder":
-        return trimesh.creation.cylinder(radius=shape.dims_m[0], height=shape.dims_m[1], sections=40)
-    return trimesh.creation.icosphere(subdivisions=2, radius=shape.dims_m[0])
-
-
-def shape_body(mesh, shape: Shape) -> BodySpec:
-    """A pybullet body for a shape and its ``mesh``: an exact box, else the mesh's convex hull
-    (400 kg/m^3, friction 0.6)."""
-    mass = float(mesh.volume) * DENSITY_KG_M3
-    if shape.kind == "box":
-        return BodySpec(np.asarray(shape.dims_m) / 2, None, np.zeros(3), mass, FRICTION, 0.0)
-    return BodySpec(None, np.asarray(mesh.convex_hull.vertices, np.float64), np.zeros(3), mass, FRICTION, 0.0)
-
-
-def _target_shape(obj_id: int) -> Shape:
-    if is_cylinder(obj_id):
-        return Shape("cylinder", cylinder_dims_m(obj_id))
-    return Shape("box", tuple(box_size_m(obj_id)))
-
-
 def _companions(category: str, rng: np.random.Generator, cfg: RealisticConfig) -> list[tuple[Shape, bool, int]]:
     """What joins the settled boxes, listed ones first: (shape, touching, obj_id), obj_id 0 for an
     unlisted distractor."""
     out = []
     if category in cfg.can_categories and rng.random() < cfg.can_probability:
         can = int(rng.choice(list(CYLINDERS_MM)))
-        out.append((_target_shape(can), bool(rng.random() < cfg.can_touching_probability), can))
+        out.append((model_shape(can), bool(rng.random() < cfg.can_touching_probability), can))
     dc = cfg.distractors
     if rng.random() < dc.probability:
         for _ in range(2 if rng.random() < dc.two_probability else 1):
@@ -316,7 +181,7 @@ def _settle_boxes(category: str, rng, world: PhysicsWorld):
     """The category's boxes drawn and settled: (ids, roles, states (m, 7), moved m), or None when
     they fail the category's checks."""
     ids, poses, roles = initial_layout(category, rng, REALISTIC_POOLS)
-    world.set_bodies([_spec(i) for i in ids])
+    world.set_bodies([model_body(i) for i in ids])
     states, ok, _ = world.project(poses)
     moved = float(np.max(np.linalg.norm(states[:, :3] - poses[:, :3], axis=1)))
     if not ok or not acceptable(category, ids, states, moved, _visible_roles(roles), roles):
@@ -361,7 +226,7 @@ def _settle_realistic(category, rng, world: PhysicsWorld, cfg: RealisticConfig):
     ids, roles, first, moved = got
     n = len(ids)
     comps = _companions(category, rng, cfg)
-    placed = list(zip([_target_shape(i) for i in ids], pose7_to_matrix(first)))
+    placed = list(zip([model_shape(i) for i in ids], pose7_to_matrix(first)))
     for shape, touching, _ in comps:
         T = distractors.place_beside(rng, shape, placed, touching, cfg.distractors)
         if T is None:
@@ -373,7 +238,7 @@ def _settle_realistic(category, rng, world: PhysicsWorld, cfg: RealisticConfig):
         model_mesh(i) if i else shape_mesh(s) for s, (_, _, i) in zip(shapes[n:], comps)
     ]
     start = np.concatenate([first, np.array([matrix_to_pose7(T) for _, T in placed[n:]]).reshape(-1, 7)])
-    world.set_bodies([_spec(i) for i in ids] + [shape_body(m, s) for m, s in zip(meshes[n:], shapes[n:])])
+    world.set_bodies([model_body(i) for i in ids] + [shape_body(m, s) for m, s in zip(meshes[n:], shapes[n:])])
     final, ok, _ = world.project(start)
     drift = np.linalg.norm(final[:, :3] - start[:, :3], axis=1)
     if not ok or drift[:n].max() > 0.004 or drift.max() > 0.02:
@@ -398,35 +263,6 @@ def _realistic_view(rng, table, shapes, T_world_obj, intr, cfg: RealisticConfig)
     return surroundings.sample_view(
         rng, centre, points, intr, table, cfg.camera, cfg.border_margin_px, cfg.min_floor_fraction
     )
-
-
-def room_light(rng: np.random.Generator) -> tuple[np.ndarray, float]:
-    """A room's light from above, tilted at random: ``(T_world_light (4, 4), intensity)`` (it
-    shines down its -z)."""
-    tilt = rng.normal(size=3) * np.array([0.35, 0.35, 0.0])
-    T_light = make_transform(quat_to_matrix(rotvec_to_quat(tilt)), np.zeros(3))
-    return T_light, float(rng.uniform(1.0, 1.8))
-
-
-def realistic_rgb(renderer, intr, T_world_cam, meshes, colors, T_all, rng, sigma: float, light=None) -> np.ndarray:
-    """The colour image (h, w, 3) uint8 of ``meshes`` (trimesh, m) at ``T_all`` (k, 4, 4) in their
-    ``colors`` (k RGB in [0, 1]): a room's light from above casting shadows (``light``, or one
-    drawn by :func:`room_light`), a weaker one at the camera, ambient light, and sensor noise of
-    ``sigma`` (of 255)."""
-    T_light, intensity = room_light(rng) if light is None else light
-    scene = renderer.make_scene(
-        meshes,
-        intr,
-        T_world_cam,
-        with_table=False,
-        colors=colors,
-        ambient=0.12,
-        light_intensity=0.6,
-        lights=((T_light, intensity),),
-    )
-    rgb, _ = renderer.render_rgbd(scene, T_all, shadows=True)
-    noisy = rgb.astype(np.float64) + rng.normal(0.0, sigma, rgb.shape)
-    return np.clip(np.round(noisy), 0, 255).astype(np.uint8)
 
 
 def _draw_realistic(category, rng, world, renderer, intr, cfg: RealisticConfig) -> dict | None:

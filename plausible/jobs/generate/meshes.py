@@ -272,7 +272,7 @@ def generate(out: str | Path, cfg: MeshGeneratorConfig = MeshGeneratorConfig(), 
 
     Built in a temporary folder beside ``out`` and renamed into place.
     """
-    from plausible.workers.physics import PhysicsWorld, body_spec_from_model
+    from plausible.workers.physics.world import PhysicsWorld
     from plausible.workers.rendering import Renderer
 
     out, t0 = Path(out), time.perf_counter()
@@ -281,10 +281,10 @@ def generate(out: str | Path, cfg: MeshGeneratorConfig = MeshGeneratorConfig(), 
         models_io.save_models(tmp / "models", [m.entry for m in library.values()])
         bop_io.save_models_eval(tmp)
         loaded = models_io.load_models(tmp / "models")
-        specs = {i: body_spec_from_model(loaded[i]) for i in library}  # V-HACD parts in a temporary folder
         world = PhysicsWorld(
             PhysicsConfig.plain(max_time_s=cfg.settle_time_s, rest_linear_m_s=0.002, rest_angular_rad_s=0.01)
         )
+        specs = {i: world.shapes.body_spec(loaded[i]) for i in library}  # V-HACD parts in the world's temporary folder
         check = PhysicsWorld(PhysicsConfig.plain(max_time_s=1.0, min_time_s=1.0))
         renderer = Renderer(cfg.width, cfg.height)
         K = K_KINECT * np.array([[cfg.width / 640], [cfg.height / 480], [1.0]])

@@ -40,13 +40,13 @@ import numpy as np
 
 from plausible.datasets import atomic, bop_io
 from plausible.jobs.common import cli
-from plausible.jobs.generate import bop_scene, cuboids
+from plausible.jobs.generate import bop_scene, realistic_scene
 from plausible.jobs.generate.bop_scene import DEPTH_SCALE
 from plausible.pipeline import seeding
 from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.transforms import invert_transform, matrix_to_pose7, pose7_to_matrix
 from plausible.pipeline.pose.config import PhysicsConfig
-from plausible.pipeline.synth import depth_noise, distractors, surroundings
+from plausible.pipeline.synth import depth_noise, distractors, realistic, surroundings
 from plausible.pipeline.synth import sequences as sq
 from plausible.pipeline.synth.cuboid_scenes import REALISTIC_POOLS, box_size_m
 from plausible.pipeline.synth.distractors import Shape
@@ -77,11 +77,11 @@ class SequenceGeneratorConfig:
     scene_tries: int = 20
     sequence: sq.SequenceConfig = field(default_factory=sq.SequenceConfig)
     orbit: sq.OrbitConfig = field(default_factory=sq.OrbitConfig)
-    realistic: cuboids.RealisticConfig = field(default_factory=cuboids.RealisticConfig)
+    realistic: realistic.RealisticConfig = field(default_factory=realistic.RealisticConfig)
 
     def K(self) -> np.ndarray:
         """(3, 3) the intrinsics: the cuboid generator's, scaled to the image size."""
-        return cuboids.K_DEFAULT * np.array([[self.width / 640], [self.height / 480], [1.0]])
+        return realistic.K_DEFAULT * np.array([[self.width / 640], [self.height / 480], [1.0]])
 
 
 @dataclass
@@ -184,7 +184,9 @@ def _images(rng, renderer, intr, stage: _Stage, t: int, f: _Frame, cfg) -> tuple
     """(rgb (h, w, 3) uint8, sensor depth (h, w) m) of frame ``t``."""
     meshes, T_all, colors = _scene_meshes(stage, f.present, f.T_world_obj, with_colors=True)
     rc = cfg.realistic
-    rgb = cuboids.realistic_rgb(renderer, intr, stage.cameras[t], meshes, colors, T_all, rng, rc.rgb_noise, stage.light)
+    rgb = realistic_scene.realistic_rgb(
+        renderer, intr, stage.cameras[t], meshes, colors, T_all, rng, rc.rgb_noise, stage.light
+    )
     return rgb, depth_noise.apply_sensor_noise(f.clean_depth_m, cfg.K(), rng, rc.sensor)
 
 
@@ -245,7 +247,7 @@ def _objects(rng, k: int, cfg: SequenceGeneratorConfig):
     ids = [int(i) for i in rng.choice(BOX_POOL, size=k, replace=False)]
     shapes = [Shape("box", tuple(float(x) for x in box_size_m(i))) for i in ids]
     T = sq.initial_layout(rng, shapes, cfg.sequence)
-    return None if T is None else (ids, shapes, [cuboids.model_mesh(i) for i in ids], T)
+    return None if T is None else (ids, shapes, [realistic_scene.model_mesh(i) for i in ids], T)
 
 
 def _with_distractors(rng, shapes: list, meshes: list, T: np.ndarray, cfg):
@@ -261,7 +263,7 @@ def _with_distractors(rng, shapes: list, meshes: list, T: np.ndarray, cfg):
         if T_d is None:
             return None
         placed.append((shape, T_d))
-    extra = [cuboids.shape_mesh(s) for s, _ in placed[len(shapes) :]]
+    extra = [realistic_scene.shape_mesh(s) for s, _ in placed[len(shapes) :]]
     return [s for s, _ in placed], meshes + extra, np.stack([T for _, T in placed])
 
 
@@ -275,7 +277,7 @@ def _settled_start(rng, world, k: int, cfg: SequenceGeneratorConfig):
     if rest is None:
         return None
     shapes, meshes, T0 = rest
-    specs = [cuboids.shape_body(m, s) for m, s in zip(meshes, shapes)]
+    specs = [realistic_scene.shape_body(m, s) for m, s in zip(meshes, shapes)]
     T = _settle(world, specs, T0)
     if T is None or np.linalg.norm(T[:, :2, 3] - T0[:, :2, 3], axis=1).max() > cfg.start_drift_m:
         return None
@@ -329,7 +331,7 @@ def _stage(rng, world, intr, k: int, n_frames: int, cfg) -> tuple[_Stage, np.nda
     centre = T[:n, :2, 3].mean(axis=0)
     radius = sc.workspace_radius_m * sq.area_scale(n)
     ws = sq.Workspace(centre, radius, table, sc.table_margin_m, intr=intr, margin_px=rc.border_margin_px)
-    light = cuboids.room_light(rng)
+    light = realistic.room_light(rng)
     colors = [tuple(rng.uniform(0.15, 0.9, 3)) for _ in meshes]
     written = sq.written_cameras(cams, T_given0)
     stage = _Stage(ids, n, shapes, meshes, specs, colors, slabs, cams, written, ws, light, {})
@@ -476,13 +478,13 @@ def generate(out: str | Path, cfg: SequenceGeneratorConfig = SequenceGeneratorCo
     its own seed (:func:`plausible.pipeline.seeding.image_seed` of ``(seed, s, 0)``), so it does
     not depend on how many scenes are generated.
     """
-    from plausible.workers.physics import PhysicsWorld
+    from plausible.workers.physics.world import PhysicsWorld
     from plausible.workers.rendering import Renderer
 
     check_config(cfg)
     out, t0 = Path(out), time.perf_counter()
     with atomic.atomic_dir(out) as tmp:
-        cuboids.write_models(tmp, cuboids.model_ids("realistic"))
+        realistic_scene.write_models(tmp, realistic_scene.model_ids("realistic"))
         bop_io.save_models_eval(tmp)
         K = cfg.K()
         bop_io.save_camera_json(tmp / "camera.json", bop_io.DatasetCamera(K, cfg.width, cfg.height, DEPTH_SCALE))

@@ -297,7 +297,7 @@ def _layout(meshes: list, ups: list, rng: np.random.Generator, cfg: StrokeGenera
 
 
 def _settle(world, meshes: list, T0: np.ndarray):
-    from plausible.workers.physics import BodySpec
+    from plausible.workers.physics.collision_shapes import BodySpec
 
     specs = []
     for mesh in meshes:
@@ -341,7 +341,7 @@ class _Run:
 
     root: Path  # the dataset folder being written
     models: dict  # obj_id -> (kind, trimesh, MirrorSymmetry)
-    world: object  # plausible.workers.physics.PhysicsWorld
+    world: object  # plausible.workers.physics.world.PhysicsWorld
     renderer: object  # plausible.workers.rendering.Renderer
     K: np.ndarray  # (3, 3)
     intr: camera.Intrinsics
@@ -359,7 +359,7 @@ def generate(out: str | Path, cfg: StrokeGeneratorConfig = StrokeGeneratorConfig
     (:func:`_scene`) until ``cfg.annotations`` objects are annotated, then the targets and
     ``dataset_info.json``.
     """
-    from plausible.workers.physics import PhysicsWorld
+    from plausible.workers.physics.world import PhysicsWorld
     from plausible.workers.rendering import Renderer
 
     out = Path(out)
