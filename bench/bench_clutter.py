@@ -41,7 +41,7 @@ import numpy as np
 
 from plausible.datasets.dataset import Dataset
 from plausible.jobs.evaluate import poses as evaluate_poses
-from plausible.jobs.evaluate.report import ordered_categories
+from plausible.jobs.evaluate.report_tables import ordered_categories
 from plausible.jobs.generate.cuboids import MEASUREMENT_SEEDS, GeneratorConfig, generate, strip_extrinsics
 from plausible.pipeline.synth.cuboid_scenes import ALL_CATEGORIES, CATEGORIES
 

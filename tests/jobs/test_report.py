@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from plausible.jobs.estimate import job as estimate_poses
-from plausible.jobs.evaluate import report
+from plausible.jobs.evaluate import report, report_depths, report_plots, report_tables
 from plausible.pipeline.evaluation import pose_errors
 
 
@@ -78,14 +78,14 @@ def reports():
 
 
 def _table(reports):
-    lines = report.table_one(reports, INFO).splitlines()
+    lines = report_tables.table_one(reports, INFO).splitlines()
     head = [c.strip() for c in lines[0].strip("|").split("|")]
     rows = [[c.strip() for c in line.strip("|").split("|")] for line in lines[2:]]
     return head, rows
 
 
 def test_categories_in_the_papers_order_and_roles_in_the_generators(reports):
-    rows = report.table_rows(reports, INFO)
+    rows = report_tables.table_rows(reports, INFO)
     assert [(r["category"], r["object"]) for r in rows] == [
         ("touching", "all"),
         ("stacked", "bottom"),
@@ -97,7 +97,7 @@ def test_categories_in_the_papers_order_and_roles_in_the_generators(reports):
         ("clutter", "all"),
         ("extra", "all"),
     ]
-    assert report.ordered_categories({"zeta", "occluded", "alpha", "touching", "clutter"}) == [
+    assert report_tables.ordered_categories({"zeta", "occluded", "alpha", "touching", "clutter"}) == [
         "touching",
         "occluded",
         "clutter",
@@ -110,7 +110,7 @@ def test_no_category_repeated_in_the_object_column(reports):
     head, rows = _table(reports)
     assert head[:4] == ["category", "object", "n", "paper PI-PF pos cm"]
     for r in rows:
-        assert r[1] == "all" or r[1] not in report.ordered_categories(INFO_CATS), r
+        assert r[1] == "all" or r[1] not in report_tables.ordered_categories(INFO_CATS), r
     # the category is named once, on its first row
     assert [r[0] for r in rows if r[0]] == ["touching", "stacked", "slant", "clutter", "extra"]
 
@@ -128,7 +128,7 @@ def test_count_column_and_variance_only_where_more_than_one(reports):
     assert by[("stacked", "all")][2] == "2" and by[("stacked", "all")][col].endswith("(0.00)")
     assert by[("clutter", "all")][2] == "3"
     var = np.var([0.5, 0.7, 0.9])
-    assert by[("clutter", "all")][col] == f"{report.PASS} 0.70 ({var:.2f})"
+    assert by[("clutter", "all")][col] == f"{report_tables.PASS} 0.70 ({var:.2f})"
 
 
 def test_pass_mark_for_every_method_by_the_goal(reports):
@@ -136,12 +136,12 @@ def test_pass_mark_for_every_method_by_the_goal(reports):
     assert [h.split()[0] for h in head[4::2]] == ["pipf", "icp", "mine"]
     for r in rows:
         pos = dict(zip(["pipf", "icp", "mine"], r[4::2]))
-        assert pos["pipf"].startswith(report.PASS), r
-        assert pos["icp"].startswith(report.FAIL), r  # 6 deg
-        assert pos["mine"].startswith(report.FAIL), r  # 1.5 cm
-    assert report.passes({"n": 1, "position_cm_mean": 1.0, "rotation_deg_mean": 5.0})
-    assert not report.passes({"n": 0})
-    assert "1 cm" in report.TABLE_ONE_LEGEND and "5 deg" in report.TABLE_ONE_LEGEND
+        assert pos["pipf"].startswith(report_tables.PASS), r
+        assert pos["icp"].startswith(report_tables.FAIL), r  # 6 deg
+        assert pos["mine"].startswith(report_tables.FAIL), r  # 1.5 cm
+    assert report_tables.passes({"n": 1, "position_cm_mean": 1.0, "rotation_deg_mean": 5.0})
+    assert not report_tables.passes({"n": 0})
+    assert "1 cm" in report_tables.TABLE_ONE_LEGEND and "5 deg" in report_tables.TABLE_ONE_LEGEND
 
 
 def test_paper_values_on_every_row_of_their_category(reports):
@@ -161,36 +161,36 @@ def test_a_method_missing_objects_shows_its_own_count(reports):
         x for x in reports["pipf"]["instances"] if not (x["category"] == "clutter" and x["position_error_cm"] > 0.8)
     ]
     reports["pipf"] = _report("pipf", fewer)
-    rows = {(r["category"], r["object"]): r for r in report.table_rows(reports, INFO)}
+    rows = {(r["category"], r["object"]): r for r in report_tables.table_rows(reports, INFO)}
     row = rows[("clutter", "all")]
     assert row["n"] == 3 and row["stats"]["pipf"]["n"] == 2
-    assert report.rotation_cell(row["stats"]["pipf"], row["n"]).endswith("n=2")
-    assert not report.rotation_cell(row["stats"]["icp"], row["n"]).endswith("n=3")
+    assert report_tables.rotation_cell(row["stats"]["pipf"], row["n"]).endswith("n=2")
+    assert not report_tables.rotation_cell(row["stats"]["icp"], row["n"]).endswith("n=3")
 
 
 def test_crop_window_frames_the_mask_at_the_aspect():
     mask = np.zeros((480, 640), bool)
     mask[200:240, 300:330] = True
-    rows, cols = report.crop_window(mask, pad_px=10, aspect=4 / 3)
+    rows, cols = report_depths.crop_window(mask, pad_px=10, aspect=4 / 3)
     assert rows.start <= 200 and rows.stop >= 240 and cols.start <= 300 and cols.stop >= 330
     h, w = rows.stop - rows.start, cols.stop - cols.start
     assert abs(w / h - 4 / 3) < 0.05 and h < 100
     # at the border it shifts inside the image; an empty mask gives the whole image
     mask[:] = False
     mask[0:5, 630:640] = True
-    rows, cols = report.crop_window(mask, pad_px=10)
+    rows, cols = report_depths.crop_window(mask, pad_px=10)
     assert rows.start == 0 and cols.stop == 640 and cols.start >= 0
-    assert report.crop_window(np.zeros((48, 64), bool)) == (slice(0, 48), slice(0, 64))
+    assert report_depths.crop_window(np.zeros((48, 64), bool)) == (slice(0, 48), slice(0, 64))
 
 
 def test_plots_of_synthetic_data_are_written(reports, tmp_path):
-    report.plot_errors(reports, tmp_path / "e.png")
+    report_plots.plot_errors(reports, tmp_path / "e.png")
     curves = {
         "pipf": {"evaluations": [16, 32, 48], "loglik": [-900.0, -500.0, -300.0], "error_cm": [5, 2, 1], "images": 2},
         "icp": {"evaluations": [1], "loglik": [-400.0], "error_cm": [3.0], "images": 2},
         "pf": {"evaluations": [], "loglik": [], "error_cm": [], "images": 0},
     }
-    report.plot_convergence(curves, tmp_path / "c.png")
+    report_plots.plot_convergence(curves, tmp_path / "c.png")
     for name in ("e.png", "c.png"):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -203,7 +203,7 @@ def test_report_from_a_tiny_real_run(cuboid_dataset, tmp_path):
     index = report.build_report(str(cuboid_dataset), str(tmp_path), depth_images=1)
     text = index.read_text()
     assert "| touching | all |" in text
-    assert "pipf pos cm (var)" in text and "icp pos cm (var)" in text and report.TABLE_ONE_LEGEND in text
+    assert "pipf pos cm (var)" in text and "icp pos cm (var)" in text and report_tables.TABLE_ONE_LEGEND in text
     assert "icp spends one evaluation" in text
     for png in ("errors_by_category.png", "convergence.png", "depth_comparison.png"):
         p = index.parent / png
