@@ -39,7 +39,7 @@ from plausible.jobs.common import cli
 from plausible.jobs.generate import bop_scene
 from plausible.jobs.generate import shapes as synth_shapes
 from plausible.jobs.generate.bop_scene import DEPTH_SCALE
-from plausible.pipeline.geometry import camera
+from plausible.pipeline.geometry import box_faces, camera
 from plausible.pipeline.geometry.mesh import is_watertight
 from plausible.pipeline.geometry.transforms import (
     invert_transform,
@@ -255,7 +255,11 @@ def _up(kind: str) -> str:
     return MESH_KINDS[kind][2] if kind in MESH_KINDS else PRIMITIVE_UP[kind]
 
 
-_UP = {"+x": (0, -np.pi / 2, 0), "+y": (np.pi / 2, 0, 0), "+z": (0, 0, 0), "-z": (np.pi, 0, 0)}
+def _up_rpy(up: str) -> np.ndarray:
+    """(3,) roll, pitch, yaw (rad) that turn model axis ``up`` (``"+x"``, ``"-z"``, ...) to world z:
+    the opposite face down (:data:`plausible.pipeline.geometry.box_faces.FACE_DOWN_RP`)."""
+    down = ("-" if up[0] == "+" else "+") + up[1]
+    return np.array([*box_faces.FACE_DOWN_RP[down], 0.0], np.float64)
 
 
 def _resting_rotation(mesh, up: str, upright: float, rng: np.random.Generator) -> np.ndarray:
@@ -263,7 +267,7 @@ def _resting_rotation(mesh, up: str, upright: float, rng: np.random.Generator) -
     world z) with probability ``upright``, else one of trimesh's stable poses (by probability)."""
     yaw = rpy_to_matrix(np.array([0.0, 0.0, rng.uniform(0, 2 * np.pi)]))
     if rng.random() < upright:
-        return yaw @ rpy_to_matrix(np.array(_UP[up], np.float64))
+        return yaw @ rpy_to_matrix(_up_rpy(up))
     try:
         transforms, probs = mesh.compute_stable_poses(n_samples=1, threshold=0.02)
     except Exception:
