@@ -58,3 +58,31 @@ def test_ray_casting_draws_what_pyrender_rasterises():
     assert np.array_equal(gl > 0, rc > 0)
     diff = np.abs(gl - rc)
     assert np.median(diff) < 1e-3 and np.mean(diff > 0.01) < 0.03  # only depth edges differ by more
+
+
+def test_one_depth_renderer_ray_casts_boxes_and_cylinders_and_rasterises_other_meshes():
+    """ObjectDepth, which the evaluator scores with and the report draws with: a can is ray cast (its
+    depth the pyrender mesh's within the mesh's facets), a mesh without a ray shape rasterised."""
+    from plausible.pipeline.types import ObjectModel
+    from plausible.workers.rendering import ObjectDepth
+
+    intr = camera.Intrinsics(500.0, 500.0, 159.5, 119.5, 320, 240)
+    T_world_cam = make_transform(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 1.0])  # looking down from 1 m
+    can = trimesh.creation.cylinder(radius=0.04, height=0.1, sections=64)
+    ext = can.bounds[1] - can.bounds[0]
+    model = ObjectModel(
+        1, np.asarray(can.vertices), np.asarray(can.faces), ext, 0.2, False, 0.3, 0.5, 0.0, cylinder_axis=2
+    )
+    mesh_only = ObjectModel(2, np.asarray(can.vertices), np.asarray(can.faces), ext, 0.2, False, 0.3, 0.5, 0.0)
+    T = make_transform(np.eye(3), [0.02, 0.0, 0.05])[None]
+    depth = ObjectDepth()
+    ray = depth.view([model], intr, T_world_cam)
+    assert ray.rays is not None and ray.scene is None and depth.renderer is None  # no EGL context needed
+    raster = depth.view([mesh_only], intr, T_world_cam)
+    assert raster.scene is not None and depth.renderer is not None
+    d_ray, d_raster = depth.draw(ray, T), depth.draw(raster, T)
+    on_top = (np.abs(d_ray - 0.9) < 1e-4) & (np.abs(d_raster - 0.9) < 1e-3)
+    assert on_top.sum() > 0.95 * (np.abs(d_ray - 0.9) < 1e-4).sum() > 0  # the can's top, seen alike
+    assert np.allclose(d_ray[5, 5], 1.0, atol=1e-4) and np.allclose(d_raster[5, 5], 1.0, atol=1e-4)  # the table
+    depth.close()
+    assert depth.renderer is None
