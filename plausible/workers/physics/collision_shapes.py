@@ -12,6 +12,7 @@ import hashlib
 import os
 import shutil
 import tempfile
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -91,6 +92,7 @@ class CollisionShapes:
         self.cache_dir = None if cache_dir is None else Path(cache_dir)
         self.config = config
         self._temp: Path | None = None
+        self._remove: weakref.finalize | None = None
         self._made: dict[str, ConvexDecomposition] = {}  # digest -> decomposition
 
     def body_spec(self, model) -> BodySpec:
@@ -138,17 +140,15 @@ class CollisionShapes:
             return self.cache_dir
         if self._temp is None:
             self._temp = Path(tempfile.mkdtemp(prefix="plausible-collision-"))
+            self._remove = weakref.finalize(self, shutil.rmtree, self._temp, True)  # at close, collection or exit
         return self._temp
 
     def close(self) -> None:
         """Remove the temporary folder (specs made from it can no longer be built)."""
         if self._temp is not None:
-            shutil.rmtree(self._temp, ignore_errors=True)
+            self._remove()
             self._temp = None
         self._made.clear()
-
-    def __del__(self):
-        self.close()
 
 
 def _run_vhacd(vertices_m: np.ndarray, faces: np.ndarray, path: Path, config: VhacdConfig) -> None:
