@@ -11,7 +11,8 @@ the table (upright or on a side), pushed (3-15 cm and/or turned) or stacked onto
 (:mod:`plausible.pipeline.synth.sequences`), and the scene settled again. An action is kept only
 when every box not acted on stays within 2 mm and 1 deg while settling (it is then written
 exactly where it was), the scene is at rest (moves < 2 mm in one more second), the acted box
-ended where the action meant it to (moved > 1 cm or > 5 deg when it was there before) and every
+ended where the action meant it to (moved > 1 cm or > 5 deg up to its symmetries when it was there
+before: :func:`plausible.pipeline.events.is_moved`, the tracker's rule) and every
 present box is at least 10 % visible; else another action is drawn. ``--camera moving`` orbits
 the camera a few degrees (a centimetre or two) per frame, each frame's extrinsics written with
 the scene's one calibration error.
