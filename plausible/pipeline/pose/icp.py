@@ -218,6 +218,10 @@ class RegistrationEstimator:
             raise RuntimeError("the registration has not been scored yet")
         return self._best[0].copy(), self._best[1]
 
+    def present(self) -> np.ndarray:
+        """(m,) bool: which objects are in the estimate's scene: every one (the registration places them all)."""
+        return np.ones(len(self._hypothesis[0]), bool)
+
     def margins(self) -> np.ndarray:
         """(m,) NaN: one hypothesis was scored, so there is nothing to compare the estimate with."""
         return np.full(len(self._hypothesis[0]), np.nan)

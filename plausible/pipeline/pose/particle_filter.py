@@ -326,6 +326,10 @@ class ParticleFilter:
             raise RuntimeError("no particle has been scored yet")
         return self.best_state.copy(), self.best_loglik
 
+    def present(self) -> np.ndarray:
+        """(m,) bool: which objects are in the estimate's scene: every one (the filter places them all)."""
+        return np.ones(len(self.evidence.half_extents), bool)
+
     def margins(self) -> np.ndarray:
         """(m,) float64 log-likelihood margin of each object's place in the estimate over the best
         scored scene that puts it elsewhere (:mod:`plausible.pipeline.pose.ambiguity`)."""

@@ -343,6 +343,10 @@ class SceneTracker:
             raise RuntimeError("no scene has been scored yet")
         return self.best_state.copy(), self.best_loglik
 
+    def present(self) -> np.ndarray:
+        """(m,) bool: which objects are in the estimate's scene: those not parked (away)."""
+        return ~is_parked(self.estimate()[0])
+
     def margins(self) -> np.ndarray:
         """(m,) NaN: the tracker scores no alternative places to compare with."""
         return np.full(len(self.prior), np.nan)
