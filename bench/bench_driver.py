@@ -27,7 +27,7 @@ import numpy as np
 
 
 def _stub_result(scene: int, models: list, n_iterations: int, rng: np.random.Generator):
-    """A finished image as the estimator would hand it over: the fields the rows are built from
+    """A finished image as the estimator would hand it over: the flat summary the rows are built from
     (``models``: real ObjectModels, one per instance)."""
     from plausible.jobs.estimate.steps import ImageResult
     from plausible.pipeline.pose.estimator import IterationRecord
@@ -40,20 +40,15 @@ def _stub_result(scene: int, models: list, n_iterations: int, rng: np.random.Gen
                         0.01, 0.1, states, 64 * (t + 1))
         for t in range(n_iterations)
     ]  # fmt: skip
-    estimator = SimpleNamespace(
-        best_settled=True, iteration=n_iterations, n_evaluations=64 * n_iterations, converged=True, history=history
-    )
-    job = SimpleNamespace(
-        models=models,
-        context=SimpleNamespace(observed_depth_m=np.ones((4, 4), np.float32)),
-        record=SimpleNamespace(plane_estimated=False, plane_refined=None),
-        estimator=estimator,
-        timings={"physics_s": 1.0, "render_s": 0.5, "likelihood_s": 0.1, "driver_s": 0.01},
-    )
     T = np.tile(np.eye(4), (n_objects, 1, 1))
     return ImageResult(
-        ImageKey(scene // 1000 + 1, scene % 1000), "ok", job=job, states_world=states, T_cam_obj=T, loglik=-10.0,
-        margins=np.full(n_objects, 3.0), explained_share=0.9, wall_s=2.0, work_s=1.6,
+        ImageKey(scene // 1000 + 1, scene % 1000), "ok", wall_s=2.0, work_s=1.6,
+        timings={"physics_s": 1.0, "render_s": 0.5, "likelihood_s": 0.1, "driver_s": 0.01},
+        record=SimpleNamespace(plane_estimated=False, plane_refined=None),
+        obj_ids=[m.obj_id for m in models], half_extents=np.array([m.half_extents for m in models]), n_pixels=16,
+        states_world=states, T_cam_obj=T, T_cam_model=T, states_world_model=states,
+        present=np.ones(n_objects, bool), loglik=-10.0, margins=np.full(n_objects, 3.0), explained_share=0.9,
+        settled=True, converged=True, iterations=n_iterations, evaluations=64 * n_iterations, history=history,
     )  # fmt: skip
 
 

@@ -43,7 +43,8 @@ class FinalCheck:
     is of that state: ``supports``, per object the indices of the objects it rests or leans on
     (-1: the table); ``displacement_m`` (m,), how far each moves in ``rest_s``; ``at_rest`` (m,)
     bool, that displacement within ``FinalCheckConfig.rest_tol_m``. ``estimate_displacement_m``
-    (m,) is the estimate's own displacement (the same as ``displacement_m`` when not re-settled).
+    (m,) is the estimate's own displacement (the same as ``displacement_m`` when not re-settled);
+    ``seconds`` the worker's time on the check (the image's work: its ``time_s``).
     """
 
     state: np.ndarray
@@ -53,6 +54,7 @@ class FinalCheck:
     rounds: int = 0
     loglik: float | None = None
     estimate_displacement_m: np.ndarray | None = None
+    seconds: float = 0.0
 
     @property
     def resettled(self) -> bool:
@@ -225,6 +227,7 @@ class ParticleEvaluator:
         estimate itself when none moved less), flagged by ``at_rest``. The outcome depends on
         ``state`` and the context alone (every simulation starts from the saved world), never on
         the worker. The next :meth:`evaluate` restores the context's physics."""
+        t0 = time.perf_counter()
         prep = self._prepare(ctx)
         cfg = ctx.final
         self.physics.config = PhysicsConfig.plain()
@@ -243,7 +246,7 @@ class ParticleEvaluator:
             loglik = float(self._log_likelihood(ctx, prep, state, self._draw(self.renderer, prep, state)))
         supports = self.physics.supports(state)
         at_rest = moved[rounds] <= cfg.rest_tol_m
-        return FinalCheck(state, supports, moved[rounds], at_rest, rounds, loglik, moved[0])
+        return FinalCheck(state, supports, moved[rounds], at_rest, rounds, loglik, moved[0], time.perf_counter() - t0)
 
     def close(self) -> None:
         """Release the physics client and the renderer."""

@@ -15,6 +15,7 @@ import pytest
 
 from plausible.datasets import bop_io, results_io
 from plausible.jobs.estimate import job as estimate_poses
+from plausible.jobs.estimate.rows import FINAL_COLUMNS
 from plausible.pipeline.geometry.symmetry import box_symmetries, closest_symmetric_rotation
 from plausible.pipeline.geometry.transforms import geodesic_angle
 from plausible.pipeline.pose.config import EstimatorConfig, FinalCheckConfig
@@ -148,7 +149,7 @@ def test_rerun_skips_done_images(job_out, cuboid_dataset, ray_local):
     assert len(_errors(cuboid_dataset, out)) > 0  # the CSV still holds the earlier rows
 
 
-COMPARED = (S.T_M2C_MM, S.R_M2C, S.LOGLIK, *estimate_poses.FINAL_COLUMNS)  # the final check's columns too
+COMPARED = (S.T_M2C_MM, S.R_M2C, S.LOGLIK, *FINAL_COLUMNS)  # the final check's columns too
 
 
 def _estimates(out: Path) -> dict:

@@ -70,9 +70,9 @@ def pose_run(cuboid_dataset, tmp_path_factory):
     seen = []
     original = recording.write_image_recording
 
-    def spy(path, recording_id, job, result, **kw):
-        seen.append((job, result))
-        return original(path, recording_id, job, result, **kw)
+    def spy(path, recording_id, result, models, **kw):
+        seen.append((result, models))
+        return original(path, recording_id, result, models, **kw)
 
     mp = pytest.MonkeyPatch()
     mp.setattr(recording, "write_image_recording", spy)
@@ -82,11 +82,11 @@ def pose_run(cuboid_dataset, tmp_path_factory):
     finally:
         mp.undo()
     assert summary["counts"]["ok"] == 1
-    job, result = seen[0]
+    result, models = seen[0]
     with_rgb = recording.recording_path(out, result.key.scene_id, result.key.im_id)
     plain = out / "plain.rrd"
-    recording.write_image_recording(plain, "test-plain", job, result)
-    return SimpleNamespace(job=job, result=result, plain=plain, with_rgb=with_rgb, dataset=cuboid_dataset)
+    recording.write_image_recording(plain, "test-plain", result, models)
+    return SimpleNamespace(result=result, models=models, plain=plain, with_rgb=with_rgb, dataset=cuboid_dataset)
 
 
 def test_pose_recordings_verify(pose_run):
@@ -116,7 +116,7 @@ def test_pose_blueprint_layout_and_framing(pose_run):
     eye = bp[f"{scene['path']}/EyeControls3D"]
     target, position = np.array(eye["EyeControls3D:look_target"][0][0]), np.array(eye["EyeControls3D:position"][0][0])
     centres = pose_run.result.states_world[:, :3]
-    cam = pose_run.job.record.T_world_cam[:3, 3]
+    cam = pose_run.result.record.T_world_cam[:3, 3]
     assert np.linalg.norm(target - centres.mean(axis=0)) < 0.1
     assert np.linalg.norm(position - target) < 0.7 * np.linalg.norm(cam - target)
     # the 2D views are zoomed on the objects: every estimated centre projects inside the window
@@ -124,7 +124,7 @@ def test_pose_blueprint_layout_and_framing(pose_run):
         bp[f"{views['observed depth']['path']}/VisualBounds2D"]["VisualBounds2D:range"][0][0][k]
         for k in ("x_range", "y_range")
     )
-    intr = pose_run.job.record.intrinsics
+    intr = pose_run.result.record.intrinsics
     assert (x1 - x0) * (y1 - y0) < 0.8 * intr.width * intr.height
     uv = recording.camera.project(pose_run.result.T_cam_obj[:, :3, 3], intr)
     assert np.all((uv[:, 0] > x0) & (uv[:, 0] < x1) & (uv[:, 1] > y0) & (uv[:, 1] < y1))
@@ -154,13 +154,13 @@ def test_pose_recording_entities(pose_run):
         recording.PHASE,
     }
     assert expected <= set(ents), expected - set(ents)
-    depth = pose_run.job.record.depth_m
+    depth = pose_run.result.record.depth_m
     fmt = ents[recording.IMAGE]["Image:format"][0][0]
     assert (fmt["height"], fmt["width"]) == depth.shape  # the dataset's RGB, at the depth's resolution
-    n_models = len(pose_run.job.models)
+    n_models = len(pose_run.models)
     assert len(ents[recording.ESTIMATE]["Boxes3D:half_sizes"][0]) == n_models
-    assert len(ents[recording.GROUND_TRUTH]["Boxes3D:half_sizes"][0]) == len(pose_run.job.record.gt)
-    n_iter = len(pose_run.job.estimator.history)
+    assert len(ents[recording.GROUND_TRUTH]["Boxes3D:half_sizes"][0]) == len(pose_run.result.record.gt)
+    n_iter = len(pose_run.result.history)
     for series in ("best_so_far", "iteration_best", "iteration_mean"):
         assert len(ents[f"{recording.LOGLIK}/{series}"]["Scalars:scalars"]) == n_iter
     # without RGB the image view falls back to the depth
@@ -174,7 +174,7 @@ def test_labels_only_on_the_estimate(pose_run):
     ents = _entities(pose_run.with_rgb)
     labelled = {p: cols for p, cols in ents.items() for c in cols if c.endswith(":labels")}
     assert set(labelled) == {recording.ESTIMATE_LABELS, recording.OUTLINE_LABELS}
-    want = [f"obj {m.obj_id}" for m in pose_run.job.models]
+    want = [f"obj {m.obj_id}" for m in pose_run.models]
     assert ents[recording.ESTIMATE_LABELS]["Points3D:labels"][0] == want
     assert ents[recording.OUTLINE_LABELS]["Points2D:labels"][0] == want
     gt_color = ents[recording.GROUND_TRUTH]["Boxes3D:colors"][0]
@@ -183,7 +183,7 @@ def test_labels_only_on_the_estimate(pose_run):
 
 
 def test_phase_is_recorded_and_marked(pose_run):
-    history = pose_run.job.estimator.history
+    history = pose_run.result.history
     phases = [it.phase for it in history]
     assert phases[0] == "filter" and "refinement" in phases
     first_refine = phases.index("refinement")
@@ -197,12 +197,9 @@ def test_phase_is_recorded_and_marked(pose_run):
 
 
 def test_rendered_depth_of_the_ground_truth_matches_the_observed_depth(pose_run):
-    job = pose_run.job
-    record = job.record
-    models = [next(m for m in job.models if m.obj_id == g.obj_id) for g in record.gt]
-    fake_job = SimpleNamespace(models=models, record=record)
-    fake_result = SimpleNamespace(T_cam_obj=np.stack([g.T_cam_obj for g in record.gt]))
-    rendered = recording.rendered_depth(fake_job, fake_result)
+    record = pose_run.result.record
+    models = [next(m for m in pose_run.models if m.obj_id == g.obj_id) for g in record.gt]
+    rendered = recording.rendered_depth(record, models, np.stack([g.T_cam_obj for g in record.gt]))
     assert rendered.shape == record.depth_m.shape
     rays = raycast.RayGrid.of(record.intrinsics)
     table = raycast.table_depth(rays, record.T_cam_world, raycast.TABLE_HALF_SIZE_M)

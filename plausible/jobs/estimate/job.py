@@ -21,8 +21,6 @@ from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from plausible.datasets import atomic, output_store, results_io
 from plausible.datasets.dataset import Dataset
 from plausible.datasets.models_io import with_models
@@ -30,12 +28,9 @@ from plausible.jobs.common import cli, session
 from plausible.jobs.common.cli import EXIT_ALL_FAILED, EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, exit_code  # noqa: F401 (job.EXIT_*)
 from plausible.jobs.common.config_file import apply_config_file
 from plausible.jobs.common.session import package_versions, start_ray
-from plausible.jobs.estimate import recording
+from plausible.jobs.estimate import recording, recording_policy, rows, traces
 from plausible.jobs.estimate import steps as estimation
-from plausible.pipeline import seeding
 from plausible.pipeline.config_overrides import ConfigError
-from plausible.pipeline.geometry.transforms import matrix_to_pose7, matrix_to_rpy, pose7_to_matrix, quat_to_matrix
-from plausible.pipeline.pose import ambiguity
 from plausible.pipeline.pose.config import EstimatorConfig, FilterConfig
 from plausible.pipeline.pose.methods import METHODS
 from plausible.pipeline.types import ImageKey
@@ -80,135 +75,6 @@ def build_config(
     return replace(base, method=method, seed=seed, filter=f)
 
 
-def result_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list[dict]:
-    """The estimates rows of one image (one per instance; one error row on failure)."""
-    base = {
-        S.SCENE_ID: result.key.scene_id,
-        S.IM_ID: result.key.im_id,
-        S.METHOD: config.method,
-        S.TIME_S: float(result.work_s),
-        S.LATENCY_S: float(result.wall_s),
-        S.SEED: int(config.seed),
-    }
-    if result.status != S.STATUS_OK:
-        return [{**base, S.STATUS: S.STATUS_ERROR, S.REASON: result.reason}]
-    job = result.job
-    n_pixels = max(int(np.count_nonzero(job.context.observed_depth_m)), 1)
-    score = float(np.exp(result.loglik / n_pixels))
-    rows, seen = [], {}
-    margins = np.full(len(job.models), np.nan) if result.margins is None else np.asarray(result.margins, float)
-    final = final_columns(result)
-    present = np.ones(len(job.models), bool) if result.present is None else result.present
-    events = result.events or ["none"] * len(job.models)
-    for i, (model, state_shape, T_shape, margin) in enumerate(
-        zip(job.models, result.states_world, result.T_cam_obj, margins)
-    ):
-        inst = seen.get(model.obj_id, 0)
-        seen[model.obj_id] = inst + 1
-        if not present[i]:  # away in this frame of a sequence: no pose
-            rows.append(_away_row(base, model.obj_id, inst, events[i], score, result.loglik))
-            continue
-        T = model.T_shape_to_model(T_shape)  # the dataset's model frame, at the file boundary
-        state = matrix_to_pose7(model.T_shape_to_model(pose7_to_matrix(state_shape)))
-        rpy = matrix_to_rpy(quat_to_matrix(state[3:7]))
-        rows.append(
-            {
-                **base,
-                S.STATUS: S.STATUS_OK,
-                S.REASON: "",
-                S.OBJ_ID: model.obj_id,
-                S.INSTANCE: inst,
-                S.R_M2C: T[:3, :3].reshape(-1).tolist(),
-                S.T_M2C_MM: (T[:3, 3] * 1000.0).tolist(),
-                S.X_M: float(state[0]),
-                S.Y_M: float(state[1]),
-                S.Z_M: float(state[2]),
-                S.ROLL: float(rpy[0]),
-                S.PITCH: float(rpy[1]),
-                S.YAW: float(rpy[2]),
-                S.QUAT_WXYZ: state[3:7].tolist(),
-                S.SCORE: score,
-                S.LOGLIK: float(result.loglik),
-                S.SETTLED: bool(job.estimator.best_settled),
-                S.ITERATIONS: int(job.estimator.iteration),
-                S.EVALUATIONS: int(job.estimator.n_evaluations),
-                S.CONVERGED: bool(job.estimator.converged),
-                S.PLANE_ESTIMATED: bool(job.record.plane_estimated),
-                S.PLANE_REFINED_DEG: None if job.record.plane_refined is None else job.record.plane_refined[0],
-                S.PLANE_REFINED_MM: None if job.record.plane_refined is None else 1000 * job.record.plane_refined[1],
-                S.MARGIN: None if np.isnan(margin) else float(margin),
-                S.CONFIDENCE: None if np.isnan(margin) else float(ambiguity.confidence(margin)),
-                S.EXPLAINED_SHARE: None if np.isnan(result.explained_share) else float(result.explained_share),
-                **{name: column[i] for name, column in final.items()},
-                S.PRESENT: True,
-                S.EVENT: events[i],
-            }
-        )
-    return rows
-
-
-def _away_row(base: dict, obj_id: int, inst: int, event: str, score: float, loglik: float) -> dict:
-    """The row of an instance away from a sequence's frame: no pose, no physical check, ``present`` false."""
-    return {
-        **base,
-        S.STATUS: S.STATUS_OK,
-        S.REASON: "",
-        S.OBJ_ID: obj_id,
-        S.INSTANCE: inst,
-        S.SCORE: score,
-        S.LOGLIK: float(loglik),
-        S.PRESENT: False,
-        S.EVENT: event,
-    }
-
-
-FINAL_COLUMNS = (S.SUPPORTED_BY, S.DISPLACEMENT_1S_MM, S.AT_REST, S.RESETTLED)
-
-
-def final_columns(result: estimation.ImageResult) -> dict[str, list]:
-    """The columns of the image's final physical check, per instance (:data:`FINAL_COLUMNS`):
-    ``supported_by`` (obj_ids, 0 for the table), the 1 s displacement (mm), whether that is within
-    the rest tolerance and how many times the estimate was re-settled; None where it was not run."""
-    n, final = len(result.job.models), result.final
-    if final is None:
-        return {name: [None] * n for name in FINAL_COLUMNS}
-    obj_ids = [m.obj_id for m in result.job.models]
-    return {
-        S.SUPPORTED_BY: [[S.TABLE_OBJ_ID if j < 0 else obj_ids[j] for j in on] for on in final.supports],
-        S.DISPLACEMENT_1S_MM: [float(d * 1000.0) for d in final.displacement_m],
-        S.AT_REST: [bool(a) for a in final.at_rest],
-        S.RESETTLED: [int(final.rounds)] * n,
-    }
-
-
-def trace_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list[dict]:
-    """Per-iteration convergence rows of a finished image (plausible.schemas.traces)."""
-    from plausible.schemas import traces as TR
-
-    rows = []
-    for it in result.job.estimator.history:
-        rows.append(
-            {
-                TR.SCENE_ID: result.key.scene_id,
-                TR.IM_ID: result.key.im_id,
-                TR.METHOD: config.method,
-                TR.ITERATION: it.iteration,
-                TR.EVALUATIONS: int(it.evaluations),
-                TR.BEST_LOGLIK: float(it.best_loglik),
-                TR.ITER_BEST_LOGLIK: float(np.max(it.loglik)),
-                TR.ITER_MEAN_LOGLIK: float(np.mean(it.loglik)),
-                TR.BEST_STATE: it.best_state.reshape(-1).tolist(),
-                TR.BETA: float(it.beta),
-                TR.ESS: float(it.ess),
-                TR.SIGMA_POS: float(it.sigma_pos_m),
-                TR.SIGMA_ROT: float(it.sigma_rot_rad),
-            }
-        )
-    return rows
-
-
-RECORD_ALL_UP_TO = 1000  # runs of at most this many images record every image by default ...
-DEFAULT_SAMPLE = 100  # ... larger ones this many, chosen by the seed
 FLUSH_IMAGES = 500  # estimates files hold up to this many images ...
 FLUSH_S = 60.0  # ... or what finished within this many seconds
 
@@ -229,43 +95,7 @@ def validate_arguments(
     if not flush_s > 0:
         raise ConfigError(f"--flush-seconds {flush_s}: must be positive")
     if recordings is not None:
-        parse_recordings(recordings)
-
-
-def parse_recordings(text: str) -> tuple[str, int]:
-    """``--recordings``: ``all``, ``failed`` (images whose estimate did not settle or converge),
-    ``sample:N`` (N images chosen by the seed) or ``none``; returns ``(mode, N)``."""
-    mode, _, n = text.partition(":")
-    if mode in ("all", "failed", "none") and not n:
-        return mode, 0
-    if mode == "sample" and n.isdigit() and int(n) > 0:
-        return mode, int(n)
-    raise ConfigError(f"--recordings {text}: choose all, failed, none or sample:N (N a positive integer)")
-
-
-def recording_selection(text: str | None, keys: list[ImageKey], seed: int) -> tuple[str, set]:
-    """The recording mode and, for ``sample:N``, the images it records (the same on a resume):
-    the default is ``all`` up to ``RECORD_ALL_UP_TO`` images, else ``sample:DEFAULT_SAMPLE``."""
-    if text is None:
-        text = "all" if len(keys) <= RECORD_ALL_UP_TO else f"sample:{DEFAULT_SAMPLE}"
-    mode, n = parse_recordings(text)
-    if mode != "sample":
-        return mode, set()
-
-    def rank(k: ImageKey) -> tuple:
-        return int(seeding.image_seed(seed, k.scene_id, k.im_id).generate_state(1)[0]), k.scene_id, k.im_id
-
-    ranked = sorted(keys, key=rank)
-    return mode, set(ranked[:n])
-
-
-def wants_recording(mode: str, sample: set, result: estimation.ImageResult) -> bool:
-    """Whether an ``ok`` result is recorded under the selection."""
-    if result.status != S.STATUS_OK or mode == "none":
-        return False
-    if mode == "failed":
-        return not (result.job.estimator.best_settled and result.job.estimator.converged)
-    return mode == "all" or result.key in sample
+        recording_policy.parse_recordings(recordings)
 
 
 class LocalRecorder:
@@ -273,11 +103,13 @@ class LocalRecorder:
 
     def __init__(self, dataset: Dataset):
         self.dataset = dataset
+        self.models = estimation.ModelCache(dataset)
 
     def record(self, path: Path, recording_id: str, result: estimation.ImageResult) -> None:
         """Write the recording of ``result`` into ``path`` now."""
+        models = [self.models.get(o) for o in result.obj_ids]
         recording.write_image_recording(
-            path, recording_id, result.job, result, dataset_root=self.dataset.root, split=self.dataset.split
+            path, recording_id, result, models, dataset_root=self.dataset.root, split=self.dataset.split
         )
 
     def flush(self) -> None:
@@ -304,10 +136,10 @@ class RunTotals:
             log.warning("error %s: %s", result.key.name, result.reason)
             return
         for k in self.timing:
-            self.timing[k] += result.job.timings[k]
+            self.timing[k] += result.timings[k]
         self.wall_s += result.wall_s
         self.work_s += result.work_s
-        self.evaluations += result.job.estimator.n_evaluations
+        self.evaluations += result.evaluations
 
 
 def _store_header(config: EstimatorConfig, dataset: Dataset) -> dict:
@@ -334,29 +166,25 @@ def _feeder(dataset: Dataset, config: EstimatorConfig, out: Path, todo: list[Ima
     before = {ImageKey(s, i) for s, i in done if s in first_todo and i < first_todo[s] and done[(s, i)] == S.STATUS_OK}
     if not before:
         return sequence.FrameFeeder(todo)
-    return sequence.FrameFeeder(todo, _committed_priors(dataset, config, out, before))
+    return sequence.FrameFeeder(todo, _committed_priors(dataset, out, before))
 
 
-def _committed_priors(dataset: Dataset, config: EstimatorConfig, out: Path, keys: set) -> dict:
+def _committed_priors(dataset: Dataset, out: Path, keys: set) -> dict:
     """The priors of resumed scenes from the committed rows of ``keys`` (their last frame per scene)."""
-    from plausible.jobs.common import world_frame
     from plausible.jobs.estimate import sequence
 
-    rows: dict[ImageKey, list] = {}
+    by_key: dict[ImageKey, list] = {}
     for table in output_store.committed_estimates_in_order(out, list(S.ESTIMATES_SCHEMA.names)):
         for r in table.to_pylist():
             key = ImageKey(r[S.SCENE_ID], r[S.IM_ID])
             if key in keys and r[S.STATUS] == S.STATUS_OK:
-                rows.setdefault(key, []).append(r)
+                by_key.setdefault(key, []).append(r)
     models = estimation.ModelCache(dataset)
 
     def instances(key: ImageKey) -> list:
         return [models.get(o) for o, n in dataset.targets(key) for _ in range(int(n))]
 
-    def framed(key: ImageKey):
-        return world_frame.framed_image(dataset, key, config.seed, config.refine_given_plane)
-
-    return sequence.priors_from_rows(rows, instances, framed)
+    return sequence.priors_from_rows(by_key, instances)
 
 
 def _start_workers(dataset, feeder, config, serial, workers, in_flight, ray_address, on_iteration):
@@ -377,7 +205,7 @@ def _start_workers(dataset, feeder, config, serial, workers, in_flight, ray_addr
     pool = ray_driver.ActorPool(lambda: EvaluatorActor.remote(config.physics), n_workers)
     in_flight = in_flight or ray_driver.default_in_flight(config.filter.n_particles, n_workers)
     driver = ray_driver.RayDriver(dataset, config, pool, in_flight)
-    recorder = ray_driver.RayRecorder(dataset, config, max_pending=in_flight)
+    recorder = ray_driver.RayRecorder(dataset, max_pending=in_flight)
     return driver.run(feeder, on_iteration), recorder, n_workers, [pool.close]
 
 
@@ -415,7 +243,7 @@ def run(
     out = Path(out_dir)
     dataset = with_models(Dataset(dataset_dir, split), models_dir)
     keys = dataset.image_keys()[:limit]
-    rec_mode, rec_sample = recording_selection(recordings, keys, config.seed)
+    rec_mode, rec_sample = recording_policy.recording_selection(recordings, keys, config.seed)
     csv_path = results_io.bop_csv_path(out, config.method, dataset.name, split)
     with output_store.OutputStore(out, _store_header(config, dataset), flush_images, flush_s) as store:
         store.release_failed((k.scene_id, k.im_id) for k in keys)  # failed images are retried
@@ -497,7 +325,7 @@ def _consume(results, store, recorder, totals, config, dataset, selection, progr
         for result in results:
             key = result.key
             ok = result.status == S.STATUS_OK
-            if wants_recording(*selection, result):
+            if recording_policy.wants_recording(*selection, result):
                 name = f"{dataset.name}-{dataset.split}-{key.name}-{config.method}-seed{config.seed}"
                 recorder.record(recording.recording_path(store.out, key.scene_id, key.im_id), name, result)
             if timeline is not None:
@@ -505,8 +333,8 @@ def _consume(results, store, recorder, totals, config, dataset, selection, progr
             store.add(
                 (key.scene_id, key.im_id),
                 result.status,
-                result_rows(result, config),
-                trace_rows(result, config) if ok else [],
+                rows.result_rows(result, config),
+                traces.trace_rows(result, config) if ok else [],
             )
             totals.add(result)
             if store.due():
@@ -607,7 +435,8 @@ def build_parser(prog: str = "plausible estimate") -> argparse.ArgumentParser:
         "--recordings",
         default=None,
         help=f"which images get a Rerun recording: all, failed (not settled or not converged), sample:N or "
-        f"none (default: all up to {RECORD_ALL_UP_TO} images, else sample:{DEFAULT_SAMPLE})",
+        f"none (default: all up to {recording_policy.RECORD_ALL_UP_TO} images, else "
+        f"sample:{recording_policy.DEFAULT_SAMPLE})",
     )
     ap.add_argument(
         "--flush-images", type=int, default=FLUSH_IMAGES, help="commit the estimates every this many images ..."

@@ -3,8 +3,9 @@ group per image, an actor pool that survives dead actors and lost nodes.
 
 - **Preparation near the actors.** :func:`prepare_task` loads an image, frames it and sets up its
   filter on a worker node; the driver receives the filter and the compared window (small), never
-  the depth image. :func:`record_task` writes an image's recording the same way and returns its
-  bytes.
+  the depth image. :func:`record_task` writes an image's recording the same way, from the image's
+  summary (its world frame as the preparation found it; the depth read again, not framed again),
+  and returns its bytes.
 - **Work spread.** Each image gets a group of actors sized by its particle count
   (:func:`group_size`); as many images are in flight as keep every actor busy; the number of
   prepared images waiting is bounded as well (back-pressure on the object store).
@@ -28,9 +29,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import ray
+from ray.exceptions import RayTaskError
 
 from plausible.datasets.dataset import Dataset
-from plausible.jobs.common import world_frame
 from plausible.jobs.common.scheduler import LOST, ActorPool
 from plausible.jobs.common.scheduler import get_all as _get_all
 from plausible.jobs.estimate import steps as estimation
@@ -78,16 +79,18 @@ def prepare_task(box: list, key: ImageKey, config: EstimatorConfig, prior=None, 
 
 
 @ray.remote(num_cpus=0, max_retries=TASK_RETRIES)
-def record_task(box: list, result: estimation.ImageResult, config: EstimatorConfig, recording_id: str):
-    """The bytes of a finished image's ``.rrd`` (the image is framed again, with the same seeds)."""
+def record_task(box: list, result: estimation.ImageResult, recording_id: str):
+    """The bytes of a finished image's ``.rrd``: its summary's framed image with its depth read again
+    (the preparation dropped it; framing leaves the depth as read)."""
     from plausible.jobs.estimate import recording
 
-    ds, _ = _dataset(box)
-    job = result.job
-    job.record = world_frame.framed_image(ds, job.key, config.seed, config.refine_given_plane)
+    ds, models = _dataset(box)
+    depth_m = ds.load_image(result.key).depth_m
+    result = dataclasses.replace(result, record=dataclasses.replace(result.record, depth_m=depth_m))
+    instances = [models.get(o) for o in result.obj_ids]
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "image.rrd"
-        recording.write_image_recording(path, recording_id, job, result, dataset_root=ds.root, split=ds.split)
+        recording.write_image_recording(path, recording_id, result, instances, dataset_root=ds.root, split=ds.split)
         return path.read_bytes()
 
 
@@ -146,6 +149,7 @@ class RayDriver:
         self.pending: dict = {}  # shard ObjectRef -> _Shard
         self.orphans: list[_Shard] = []  # shards waiting for a live actor
         self.checks: dict = {}  # final_check ObjectRef -> (slot, attempts) of a finished image
+        self.waiting_checks: list[tuple[int, int]] = []  # (slot, attempts) of checks waiting for a live actor
         self._slot = 0
 
     def run(self, feeder, on_iteration: Callable | None = None) -> Iterator[estimation.ImageResult]:
@@ -243,6 +247,10 @@ class RayDriver:
             orphans, self.orphans = self.orphans, []
             for shard in orphans:
                 self._submit_shard(shard)
+        if self.waiting_checks and self.pool.live:
+            waiting, self.waiting_checks = self.waiting_checks, []
+            for slot, attempts in waiting:
+                self._submit_check(slot, attempts)
 
     def _take_shards(self, refs: list, on_iteration: Callable | None) -> Iterator[estimation.ImageResult]:
         outcomes = _get_all(refs)
@@ -273,39 +281,50 @@ class RayDriver:
             if on_iteration:
                 on_iteration(im.job)
             if im.job.estimator.done:
-                if not self._submit_check(slot, 0):
-                    del self.active[slot]
-                    yield estimation.finish_image(im.job)
+                self._submit_check(slot, 0)
             else:
                 self._submit_iteration(slot)
         except Exception as e:
             self.active.pop(slot, None)
-            yield estimation.error_result(im.job.key, e, im.job.t_start)
+            yield estimation.error_result(im.job.key, _cause(e), im.job.t_start)
 
     # ------------------------------------------------------------ the final physical check
-    def _submit_check(self, slot: int, attempts: int) -> bool:
+    def _submit_check(self, slot: int, attempts: int) -> None:
         """Ask a live actor for the finished image's final check: the state to report (its
         estimate, or where that comes to rest), what its objects rest on and whether they stay
-        put, as the serial path's; False when no actor is live to ask (the rows then go with the
-        estimate as it is, without the contact graph)."""
+        put, as the serial path's; the check waits for a live actor when there is none (as a
+        shard does)."""
         im = self.active[slot]
         live = self.pool.take(1)
         if not live:
-            return False
+            self.waiting_checks.append((slot, attempts))
+            return
         im.check_actor = live[0]
         state = estimation.final_state(im.job)
         self.checks[self.pool.actors[live[0]].final_check.remote(im.ctx_ref, state)] = (slot, attempts)
-        return True
 
     def _take_checks(self, refs: list) -> Iterator[estimation.ImageResult]:
+        """The images whose final check came back: their summaries, or, as in the serial path, an
+        error row when the check failed (a check lost with its actor goes to another, up to
+        ``MAX_SHARD_ATTEMPTS`` times)."""
         for ref, outcome in zip(refs, _get_all(refs)):
             slot, attempts = self.checks.pop(ref)
             if isinstance(outcome, LOST) and attempts + 1 < MAX_SHARD_ATTEMPTS:
                 self.pool.lost(self.active[slot].check_actor)
-                if self._submit_check(slot, attempts + 1):
-                    continue
-            final = None if isinstance(outcome, Exception) else outcome
-            yield estimation.finish_image(self.active.pop(slot).job, final)
+                self._submit_check(slot, attempts + 1)
+                continue
+            job = self.active.pop(slot).job
+            if isinstance(outcome, Exception):
+                yield estimation.error_result(job.key, _cause(outcome), job.t_start)
+            else:
+                yield estimation.finish_image(job, outcome)
+
+
+def _cause(err: Exception) -> Exception:
+    """The exception an actor's call raised, not Ray's wrapper of it (the error row's reason then
+    reads as the serial path's)."""
+    cause = getattr(err, "cause", None) if isinstance(err, RayTaskError) else None
+    return cause if isinstance(cause, Exception) else err
 
 
 # --------------------------------------------------------------------------- recordings
@@ -313,14 +332,14 @@ class RayRecorder:
     """Recordings written by :func:`record_task`; their bytes land in OUT on the driver, at most
     ``max_pending`` outstanding at once (back-pressure)."""
 
-    def __init__(self, dataset: Dataset, config: EstimatorConfig, max_pending: int):
-        self.box, self.config = [ray.put(dataset)], config
+    def __init__(self, dataset: Dataset, max_pending: int):
+        self.box = [ray.put(dataset)]
         self.max_pending = max(1, max_pending)
         self.pending: dict = {}  # ObjectRef -> destination path
 
     def record(self, path: Path, recording_id: str, result: estimation.ImageResult) -> None:
         """Start the recording of ``result`` into ``path``."""
-        ref = record_task.remote(self.box, result, self.config, recording_id)
+        ref = record_task.remote(self.box, result, recording_id)
         self.pending[ref] = Path(path)
         if len(self.pending) > self.max_pending:
             self._write(ray.wait(list(self.pending), num_returns=len(self.pending) - self.max_pending)[0])

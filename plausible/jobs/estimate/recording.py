@@ -144,16 +144,16 @@ def top_centres(T_cam_obj: np.ndarray, half_extents: np.ndarray, up_cam: np.ndar
     return np.array(out).reshape(-1, 3)
 
 
-def rendered_depth(job, result) -> np.ndarray | None:
-    """Depth (h, w) float32 m of the estimate on the table at the image's full resolution, by ray
-    casting; None unless every model is a box or a cylinder."""
+def rendered_depth(record, models: list, T_cam_obj: np.ndarray) -> np.ndarray | None:
+    """Depth (h, w) float32 m of ``models`` at ``T_cam_obj`` (m, 4, 4, camera frame, shape frames) on
+    the table of ``record`` at the image's full resolution, by ray casting; None unless every model
+    is a box or a cylinder."""
 
-    if not all(m.ray_shape is not None for m in job.models):
+    if not all(m.ray_shape is not None for m in models):
         return None
-    record = job.record
     rays = raycast.RayGrid.of(record.intrinsics)
     background = raycast.table_depth(rays, record.T_cam_world, half_size_m=raycast.TABLE_HALF_SIZE_M)
-    return raycast.shapes_depth(background, rays, np.asarray(result.T_cam_obj), [m.ray_shape for m in job.models])
+    return raycast.shapes_depth(background, rays, np.asarray(T_cam_obj), [m.ray_shape for m in models])
 
 
 def residual_image(rendered_m: np.ndarray, observed_m: np.ndarray, range_m: float = RESIDUAL_RANGE_M) -> np.ndarray:
@@ -256,8 +256,8 @@ def blueprint(
 def write_image_recording(
     path: str | os.PathLike,
     recording_id: str,
-    job,
     result,
+    models: list,
     *,
     rgb: np.ndarray | None = None,
     dataset_root: str | os.PathLike | None = None,
@@ -270,21 +270,22 @@ def write_image_recording(
     path : path
         ``OUT/recordings/<scene_id:06d>_<im_id:06d>.rrd``.
     recording_id : str
-    job : estimation.ImageJob
     result : estimation.ImageResult
-        An ``ok`` result of ``job``.
+        An ``ok`` result, its ``record`` with its depth.
+    models : list of ObjectModel
+        The image's instances (``result.obj_ids``), in their shapes' frames.
     rgb : (h, w, 3) uint8, optional
         The image's colour; else read from ``dataset_root`` when given and the dataset has it.
     dataset_root : path, optional
         The BOP dataset directory, for ``<split>/<scene>/rgb/<im>.png``.
     split : str
     """
-    record = job.record
+    record = result.record
     depth = np.asarray(record.depth_m, np.float32)
     rgb = _image_rgb(rgb, record, depth.shape, dataset_root, split)
-    boxes = _SceneBoxes.of(job, result)
-    eye, bounds, cam_dist = _framing(job, boxes)
-    rendered = rendered_depth(job, result)
+    boxes = _SceneBoxes.of(result, models)
+    eye, bounds, cam_dist = _framing(record, result.points_world, boxes)
+    rendered = rendered_depth(record, models, result.T_cam_obj)
     depth_range = _depth_range(depth, bounds)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
     with atomic.atomic_path(path) as tmp:
@@ -294,7 +295,7 @@ def write_image_recording(
             has_rendered=rendered is not None,
             eye=eye,
             bounds=bounds,
-            loglik_range=loglik_range(job.estimator.history),
+            loglik_range=loglik_range(result.history),
         )
         rec.send_blueprint(layout, make_active=True, make_default=True)
         _log_camera_images(rec, record, depth, rgb, depth_range, cam_dist)
@@ -304,14 +305,18 @@ def write_image_recording(
             rec.log(RESIDUAL, rr.Image(residual_image(rendered, depth)), static=True)
         _log_cloud(rec, record, depth, rgb, bounds)
         _log_scene_boxes(rec, record, boxes, np.asarray(result.states_world)[present_mask(result)], tops_cam)
-        n_pixels = max(int(np.count_nonzero(job.context.observed_depth_m)), 1)
-        # only the particle filter has phases; other estimators (ICP) are named by what they do
-        tracked = hasattr(job.estimator, "searched")
-        phase_text = PHASE_TEXT if hasattr(job.estimator, "refining") or tracked else {"filter": "registration"}
-        half_all = np.array([m.half_extents for m in job.models])  # particles hold every instance
-        _log_history(rec, job.estimator.history, half_all, n_pixels, phase_text)
+        # particles hold every instance
+        _log_history(rec, result.history, np.asarray(result.half_extents), result.n_pixels, result.phases)
         rec.flush()
         rec.disconnect()
+
+
+def phase_text(estimator) -> dict:
+    """The phase log's text of each phase of ``estimator``'s history (an image's :attr:`ImageResult.phases`)."""
+    # only the particle filter has phases; other estimators (ICP) are named by what they do
+    tracked = hasattr(estimator, "searched")
+    phase_text = PHASE_TEXT if hasattr(estimator, "refining") or tracked else {"filter": "registration"}
+    return phase_text
 
 
 def _image_rgb(rgb, record, shape: tuple[int, int], dataset_root, split: str) -> np.ndarray | None:
@@ -336,34 +341,34 @@ class _SceneBoxes:
     gt_half: list[np.ndarray]  # (3,) m per ground-truth instance
 
     @classmethod
-    def of(cls, job, result) -> _SceneBoxes:
-        """The boxes of ``job``'s estimate ``result`` (the instances present) and of its image's ground truth."""
-        gt_models = [job_model(job, g.obj_id) for g in job.record.gt]
+    def of(cls, result, models: list) -> _SceneBoxes:
+        """The boxes of the estimate ``result`` (the instances present; ``models`` theirs) and of its
+        image's ground truth."""
+        gt_models = [instance_model(models, g.obj_id) for g in result.record.gt]
         here = present_mask(result)
         return cls(
-            half=np.array([m.half_extents for m, p in zip(job.models, here) if p]).reshape(-1, 3),
-            labels=[f"obj {m.obj_id}" for m, p in zip(job.models, here) if p],
+            half=np.array([m.half_extents for m, p in zip(models, here) if p]).reshape(-1, 3),
+            labels=[f"obj {m.obj_id}" for m, p in zip(models, here) if p],
             T_cam_est=np.asarray(result.T_cam_obj).reshape(-1, 4, 4)[here],
-            gt_T=[m.T_model_to_shape(g.T_cam_obj) for m, g in zip(gt_models, job.record.gt)],
+            gt_T=[m.T_model_to_shape(g.T_cam_obj) for m, g in zip(gt_models, result.record.gt)],
             gt_half=[m.half_extents for m in gt_models],
         )
 
 
 def present_mask(result) -> np.ndarray:
-    """(m,) bool: the instances of ``result`` in the scene (all but those away in a sequence's frame)."""
-    n = len(np.asarray(result.states_world).reshape(-1, 7))
-    return np.ones(n, bool) if result.present is None else np.asarray(result.present, bool)
+    """(m,) bool: the instances of ``result`` in the scene (its ``present``: all but those away in a
+    sequence's frame)."""
+    return np.asarray(result.present, bool)
 
 
-def _framing(job, boxes: _SceneBoxes) -> tuple[rrb.EyeControls3D, tuple | None, float]:
-    """The 3D eye on the estimate and ground-truth boxes (and the object points), the 2D views'
-    pixel bounds ``(u0, u1, v0, v1)`` on them (None when all are behind the camera), and the
-    camera's distance to them (m)."""
-    record = job.record
+def _framing(record, points_world: np.ndarray, boxes: _SceneBoxes) -> tuple[rrb.EyeControls3D, tuple | None, float]:
+    """The 3D eye on the estimate and ground-truth boxes (and the object points ``points_world`` (k, 3)),
+    the 2D views' pixel bounds ``(u0, u1, v0, v1)`` on them (None when all are behind the camera), and
+    the camera's distance to them (m)."""
     T = record.T_world_cam
     corners_cam = np.concatenate(
         [box_corners(Tc, h) for Tc, h in zip(list(boxes.T_cam_est) + boxes.gt_T, list(boxes.half) + boxes.gt_half)]
-        + [np.asarray(job.points_world) @ record.T_cam_world[:3, :3].T + record.T_cam_world[:3, 3]]
+        + [np.asarray(points_world) @ record.T_cam_world[:3, :3].T + record.T_cam_world[:3, 3]]
     )
     eye = eye_on(corners_cam @ T[:3, :3].T + T[:3, 3], T[:3, 3])
     in_front = corners_cam[corners_cam[:, 2] > 1e-3]
@@ -512,10 +517,10 @@ def _log_history(
 _UNKNOWN = ObjectModel(0, np.zeros((0, 3)), np.zeros((0, 3), np.int64), np.full(3, 0.02), 0.035, True, 0.0, 0.0, 0.0)
 
 
-def job_model(job, obj_id: int) -> ObjectModel:
-    """``obj_id``'s model among the image's (ground truth may list objects in another order, or
-    objects the targets do not: those are drawn as 2 cm cubes)."""
-    for m in job.models:
+def instance_model(models: list, obj_id: int) -> ObjectModel:
+    """``obj_id``'s model among the image's ``models`` (ground truth may list objects in another order,
+    or objects the targets do not: those are drawn as 2 cm cubes)."""
+    for m in models:
         if m.obj_id == obj_id:
             return m
     return _UNKNOWN

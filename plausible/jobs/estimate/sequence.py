@@ -19,7 +19,7 @@ import numpy as np
 
 from plausible.datasets.dataset import Dataset
 from plausible.pipeline.geometry.sampling import sample_surface_with_faces
-from plausible.pipeline.geometry.transforms import make_transform, matrix_to_pose7
+from plausible.pipeline.geometry.transforms import invert_transform, make_transform, matrix_to_pose7, quat_to_matrix
 from plausible.pipeline.pose import tracking
 from plausible.pipeline.pose.config import EstimatorConfig
 from plausible.pipeline.types import ImageKey, ObjectModel
@@ -128,8 +128,13 @@ class FrameFeeder:
         self._priors[s] = getattr(result, "frame_prior", None) if result.status == S.STATUS_OK else None
 
 
-def priors_from_rows(rows_by_key: dict, models, framed) -> dict:
+def priors_from_rows(rows_by_key: dict, models) -> dict:
     """``scene_id -> (im_id, FramePrior)`` of each scene's last committed frame, from its estimates rows.
+
+    The frame is not framed again: its scene is the rows' world poses (``x_m`` ... ``quat_wxyz_world``,
+    the model frames' in the world frame the estimate used), its camera pose in that world that of a
+    present instance's world pose and camera-frame pose (``T_world_model T_cam_model^-1``), and whether
+    its world frame was given the rows' ``plane_estimated``.
 
     Parameters
     ----------
@@ -137,29 +142,31 @@ def priors_from_rows(rows_by_key: dict, models, framed) -> dict:
         ``ImageKey -> list of row dicts`` of the committed frames (ok rows).
     models : callable
         ``key -> list of ObjectModel`` of a frame's instances, in particle order.
-    framed : callable
-        ``key -> ImageRecord`` framed as the estimate framed it (its world frame).
     """
     last: dict[int, ImageKey] = {}
     for key in rows_by_key:
         if key.scene_id not in last or key.im_id > last[key.scene_id].im_id:
             last[key.scene_id] = key
-    out = {}
-    for s, key in last.items():
-        record = framed(key)
-        insts = models(key)
-        by_inst = {(r[S.OBJ_ID], r[S.INSTANCE]): r for r in rows_by_key[key]}
-        states, seen = [], {}
-        half = np.array([m.half_extents for m in insts])
-        for j, m in enumerate(insts):
-            inst = seen.get(m.obj_id, 0)
-            seen[m.obj_id] = inst + 1
-            r = by_inst.get((m.obj_id, inst))
-            if r is None or not r.get(S.PRESENT, True) or r.get(S.R_M2C) is None:
-                states.append(tracking.parked_pose(j, half[j]))
-                continue
-            T_cam_model = make_transform(np.reshape(r[S.R_M2C], (3, 3)), np.asarray(r[S.T_M2C_MM]) / 1000.0)
-            states.append(matrix_to_pose7(record.T_world_cam @ m.T_model_to_shape(T_cam_model)))
-        prior = tracking.FramePrior(np.array(states), record.T_world_cam, not record.plane_estimated, None)
-        out[s] = (key.im_id, prior)
-    return out
+    return {s: (key.im_id, _prior_of_rows(rows_by_key[key], models(key))) for s, key in last.items()}
+
+
+def _prior_of_rows(rows: list, insts: list) -> tracking.FramePrior:
+    """The :class:`FramePrior` a frame's rows ``rows`` hand on (``insts`` its instances' models, in
+    particle order); instances without a pose parked. A frame with none present is all parked: its
+    camera pose and world frame change nothing (:func:`plausible.pipeline.pose.tracking.carry`)."""
+    by_inst = {(r[S.OBJ_ID], r[S.INSTANCE]): r for r in rows}
+    states, seen = [], {}
+    T_world_cam, plane_estimated = np.eye(4), False
+    half = np.array([m.half_extents for m in insts])
+    for j, m in enumerate(insts):
+        inst = seen.get(m.obj_id, 0)
+        seen[m.obj_id] = inst + 1
+        r = by_inst.get((m.obj_id, inst))
+        if r is None or not r.get(S.PRESENT, True) or r.get(S.R_M2C) is None:
+            states.append(tracking.parked_pose(j, half[j]))
+            continue
+        T_world_model = make_transform(quat_to_matrix(np.asarray(r[S.QUAT_WXYZ])), [r[S.X_M], r[S.Y_M], r[S.Z_M]])
+        T_cam_model = make_transform(np.reshape(r[S.R_M2C], (3, 3)), np.asarray(r[S.T_M2C_MM]) / 1000.0)
+        T_world_cam, plane_estimated = T_world_model @ invert_transform(T_cam_model), bool(r[S.PLANE_ESTIMATED])
+        states.append(matrix_to_pose7(m.T_model_to_shape(T_world_model)))
+    return tracking.FramePrior(np.array(states), T_world_cam, not plane_estimated, None)

@@ -25,7 +25,6 @@ import rerun.blueprint as rrb
 from plausible.datasets import atomic
 from plausible.jobs.common.rerun_views import LABEL_COLOR
 from plausible.jobs.estimate.recording import APPLICATION_ID, ESTIMATE_COLOR, PARTICLE_COLORS, _boxes, _in_scene
-from plausible.pipeline.pose.tracking import is_parked
 
 FRAME = "frame"  # the timeline
 CLOUD, ESTIMATE, LABELS = "world/observed_cloud", "world/estimate", "world/estimate/labels"
@@ -48,6 +47,7 @@ class FrameSummary:
     intrinsics: object  # camera.Intrinsics
     points_world: np.ndarray  # (k, 3) observed points above the table
     states: np.ndarray  # (m, 7) the estimate
+    present: np.ndarray  # (m,) bool: the instances in the scene
     half: np.ndarray  # (m, 3) the instances' half sizes
     labels: list  # "obj <id>" per instance
     events: list  # per instance
@@ -58,21 +58,21 @@ class FrameSummary:
     @classmethod
     def of(cls, result) -> FrameSummary:
         """The summary of an ``ok`` result of a sequence frame."""
-        job = result.job
-        history = job.estimator.history
+        history = result.history
         last = history[-1].particles if history else np.zeros((0,) + np.shape(result.states_world))
         return cls(
             im_id=result.key.im_id,
-            T_world_cam=np.asarray(job.record.T_world_cam),
-            intrinsics=job.record.intrinsics,
-            points_world=np.asarray(job.points_world),
+            T_world_cam=np.asarray(result.record.T_world_cam),
+            intrinsics=result.record.intrinsics,
+            points_world=np.asarray(result.points_world),
             states=np.asarray(result.states_world),
-            half=np.array([m.half_extents for m in job.models]),
-            labels=[f"obj {m.obj_id}" for m in job.models],
-            events=list(result.events or ["none"] * len(job.models)),
+            present=np.asarray(result.present, bool),
+            half=np.asarray(result.half_extents),
+            labels=[f"obj {o}" for o in result.obj_ids],
+            events=list(result.events or ["none"] * len(result.obj_ids)),
             particles=np.asarray(last)[:MAX_PARTICLE_SCENES],
             loglik=float(result.loglik),
-            evaluations=int(job.estimator.n_evaluations),
+            evaluations=int(result.evaluations),
         )
 
 
@@ -96,7 +96,7 @@ class SceneTimeline:
     def add(self, result) -> Path | None:
         """Keep a finished frame; write its scene's recording when it was the last (returns its path)."""
         s = result.key.scene_id
-        if result.status == "ok" and result.job is not None:
+        if result.status == "ok":
             self.frames.setdefault(s, []).append(FrameSummary.of(result))
         if result.key.im_id != self.last.get(s) or not self.frames.get(s):
             return None
@@ -139,7 +139,7 @@ def write_sequence_recording(path: str | os.PathLike, recording_id: str, frames:
 
 def _log_frame(rec: rr.RecordingStream, f: FrameSummary) -> None:
     rec.set_time(FRAME, sequence=f.im_id)
-    here = ~is_parked(f.states)
+    here = f.present
     rec.log(CLOUD, rr.Points3D(f.points_world, colors=[150, 150, 150], radii=0.001))
     rec.log(ESTIMATE, _boxes(f.states[here], f.half[here], ESTIMATE_COLOR, radius=0.0018))
     tops = f.states[here, :3] + np.c_[np.zeros((here.sum(), 2)), f.half[here].max(axis=1) + 0.01]

@@ -20,7 +20,7 @@ from plausible.datasets.dataset import Dataset
 from plausible.jobs.common.scene_context import image_evidence
 from plausible.pipeline import seeding
 from plausible.pipeline.geometry import symmetry
-from plausible.pipeline.geometry.transforms import pose7_to_matrix
+from plausible.pipeline.geometry.transforms import matrix_to_pose7, pose7_to_matrix
 from plausible.pipeline.pose import explanation, hypotheses, segments, tracking
 from plausible.pipeline.pose.config import EstimatorConfig, TrackingConfig
 from plausible.pipeline.pose.estimator import Estimator
@@ -56,21 +56,37 @@ class ImageJob:
 
 @dataclass
 class ImageResult:
-    """The outcome of one image: an estimate, or an error with its reason."""
+    """A finished image, flat: what its rows, traces and recordings are made of, nothing that
+    refers to its job or its estimator; or an error with its reason. Per instance (``m``, in
+    particle order: the targets' order, each repeated by its count)."""
 
     key: ImageKey
     status: str  # "ok" or "error"
     reason: str = ""
-    job: ImageJob | None = None
-    states_world: np.ndarray | None = None  # (m, 7) estimate: the final check's state when it ran
-    T_cam_obj: np.ndarray | None = None  # (m, 4, 4)
+    wall_s: float = 0.0  # latency: from starting the image to its result, waits for other images included
+    work_s: float = 0.0  # the image's own work: worker seconds on its particles and its final check, the driver's
+    timings: dict = field(default_factory=dict)  # physics_s (the final check's included), render_s, likelihood_s,
+    #                                             driver_s, accepted (MH moves)
+    record: ImageRecord | None = None  # the image as framed for the estimate (its depth_m None under Ray)
+    obj_ids: list | None = None  # (m,) int
+    half_extents: np.ndarray | None = None  # (m, 3) m, each instance's box half sizes
+    points_world: np.ndarray | None = None  # (k, 3) observed points above the plane (subsampled), world, m
+    n_pixels: int = 1  # the compared window's pixels with a reading (the score's and the recording's per-pixel)
+    states_world: np.ndarray | None = None  # (m, 7) the estimate, shape frames: the final check's state
+    T_cam_obj: np.ndarray | None = None  # (m, 4, 4) the estimate in the camera frame, shape frames
+    T_cam_model: np.ndarray | None = None  # (m, 4, 4) the same in the dataset's model frames (the rows')
+    states_world_model: np.ndarray | None = None  # (m, 7) world poses of the model frames (the rows')
+    present: np.ndarray | None = None  # (m,) bool: in the scene (the estimator's ``present()``)
     loglik: float = float("nan")
     margins: np.ndarray | None = None  # (m,) log-likelihood margin of each object's place (ambiguity)
     explained_share: float = float("nan")  # share of the observed points on the table the estimate explains
     final: FinalCheck | None = None  # the reported state, what each object rests on, how far it moves in 1 s
-    wall_s: float = 0.0  # latency: from starting the image to its result, waits for other images included
-    work_s: float = 0.0  # the image's own work: worker seconds on its particles plus the driver's
-    present: np.ndarray | None = None  # (m,) bool: which instances are in the scene (all but in sequences)
+    settled: bool = False  # the estimate's projection came to rest
+    converged: bool = False  # stopped by the convergence test
+    iterations: int = 0
+    evaluations: int = 0  # particle evaluations spent
+    history: list = field(default_factory=list)  # the estimator's IterationRecords: traces and recordings
+    phases: dict = field(default_factory=dict)  # phase -> its text in the recording's phase log
     events: list | None = None  # per instance, tracking.EVENTS since the previous frame (None: not a sequence)
     frame_prior: tracking.FramePrior | None = None  # what a frame of a sequence hands the next one
 
@@ -231,38 +247,63 @@ def final_state(job: ImageJob) -> np.ndarray:
     return job.estimator.estimate()[0]
 
 
-def finish_image(job: ImageJob, final: FinalCheck | None = None) -> ImageResult:
-    """The estimate of a finished image, in world and camera frames: the state ``final``, the
-    physical check of the most likely particle (``ParticleEvaluator.final_check``), reports (the
-    particle itself, or where it came to rest when it moved, with that state's log-likelihood),
-    else the particle. Its rows, the BOP CSV, the recording and the overlay all show this state;
-    the margins stay those of the estimator's choice."""
-    state, loglik = job.estimator.estimate()
-    if final is not None:
-        state = np.asarray(final.state, dtype=np.float64)
-        if final.loglik is not None:
-            loglik = final.loglik
-    T_cam_obj = job.record.T_cam_world @ pose7_to_matrix(state)
-    shapes = [m.ray_shape if m.ray_shape is not None else m.half_extents for m in job.models]
-    share = explanation.explained_share(job.points_world, state, shapes)
+def finish_image(job: ImageJob, final: FinalCheck) -> ImageResult:
+    """The summary of a finished image (:class:`ImageResult`): the state ``final``, the physical
+    check of the most likely particle (``ParticleEvaluator.final_check``), reports (the particle
+    itself, or where it came to rest when it moved, with that state's log-likelihood), in world
+    and camera frames. Its rows, the BOP CSV, the recording and the overlay all show this state;
+    the margins stay those of the estimator's choice. The check's seconds count as the image's work."""
+    from plausible.jobs.estimate.recording import phase_text
+
+    est = job.estimator
+    state, loglik = est.estimate()
+    state = np.asarray(final.state, dtype=np.float64)
+    if final.loglik is not None:
+        loglik = final.loglik
+    job.timings["physics_s"] += final.seconds
     work_s = sum(job.timings[k] for k in ("physics_s", "render_s", "likelihood_s", "driver_s"))
+    shapes = [m.ray_shape if m.ray_shape is not None else m.half_extents for m in job.models]
     result = ImageResult(
         job.key,
         "ok",
-        job=job,
-        states_world=state,
-        T_cam_obj=T_cam_obj,
-        loglik=loglik,
-        margins=job.estimator.margins(),
-        explained_share=share,
-        final=final,
         wall_s=time.perf_counter() - job.t_start,
         work_s=work_s,
-        present=~tracking.is_parked(state),
+        timings=dict(job.timings),
+        record=job.record,
+        obj_ids=[m.obj_id for m in job.models],
+        half_extents=np.array([m.half_extents for m in job.models]),
+        points_world=job.points_world,
+        n_pixels=max(int(np.count_nonzero(job.context.observed_depth_m)), 1),
+        **_estimate_frames(job, state),
+        present=np.asarray(est.present(), bool),
+        loglik=loglik,
+        margins=est.margins(),
+        explained_share=explanation.explained_share(job.points_world, state, shapes),
+        final=final,
+        settled=bool(est.best_settled),
+        converged=bool(est.converged),
+        iterations=int(est.iteration),
+        evaluations=int(est.n_evaluations),
+        history=est.history,
+        phases=phase_text(est),
     )
     if job.sequence:
         _frame_report(job, result)
     return result
+
+
+def _estimate_frames(job: ImageJob, state: np.ndarray) -> dict:
+    """The estimate ``state`` (m, 7, world, shape frames) as :class:`ImageResult` holds it: also in the
+    camera frame, and both in the dataset's model frames (the rows', at the file boundary)."""
+    T_cam_obj = job.record.T_cam_world @ pose7_to_matrix(state)
+    return {
+        "states_world": state,
+        "T_cam_obj": T_cam_obj,
+        "T_cam_model": np.array([m.T_shape_to_model(T) for m, T in zip(job.models, T_cam_obj)]),
+        "states_world_model": np.array(
+            [matrix_to_pose7(m.T_shape_to_model(pose7_to_matrix(s))) for m, s in zip(job.models, state)]
+        ),
+    }
 
 
 def _frame_report(job: ImageJob, result: ImageResult) -> None:
@@ -313,10 +354,7 @@ def run_serial(
                 apply_results(job, evaluator.evaluate(job.context, particles, project, moves))
                 if on_iteration:
                     on_iteration(job)
-            t_check = time.perf_counter()
-            final = evaluator.final_check(job.context, final_state(job))
-            job.timings["physics_s"] += time.perf_counter() - t_check
-            result = finish_image(job, final)
+            result = finish_image(job, evaluator.final_check(job.context, final_state(job)))
         except Exception as e:  # one bad image never stops the run
             result = error_result(key, e, t0)
         feeder.finished(result)
