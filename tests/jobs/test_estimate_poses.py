@@ -18,7 +18,7 @@ from plausible.jobs.estimate import job as estimate_poses
 from plausible.jobs.estimate.rows import FINAL_COLUMNS
 from plausible.pipeline.geometry.symmetry import box_symmetries, closest_symmetric_rotation
 from plausible.pipeline.geometry.transforms import geodesic_angle
-from plausible.pipeline.pose.config import EstimatorConfig, FinalCheckConfig
+from plausible.pipeline.pose.config import EstimatorConfig, FilterConfig, FinalCheckConfig
 from plausible.schemas import estimates as S
 
 RERUN = Path(sys.executable).parent / "rerun"
@@ -202,6 +202,50 @@ def test_a_re_settled_estimate_is_what_both_paths_report(ray_local, cuboid_datas
             assert moved > 0 and r[S.LOGLIK] != b[S.LOGLIK]
         else:
             assert moved == 0 and r[S.LOGLIK] == b[S.LOGLIK]
+
+
+# A search of 4 evaluations (no refinement, no patches, no plane refinement): the final check's own share shows.
+CHEAP = EstimatorConfig(
+    refine_given_plane=False, filter=FilterConfig(initial_factor=1, refine_iterations=0, segment_prob=0)
+)
+
+
+def test_a_final_check_that_fails_is_an_error_row_in_both_paths(ray_local, cuboid_dataset, tmp_path):
+    """A final check that raises (its test lasts NaN seconds) fails its image in the serial and in the
+    Ray path alike: an error row with the same reason, no estimate reported as if it had been checked."""
+    broken = replace(CHEAP, final=FinalCheckConfig(rest_s=float("nan")))
+    cfg = estimate_poses.build_config("pipf", seed=3, particles=4, iterations=0, base=broken)
+    reasons = {}
+    for name, path in (("serial", {"serial": True}), ("ray", {"workers": 2})):
+        summary = estimate_poses.run(
+            str(cuboid_dataset), str(tmp_path / name), cfg, limit=1, progress=False, recordings="none", **path
+        )
+        assert summary["counts"] == {"ok": 0, "error": 1, "skipped": 0}, name
+        (row,) = results_io.load_all_estimates(tmp_path / name)
+        assert row[S.STATUS] == "error" and row[S.R_M2C] is None, name
+        reasons[name] = row[S.REASON]
+        assert not results_io.load_bop_csv(
+            results_io.bop_csv_path(tmp_path / name, "pipf", cuboid_dataset.name, "test")
+        )
+    assert reasons["ray"] == reasons["serial"] and "NaN" in reasons["ray"], reasons
+
+
+def test_times_under_ray_count_the_final_check(ray_local, cuboid_dataset, tmp_path):
+    """Under Ray the final check's seconds are the image's work (``time_s``, the BOP CSV's ``time``), as in
+    the serial path: with a long check (600 s of simulation) after a search of 4 evaluations, the check is
+    most of the image's work in the serial path, and the Ray path's time is about as long."""
+    slow = replace(CHEAP, final=FinalCheckConfig(rest_s=600.0, resettle_rounds=0))
+    cfg = estimate_poses.build_config("pipf", seed=3, particles=4, iterations=0, base=slow)
+    times = {}
+    for name, path in (("serial", {"serial": True}), ("ray", {"workers": 2})):
+        out = tmp_path / name
+        estimate_poses.run(str(cuboid_dataset), str(out), cfg, limit=1, progress=False, recordings="none", **path)
+        row = results_io.load_all_estimates(out)[0]  # one image: its rows share its time
+        assert row[S.STATUS] == "ok"
+        times[name] = row[S.TIME_S]
+        for csv in results_io.load_bop_csv(results_io.bop_csv_path(out, "pipf", cuboid_dataset.name, "test")):
+            assert csv["time"] == pytest.approx(row[S.TIME_S], rel=1e-3)
+    assert times["ray"] > 0.6 * times["serial"], times  # without the check it would be a small part of it
 
 
 def test_bad_inputs_get_error_rows_and_the_rest_finish(ray_local, cuboid_dataset, tmp_path):
