@@ -256,10 +256,8 @@ def finish_image(job: ImageJob, final: FinalCheck) -> ImageResult:
     from plausible.jobs.estimate.recording import phase_text
 
     est = job.estimator
-    state, loglik = est.estimate()
     state = np.asarray(final.state, dtype=np.float64)
-    if final.loglik is not None:
-        loglik = final.loglik
+    loglik = est.estimate()[1] if final.loglik is None else final.loglik
     job.timings["physics_s"] += final.seconds
     work_s = sum(job.timings[k] for k in ("physics_s", "render_s", "likelihood_s", "driver_s"))
     shapes = [m.ray_shape if m.ray_shape is not None else m.half_extents for m in job.models]
