@@ -150,15 +150,17 @@ def test_unsanitised_names_are_what_the_toolkit_rejects(name):
 @pytest.fixture(scope="module")
 def run_on_my_boxes(tmp_path_factory):
     """A small cuboid dataset in a folder named ``my_boxes-1`` and a pose-job run on it."""
+    from plausible.jobs.common.config_file import apply_config_file
     from plausible.jobs.estimate import job as estimate_poses
     from plausible.jobs.generate.cuboids import GeneratorConfig, generate
+    from plausible.pipeline.pose.config import EstimatorConfig
 
     base = tmp_path_factory.mktemp("bop")
     ds = generate(base / "my_boxes-1", GeneratorConfig(scenes_per_category=1, categories=("touching",)), progress=False)
     out = base / "out"
-    summary = estimate_poses.run(
-        str(ds), str(out), estimate_poses.build_config("pipf", 0, 4, 1), serial=True, progress=False
-    )
+    filter_only = apply_config_file(EstimatorConfig(), Path(__file__).parents[1] / "data" / "filter_only.json")
+    config = estimate_poses.build_config("pipf", 0, 4, 1, filter_only)  # the CSV's form is tested, not the search
+    summary = estimate_poses.run(str(ds), str(out), config, serial=True, progress=False)
     return ds, out, summary
 
 

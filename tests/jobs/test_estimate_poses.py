@@ -14,6 +14,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from plausible.datasets import bop_io, results_io
+from plausible.jobs.common.config_file import apply_config_file
 from plausible.jobs.estimate import job as estimate_poses
 from plausible.pipeline.geometry.symmetry import box_symmetries, closest_symmetric_rotation
 from plausible.pipeline.geometry.transforms import geodesic_angle
@@ -21,6 +22,7 @@ from plausible.pipeline.pose.config import EstimatorConfig, FinalCheckConfig
 from plausible.schemas import estimates as S
 
 RERUN = Path(sys.executable).parent / "rerun"
+FILTER_ONLY = Path(__file__).parents[1] / "data" / "filter_only.json"  # no refinement, no sweep
 
 
 def _errors(dataset: Path, out: Path, method="pipf"):
@@ -155,14 +157,25 @@ def _estimates(out: Path) -> dict:
     return {(r[S.SCENE_ID], r[S.OBJ_ID]): tuple(r[c] for c in COMPARED) for r in results_io.load_all_estimates(out)}
 
 
-def test_serial_and_ray_paths_agree(ray_local, cuboid_dataset, tmp_path):
-    cfg = estimate_poses.build_config("pipf", seed=3, particles=6, iterations=2)
-    estimate_poses.run(str(cuboid_dataset), str(tmp_path / "serial"), cfg, serial=True, limit=2, progress=False)
+SEED3 = estimate_poses.build_config("pipf", seed=3, particles=6, iterations=2)
+
+
+@pytest.fixture(scope="module")
+def serial_seed3(cuboid_dataset, tmp_path_factory) -> Path:
+    """The serial run of :data:`SEED3` on 2 images, which both path tests compare with (a
+    configuration and seed give the same estimates: one run serves both)."""
+    out = tmp_path_factory.mktemp("serial_seed3")
+    estimate_poses.run(str(cuboid_dataset), str(out), SEED3, serial=True, limit=2, progress=False)
+    return out
+
+
+def test_serial_and_ray_paths_agree(ray_local, cuboid_dataset, serial_seed3, tmp_path):
+    cfg = SEED3
     estimate_poses.run(str(cuboid_dataset), str(tmp_path / "ray1"), cfg, workers=1, limit=2, progress=False)
     estimate_poses.run(
         str(cuboid_dataset), str(tmp_path / "ray2"), cfg, workers=2, in_flight=2, limit=2, progress=False
     )
-    serial = _estimates(tmp_path / "serial")
+    serial = _estimates(serial_seed3)
     assert len(serial) >= 4
     assert _estimates(tmp_path / "ray1") == serial
     assert _estimates(tmp_path / "ray2") == serial
@@ -171,7 +184,7 @@ def test_serial_and_ray_paths_agree(ray_local, cuboid_dataset, tmp_path):
     assert _estimates(tmp_path / "seed4") != serial
 
 
-def test_a_re_settled_estimate_is_what_both_paths_report(ray_local, cuboid_dataset, tmp_path):
+def test_a_re_settled_estimate_is_what_both_paths_report(ray_local, cuboid_dataset, serial_seed3, tmp_path):
     """With a rest tolerance (10 um) the estimates do not meet, they are re-settled: the serial and
     the Ray path report the same re-settled poses, in the rows and in the BOP CSV, with their own
     log-likelihood; the filter's estimates (the default tolerance's rows) are left behind."""
@@ -181,14 +194,12 @@ def test_a_re_settled_estimate_is_what_both_paths_report(ray_local, cuboid_datas
     estimate_poses.run(
         str(cuboid_dataset), str(tmp_path / "ray2"), cfg, workers=2, in_flight=2, limit=2, progress=False
     )
-    plain = estimate_poses.build_config("pipf", seed=3, particles=6, iterations=2)
-    estimate_poses.run(str(cuboid_dataset), str(tmp_path / "plain"), plain, serial=True, limit=2, progress=False)
     serial = _estimates(tmp_path / "serial")
     assert _estimates(tmp_path / "ray2") == serial
     rows = results_io.load_all_estimates(tmp_path / "serial")
     assert any(r[S.RESETTLED] >= 1 for r in rows)
     assert all(r[S.AT_REST] is (r[S.DISPLACEMENT_1S_MM] <= 0.01) for r in rows)
-    before = {(r[S.SCENE_ID], r[S.OBJ_ID]): r for r in results_io.load_all_estimates(tmp_path / "plain")}
+    before = {(r[S.SCENE_ID], r[S.OBJ_ID]): r for r in results_io.load_all_estimates(serial_seed3)}  # plain
     csv = results_io.load_bop_csv(results_io.bop_csv_path(tmp_path / "serial", "pipf", cuboid_dataset.name, "test"))
     for r, c in zip(rows, csv):
         assert (c["scene_id"], c["obj_id"]) == (r[S.SCENE_ID], r[S.OBJ_ID])
@@ -215,7 +226,8 @@ def test_bad_inputs_get_error_rows_and_the_rest_finish(ray_local, cuboid_dataset
     ]  # unknown obj_id
     (ds / "test_targets_bop19.json").write_text(json.dumps(targets))
     out = tmp_path / "out"
-    cfg = estimate_poses.build_config("pipf", seed=0, particles=6, iterations=1)
+    filter_only = apply_config_file(EstimatorConfig(), FILTER_ONLY)  # the error rows are tested, not the search
+    cfg = estimate_poses.build_config("pipf", seed=0, particles=6, iterations=1, base=filter_only)
     summary = estimate_poses.run(str(ds), str(out), cfg, workers=2, progress=False)
     assert summary["counts"] == {"ok": 1, "error": 3, "skipped": 0}
     reasons = {}
@@ -280,6 +292,7 @@ def test_exit_codes_say_whether_every_image_succeeded(cuboid_dataset, tmp_path, 
     ds = tmp_path / "ds"
     shutil.copytree(cuboid_dataset, ds)
     args = ["--dataset", str(ds), "--serial", "--limit", "2", "--particles", "4", "--iterations", "1", "--no-progress"]
+    args += ["--config", str(FILTER_ONLY)]  # the exit codes are tested, not the search
     assert estimate_poses.main([*args, "--out", str(tmp_path / "ok")]) == estimate_poses.EXIT_OK
     (ds / "test" / "000001" / "depth" / "000000.png").write_bytes(b"not a png")
     assert estimate_poses.main([*args, "--out", str(tmp_path / "some")]) == estimate_poses.EXIT_SOME_FAILED
