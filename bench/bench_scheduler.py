@@ -137,10 +137,14 @@ def bench_config(method: str, particles: int, iterations: int):
     it, no refinement after the filter (its hundreds of evaluations would hide the driver), no
     planar patches nor plane refinement in the preparation (the workers' share of an image)."""
     from plausible.jobs.estimate import job
-    from plausible.pipeline.pose.config import EstimatorConfig, FilterConfig
+    from plausible.pipeline.pose.config import EstimatorConfig, FilterConfig, PatternSearchConfig, ProposalConfig
 
-    cheap = FilterConfig(initial_factor=1, refine_iterations=0, segment_prob=0.0)
-    base = EstimatorConfig(refine_given_plane=False, filter=cheap)
+    base = EstimatorConfig(
+        refine_given_plane=False,
+        filter=FilterConfig(initial_factor=1),
+        proposals=ProposalConfig(segment_prob=0.0),
+        refinement=PatternSearchConfig(rounds=0),
+    )
     return job.build_config(method, 0, particles, iterations, base)
 
 

@@ -239,7 +239,7 @@ def test_cli_reports_a_missing_dataset(tmp_path, capsys):
 def test_config_file_changes_the_filter_and_bad_files_are_named(cuboid_dataset, tmp_path, capsys):
     good = tmp_path / "fast.json"
     good.write_text(
-        json.dumps({"filter": {"refine_iterations": 0, "initial_factor": 1}, "physics": {"max_time_s": 0.3}})
+        json.dumps({"filter": {"initial_factor": 1}, "refinement": {"rounds": 0}, "physics": {"max_time_s": 0.3}})
     )
     out = tmp_path / "o"
     rc = estimate_poses.main(
@@ -262,7 +262,7 @@ def test_config_file_changes_the_filter_and_bad_files_are_named(cuboid_dataset, 
     )
     assert rc == 0
     run = json.loads((out / "run.json").read_text())
-    assert run["config"]["filter"]["refine_iterations"] == 0 and run["config"]["filter"]["n_particles"] == 4
+    assert run["config"]["refinement"]["rounds"] == 0 and run["config"]["filter"]["n_particles"] == 4
     assert run["config"]["physics"]["max_time_s"] == 0.3
     # 4 initial particles (factor 1) and 4 in the one iteration, no refinement
     assert results_io.load_all_estimates(out)[0][S.EVALUATIONS] == 8

@@ -185,13 +185,14 @@ def test_labels_only_on_the_estimate(pose_run):
 def test_phase_is_recorded_and_marked(pose_run):
     history = pose_run.job.estimator.history
     phases = [it.phase for it in history]
-    assert phases[0] == "filter" and "refinement" in phases
-    first_refine = phases.index("refinement")
-    assert set(phases[first_refine:]) == {"refinement"}  # the refinement comes once, after the filter
+    assert phases[0] == "filter" and "refinement" in phases and "sweep" in phases
+    first_refine, first_sweep = phases.index("refinement"), phases.index("sweep")
+    assert set(phases[first_refine:first_sweep]) == {"refinement"}  # the refinement comes once, after the filter
+    assert set(phases[first_sweep:]) == {"sweep"}  # then the sweep, recorded as its own phase
     ents = _entities(pose_run.with_rgb)
     log = ents[recording.PHASE]
-    assert log["TextLog:text"] == [["filter"], ["refinement"]]
-    assert log["iteration"] == [history[0].iteration, history[first_refine].iteration]
+    assert log["TextLog:text"] == [["filter"], ["refinement"], ["object-wise sweep"]]
+    assert log["iteration"] == [history[i].iteration for i in (0, first_refine, first_sweep)]
     marker = ents[f"{recording.LOGLIK}/refinement_starts"]
     assert marker["iteration"] == [history[first_refine].iteration]
 

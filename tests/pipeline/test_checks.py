@@ -66,18 +66,24 @@ def test_ray_casting_wants_one_pose_per_box():
 
 def test_the_estimators_reject_points_without_three_coordinates():
     from plausible.pipeline import seeding
-    from plausible.pipeline.pose.config import FilterConfig
+    from plausible.pipeline.pose.evidence import SceneEvidence
     from plausible.pipeline.pose.icp import RegistrationEstimator
     from plausible.pipeline.pose.particle_filter import ParticleFilter
 
     seed = seeding.image_seed(0, 1, 0)
     flat = np.zeros((50, 2))  # pixels handed over for points
     with pytest.raises(ValueError, match=r"^points_world: expected \(n, 3\) points, got shape \(50, 2\)$"):
-        ParticleFilter(FilterConfig(n_particles=2), flat, np.array([[0.02, 0.02, 0.02]]), seed)
+        SceneEvidence.of(flat, np.array([[0.02, 0.02, 0.02]]))
     with pytest.raises(ValueError, match=r"^half_extents: expected \(n, 3\) half extents, got shape \(3,\)$"):
-        ParticleFilter(FilterConfig(n_particles=2), np.zeros((50, 3)), np.array([0.02, 0.02, 0.02]), seed)
+        SceneEvidence.of(np.zeros((50, 3)), np.array([0.02, 0.02, 0.02]))
     with pytest.raises(ValueError, match=r"^camera_world: expected \(3\) vector"):
-        RegistrationEstimator(np.zeros((50, 3)), np.array([[0.02, 0.02, 0.02]]), seed, np.eye(4))
+        SceneEvidence.of(np.zeros((50, 3)), np.array([[0.02, 0.02, 0.02]]), np.eye(4))
+    nothing = SceneEvidence.of(np.zeros((0, 3)), np.array([[0.02, 0.02, 0.02]]), np.zeros(3))
+    for make in (lambda: ParticleFilter(nothing, seed), lambda: RegistrationEstimator(nothing, seed)):
+        with pytest.raises(ValueError, match="no observed points above the support plane"):
+            make()
+    with pytest.raises(ValueError, match="camera centre"):
+        RegistrationEstimator(SceneEvidence.of(np.zeros((50, 3)), np.array([[0.02, 0.02, 0.02]])), seed)
 
 
 def test_the_catalogue_geometry_rejects_a_flat_point_array_it_used_to_reshape():

@@ -13,6 +13,14 @@ def test_nested_overrides_change_only_what_they_name():
     assert base.filter.n_particles == 64  # the defaults are untouched
 
 
+def test_the_search_stages_are_overridden_by_concept_the_trackers_apart():
+    base = EstimatorConfig()
+    cfg = with_overrides(base, {"sweep": {"polish": {"rounds": 2}}, "sequence": {"refinement": {"step_m": 0.002}}})
+    assert cfg.sweep.polish.rounds == 2 and cfg.sweep.keep == base.sweep.keep
+    assert cfg.sequence.refinement.step_m == 0.002 and cfg.refinement == base.refinement
+    assert cfg.sequence.sweep == base.sequence.sweep and cfg.proposals == base.proposals
+
+
 @pytest.mark.parametrize(
     "overrides, message",
     [

@@ -18,6 +18,7 @@ from plausible.pipeline import table_region
 from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.transforms import transform_points
 from plausible.pipeline.pose.config import EstimatorConfig, FinalCheckConfig
+from plausible.pipeline.pose.methods import METHODS
 from plausible.pipeline.types import ImageKey, ImageRecord, ObjectModel
 from plausible.workers.evaluator import SceneContext
 
@@ -59,9 +60,10 @@ def compared_window(record: ImageRecord, points_cam: np.ndarray, cfg) -> tuple[n
 
 def final_check_config(config: EstimatorConfig) -> FinalCheckConfig:
     """The final check of the run's estimates: ``config.final``, re-settling a moving estimate
-    only for the methods that project their hypotheses (pf and icp are the ablation and the
-    baseline without physics: their estimates are only tested)."""
-    if config.filter.project:
+    only for the methods that project their hypotheses (``Method.projects`` in
+    :data:`plausible.pipeline.pose.methods.METHODS`: pf and icp are the ablation and the baseline
+    without physics, their estimates are only tested)."""
+    if METHODS[config.method].projects:
         return config.final
     return replace(config.final, resettle_rounds=0)
 
@@ -83,7 +85,7 @@ def image_evidence(
     valid = np.isfinite(cloud_cam[..., 2])
     points_cam = cloud_cam[valid]
     points_world = transform_points(record.T_world_cam, points_cam)
-    above = table_region.on_table(points_world, config.filter.above_plane_m)
+    above = table_region.on_table(points_world, config.proposals.above_plane_m)
     if np.count_nonzero(above) < 20:
         raise DatasetError(
             f"{dataset.scene_dir(key.scene_id)}: image {key.im_id} shows nothing above the support plane"

@@ -35,7 +35,7 @@ from plausible.jobs.estimate import steps as estimation
 from plausible.pipeline import seeding
 from plausible.pipeline.config_overrides import ConfigError
 from plausible.pipeline.geometry.transforms import matrix_to_pose7, matrix_to_rpy, pose7_to_matrix, quat_to_matrix
-from plausible.pipeline.pose import ambiguity
+from plausible.pipeline.pose import ambiguity, methods
 from plausible.pipeline.pose.config import EstimatorConfig, FilterConfig
 from plausible.pipeline.pose.methods import METHODS
 from plausible.pipeline.types import ImageKey
@@ -43,41 +43,24 @@ from plausible.schemas import estimates as S
 
 log = logging.getLogger(__name__)
 
-MCPF_STEPS = 2  # PI-MCPF: MH moves per particle per iteration
-MCMC_CHAINS = 4  # PI-MCMC: independent chains
-
 
 def build_config(
     method: str, seed: int, particles: int | None, iterations: int | None, base: EstimatorConfig = EstimatorConfig()
 ) -> EstimatorConfig:
     """The run's configuration: ``base`` (the defaults, or a ``--config`` file's), then the budget,
-    then the method.
+    then the method (:meth:`plausible.pipeline.pose.methods.Method.configure`).
 
     Every method but ``icp`` spends the same budget, ``particles x (iterations + 1)``
-    particle evaluations (when it does not converge earlier): PI-MCPF runs
-    ``particles / (1 + MCPF_STEPS)`` particles, PI-MCMC ``MCMC_CHAINS`` chains of
-    ``particles / MCMC_CHAINS`` evaluations per iteration.
+    particle evaluations (when it does not converge earlier).
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; choose from {sorted(METHODS)}")
+    chosen = methods.method(method)
     if particles is not None and particles < 1:
         raise ConfigError(f"--particles {particles}: need at least 1 particle per iteration")
     if iterations is not None and iterations < 0:
         raise ConfigError(f"--iterations {iterations}: cannot be negative")
-    f = base.filter
-    n = particles if particles is not None else f.n_particles
-    T = iterations if iterations is not None else f.max_iterations
-    f = replace(f, n_particles=n, max_iterations=T, min_iterations=min(f.min_iterations, T))
-    if method == "pf":
-        f = replace(f, project=False)
-    elif method == "pimcpf":
-        f = replace(f, n_particles=max(2, round(n / (1 + MCPF_STEPS))), mcmc_steps=MCPF_STEPS)
-    elif method == "pimcmc":
-        chains = min(MCMC_CHAINS, n)
-        f = replace(f, n_particles=chains, mcmc_steps=max(1, n // chains - 1), resample=False)
-    elif method == "icp":
-        f = replace(f, n_particles=1, max_iterations=0, min_iterations=0, project=False)
-    return replace(base, method=method, seed=seed, filter=f)
+    n = particles if particles is not None else base.filter.n_particles
+    T = iterations if iterations is not None else base.filter.max_iterations
+    return chosen.configure(base, seed, n, T)
 
 
 def result_rows(result: estimation.ImageResult, config: EstimatorConfig) -> list[dict]:
@@ -571,7 +554,10 @@ def build_parser(prog: str = "plausible estimate") -> argparse.ArgumentParser:
     cli.add_split(ap)
     ap.add_argument("--models", default=None, help="a models folder used instead of the dataset's (a catalogue's)")
     ap.add_argument(
-        "--method", default="pipf", choices=sorted(METHODS), help="; ".join(f"{k}: {v}" for k, v in METHODS.items())
+        "--method",
+        default="pipf",
+        choices=sorted(METHODS),
+        help="; ".join(f"{k}: {v.description}" for k, v in METHODS.items()),
     )
     cli.add_seed(ap, "the run's seed (per-image streams derive from it)")
     ap.add_argument("--workers", type=int, default=None, help="Ray actors (default: the CPUs Ray sees)")

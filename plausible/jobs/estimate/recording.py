@@ -7,7 +7,7 @@ iteration), so it opens ready to read:
   side: the observed point cloud (in the image's colours when the dataset has RGB, finer around
   the objects), the estimate's boxes (red, each labelled ``obj <id>`` above its top face), the
   ground-truth boxes when known (green, no labels), and on the ``iteration`` timeline the
-  scored particles (blue in the filter, violet in the refinement, no labels) and the
+  scored particles (blue in the filter, violet in the refinement and the sweep, no labels) and the
   iteration's best scene (orange); the camera frustum with the RGB on its image plane is just
   behind the eye (zoom out);
 * right, top: the RGB image (the observed depth when there is none) with the estimate's box
@@ -18,8 +18,8 @@ iteration), so it opens ready to read:
   views exist only when every model is a box;
 * right, bottom: one log-likelihood plot (best so far as a line, iteration best as dots,
   iteration mean as a line, a diamond where the refinement starts; its initial range shows the
-  first two in full) beside the phase log (one entry per phase change: ``filter``,
-  ``refinement``).
+  first two in full) beside the phase log (one entry per phase change, the stage's name or
+  its line: ``filter``, ``refinement``, ``object-wise sweep``).
 """
 
 from __future__ import annotations
@@ -50,17 +50,9 @@ RESIDUAL_RANGE_M = 0.03  # the residual's colour scale saturates at +-3 cm
 ESTIMATE_COLOR = [255, 50, 50]
 GT_COLOR = [40, 230, 90]
 ITERATION_BEST_COLOR = [255, 170, 0]
-PARTICLE_COLORS = {"filter": [90, 140, 255, 45], "refinement": [200, 110, 255, 70]}
+PARTICLE_COLORS = {"filter": [90, 140, 255, 45], "refinement": [200, 110, 255, 70], "sweep": [200, 110, 255, 70]}
 MEAN_COLOR = [90, 140, 255]
 CLOUD_COLOR = [150, 150, 150]
-PHASE_TEXT = {
-    "filter": "filter",
-    "refinement": "refinement",
-    "track-carry": "tracked: the last frame's scene, and each suspect taken away",
-    "track-refine": "tracked: every present object refined",
-    "track-sweep": "tracked: the suspects swept",
-}
-
 # Corner k of a box has signs raycast.CORNER_SIGNS[k] (x slowest, z fastest); _OUTLINE visits all 12
 # edges in one polyline (four of them twice), so each box is one strip with one label.
 _OUTLINE = [0, 2, 6, 4, 0, 1, 3, 7, 5, 1, 3, 2, 6, 7, 5, 4]
@@ -305,11 +297,8 @@ def write_image_recording(
         _log_cloud(rec, record, depth, rgb, bounds)
         _log_scene_boxes(rec, record, boxes, np.asarray(result.states_world)[present_mask(result)], tops_cam)
         n_pixels = max(int(np.count_nonzero(job.context.observed_depth_m)), 1)
-        # only the particle filter has phases; other estimators (ICP) are named by what they do
-        tracked = hasattr(job.estimator, "searched")
-        phase_text = PHASE_TEXT if hasattr(job.estimator, "refining") or tracked else {"filter": "registration"}
         half_all = np.array([m.half_extents for m in job.models])  # particles hold every instance
-        _log_history(rec, job.estimator.history, half_all, n_pixels, phase_text)
+        _log_history(rec, job.estimator.history, half_all, n_pixels, job.estimator.phases)
         rec.flush()
         rec.disconnect()
 
@@ -461,10 +450,12 @@ def loglik_range(history: list, margin: float = 0.08) -> tuple | None:
 
 
 def _log_history(
-    rec: rr.RecordingStream, history: list, half: np.ndarray, n_pixels: int, phase_text: dict = PHASE_TEXT
+    rec: rr.RecordingStream, history: list, half: np.ndarray, n_pixels: int, phase_text: dict | None = None
 ) -> None:
     """The ``iteration`` timeline: particles, the iteration's best scene, the log-likelihood
-    series and the phase (a log entry and a plot marker where it changes)."""
+    series and the phase (a log entry, ``phase_text``'s line for it or else its name, and a plot
+    marker where it changes; ``phase_text``: the estimator's ``phases``)."""
+    phase_text = phase_text or {}
     rec.log(
         f"{LOGLIK}/best_so_far", rr.SeriesLines(colors=ESTIMATE_COLOR, names="best so far", widths=2.5), static=True
     )
@@ -492,7 +483,7 @@ def _log_history(
                 PHASE,
                 rr.TextLog(
                     phase_text.get(it_phase, it_phase),
-                    level=rr.TextLogLevel.INFO if it_phase == "filter" else rr.TextLogLevel.WARN,
+                    level=rr.TextLogLevel.INFO if phase is None else rr.TextLogLevel.WARN,
                 ),
             )
             if phase is not None and it_phase == "refinement":

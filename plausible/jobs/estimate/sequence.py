@@ -22,6 +22,7 @@ from plausible.pipeline.geometry.sampling import sample_surface_with_faces
 from plausible.pipeline.geometry.transforms import make_transform, matrix_to_pose7
 from plausible.pipeline.pose import tracking
 from plausible.pipeline.pose.config import EstimatorConfig
+from plausible.pipeline.pose.methods import METHODS
 from plausible.pipeline.types import ImageKey, ObjectModel
 from plausible.schemas import estimates as S
 
@@ -41,9 +42,9 @@ def dataset_is_sequence(dataset: Dataset) -> bool:
 
 
 def tracks(dataset: Dataset, config: EstimatorConfig) -> bool:
-    """Whether the run estimates frame by frame (``config.sequence.mode``; ``auto``: as the dataset says).
-    ICP and the plain particle filter never do (no physics to carry the scene with)."""
-    if config.method in ("icp",):
+    """Whether the run estimates frame by frame (``config.sequence.mode``; ``auto``: as the dataset says),
+    for the methods that track (:data:`plausible.pipeline.pose.methods.METHODS`: not ICP)."""
+    if not METHODS[config.method].tracks:
         return False
     mode = config.sequence.mode
     return mode == "on" or (mode == "auto" and dataset_is_sequence(dataset))

@@ -2,7 +2,7 @@
 (:mod:`plausible.jobs.estimate.ray_driver`) runs the same steps.
 
 An image goes through :func:`prepare_image` (load, world frame, compared window, initial
-particles), then iterations of its :class:`plausible.pipeline.pose.particle_filter.ParticleFilter`, each
+particles), then rounds of its method's estimator (:mod:`plausible.pipeline.pose.methods`), each
 scored by :class:`plausible.workers.evaluator.ParticleEvaluator`, then :func:`finish_image`. Both
 drivers use exactly these steps, so they give the same estimates from the same seed.
 """
@@ -24,8 +24,8 @@ from plausible.pipeline.geometry.transforms import pose7_to_matrix
 from plausible.pipeline.pose import explanation, hypotheses, segments, tracking
 from plausible.pipeline.pose.config import EstimatorConfig, TrackingConfig
 from plausible.pipeline.pose.estimator import Estimator
-from plausible.pipeline.pose.icp import RegistrationEstimator
-from plausible.pipeline.pose.particle_filter import ParticleFilter
+from plausible.pipeline.pose.evidence import SceneEvidence
+from plausible.pipeline.pose.methods import METHODS
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.pipeline.seeding import Stream
 from plausible.pipeline.types import ImageKey, ImageRecord, ObjectModel
@@ -42,7 +42,7 @@ class ImageJob:
     record: ImageRecord
     models: list  # ObjectModel per instance, particle order
     context: SceneContext
-    estimator: Estimator  # the method's: a ParticleFilter or the ICP RegistrationEstimator
+    estimator: Estimator  # the method's (pipeline.pose.methods), or a tracked frame's SceneTracker
     points_world: np.ndarray  # (k, 3) observed points above the plane (subsampled), for recordings
     t_start: float
     timings: dict = field(
@@ -127,49 +127,46 @@ def prepare_image(
     pts = points_world[above]
     if len(pts) > MAX_PROPOSAL_POINTS:
         pts = pts[seeding.stream(seed, Stream.SUBSAMPLE).choice(len(pts), MAX_PROPOSAL_POINTS, replace=False)]
-    carried = None
-    if config.method == "icp":
-        estimator = RegistrationEstimator(pts, half, seed, record.T_world_cam[:3, 3])
-    else:
-        patches = observed_patches(record, ev.valid, points_world, above) if config.filter.segment_prob > 0 else None
+    method = METHODS[config.method]
+    patches, syms, hyps, carried = None, None, None, None
+    if method.proposes:
+        patches = observed_patches(record, ev.valid, points_world, above) if config.proposals.segment_prob > 0 else None
         syms = [symmetry.object_symmetries(m) for m in instance_models]
         hyps = pose_hypotheses(record, points_world[above], instance_models, rests, config, seed)
-        if sequence and prior is not None:
-            carried = tracking.carry(prior, record.T_world_cam, not record.plane_estimated)
-            estimator = tracker(record, instance_models, carried, prior, pts, patches, rests, hyps, config, seed)
-        else:
-            estimator = ParticleFilter(
-                config.filter, pts, half, seed, record.T_world_cam[:3, 3], patches, syms, rests, hyps
-            )
+    evidence = SceneEvidence.of(
+        pts, half, record.T_world_cam[:3, 3], patches, rests, use_patches=config.proposals.segment_prob > 0
+    )
+    if sequence and prior is not None and method.tracks:
+        carried = tracking.carry(prior, record.T_world_cam, not record.plane_estimated)
+        estimator = tracker(record, instance_models, carried, prior, evidence, hyps, config, seed)
+    else:
+        estimator = method.estimator(config, evidence, seed, syms, hyps)
     job = ImageJob(
         key, record, instance_models, ev.context, estimator, pts, t0,
-        sequence=sequence, carried=carried, tracking=config.sequence, explain_tol_m=config.filter.explain_tol_m,
+        sequence=sequence, carried=carried, tracking=config.sequence, explain_tol_m=config.proposals.explain_tol_m,
     )  # fmt: skip
     job.timings["driver_s"] += time.perf_counter() - t0
     return job
 
 
-def tracker(record, models, carried, prior, pts, patches, rests, hyps, config: EstimatorConfig, seed):
+def tracker(record, models, carried, prior, evidence, hyps, config: EstimatorConfig, seed):
     """The :class:`plausible.pipeline.pose.tracking.SceneTracker` of a frame: the previous frame's scene
     ``carried`` into this frame's world, its objects this frame's depth sees through as suspects, and
-    the objects away looked for when more observed points ``pts`` are unexplained than before."""
+    the objects away looked for when more of the observed points (``evidence.points``) are unexplained
+    than before."""
     from plausible.jobs.estimate.sequence import surface_samples
-    from plausible.pipeline.pose.evidence import SceneEvidence
 
     tc = config.sequence
-    half = np.array([m.half_extents for m in models])
     rng = seeding.stream(seed, Stream.SUBSAMPLE, 1)
     samples = [surface_samples(m, rng) for m in models]
     T_cam_obj = record.T_cam_world @ pose7_to_matrix(carried)
     shares = tracking.seen_through_share(T_cam_obj, samples, record.depth_m, record.intrinsics, tc.seen_through_tol_m)
     suspects = tracking.suspects_of(shares, tc)
-    unexplained = tracking.unexplained_points(pts, carried, half, config.filter.explain_tol_m)
+    tol = config.proposals.explain_tol_m
+    unexplained = tracking.unexplained_points(evidence.points, carried, evidence.half_extents, tol)
     before = unexplained if prior.unexplained is None else prior.unexplained
     look = unexplained > before + tc.added_points
-    evidence = SceneEvidence.of(
-        pts, half, record.T_world_cam[:3, 3], patches, rests, use_patches=config.filter.segment_prob > 0
-    )
-    return tracking.SceneTracker(carried, suspects, look, evidence, config.filter, tc, seed, hyps, record.key.im_id)
+    return tracking.SceneTracker(carried, suspects, look, evidence, config.proposals, tc, seed, hyps, record.key.im_id)
 
 
 def pose_hypotheses(
@@ -268,7 +265,7 @@ def finish_image(job: ImageJob, final: FinalCheck | None = None) -> ImageResult:
 def _frame_report(job: ImageJob, result: ImageResult) -> None:
     """A frame's events since the previous frame and what it hands the next one."""
     syms = [symmetry.object_symmetries(m) for m in job.models]
-    searched = getattr(job.estimator, "searched", None)
+    searched = job.estimator.searched
     result.events = tracking.frame_events(job.carried, result.states_world, syms, job.tracking, searched)
     half = np.array([m.half_extents for m in job.models])
     unexplained = tracking.unexplained_points(job.points_world, result.states_world, half, job.explain_tol_m)

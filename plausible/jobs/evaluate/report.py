@@ -32,7 +32,7 @@ from plausible.pipeline.types import ImageKey
 # paper reports several objects or scenes of the category). The split of a range over the
 # category's objects is not recorded here, so every object row of the category shows the range.
 PAPER_POSITION_CM = {"touching": (1.8, 1.8), "stacked": (2.2, 2.2), "slant": (3.1, 4.4), "occluded": (2.8, 4.2)}
-METHOD_ORDER = ["pipf", "pimcpf", "pimcmc", "pf", "icp"]
+METHOD_ORDER = list(METHODS)  # the registry's order
 # the paper's, then the generator's extra and its harder ones
 CATEGORY_ORDER = ["touching", "stacked", "slant", "occluded", "clutter", "clutter6", "clutter8", "mixed"]
 GOAL_POSITION_CM = 1.0  # the project's goal: an estimate within 1 cm ...

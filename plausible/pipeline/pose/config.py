@@ -78,7 +78,8 @@ class LikelihoodConfig:
 
 @dataclass(frozen=True)
 class FilterConfig:
-    """Physics-informed particle filter (PI-PF) and its variants."""
+    """The physics-informed particle filter (PI-PF) and its variants: the first stage of the search
+    (``pipeline/pose/search.py``); what its proposals draw is :class:`ProposalConfig`."""
 
     n_particles: int = 64  # particles (scene hypotheses) per iteration
     initial_factor: int = 4  # the initial iteration draws this many times more (the search starts wide)
@@ -93,6 +94,28 @@ class FilterConfig:
     min_sigma_rot_rad: float = 0.01
     target_ess: float = 0.5  # tempering: weights exp(beta * loglik) with beta <= 1 chosen to keep
     #                          this share of the particles' effective sample size
+    hypothesis_share: float = 0.5  # in images with a model that is not a box: this share of the initial
+    #                               particles draw each object from its fitted poses (pose.hypotheses), and
+    #                               the refinement tries each object at each of them
+    hold_unmoved: bool = False  # a proposal's objects left where its parent scene (projected) has them, and
+    #                             resting on or against no moved one, held still in its projection
+    #                             (pose.settling.held_objects), in every stage of the search. Off: on clutter
+    #                             it saved 7 % of the physics time (most of it is in hypotheses not at rest,
+    #                             not in the held bodies), and its accuracy went either way on two tuning
+    #                             sets (65/52 %, 44/69 % within)
+    project: bool = True  # physical projection on (PI-PF) or off (plain PF, the ablation)
+    resample: bool = True  # False: particles are independent MH chains (PI-MCMC), never resampled
+    mcmc_steps: int = 0  # Metropolis-Hastings moves (each projected) per particle per iteration:
+    #                      PI-MCPF inside the filter, PI-MCMC's chain length per iteration
+
+
+@dataclass(frozen=True)
+class ProposalConfig:
+    """How proposals place and move objects (``pipeline/pose/proposals.py``): the filter's moves, the
+    pattern search's global rounds and the sweeps' candidates, in single images and tracked frames."""
+
+    above_plane_m: float = 0.01  # observed points this far above the support plane are where objects are put
+    explain_tol_m: float = 0.01  # an observed point within this of an object is explained by it
     move_fraction: float = 0.5  # each object of a particle moves with this probability (at least one does)
     jump_prob: float = 0.15  # a moving object is re-placed at observed points its neighbours leave unexplained
     flip_prob: float = 0.1  # ... or turned onto a random face (sometimes tilted, to lean on a neighbour) ...
@@ -103,29 +126,36 @@ class FilterConfig:
     surface_prob: float = 0.5  # a placement lays a face on the plane of the observed points around it
     segment_prob: float = 0.3  # a placement lays the object with a face on an observed planar patch of
     #                            about that face's size (pose.segments), patches others leave free first
-    hypothesis_share: float = 0.5  # in images with a model that is not a box: this share of the initial
-    #                               particles draw each object from its fitted poses (pose.hypotheses), and
-    #                               the refinement tries each object at each of them
-    explain_tol_m: float = 0.01  # an observed point within this of an object is explained by it
-    above_plane_m: float = 0.01  # observed points this far above the support plane seed initial particles
-    refine_iterations: int = 12  # after the filter: pattern-search iterations on the best scene (0 = off) ...
-    refine_step_m: float = 0.008  # ... starting with these steps, halved whenever no move improves ...
-    refine_step_rad: float = 0.08
-    refine_min_step_m: float = 0.0005  # ... until below these
-    refine_global_every: int = 3  # every this many refinement rounds (from the first) ...
-    refine_placements: int = 8  # ... also re-place each object this many ways, turn it, swap pairs
-    sweeps: int = 1  # after the refinement: object-wise sweeps (pose.sweep; 0 or refine_iterations 0: off) ...
-    sweep_keep: int = 3  # ... its best this many distinct global moves (the rest held) ...
-    sweep_polish: int = 4  # ... each polished this many pattern-search rounds before they are compared
-    hold_unmoved: bool = False  # a proposal's objects left where its parent scene (projected) has them, and
-    #                             resting on or against no moved one, held still in its projection
-    #                             (pose.settling.held_objects). Off: on clutter it saved 7 % of the physics
-    #                             time (most of it is in hypotheses not at rest, not in the held bodies), and
-    #                             its accuracy went either way on two tuning sets (65/52 %, 44/69 % within)
-    project: bool = True  # physical projection on (PI-PF) or off (plain PF, the ablation)
-    resample: bool = True  # False: particles are independent MH chains (PI-MCMC), never resampled
-    mcmc_steps: int = 0  # Metropolis-Hastings moves (each projected) per particle per iteration:
-    #                      PI-MCPF inside the filter, PI-MCMC's chain length per iteration
+
+
+@dataclass(frozen=True)
+class PatternSearchConfig:
+    """A pattern search over objects' poses (``pipeline/pose/search.py`` :class:`PatternSearch`): each
+    round moves every searched object by +-``step_m`` along and +-``step_rad`` about the world axes, keeps
+    the best scene when it gains, and halves both steps when no move gains. The defaults are the
+    refinement after the filter; a sweep polishes and a tracked frame refines with their own instances."""
+
+    rounds: int = 12  # at most this many rounds (0: the stage is off) ...
+    step_m: float = 0.008  # ... starting with these steps ...
+    step_rad: float = 0.08
+    min_step_m: float = 0.0005  # ... until the position step is below this (0: only ``rounds`` ends it)
+    global_every: int = 3  # every this many rounds (from the first) the round also re-places each object,
+    #                        turns it, tips it, swaps and exchanges pairs (pose.refinement.global_moves;
+    #                        0: never)
+    placements: int = 8  # ... re-placing each object this many ways
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """Object-wise sweeps (``pipeline/pose/sweep.py``): each object in turn, the rest held, scored at its
+    global moves, the ``keep`` best polished by a pattern search, the best polished scene kept if it gains."""
+
+    sweeps: int = 1  # sweeps over all the objects, one after another (0: off)
+    keep: int = 3  # a swept object's best this many distinct global moves ...
+    placements: int = 16  # ... among its re-placements on free points (this many), turns, tips, exchanges
+    polish: PatternSearchConfig = PatternSearchConfig(rounds=4, min_step_m=0.0, global_every=0)
+    #                                    ... each polished this many pattern-search rounds (of the moved
+    #                                    objects alone, the steps shared) before they are compared
 
 
 @dataclass(frozen=True)
@@ -136,11 +166,12 @@ class TrackingConfig:
     #                     image alone; "on": every scene's images are frames in im_id order; "off": never
     seen_through_tol_m: float = 0.015  # the depth reads this much farther than an object's surface: seen through
     changed_share: float = 0.2  # an object seen through on this share of its visible surface may have moved
-    refine_rounds: int = 2  # pattern-search rounds on every present object of the carried scene ...
-    refine_step_m: float = 0.004  # ... with these first steps, halved when a round gains nothing
-    refine_step_rad: float = 0.04
-    sweep_keep: int = 2  # a swept object's best this many distinct global moves ...
-    sweep_polish: int = 3  # ... each polished this many pattern-search rounds (FilterConfig's, for one frame)
+    refinement: PatternSearchConfig = PatternSearchConfig(
+        rounds=2, step_m=0.004, step_rad=0.04, min_step_m=0.0, global_every=0
+    )
+    #                                    every present object of the carried scene refined this many rounds
+    sweep: SweepConfig = SweepConfig(keep=2, polish=PatternSearchConfig(rounds=3, min_step_m=0.0, global_every=0))
+    #                                    the suspects' sweep: lighter than a single image's (one frame's change)
     added_points: int = 150  # away objects are looked for when this many more observed points are unexplained
     revisit: int = 1  # a frame with no suspect sweeps this many of its objects instead, in turn (over the still
     #                   frames the estimate gets the search a single image gets; what that changes is no event)
@@ -161,6 +192,9 @@ class EstimatorConfig:
     refine_given_plane: bool = True  # a given world frame a few degrees or cm off the observed table is
     #                                  moved onto it (pipeline.support_plane.refine_world_frame)
     filter: FilterConfig = field(default_factory=FilterConfig)
+    proposals: ProposalConfig = field(default_factory=ProposalConfig)
+    refinement: PatternSearchConfig = field(default_factory=PatternSearchConfig)  # after the filter
+    sweep: SweepConfig = field(default_factory=SweepConfig)  # after the refinement (off when it is)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     likelihood: LikelihoodConfig = field(default_factory=LikelihoodConfig)
     hypotheses: HypothesisConfig = field(default_factory=HypothesisConfig)

@@ -3,9 +3,13 @@
 The drivers (serial or Ray) never know which method runs: they ask :meth:`Estimator.proposals`
 for the scene hypotheses of the next round, have them projected, rendered and scored by the
 workers, hand the scores back with :meth:`Estimator.update`, and stop when
-:attr:`Estimator.done`. :class:`plausible.pipeline.pose.particle_filter.ParticleFilter` (PI-PF,
-PI-MCPF, PI-MCMC, PF) and :class:`plausible.pipeline.pose.icp.RegistrationEstimator` (ICP)
-implement it.
+:attr:`Estimator.done`. Every estimator is a list of stages
+(:class:`plausible.pipeline.pose.search.StagedSearch`):
+:class:`plausible.pipeline.pose.particle_filter.ParticleFilter` (PI-PF, PI-MCPF, PI-MCMC, PF),
+:class:`plausible.pipeline.pose.tracking.SceneTracker` (a tracked frame of a sequence) and
+:class:`plausible.pipeline.pose.icp.RegistrationEstimator` (ICP); each takes the image's
+:class:`plausible.pipeline.pose.evidence.SceneEvidence`, and
+:data:`plausible.pipeline.pose.methods.METHODS` says which one a method builds.
 """
 
 from __future__ import annotations
@@ -33,7 +37,8 @@ class IterationRecord:
     sigma_rot_rad: float
     best_state: np.ndarray | None = None  # (m, 7) most likely scene so far
     evaluations: int = 0  # particle evaluations so far
-    phase: str = "filter"  # "filter", or "refinement" for the local refinement of the best scene after it
+    phase: str = "filter"  # the name of the stage that proposed these particles (``Stage.name``): "filter",
+    #                        "refinement", "sweep"; a tracked frame's "carry"; ICP's "registration"
 
 
 class Estimator(Protocol):
@@ -44,6 +49,8 @@ class Estimator(Protocol):
     converged: bool  # stopped because the estimate stopped improving
     best_settled: bool  # the estimate's projection came to rest
     history: list[IterationRecord]  # one record per round
+    phases: dict[str, str]  # each phase its records name (IterationRecord.phase), with what the phase log says
+    searched: np.ndarray  # (m,) bool: objects searched globally (a tracked frame's suspects; else all)
 
     @property
     def done(self) -> bool:
@@ -60,6 +67,9 @@ class Estimator(Protocol):
 
     def estimate(self) -> tuple[np.ndarray, float]:
         """The most likely scene (m, 7) seen so far and its log-likelihood."""
+
+    def present(self) -> np.ndarray:
+        """(m,) bool: which objects the estimate says are present (a tracked frame's objects away are not)."""
 
     def margins(self) -> np.ndarray:
         """(m,) log-likelihood margin of each object's place in the estimate over the best scored

@@ -2,9 +2,10 @@
 evidence that guides placements (the camera, the planar patches and each object's matches, the
 objects' resting rotations).
 
-The proposal functions (:mod:`plausible.pipeline.pose.proposals`,
-:func:`plausible.pipeline.pose.refinement.global_moves`) take one :class:`SceneEvidence` and the
-filter's :class:`~plausible.pipeline.pose.config.FilterConfig` instead of a dozen arguments.
+Every estimator (:mod:`plausible.pipeline.pose.methods`) takes one :class:`SceneEvidence`, and the
+proposal functions (:mod:`plausible.pipeline.pose.proposals`,
+:func:`plausible.pipeline.pose.refinement.global_moves`) take it with a
+:class:`~plausible.pipeline.pose.config.ProposalConfig` instead of a dozen arguments.
 """
 
 from __future__ import annotations
@@ -74,3 +75,10 @@ class SceneEvidence:
     def rests_of(self, j: int) -> tuple[np.ndarray, np.ndarray] | None:
         """Object ``j``'s resting rotations and probabilities, or None (its box's faces)."""
         return None if self.rests is None else self.rests[j]
+
+
+def require_points(evidence: SceneEvidence) -> SceneEvidence:
+    """``evidence`` itself; ValueError when it has no observed point (an estimator has nothing to place)."""
+    if len(evidence.points) == 0:
+        raise ValueError("no observed points above the support plane")
+    return evidence

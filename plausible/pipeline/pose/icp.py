@@ -6,13 +6,12 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from plausible.pipeline import seeding
-from plausible.pipeline.geometry import checks
 from plausible.pipeline.geometry.transforms import matrix_to_quat
-from plausible.pipeline.pose import resampling
-from plausible.pipeline.pose.estimator import IterationRecord
+from plausible.pipeline.pose.evidence import SceneEvidence, require_points
 from plausible.pipeline.pose.initialization import face_down_rotations, world_aabb_half_extents
 from plausible.pipeline.pose.proposals import explained
 from plausible.pipeline.pose.scores import ShardResult
+from plausible.pipeline.pose.search import StagedSearch
 from plausible.pipeline.seeding import Stream
 
 _UP_AXES = face_down_rotations()[[0, 2, 4]]  # body z, x or y up (a box's other faces are symmetric to these)
@@ -143,81 +142,57 @@ def register_boxes(
     return out
 
 
-class RegistrationEstimator:
-    """The ICP baseline as an :class:`plausible.pipeline.pose.estimator.Estimator`: one hypothesis
-    (the greedy registration of :func:`register_boxes`), scored once, no physics, no refinement.
+class Registration:
+    """ICP's one stage (phase ``registration``): the greedy registration of :func:`register_boxes`,
+    scored once.
 
     Parameters
     ----------
-    points_world : (k, 3) float64
-        Observed points above the support plane (world, m).
-    half_extents : (m, 3) float64
-        Half sizes of each object instance's bounding box (m).
-    seed : numpy.random.SeedSequence
-        The image's seed; the registration draws from its :attr:`Stream.ICP` sub-stream.
-    camera_world : (3,) float64
-        Camera centre in the world frame.
+    hypothesis : (m, 7) float64
+        The registered scene (world, m).
     """
 
-    def __init__(
-        self, points_world: np.ndarray, half_extents: np.ndarray, seed: np.random.SeedSequence, camera_world: np.ndarray
-    ):
-        points = checks.points("points_world", points_world)
-        if len(points) == 0:
-            raise ValueError("no observed points above the support plane")
-        half = checks.array("half_extents", half_extents, (None, 3), "half extents")
-        camera = checks.vector("camera_world", camera_world)
-        self._hypothesis = register_boxes(points, half, camera, seeding.stream(seed, Stream.ICP))[None]
-        self.iteration = 0
-        self.n_evaluations = 0
-        self.converged = False
-        self.best_settled = False
-        self.history: list[IterationRecord] = []
-        self._best: tuple[np.ndarray, float] | None = None
+    name = "registration"
+    text = "registration"
+    sigmas = (0.0, 0.0)
 
-    @property
-    def done(self) -> bool:
-        """One scoring round."""
-        return self.iteration >= 1
+    def __init__(self, hypothesis: np.ndarray):
+        self.hypothesis = hypothesis
+        self.done = False
+
+    def begin(self, search) -> None:
+        """Nothing to start from: the registration is made."""
 
     def proposals(self) -> np.ndarray:
         """(1, m, 7): the registration."""
-        return self._hypothesis.copy()
+        return self.hypothesis[None].copy()
 
     def move_request(self) -> None:
         """No MH moves."""
         return None
 
-    def update(self, scores: ShardResult) -> IterationRecord:
-        """Take the registration's score."""
-        self.n_evaluations += int(scores.evaluations)
-        state, loglik = np.array(scores.states[0], dtype=np.float64), float(scores.loglik[0])
-        self._best, self.best_settled = (state, loglik), bool(scores.settled[0])
-        beta = resampling.tempering_exponent(scores.loglik, 0.5)
-        ess = resampling.effective_sample_size(resampling.normalized_weights(scores.loglik, beta))
-        rec = IterationRecord(
-            self.iteration,
-            scores.states,
-            scores.loglik,
-            scores.settled,
-            loglik,
-            beta,
-            ess,
-            0.0,
-            0.0,
-            best_state=state.copy(),
-            evaluations=self.n_evaluations,
-        )
-        self.history.append(rec)
-        self.iteration += 1
-        return rec
+    def update(self, scores: ShardResult) -> None:
+        """One scoring round: done."""
+        self.done = True
 
-    def estimate(self) -> tuple[np.ndarray, float]:
-        """The registration (m, 7) and its log-likelihood."""
-        if self._best is None:
-            raise RuntimeError("the registration has not been scored yet")
-        return self._best[0].copy(), self._best[1]
 
-    def margins(self) -> np.ndarray:
-        """(m,) NaN: one hypothesis was scored, so there is nothing to compare the estimate with."""
-        return np.full(len(self._hypothesis[0]), np.nan)
+class RegistrationEstimator(StagedSearch):
+    """The ICP baseline as an :class:`plausible.pipeline.pose.estimator.Estimator`: one hypothesis
+    (the greedy registration of :func:`register_boxes`), scored once, no physics, no refinement.
+
+    Parameters
+    ----------
+    evidence : SceneEvidence
+        The observed points above the support plane, the objects' sizes and the camera centre (world,
+        m); ValueError without points or camera.
+    seed : numpy.random.SeedSequence
+        The image's seed; the registration draws from its :attr:`Stream.ICP` sub-stream.
+    """
+
+    def __init__(self, evidence: SceneEvidence, seed: np.random.SeedSequence):
+        require_points(evidence)
+        if evidence.camera_world is None:
+            raise ValueError("the ICP registration needs the camera centre (camera_world)")
+        rng = seeding.stream(seed, Stream.ICP)
+        hypothesis = register_boxes(evidence.points, evidence.half_extents, evidence.camera_world, rng)
+        super().__init__([Registration(hypothesis)], len(hypothesis), target_ess=0.5)

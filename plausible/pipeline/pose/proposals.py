@@ -33,7 +33,7 @@ from plausible.pipeline.geometry.transforms import (
     rotvec_to_quat,
 )
 from plausible.pipeline.pose import segments
-from plausible.pipeline.pose.config import FilterConfig
+from plausible.pipeline.pose.config import ProposalConfig
 from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.initialization import face_down_rotations, world_aabb_half_extents
 
@@ -157,7 +157,7 @@ def place_object(
     others: list[int],
     free: np.ndarray,
     rng: np.random.Generator,
-    config: FilterConfig,
+    config: ProposalConfig,
 ) -> tuple[np.ndarray, bool]:
     """A placement move for object ``j`` of a scene.
 
@@ -180,7 +180,7 @@ def place_object(
     free : (k,) bool
         The observed points no other object of the particle explains.
     rng : numpy.random.Generator
-    config : FilterConfig
+    config : ProposalConfig
         ``hidden_prob``, ``segment_prob``, ``tilt_prob`` and ``surface_prob``.
 
     Returns
@@ -321,7 +321,7 @@ def lift_onto(states: np.ndarray, half_extents: np.ndarray, j: int, clearance_m:
     return out
 
 
-def propose_scene(evidence: SceneEvidence, rng: np.random.Generator, config: FilterConfig) -> np.ndarray:
+def propose_scene(evidence: SceneEvidence, rng: np.random.Generator, config: ProposalConfig) -> np.ndarray:
     """An initial scene hypothesis (m, 7): objects placed one by one, in random order, each on
     observed points the ones before it leave unexplained (``config.explain_tol_m``), by
     :func:`place_object`."""
@@ -341,7 +341,7 @@ def perturb_scene(
     state: np.ndarray,
     evidence: SceneEvidence,
     rng: np.random.Generator,
-    config: FilterConfig,
+    config: ProposalConfig,
     sigma_pos_m: float,
     sigma_rot_rad: float,
 ) -> np.ndarray:
@@ -378,7 +378,7 @@ def move_object(
     j: int,
     evidence: SceneEvidence,
     rng: np.random.Generator,
-    config: FilterConfig,
+    config: ProposalConfig,
     sigmas: tuple[float, float],
 ) -> np.ndarray:
     """The scene (m, 7) with object ``j`` re-placed (``config.jump_prob``, :func:`place_object`),

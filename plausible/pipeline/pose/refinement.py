@@ -1,13 +1,12 @@
 """Refinement of a scene estimate: a pattern search over each object's pose, with object-wise
 re-placements.
 
-After the filter, the most likely scene is polished: every object in turn is moved by
-``+-step`` along world x, y, z and turned by ``+-step`` about world x, y, z (12 candidates
-per object), each candidate is projected and scored like any particle, the best one is
-kept when it improves the likelihood, and the steps are halved when none does. Every few
-rounds the candidates also re-place each object elsewhere (the filter's placement move,
-with the other objects kept), turn it a quarter, and swap pairs of objects: the estimate is
-most often wrong in one object only.
+The moves of the pattern search (:class:`plausible.pipeline.pose.search.PatternSearch`) that
+polishes the most likely scene after the filter: every object in turn moved by ``+-step`` along
+world x, y, z and turned by ``+-step`` about world x, y, z (:func:`local_moves`, 12 candidates
+per object), and every few rounds its global moves (:func:`global_moves`): each object re-placed
+elsewhere (the filter's placement move, with the other objects kept), turned a quarter, tipped,
+and pairs of objects swapped and exchanged: the estimate is most often wrong in one object only.
 """
 
 from __future__ import annotations
@@ -21,7 +20,7 @@ from plausible.pipeline.geometry.transforms import (
     quat_to_matrix,
     rotvec_to_quat,
 )
-from plausible.pipeline.pose.config import FilterConfig
+from plausible.pipeline.pose.config import ProposalConfig
 from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.initialization import world_aabb_half_extents
 
@@ -46,9 +45,9 @@ def local_moves(state: np.ndarray, step_pos_m: float, step_rot_rad: float, objec
 
 
 def global_moves(
-    state: np.ndarray, evidence: SceneEvidence, rng: np.random.Generator, config: FilterConfig
+    state: np.ndarray, evidence: SceneEvidence, rng: np.random.Generator, config: ProposalConfig, placements: int
 ) -> np.ndarray:
-    """Candidate scenes (k, m, 7): per object, ``config.refine_placements`` re-placements (the
+    """Candidate scenes (k, m, 7): per object, ``placements`` re-placements (the
     filter's placement move, :func:`plausible.pipeline.pose.proposals.place_object`), two quarter
     turns and, with patches, its best patch placements; per pair of objects, a swap of their
     horizontal positions, and the exchange of their places (:func:`exchanges`, with cycles of three
@@ -57,7 +56,7 @@ def global_moves(
     state = np.asarray(state, dtype=np.float64)
     out = []
     for j in range(len(state)):
-        out += object_moves(state, j, evidence, rng, config)
+        out += object_moves(state, j, evidence, rng, config, placements)
     out += _swaps(state)
     out += exchanges(state, evidence)
     out += hidden_supports(state, evidence, rng)
@@ -65,9 +64,14 @@ def global_moves(
 
 
 def object_moves(
-    state: np.ndarray, j: int, evidence: SceneEvidence, rng: np.random.Generator, config: FilterConfig
+    state: np.ndarray,
+    j: int,
+    evidence: SceneEvidence,
+    rng: np.random.Generator,
+    config: ProposalConfig,
+    placements: int,
 ) -> list[np.ndarray]:
-    """Scenes with object ``j`` alone moved: re-placed ``config.refine_placements`` times, turned
+    """Scenes with object ``j`` alone moved: re-placed ``placements`` times (``config``'s draws), turned
     a quarter either way, a box tipped onto each neighbouring face (:func:`tip_overs`), and on its
     best-matching patches (with patches)."""
     from plausible.pipeline.pose import proposals
@@ -76,7 +80,7 @@ def object_moves(
     others = [i for i in range(len(state)) if i != j]
     free = ~proposals.explained(evidence.points, state[others], half[others], config.explain_tol_m)
     out = []
-    for _ in range(config.refine_placements):
+    for _ in range(placements):
         cand = state.copy()
         cand[j], hidden = proposals.place_object(evidence, j, state, others, free, rng, config)
         out.append(proposals.lift_onto(cand, half, j) if hidden else cand)

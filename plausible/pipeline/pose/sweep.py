@@ -9,13 +9,14 @@ explained first (the share of its box's top and sides that observed points cover
 1. scores the object's global moves, the rest held: re-placements on the observed points the
    other objects leave unexplained, quarter turns, tip-overs onto neighbouring faces, its
    best-matching patches and its fitted hypotheses (:func:`object_candidates`);
-2. keeps the ``sweep_keep`` best, distinct ones, and polishes each by a pattern search over
-   that object's pose alone (:func:`plausible.pipeline.pose.refinement.local_moves` of one
-   object), ``sweep_polish`` rounds with the steps halved when a round gains nothing;
+2. keeps the ``SweepConfig.keep`` best, distinct ones, and polishes each by a pattern search over
+   the poses of the objects it moved (:class:`plausible.pipeline.pose.search.PatternSearch`),
+   ``SweepConfig.polish.rounds`` rounds with the steps halved when a round gains nothing;
 3. takes the best polished scene when it beats the estimate.
 
-The sweep is a state machine like the filter: :meth:`ObjectSweep.proposals` gives the scenes to
-project and score, :meth:`ObjectSweep.update` takes their scores.
+The sweep is a stage of the search (:mod:`plausible.pipeline.pose.search`, phase ``sweep``):
+:meth:`ObjectSweep.proposals` gives the scenes to project and score, :meth:`ObjectSweep.update`
+takes their scores; the polishing is the search's one :class:`~plausible.pipeline.pose.search.PatternSearch`.
 """
 
 from __future__ import annotations
@@ -24,24 +25,29 @@ import numpy as np
 
 from plausible.pipeline import seeding
 from plausible.pipeline.pose import refinement
-from plausible.pipeline.pose.config import FilterConfig
+from plausible.pipeline.pose.config import ProposalConfig, SweepConfig
 from plausible.pipeline.pose.evidence import SceneEvidence
+from plausible.pipeline.pose.scores import ShardResult
+from plausible.pipeline.pose.search import PatternSearch
 from plausible.pipeline.seeding import Stream
 
 
 def object_candidates(
-    state: np.ndarray, j: int, evidence: SceneEvidence, rng: np.random.Generator, config: FilterConfig, hyps=None
+    state: np.ndarray,
+    j: int,
+    evidence: SceneEvidence,
+    rng: np.random.Generator,
+    config: ProposalConfig,
+    placements: int,
+    hyps=None,
 ) -> np.ndarray:
     """Scenes (c, m, 7) that move object ``j`` of ``state`` (m, 7): its refinement moves
-    (:func:`plausible.pipeline.pose.refinement.object_moves`, twice the placements), its exchange
+    (:func:`plausible.pipeline.pose.refinement.object_moves`, ``placements`` re-placements), its exchange
     of places with each other object (:func:`plausible.pipeline.pose.refinement.take_place`) and,
     with ``hyps`` (:class:`plausible.pipeline.pose.hypotheses.Hypotheses`), each of its hypotheses."""
-    from dataclasses import replace
-
     from plausible.pipeline.pose.hypotheses import hypothesis_moves
 
-    wide = replace(config, refine_placements=2 * config.refine_placements)
-    out = refinement.object_moves(state, j, evidence, rng, wide)
+    out = refinement.object_moves(state, j, evidence, rng, config, placements)
     out += [refinement.exchange(state, evidence.half_extents, [j, k]) for k in range(len(state)) if k != j]
     if hyps is not None:
         out += list(hypothesis_moves(state, hyps, [j]))
@@ -65,34 +71,60 @@ def explained_order(state: np.ndarray, evidence: SceneEvidence, tol_m: float) ->
 
 
 class ObjectSweep:
-    """One sweep over the objects of an estimate (see the module's docstring).
+    """One sweep over the objects of an estimate (see the module's docstring): a stage of the search
+    (:class:`plausible.pipeline.pose.search.Stage`), phase ``sweep``.
 
     Parameters
     ----------
-    state : (m, 7) float64
-        The estimate the sweep starts from (world frame, m).
-    loglik : float
-        Its log-likelihood.
-    evidence, config
-        The filter's (``sweep_keep``, ``sweep_polish``, ``refine_step_m``, ``refine_step_rad``).
+    evidence : SceneEvidence
+    config : SweepConfig
+    proposals : ProposalConfig
+        How its re-placements draw (and ``explain_tol_m``, for the order).
     seed : numpy.random.SeedSequence
         The image's seed (object ``j``'s draws come from stream ``(SWEEP, j, index)``).
     hyps : Hypotheses, optional
     index : int
         Which sweep of the image this is.
+    objects : list of int, optional
+        The objects to sweep, in that order; default all, worst explained first (:func:`explained_order`).
+    hold : bool
+        Whether each proposal's unmoved objects are held still (``FilterConfig.hold_unmoved``).
     """
 
-    def __init__(self, state, loglik, evidence: SceneEvidence, config: FilterConfig, seed, hyps=None, index=0):
-        self.index = int(index)
+    name = "sweep"
+    sigmas = (0.0, 0.0)
+
+    def __init__(
+        self,
+        evidence: SceneEvidence,
+        config: SweepConfig,
+        proposals: ProposalConfig,
+        seed,
+        hyps=None,
+        index: int = 0,
+        objects: list[int] | None = None,
+        hold: bool = False,
+        text: str = "object-wise sweep",
+    ):
+        self.evidence, self.config, self.proposal_config, self.seed, self.hyps = evidence, config, proposals, seed, hyps
+        self.index, self.hold, self.text = int(index), hold, text
+        self._objects = None if objects is None else [int(j) for j in objects]
+        self.start(np.zeros((0, 7)), -np.inf)
+
+    def begin(self, search) -> None:
+        """Sweep from ``search``'s best scene."""
+        self.start(search.best_state, search.best_loglik)
+
+    def start(self, state: np.ndarray, loglik: float) -> None:
+        """Sweep from ``state`` (m, 7) of log-likelihood ``loglik``."""
         self.state, self.loglik = np.array(state, dtype=np.float64), float(loglik)
-        self.evidence, self.config, self.seed, self.hyps = evidence, config, seed, hyps
-        self.order = explained_order(self.state, evidence, config.explain_tol_m)
+        if self._objects is not None:
+            self.order = list(self._objects)
+        else:
+            self.order = explained_order(self.state, self.evidence, self.proposal_config.explain_tol_m)
         self._k = 0  # position in the order
-        self._seeds: np.ndarray | None = None  # (s, m, 7) the candidates being polished ...
-        self._seed_ll: np.ndarray | None = None  # ... and their scores
-        self._round = 0
-        self._counts: list[int] = []  # polishing candidates per seed, in proposals' order
-        self._steps = (config.refine_step_m, config.refine_step_rad)
+        self._polish: PatternSearch | None = None  # the object's best candidates being polished
+        self._n = 0  # proposals of the round
 
     @property
     def done(self) -> bool:
@@ -106,49 +138,49 @@ class ObjectSweep:
 
     def proposals(self) -> np.ndarray:
         """Scenes (c, m, 7) to score: the object's global candidates, then its polishing rounds."""
-        j = self.object
-        if self._seeds is None:
-            rng = seeding.stream(self.seed, Stream.SWEEP, j, self.index)
-            return object_candidates(self.state, j, self.evidence, rng, self.config, self.hyps)
-        moves = [self._polish_moves(s) for s in self._seeds]
-        self._counts = [len(x) for x in moves]
-        return np.concatenate(moves)
-
-    def _polish_moves(self, seed_state: np.ndarray) -> np.ndarray:
-        """The pattern-search neighbours of a candidate: each object it moved from the sweep's
-        scene (the swept one, and the other of an exchange) moved or turned by the current steps."""
-        moved = np.flatnonzero(np.any(np.abs(seed_state - self.state) > 1e-6, axis=1))
-        return refinement.local_moves(seed_state, *self._steps, objects=list(moved) or [self.object])
-
-    def update(self, states: np.ndarray, loglik: np.ndarray) -> None:
-        """Take the scores of :meth:`proposals`' scenes (projected ``states`` (c, m, 7), ``loglik`` (c,))."""
-        states, loglik = np.asarray(states, dtype=np.float64), np.asarray(loglik, dtype=np.float64)
-        if self._seeds is None:
-            keep = _distinct_best(states, loglik, self.object, self.config.sweep_keep)
-            self._seeds, self._seed_ll = states[keep], loglik[keep]
-            self._round = 0
-            self._steps = (self.config.refine_step_m, self.config.refine_step_rad)
+        if self._polish is None:
+            j = self.object
+            cands = self._candidates(j, seeding.stream(self.seed, Stream.SWEEP, j, self.index))
         else:
-            gained = False
-            start = 0
-            for s in range(len(self._seeds)):
-                n = self._counts[s]
-                k = start + int(np.argmax(loglik[start : start + n]))
-                start += n
-                if loglik[k] > self._seed_ll[s]:
-                    self._seeds[s], self._seed_ll[s], gained = states[k], loglik[k], True
-            self._round += 1
-            if not gained:
-                self._steps = (self._steps[0] / 2, self._steps[1] / 2)
-        if self._round >= self.config.sweep_polish or len(self._seeds) == 0:
+            cands = self._polish.proposals()
+        self._n = len(cands)
+        return cands
+
+    def _candidates(self, j: int, rng: np.random.Generator) -> np.ndarray:
+        """Object ``j``'s global candidates (:func:`object_candidates`)."""
+        cfg = self.config
+        return object_candidates(self.state, j, self.evidence, rng, self.proposal_config, cfg.placements, self.hyps)
+
+    def _polished_objects(self, candidate: np.ndarray) -> list[int]:
+        """The objects a candidate moved from the sweep's scene (the swept one, and the other of an
+        exchange): the ones its polishing moves."""
+        moved = np.flatnonzero(np.any(np.abs(candidate - self.state) > 1e-6, axis=1))
+        return [int(j) for j in moved] or [self.object]
+
+    def move_request(self) -> dict | None:
+        """With ``hold``: each proposal's ``bases``, the sweep's scene; else None."""
+        return {"bases": np.repeat(self.state[None], self._n, axis=0)} if self.hold else None
+
+    def update(self, scores: ShardResult) -> None:
+        """Take the scores of :meth:`proposals`' scenes (their projected ``best_states``, ``best_loglik``)."""
+        if self._polish is None:
+            states = np.asarray(scores.best_states, dtype=np.float64)
+            loglik = np.asarray(scores.best_loglik, dtype=np.float64)
+            keep = _distinct_best(states, loglik, self.object, self.config.keep)
+            self._polish = PatternSearch(self.config.polish, objects=self._polished_objects)
+            self._polish.start(states[keep], loglik[keep])
+        else:
+            self._polish.update(scores)
+        if self._polish.done:
             self._finish_object()
 
     def _finish_object(self) -> None:
-        if len(self._seed_ll):
-            b = int(np.argmax(self._seed_ll))
-            if self._seed_ll[b] > self.loglik:
-                self.state, self.loglik = self._seeds[b].copy(), float(self._seed_ll[b])
-        self._seeds, self._seed_ll = None, None
+        """Keep the best polished scene when it beats the sweep's; go on to the next object."""
+        if len(self._polish.loglik):
+            b = int(np.argmax(self._polish.loglik))
+            if self._polish.loglik[b] > self.loglik:
+                self.state, self.loglik = self._polish.scenes[b].copy(), float(self._polish.loglik[b])
+        self._polish = None
         self._k += 1
 
 

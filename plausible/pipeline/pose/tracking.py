@@ -5,10 +5,11 @@ moved (pushed, put down elsewhere, stacked), taken away or put back. So frame t+
 searched from scratch: :class:`SceneTracker` starts from frame t's estimate carried into frame
 t+1's world frame and
 
-1. scores it as it is, and with each *suspect* object taken away;
+1. scores it as it is, and with each *suspect* object taken away (:class:`Carry`, phase ``carry``);
 2. refines every present object by a short pattern search (a camera pose known to a few
-   millimetres, a box nudged);
-3. sweeps the suspect objects (:class:`plausible.pipeline.pose.sweep.ObjectSweep`, the rest
+   millimetres, a box nudged: :class:`plausible.pipeline.pose.search.PatternSearch`,
+   ``TrackingConfig.refinement``, phase ``refinement``);
+3. sweeps the suspect objects (:class:`TrackingSweep`, ``TrackingConfig.sweep``, phase ``sweep``, the rest
    held): their global moves, their removal, and, for objects that are away while the frame
    shows more unexplained points than the last one, their placements on those points; in a frame
    with nothing to search, ``TrackingConfig.revisit`` of the other objects instead, in turn from
@@ -31,11 +32,12 @@ import numpy as np
 from plausible.pipeline.geometry import camera, checks
 from plausible.pipeline.geometry.symmetry import closest_symmetric_rotation
 from plausible.pipeline.geometry.transforms import geodesic_angle, matrix_to_pose7, pose7_to_matrix, quat_to_matrix
-from plausible.pipeline.pose import proposals, refinement, sweep
-from plausible.pipeline.pose.config import FilterConfig, TrackingConfig
-from plausible.pipeline.pose.estimator import IterationRecord
+from plausible.pipeline.pose import proposals
+from plausible.pipeline.pose.config import ProposalConfig, TrackingConfig
 from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.scores import ShardResult
+from plausible.pipeline.pose.search import PatternSearch, StagedSearch
+from plausible.pipeline.pose.sweep import ObjectSweep
 
 PARK_RADIUS_M = 50.0  # an object farther than this from the world origin is parked (not in the scene)
 PARK_SPACING_M = 10.0  # parked objects stand this far apart, beyond PARK_RADIUS_M
@@ -197,9 +199,38 @@ def carry(prior: FramePrior, T_world_cam: np.ndarray, extrinsics_given: bool) ->
     return out
 
 
-class SceneTracker:
-    """A frame of a sequence estimated from the previous frame's scene (see the module docstring);
-    the drivers' :class:`plausible.pipeline.pose.estimator.Estimator`.
+class Carry:
+    """The first stage of a tracked frame (phase ``carry``): the carried scene as it is, and with each
+    suspect taken away (parked), scored in one round."""
+
+    name = "carry"
+    text = "tracked: the last frame's scene, and each suspect taken away"
+    sigmas = (0.0, 0.0)
+
+    def __init__(self, prior: np.ndarray, suspects: list[int], half_extents: np.ndarray):
+        self.prior, self.suspects, self.half_extents = prior, suspects, half_extents
+        self.done = False
+
+    def begin(self, search) -> None:
+        """Nothing to start from: the carried scene is given."""
+
+    def proposals(self) -> np.ndarray:
+        """(1 + s, m, 7) the carried scene, then with each suspect parked."""
+        return np.stack([self.prior] + [park(self.prior, j, self.half_extents) for j in self.suspects])
+
+    def move_request(self) -> None:
+        """Only projected and scored."""
+        return None
+
+    def update(self, scores: ShardResult) -> None:
+        """One round: done."""
+        self.done = True
+
+
+class SceneTracker(StagedSearch):
+    """A frame of a sequence estimated from the previous frame's scene (see the module docstring): the
+    search ``[carry, refinement of the present objects, sweep of the suspects]``, the drivers'
+    :class:`plausible.pipeline.pose.estimator.Estimator`.
 
     Parameters
     ----------
@@ -211,9 +242,10 @@ class SceneTracker:
         Whether parked objects are looked for (the frame shows more unexplained points than the last).
     evidence : SceneEvidence
         This frame's observed points, the objects' sizes, patches and rests.
-    config : FilterConfig
-        The sweep's settings (``sweep_keep``, ``sweep_polish``, ``refine_*``, ``explain_tol_m``).
+    proposals : ProposalConfig
+        How the sweep's candidates are drawn (the single images').
     tracking : TrackingConfig
+        Its ``refinement`` and ``sweep``, and how many objects a still frame revisits.
     seed : numpy.random.SeedSequence
         The frame's seed.
     hyps : Hypotheses, optional
@@ -222,20 +254,22 @@ class SceneTracker:
         from this index on, in turn: the frame's index in its sequence).
     """
 
+    converged = True  # a tracked frame is a local search: it ends, it does not run out
+
     def __init__(
         self,
         prior_state: np.ndarray,
         suspects: np.ndarray,
         look_for_added: bool,
         evidence: SceneEvidence,
-        config: FilterConfig,
+        proposals: ProposalConfig,
         tracking: TrackingConfig,
         seed,
         hyps=None,
         turn: int = 0,
     ):
         self.prior = np.array(prior_state, dtype=np.float64)
-        self.evidence, self.config, self.tracking, self.seed, self.hyps = evidence, config, tracking, seed, hyps
+        self.evidence, self.tracking, self.seed, self.hyps = evidence, tracking, seed, hyps
         present = ~is_parked(self.prior)
         self.suspects = [int(j) for j in np.flatnonzero(np.asarray(suspects, bool) & present)]
         self.parked = [int(j) for j in np.flatnonzero(~present)] if look_for_added else []
@@ -244,17 +278,13 @@ class SceneTracker:
             min(tracking.revisit, len(calm)) if not (self.suspects or self.parked) else 0
         )  # a still frame's spare search
         self.revisited = [calm[(turn + k) % len(calm)] for k in range(n)]
-        self.iteration = 0
-        self.n_evaluations = 0
-        self.converged = True  # a tracked frame is a local search: it ends, it does not run out
-        self.best_settled = False
-        self.best_state: np.ndarray | None = None
-        self.best_loglik = -np.inf
-        self.history: list[IterationRecord] = []
-        self._phase = "carry"
-        self._round = 0
-        self._steps = (tracking.refine_step_m, tracking.refine_step_rad)
-        self._sweep: sweep.ObjectSweep | None = None
+        order = self.suspects + self.parked + self.revisited
+        refine = PatternSearch(tracking.refinement, objects=_present, text="tracked: every present object refined")
+        sweeps = [
+            TrackingSweep(evidence, tracking.sweep, proposals, seed, hyps, i, order, text="tracked: the suspects swept")
+            for i in range(tracking.sweep.sweeps)
+        ]
+        super().__init__([Carry(self.prior, self.suspects, evidence.half_extents), refine] + sweeps, len(self.prior))
 
     @property
     def searched(self) -> np.ndarray:
@@ -263,89 +293,15 @@ class SceneTracker:
         out[self.suspects + self.parked] = True
         return out
 
-    @property
-    def done(self) -> bool:
-        """True once the carried scene is scored, refined and its suspects swept."""
-        return self._phase == "done"
+    def present(self) -> np.ndarray:
+        """(m,) bool: the objects the estimate has in the scene (not parked; the carried scene's before
+        any score)."""
+        return ~is_parked(self.prior if self.best_state is None else self.best_state)
 
-    def proposals(self) -> np.ndarray:
-        """Scenes (c, m, 7) to project and score in this round."""
-        if self._phase == "carry":
-            half = self.evidence.half_extents
-            return np.stack([self.prior] + [park(self.prior, j, half) for j in self.suspects])
-        if self._phase == "refine":
-            present = [int(j) for j in np.flatnonzero(~is_parked(self.best_state))]
-            return refinement.local_moves(self.best_state, *self._steps, objects=present)
-        return self._sweep.proposals()
 
-    def move_request(self) -> dict | None:
-        """No per-particle moves: every proposal is only projected and scored."""
-        return None
-
-    def update(self, scores: ShardResult) -> IterationRecord:
-        """Take the round's scores (the proposals' order) and go on to the next phase when this one ends."""
-        self.n_evaluations += int(scores.evaluations)
-        previous = self.best_loglik
-        k = int(np.argmax(scores.best_loglik))
-        if scores.best_loglik[k] > self.best_loglik:
-            self.best_loglik = float(scores.best_loglik[k])
-            self.best_state = np.array(scores.best_states[k], dtype=np.float64)
-            self.best_settled = bool(scores.best_settled[k])
-        phase = self._phase
-        if phase == "sweep":
-            self._sweep.update(scores.best_states, scores.best_loglik)
-            if self._sweep.done:
-                self._phase = "done"
-        elif phase == "refine":
-            self._round += 1
-            if not self.best_loglik > previous:
-                self._steps = (self._steps[0] / 2, self._steps[1] / 2)
-            if self._round >= self.tracking.refine_rounds:
-                self._start_sweep()
-        elif self.tracking.refine_rounds > 0:
-            self._phase = "refine"
-        else:
-            self._start_sweep()
-        rec = IterationRecord(
-            self.iteration,
-            scores.states,
-            scores.loglik,
-            scores.settled,
-            self.best_loglik,
-            1.0,
-            float(len(scores.loglik)),
-            0.0,
-            0.0,
-            best_state=self.best_state.copy(),
-            evaluations=self.n_evaluations,
-            phase=f"track-{phase}",
-        )
-        self.history.append(rec)
-        self.iteration += 1
-        return rec
-
-    def _start_sweep(self) -> None:
-        """Sweep the suspects, the parked objects looked for and the objects revisited, the rest held; done at
-        once without them."""
-        order = self.suspects + self.parked + self.revisited
-        if not order:
-            self._phase = "done"
-            return
-        from dataclasses import replace
-
-        cfg = replace(self.config, sweep_keep=self.tracking.sweep_keep, sweep_polish=self.tracking.sweep_polish)
-        self._sweep = TrackingSweep(self.best_state, self.best_loglik, self.evidence, cfg, self.seed, self.hyps, order)
-        self._phase = "sweep"
-
-    def estimate(self) -> tuple[np.ndarray, float]:
-        """The most likely scene scored, (m, 7), and its log-likelihood."""
-        if self.best_state is None:
-            raise RuntimeError("no scene has been scored yet")
-        return self.best_state.copy(), self.best_loglik
-
-    def margins(self) -> np.ndarray:
-        """(m,) NaN: the tracker scores no alternative places to compare with."""
-        return np.full(len(self.prior), np.nan)
+def _present(state: np.ndarray) -> list[int]:
+    """The indices of the objects of ``state`` (m, 7) that are not parked."""
+    return [int(j) for j in np.flatnonzero(~is_parked(state))]
 
 
 YAW_SCAN_DEG = (15.0, 30.0, 45.0)  # a swept object is also turned by these about the vertical, both ways
@@ -363,30 +319,22 @@ def yaw_scan(state: np.ndarray, j: int, degrees=YAW_SCAN_DEG) -> list[np.ndarray
     return out
 
 
-class TrackingSweep(sweep.ObjectSweep):
+class TrackingSweep(ObjectSweep):
     """An object-wise sweep over the given objects, in that order, whose candidates for a present object
-    include its removal (parked) and turns about the vertical (:func:`yaw_scan`)."""
+    include its removal (parked) and turns about the vertical (:func:`yaw_scan`); a removal is not polished."""
 
-    def __init__(self, state, loglik, evidence, config, seed, hyps, objects: list[int]):
-        super().__init__(state, loglik, evidence, config, seed, hyps, index=0)
-        self.order = list(objects)
-
-    def proposals(self) -> np.ndarray:
-        """The swept object's global candidates (and its removal), then its polishing rounds."""
-        cands = super().proposals()
-        j = self.object
-        if self._seeds is None and not is_parked(self.state[j : j + 1])[0]:
+    def _candidates(self, j: int, rng: np.random.Generator) -> np.ndarray:
+        """The swept object's global candidates, and for a present one its removal and yaw scan."""
+        cands = super()._candidates(j, rng)
+        if not is_parked(self.state[j : j + 1])[0]:
             extra = [park(self.state, j, self.evidence.half_extents)] + yaw_scan(self.state, j)
             cands = np.concatenate([cands, np.stack(extra)])
         return cands
 
-    def _polish_moves(self, seed_state: np.ndarray) -> np.ndarray:
-        """Pattern-search neighbours of a candidate's moved objects that are present (a removal is not polished)."""
-        moved = np.flatnonzero(np.any(np.abs(seed_state - self.state) > 1e-6, axis=1))
-        moved = [int(j) for j in moved if not is_parked(seed_state[j : j + 1])[0]]
-        if not moved:
-            return seed_state[None].copy()
-        return refinement.local_moves(seed_state, *self._steps, objects=moved)
+    def _polished_objects(self, candidate: np.ndarray) -> list[int]:
+        """The present objects a candidate moved (none for a removal: the candidate is scored as it is)."""
+        moved = np.flatnonzero(np.any(np.abs(candidate - self.state) > 1e-6, axis=1))
+        return [int(j) for j in moved if not is_parked(candidate[j : j + 1])[0]]
 
 
 def suspects_of(shares: np.ndarray, config: TrackingConfig) -> np.ndarray:

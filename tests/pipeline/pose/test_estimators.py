@@ -3,7 +3,8 @@
 import numpy as np
 
 from plausible.pipeline import seeding
-from plausible.pipeline.pose.config import FilterConfig
+from plausible.pipeline.pose.config import FilterConfig, PatternSearchConfig
+from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.icp import RegistrationEstimator
 from plausible.pipeline.pose.particle_filter import ParticleFilter
 from plausible.pipeline.pose.scores import ShardResult
@@ -21,13 +22,14 @@ def test_icp_is_one_scored_hypothesis_and_draws_no_particles():
     rng = np.random.default_rng(0)
     half = np.array([[0.05, 0.03, 0.02]])
     pts = _box_points(rng, np.array([0.1, 0.0, 0.02]), half[0])
-    est = RegistrationEstimator(pts, half, seeding.image_seed(0, 1, 0), np.array([0.0, -1.0, 1.0]))
+    est = RegistrationEstimator(SceneEvidence.of(pts, half, np.array([0.0, -1.0, 1.0])), seeding.image_seed(0, 1, 0))
     assert not est.done and est.move_request() is None
     hyp = est.proposals()
     assert hyp.shape == (1, 1, 7)
     assert np.linalg.norm(hyp[0, 0, :3] - [0.1, 0.0, 0.02]) < 0.01
     est.update(ShardResult.from_scores(hyp, np.array([-3.0])))
-    assert est.done and est.n_evaluations == 1 and len(est.history) == 1
+    assert est.done and est.n_evaluations == 1 and len(est.history) == 1 and est.history[0].phase == "registration"
+    assert est.present().tolist() == [True] and est.phases == {"registration": "registration"}
     state, ll = est.estimate()
     assert ll == -3.0 and np.allclose(state, hyp[0])
 
@@ -45,8 +47,10 @@ def test_the_filter_takes_the_same_scores():
     rng = np.random.default_rng(1)
     half = np.array([[0.05, 0.03, 0.02]])
     pts = _box_points(rng, np.array([0.0, 0.0, 0.02]), half[0])
-    cfg = FilterConfig(n_particles=4, initial_factor=1, max_iterations=1, min_iterations=0, refine_iterations=0)
-    pf = ParticleFilter(cfg, pts, half, seeding.image_seed(0, 1, 0))
+    cfg = FilterConfig(n_particles=4, initial_factor=1, max_iterations=1, min_iterations=0)
+    pf = ParticleFilter(
+        SceneEvidence.of(pts, half), seeding.image_seed(0, 1, 0), cfg, refinement=PatternSearchConfig(rounds=0)
+    )
     while not pf.done:
         p = pf.proposals()
         pf.update(ShardResult.from_scores(p, -np.linalg.norm(p[:, 0, :3], axis=1)))

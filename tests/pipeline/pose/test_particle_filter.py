@@ -3,14 +3,21 @@
 import numpy as np
 
 from plausible.pipeline import seeding
-from plausible.pipeline.pose.config import FilterConfig
+from plausible.pipeline.pose.config import FilterConfig, PatternSearchConfig, SweepConfig
+from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.particle_filter import ParticleFilter
 from plausible.pipeline.pose.scores import ShardResult
 
+HALF = np.array([[0.02, 0.02, 0.02]])
 
-def _run(cfg, target, seed=0):
+
+def _filter(cfg, pts, seed=0, **stages) -> ParticleFilter:
+    return ParticleFilter(SceneEvidence.of(pts, HALF), seeding.image_seed(seed, 1, 0), cfg, **stages)
+
+
+def _run(cfg, target, seed=0, **stages):
     pts = target[None, :3] + np.random.default_rng(9).normal(0, 0.05, (200, 3))
-    pf = ParticleFilter(cfg, pts, np.array([[0.02, 0.02, 0.02]]), seeding.image_seed(seed, 1, 0))
+    pf = _filter(cfg, pts, seed, **stages)
     while not pf.done:
         p = pf.proposals()
         ll = -np.sum((p[:, 0, :3] - target[:3]) ** 2, axis=1) / (2 * 0.002**2)
@@ -37,9 +44,9 @@ def test_filter_is_deterministic_given_the_seed():
 
 
 def test_convergence_test_stops_early_on_a_plateau():
-    cfg = FilterConfig(n_particles=8, max_iterations=50, min_iterations=3, patience=3, tol_loglik=0.5, sweeps=0)
+    cfg = FilterConfig(n_particles=8, max_iterations=50, min_iterations=3, patience=3, tol_loglik=0.5)
     pts = np.zeros((10, 3)) + [0, 0, 0.05]
-    pf = ParticleFilter(cfg, pts, np.array([[0.02, 0.02, 0.02]]), seeding.image_seed(0, 1, 0))
+    pf = _filter(cfg, pts, sweep=SweepConfig(sweeps=0))
     while not pf.done:
         p = pf.proposals()
         pf.update(ShardResult.from_scores(p, np.zeros(len(p))))  # flat likelihood: nothing to gain
@@ -53,7 +60,7 @@ def cfg_initial_factor(pf) -> int:
 def test_initial_iteration_draws_more_then_keeps_n():
     cfg = FilterConfig(n_particles=8, initial_factor=3, max_iterations=2)
     pts = np.zeros((10, 3)) + [0, 0, 0.05]
-    pf = ParticleFilter(cfg, pts, np.array([[0.02, 0.02, 0.02]]), seeding.image_seed(0, 1, 0))
+    pf = _filter(cfg, pts)
     first = pf.proposals()
     assert first.shape == (24, 1, 7)
     pf.update(ShardResult.from_scores(first, -np.arange(24.0)))
@@ -62,10 +69,10 @@ def test_initial_iteration_draws_more_then_keeps_n():
 
 def test_refinement_polishes_the_estimate_and_halves_its_steps():
     target = np.array([0.05, -0.02, 0.03])
-    coarse = FilterConfig(n_particles=16, max_iterations=3, refine_iterations=0)
-    fine = FilterConfig(n_particles=16, max_iterations=3, refine_iterations=20, refine_min_step_m=0.0002, sweeps=0)
-    a, b = _run(coarse, target), _run(fine, target)
-    assert b.refining and b.done
+    cfg = FilterConfig(n_particles=16, max_iterations=3)
+    a = _run(cfg, target, refinement=PatternSearchConfig(rounds=0))
+    b = _run(cfg, target, refinement=PatternSearchConfig(rounds=20, min_step_m=0.0002), sweep=SweepConfig(sweeps=0))
+    assert b.done and b.history[-1].phase == "refinement" and a.history[-1].phase == "filter"
     err_a = np.linalg.norm(a.estimate()[0][0, :3] - target)
     err_b = np.linalg.norm(b.estimate()[0][0, :3] - target)
     assert err_b < 0.002 and err_b < err_a

@@ -4,12 +4,12 @@ import numpy as np
 
 from plausible.pipeline.geometry.transforms import quat_to_matrix
 from plausible.pipeline.pose import proposals
-from plausible.pipeline.pose.config import FilterConfig
+from plausible.pipeline.pose.config import ProposalConfig
 from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.initialization import world_aabb_half_extents
 
 # placements as the plain ones the tests read: no tilt, no surface alignment, no patches
-PLAIN = FilterConfig(tilt_prob=0.0, surface_prob=0.0, segment_prob=0.0)
+PLAIN = ProposalConfig(tilt_prob=0.0, surface_prob=0.0, segment_prob=0.0)
 
 
 def test_box_distance_inside_and_outside():

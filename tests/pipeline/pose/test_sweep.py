@@ -4,11 +4,20 @@ import numpy as np
 
 from plausible.pipeline.geometry.transforms import matrix_to_quat, quat_to_matrix, rpy_to_matrix
 from plausible.pipeline.pose import refinement, sweep
-from plausible.pipeline.pose.config import FilterConfig
+from plausible.pipeline.pose.config import FilterConfig, PatternSearchConfig, ProposalConfig, SweepConfig
 from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.initialization import world_aabb_half_extents
+from plausible.pipeline.pose.scores import ShardResult
 
 HALF = np.array([[0.10, 0.04, 0.02], [0.03, 0.03, 0.06]])  # a flat long box, a tall narrow one
+
+
+def _sweep(keep, polish, placements, state, loglik, evidence, seed) -> sweep.ObjectSweep:
+    """A sweep of ``keep`` candidates polished ``polish`` rounds, started from ``state``."""
+    cfg = SweepConfig(keep=keep, placements=placements, polish=PatternSearchConfig(rounds=polish, min_step_m=0.0))
+    sw = sweep.ObjectSweep(evidence, cfg, ProposalConfig(), np.random.SeedSequence(seed))
+    sw.start(state, loglik)
+    return sw
 
 
 def _state(xyz, R) -> np.ndarray:
@@ -78,14 +87,13 @@ def test_a_sweep_finds_the_place_a_global_move_plus_polish_reaches():
         )
 
     pts = target + np.random.default_rng(2).uniform(-0.03, 0.03, (200, 3))
-    cfg = FilterConfig(sweep_keep=2, sweep_polish=6, refine_placements=4)
-    sw = sweep.ObjectSweep(s, float(score(s[None])[0]), _evidence(pts), cfg, np.random.SeedSequence(5))
+    sw = _sweep(2, 6, 8, s, float(score(s[None])[0]), _evidence(pts), 5)
     start = sw.loglik
     steps = 0
     while not sw.done:
         cands = sw.proposals()
         assert cands.shape[1:] == s.shape
-        sw.update(cands, score(cands))
+        sw.update(ShardResult.from_scores(cands, score(cands)))
         steps += 1
     assert steps == 2 * (1 + 6)  # per object: its global moves, then the polishing rounds
     assert sw.loglik > start
@@ -95,49 +103,51 @@ def test_a_sweep_finds_the_place_a_global_move_plus_polish_reaches():
 
 def test_a_sweep_never_returns_a_worse_scene():
     s = _scene()
-    cfg = FilterConfig(sweep_keep=2, sweep_polish=2, refine_placements=2)
-    sw = sweep.ObjectSweep(s, 0.0, _evidence(), cfg, np.random.SeedSequence(3))
+    sw = _sweep(2, 2, 4, s, 0.0, _evidence(), 3)
     while not sw.done:
         cands = sw.proposals()
-        sw.update(cands, np.full(len(cands), -1.0))  # everything scores worse than the estimate
+        sw.update(
+            ShardResult.from_scores(cands, np.full(len(cands), -1.0))
+        )  # everything scores worse than the estimate
     assert sw.loglik == 0.0 and np.array_equal(sw.state, s)
 
 
 def test_the_filter_sweeps_after_its_refinement_and_keeps_the_better_scene():
     from plausible.pipeline import seeding
     from plausible.pipeline.pose.particle_filter import ParticleFilter
-    from plausible.pipeline.pose.scores import ShardResult
 
     target = np.array([0.05, 0.02, 0.03])
     pts = target + np.random.default_rng(4).uniform(-0.03, 0.03, (200, 3))
     half = np.array([[0.03, 0.02, 0.03]])
 
     def run(sweeps):
-        cfg = FilterConfig(n_particles=8, initial_factor=1, max_iterations=2, refine_iterations=2, sweeps=sweeps)
-        pf = ParticleFilter(cfg, pts, half, seeding.image_seed(0, 1, 0))
-        phases = []
+        cfg = FilterConfig(n_particles=8, initial_factor=1, max_iterations=2)
+        stages = dict(refinement=PatternSearchConfig(rounds=2), sweep=SweepConfig(sweeps=sweeps))
+        pf = ParticleFilter(SceneEvidence.of(pts, half), seeding.image_seed(0, 1, 0), cfg, **stages)
         while not pf.done:
             p = pf.proposals()
             pf.update(ShardResult.from_scores(p, -np.linalg.norm(p[:, 0, :3] - target, axis=1)))
-            phases.append(pf.sweep is not None or (pf.filter_done and pf.refine_done))
-        return pf, phases
+        return pf, [h.phase for h in pf.history]
 
-    plain, _ = run(0)
+    plain, plain_phases = run(0)
     swept, phases = run(1)
-    assert swept.n_evaluations > plain.n_evaluations and any(phases)
+    assert swept.n_evaluations > plain.n_evaluations
+    assert plain_phases == ["filter"] * 3 + ["refinement"] * 2  # the initial draw, 2 iterations, 2 rounds
+    assert phases[:5] == plain_phases and set(phases[5:]) == {"sweep"}  # recorded as the sweep's
+    assert swept.phases == {"filter": "filter", "refinement": "refinement", "sweep": "object-wise sweep"}
     assert swept.estimate()[1] >= plain.estimate()[1]
 
 
 def test_with_hold_unmoved_each_proposal_travels_with_the_scene_it_was_drawn_from():
     from plausible.pipeline import seeding
     from plausible.pipeline.pose.particle_filter import ParticleFilter
-    from plausible.pipeline.pose.scores import ShardResult
 
     pts = np.random.default_rng(4).uniform([-0.05, -0.05, 0.0], [0.05, 0.05, 0.05], (200, 3))
     half = np.array([[0.03, 0.02, 0.03], [0.02, 0.02, 0.02]])
     for hold in (True, False):
-        cfg = FilterConfig(n_particles=6, initial_factor=1, max_iterations=2, refine_iterations=1, hold_unmoved=hold)
-        pf = ParticleFilter(cfg, pts, half, seeding.image_seed(0, 1, 0))
+        cfg = FilterConfig(n_particles=6, initial_factor=1, max_iterations=2, hold_unmoved=hold)
+        ev = SceneEvidence.of(pts, half)
+        pf = ParticleFilter(ev, seeding.image_seed(0, 1, 0), cfg, refinement=PatternSearchConfig(rounds=1))
         first = pf.proposals()
         assert pf.move_request() is None  # the initial draw has no parents
         pf.update(ShardResult.from_scores(first, -np.arange(len(first), dtype=float)))
@@ -160,10 +170,9 @@ def test_a_sweep_exchanges_two_objects_and_polishes_both():
     def score(states):
         return -100.0 * np.linalg.norm(states[:, :, :2] - targets[None, :, :2], axis=2).sum(axis=1)
 
-    cfg = FilterConfig(sweep_keep=2, sweep_polish=6, refine_placements=2)
     ev = SceneEvidence.of(np.zeros((3, 3)) + [0.9, 0.9, 0.01], HALF, np.array([0.0, -1.0, 1.0]))
-    sw = sweep.ObjectSweep(s, float(score(s[None])[0]), ev, cfg, np.random.SeedSequence(6))
+    sw = _sweep(2, 6, 4, s, float(score(s[None])[0]), ev, 6)
     while not sw.done:
         cands = sw.proposals()
-        sw.update(cands, score(cands))
+        sw.update(ShardResult.from_scores(cands, score(cands)))
     assert np.linalg.norm(sw.state[:, :2] - targets[:, :2], axis=1).max() < 0.004

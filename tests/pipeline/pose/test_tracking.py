@@ -7,7 +7,7 @@ from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.symmetry import box_symmetries
 from plausible.pipeline.geometry.transforms import make_transform, matrix_to_quat, pose7_to_matrix, rpy_to_matrix
 from plausible.pipeline.pose import tracking
-from plausible.pipeline.pose.config import FilterConfig, TrackingConfig
+from plausible.pipeline.pose.config import ProposalConfig, TrackingConfig
 from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.scores import ShardResult
 
@@ -123,12 +123,15 @@ def test_the_tracker_keeps_what_stayed_finds_a_removal_and_a_move():
     prior = _scene()
     target = tracking.park(prior, 2, HALF)  # object 2 picked up
     target[1, :2] = [0.35, -0.1]  # object 1 put down elsewhere
-    cfg = FilterConfig(sweep_keep=2, sweep_polish=2)
+    tc = TrackingConfig()
     tr = tracking.SceneTracker(
-        prior, np.array([False, True, True]), False, _evidence(target), cfg, TrackingConfig(), np.random.SeedSequence(3)
+        prior, np.array([False, True, True]), False, _evidence(target), ProposalConfig(), tc, np.random.SeedSequence(3)
     )
     _run(tr, target)
-    assert tr.done and list(tr.searched) == [False, True, True]
+    assert tr.done and list(tr.searched) == [False, True, True] and tr.present().tolist() == [True, True, False]
+    assert [h.phase for h in tr.history[:3]] == ["carry", "refinement", "refinement"] and tr.history[
+        -1
+    ].phase == "sweep"
     best, ll = tr.estimate()
     assert tracking.is_parked(best)[2] and not tracking.is_parked(best)[1]
     assert np.linalg.norm(best[1, :2] - target[1, :2]) < 0.03
@@ -141,19 +144,19 @@ def test_a_still_scene_costs_a_carry_and_a_refinement():
     prior = _scene()
     cfg = TrackingConfig(revisit=0)
     tr = tracking.SceneTracker(
-        prior, np.zeros(3, bool), False, _evidence(prior), FilterConfig(), cfg, np.random.SeedSequence(4)
+        prior, np.zeros(3, bool), False, _evidence(prior), ProposalConfig(), cfg, np.random.SeedSequence(4)
     )
     rounds = _run(tr, prior)
-    assert rounds == 1 + cfg.refine_rounds
+    assert rounds == 1 + cfg.refinement.rounds
     assert np.allclose(tr.estimate()[0], prior)
-    assert tr.n_evaluations == 1 + cfg.refine_rounds * 12 * 3
+    assert tr.n_evaluations == 1 + cfg.refinement.rounds * 12 * 3
 
 
 def test_a_still_frame_revisits_an_object_in_turn_and_corrects_it_without_an_event():
     truth = _scene()
     prior = truth.copy()
     prior[2, :2] += [0.12, 0.05]  # the last frame put object 2 wrong (the scene did not change)
-    cfg, tc = FilterConfig(sweep_keep=2, sweep_polish=2), TrackingConfig()
+    cfg, tc = ProposalConfig(), TrackingConfig()
     still, busy = np.zeros(3, bool), np.array([True, False, False])
     ev, seed = _evidence(truth), np.random.SeedSequence(5)
     turns = [tracking.SceneTracker(prior, still, False, ev, cfg, tc, seed, turn=t).revisited for t in range(4)]
