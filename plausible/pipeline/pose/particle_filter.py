@@ -218,7 +218,8 @@ class ParticleFilter(StagedSearch):
             hold = config.hold_unmoved
             stages.append(PatternSearch(refinement, global_moves=self._global_moves, hold=hold))
             stages += [
-                ObjectSweep(evidence, sweep, proposals, seed, hypotheses, i, hold=hold) for i in range(sweep.sweeps)
+                ObjectSweep(evidence, sweep, proposals, seed, hyps=hypotheses, index=i, hold=hold)
+                for i in range(sweep.sweeps)
             ]
         super().__init__(stages, len(evidence.half_extents), config.target_ess)
 

@@ -8,7 +8,7 @@ explained first (the share of its box's top and sides that observed points cover
 
 1. scores the object's global moves, the rest held: re-placements on the observed points the
    other objects leave unexplained, quarter turns, tip-overs onto neighbouring faces, its
-   best-matching patches and its fitted hypotheses (:func:`object_candidates`);
+   best-matching patches and its fitted hypotheses (:meth:`ObjectSweep._candidates`);
 2. keeps the ``SweepConfig.keep`` best, distinct ones, and polishes each by a pattern search over
    the poses of the objects it moved (:class:`plausible.pipeline.pose.search.PatternSearch`),
    ``SweepConfig.polish.rounds`` rounds with the steps halved when a round gains nothing;
@@ -30,28 +30,6 @@ from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.pipeline.pose.search import PatternSearch
 from plausible.pipeline.seeding import Stream
-
-
-def object_candidates(
-    state: np.ndarray,
-    j: int,
-    evidence: SceneEvidence,
-    rng: np.random.Generator,
-    config: ProposalConfig,
-    placements: int,
-    hyps=None,
-) -> np.ndarray:
-    """Scenes (c, m, 7) that move object ``j`` of ``state`` (m, 7): its refinement moves
-    (:func:`plausible.pipeline.pose.refinement.object_moves`, ``placements`` re-placements), its exchange
-    of places with each other object (:func:`plausible.pipeline.pose.refinement.take_place`) and,
-    with ``hyps`` (:class:`plausible.pipeline.pose.hypotheses.Hypotheses`), each of its hypotheses."""
-    from plausible.pipeline.pose.hypotheses import hypothesis_moves
-
-    out = refinement.object_moves(state, j, evidence, rng, config, placements)
-    out += [refinement.exchange(state, evidence.half_extents, [j, k]) for k in range(len(state)) if k != j]
-    if hyps is not None:
-        out += list(hypothesis_moves(state, hyps, [j]))
-    return np.array(out)
 
 
 def explained_order(state: np.ndarray, evidence: SceneEvidence, tol_m: float) -> list[int]:
@@ -83,31 +61,28 @@ class ObjectSweep:
     seed : numpy.random.SeedSequence
         The image's seed (object ``j``'s draws come from stream ``(SWEEP, j, index)``).
     hyps : Hypotheses, optional
+        Keyword: each swept object is also tried at each of its fitted poses.
     index : int
-        Which sweep of the image this is.
+        Keyword: which sweep of the image this is (default 0).
     objects : list of int, optional
-        The objects to sweep, in that order; default all, worst explained first (:func:`explained_order`).
+        Keyword: the objects to sweep, in that order; default all, worst explained first
+        (:func:`explained_order`).
     hold : bool
-        Whether each proposal's unmoved objects are held still (``FilterConfig.hold_unmoved``).
+        Keyword: whether each proposal's unmoved objects are held still (``FilterConfig.hold_unmoved``).
     """
 
     name = "sweep"
+    text = "object-wise sweep"  # what the phase log says
     sigmas = (0.0, 0.0)
 
-    def __init__(
-        self,
-        evidence: SceneEvidence,
-        config: SweepConfig,
-        proposals: ProposalConfig,
-        seed,
-        hyps=None,
-        index: int = 0,
-        objects: list[int] | None = None,
-        hold: bool = False,
-        text: str = "object-wise sweep",
-    ):
-        self.evidence, self.config, self.proposal_config, self.seed, self.hyps = evidence, config, proposals, seed, hyps
-        self.index, self.hold, self.text = int(index), hold, text
+    def __init__(self, evidence: SceneEvidence, config: SweepConfig, proposals: ProposalConfig, seed, **options):
+        unknown = sorted(set(options) - {"hyps", "index", "objects", "hold"})
+        if unknown:
+            raise TypeError(f"ObjectSweep: unknown options {unknown}")
+        self.evidence, self.config, self.proposal_config, self.seed = evidence, config, proposals, seed
+        self.hyps = options.get("hyps")
+        self.index, self.hold = int(options.get("index", 0)), bool(options.get("hold", False))
+        objects = options.get("objects")
         self._objects = None if objects is None else [int(j) for j in objects]
         self.start(np.zeros((0, 7)), -np.inf)
 
@@ -147,9 +122,18 @@ class ObjectSweep:
         return cands
 
     def _candidates(self, j: int, rng: np.random.Generator) -> np.ndarray:
-        """Object ``j``'s global candidates (:func:`object_candidates`)."""
-        cfg = self.config
-        return object_candidates(self.state, j, self.evidence, rng, self.proposal_config, cfg.placements, self.hyps)
+        """Scenes (c, m, 7) that move object ``j`` of the sweep's scene: its refinement moves
+        (:func:`plausible.pipeline.pose.refinement.object_moves`, ``SweepConfig.placements``
+        re-placements), its exchange of places with each other object
+        (:func:`plausible.pipeline.pose.refinement.take_place`) and each of its hypotheses."""
+        from plausible.pipeline.pose.hypotheses import hypothesis_moves
+
+        state, half = self.state, self.evidence.half_extents
+        out = refinement.object_moves(state, j, self.evidence, rng, self.proposal_config, self.config.placements)
+        out += [refinement.exchange(state, half, [j, k]) for k in range(len(state)) if k != j]
+        if self.hyps is not None:
+            out += list(hypothesis_moves(state, self.hyps, [j]))
+        return np.array(out)
 
     def _polished_objects(self, candidate: np.ndarray) -> list[int]:
         """The objects a candidate moved from the sweep's scene (the swept one, and the other of an

@@ -281,7 +281,7 @@ class SceneTracker(StagedSearch):
         order = self.suspects + self.parked + self.revisited
         refine = PatternSearch(tracking.refinement, objects=_present, text="tracked: every present object refined")
         sweeps = [
-            TrackingSweep(evidence, tracking.sweep, proposals, seed, hyps, i, order, text="tracked: the suspects swept")
+            TrackingSweep(evidence, tracking.sweep, proposals, seed, hyps=hyps, index=i, objects=order)
             for i in range(tracking.sweep.sweeps)
         ]
         super().__init__([Carry(self.prior, self.suspects, evidence.half_extents), refine] + sweeps, len(self.prior))
@@ -322,6 +322,8 @@ def yaw_scan(state: np.ndarray, j: int, degrees=YAW_SCAN_DEG) -> list[np.ndarray
 class TrackingSweep(ObjectSweep):
     """An object-wise sweep over the given objects, in that order, whose candidates for a present object
     include its removal (parked) and turns about the vertical (:func:`yaw_scan`); a removal is not polished."""
+
+    text = "tracked: the suspects swept"
 
     def _candidates(self, j: int, rng: np.random.Generator) -> np.ndarray:
         """The swept object's global candidates, and for a present one its removal and yaw scan."""
