@@ -153,9 +153,9 @@ class SweepConfig:
     sweeps: int = 1  # sweeps over all the objects, one after another (0: off)
     keep: int = 3  # a swept object's best this many distinct global moves ...
     placements: int = 16  # ... among its re-placements on free points (this many), turns, tips, exchanges
+    # ... each polished by a pattern search of the objects it moved (4 rounds, the refinement's first steps,
+    # shared by the candidates, no step floor, no global moves) before they are compared
     polish: PatternSearchConfig = PatternSearchConfig(rounds=4, min_step_m=0.0, global_every=0)
-    #                                    ... each polished this many pattern-search rounds (of the moved
-    #                                    objects alone, the steps shared) before they are compared
 
 
 @dataclass(frozen=True)
@@ -166,12 +166,13 @@ class TrackingConfig:
     #                     image alone; "on": every scene's images are frames in im_id order; "off": never
     seen_through_tol_m: float = 0.015  # the depth reads this much farther than an object's surface: seen through
     changed_share: float = 0.2  # an object seen through on this share of its visible surface may have moved
+    # every present object of the carried scene refined: 2 rounds from half a single image's first steps,
+    # no global moves, no step floor
     refinement: PatternSearchConfig = PatternSearchConfig(
         rounds=2, step_m=0.004, step_rad=0.04, min_step_m=0.0, global_every=0
     )
-    #                                    every present object of the carried scene refined this many rounds
+    # the suspects' sweep, lighter than a single image's (a frame changes little): 2 kept, polished 3 rounds
     sweep: SweepConfig = SweepConfig(keep=2, polish=PatternSearchConfig(rounds=3, min_step_m=0.0, global_every=0))
-    #                                    the suspects' sweep: lighter than a single image's (one frame's change)
     added_points: int = 150  # away objects are looked for when this many more observed points are unexplained
     revisit: int = 1  # a frame with no suspect sweeps this many of its objects instead, in turn (over the still
     #                   frames the estimate gets the search a single image gets; what that changes is no event)
