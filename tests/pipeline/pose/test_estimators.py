@@ -55,3 +55,24 @@ def test_the_filter_takes_the_same_scores():
         p = pf.proposals()
         pf.update(ShardResult.from_scores(p, -np.linalg.norm(p[:, 0, :3], axis=1)))
     assert pf.n_evaluations == 8 and pf.estimate()[1] <= 0
+
+
+def test_every_registered_method_builds_an_estimator_of_the_protocol_from_the_evidence():
+    from plausible.pipeline.pose.config import EstimatorConfig
+    from plausible.pipeline.pose.methods import METHODS
+
+    rng = np.random.default_rng(2)
+    half = np.array([[0.05, 0.03, 0.02]])
+    ev = SceneEvidence.of(_box_points(rng, np.array([0.0, 0.0, 0.02]), half[0]), half, np.array([0.0, -1.0, 1.0]))
+    assert list(METHODS) == ["pipf", "pimcpf", "pimcmc", "pf", "icp"]  # the report's order
+    for name, method in METHODS.items():
+        cfg = method.configure(EstimatorConfig(), 0, 4, 1)
+        assert cfg.method == name and cfg.filter.project == method.projects
+        est = method.estimator(cfg, ev, seeding.image_seed(0, 1, 0))
+        while not est.done:
+            p = est.proposals()
+            est.update(ShardResult.from_scores(p, -np.linalg.norm(p[:, 0, :3], axis=1)))
+        phases = [h.phase for h in est.history]
+        assert phases[0] == ("registration" if name == "icp" else "filter") and set(phases) <= set(est.phases)
+        assert est.present().tolist() == [True] and est.searched.tolist() == [True]
+        assert est.n_evaluations >= sum(len(h.loglik) for h in est.history)  # PI-MCMC keeps its best initial draws
