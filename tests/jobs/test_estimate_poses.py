@@ -19,7 +19,13 @@ from plausible.jobs.estimate import job as estimate_poses
 from plausible.jobs.estimate.rows import FINAL_COLUMNS
 from plausible.pipeline.geometry.symmetry import box_symmetries, closest_symmetric_rotation
 from plausible.pipeline.geometry.transforms import geodesic_angle
-from plausible.pipeline.pose.config import EstimatorConfig, FilterConfig, FinalCheckConfig
+from plausible.pipeline.pose.config import (
+    EstimatorConfig,
+    FilterConfig,
+    FinalCheckConfig,
+    PatternSearchConfig,
+    ProposalConfig,
+)
 from plausible.schemas import estimates as S
 
 RERUN = Path(sys.executable).parent / "rerun"
@@ -217,7 +223,10 @@ def test_a_re_settled_estimate_is_what_both_paths_report(ray_local, cuboid_datas
 
 # A search of 4 evaluations (no refinement, no patches, no plane refinement): the final check's own share shows.
 CHEAP = EstimatorConfig(
-    refine_given_plane=False, filter=FilterConfig(initial_factor=1, refine_iterations=0, segment_prob=0)
+    refine_given_plane=False,
+    filter=FilterConfig(initial_factor=1),
+    proposals=ProposalConfig(segment_prob=0),
+    refinement=PatternSearchConfig(rounds=0),
 )
 
 
