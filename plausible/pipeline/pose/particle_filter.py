@@ -251,10 +251,6 @@ class ParticleFilter(StagedSearch):
         self.archive.add(scores.best_states, scores.best_loglik)
         return super().update(scores)
 
-    def present(self) -> np.ndarray:
-        """(m,) bool: which objects are in the estimate's scene: every one (the filter places them all)."""
-        return np.ones(len(self.evidence.half_extents), bool)
-
     def margins(self) -> np.ndarray:
         """(m,) float64 log-likelihood margin of each object's place in the estimate over the best
         scored scene that puts it elsewhere (:mod:`plausible.pipeline.pose.ambiguity`)."""
