@@ -53,3 +53,35 @@ def test_optional_fields_take_null_and_tuples_come_back_as_tuples():
     assert CatalogueConfig.from_dict(c.to_dict()) == c
     with pytest.raises(ConfigError, match=r"mesh\.voxel_mm: unknown field"):
         CatalogueConfig.from_dict({"mesh": {"voxel_mm": 2}})
+
+
+def test_fields_moved_by_the_split_by_concept_are_read_in_their_new_places():
+    from plausible.pipeline.pose.config import EstimatorConfig, renamed_overrides
+
+    old = {"filter": {"n_particles": 12, "refine_iterations": 0, "sweep_polish": 2, "segment_prob": 0.0}}
+    old["sequence"] = {"moved_m": 0.02, "sweep_keep": 1}
+    new, found = renamed_overrides(old)
+    assert sorted(found) == sorted(
+        [
+            "filter.refine_iterations",
+            "filter.sweep_polish",
+            "filter.segment_prob",
+            "sequence.moved_m",
+            "sequence.sweep_keep",
+        ]
+    )
+    assert old["filter"]["refine_iterations"] == 0  # the input is not changed
+    cfg = with_overrides(EstimatorConfig(), new)
+    assert cfg.filter.n_particles == 12 and cfg.refinement.rounds == 0 and cfg.sweep.polish.rounds == 2
+    assert cfg.proposals.segment_prob == 0.0 and cfg.sequence.moved.position_m == 0.02 and cfg.sequence.sweep.keep == 1
+    assert renamed_overrides({"filter": {"n_particles": 3}}) == ({"filter": {"n_particles": 3}}, [])
+
+
+def test_an_earlier_run_json_still_gives_its_configuration(tmp_path):
+    import json
+
+    from plausible.jobs.evaluate.search_gap import run_config
+
+    (tmp_path / "run.json").write_text(json.dumps({"config": {"filter": {"refine_iterations": 5, "sweeps": 0}}}))
+    cfg = run_config(tmp_path)
+    assert cfg.refinement.rounds == 5 and cfg.sweep.sweeps == 0

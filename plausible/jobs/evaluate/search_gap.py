@@ -25,7 +25,7 @@ from plausible.datasets.dataset import Dataset
 from plausible.jobs.common.scene_context import ImageEvidence, image_evidence
 from plausible.pipeline.config_overrides import with_overrides
 from plausible.pipeline.geometry.transforms import make_transform, matrix_to_pose7
-from plausible.pipeline.pose.config import EstimatorConfig
+from plausible.pipeline.pose.config import EstimatorConfig, renamed_overrides
 from plausible.pipeline.types import ImageKey, ObjectModel
 
 SEARCH_TOL = 1.0  # log-likelihood: a truth better than the estimate by more than this is a search failure
@@ -39,7 +39,9 @@ def run_config(out_dir: str | Path) -> EstimatorConfig:
         saved = json.loads(path.read_text())["config"]
     except (OSError, ValueError, KeyError, TypeError):
         return EstimatorConfig()
-    return with_overrides(EstimatorConfig(), saved)
+    if not isinstance(saved, dict):
+        return EstimatorConfig()
+    return with_overrides(EstimatorConfig(), renamed_overrides(saved)[0])  # a run.json of an earlier version too
 
 
 def instance_right(row: dict, diameter_mm: float) -> bool:

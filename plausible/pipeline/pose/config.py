@@ -205,3 +205,55 @@ class EstimatorConfig:
     def to_dict(self) -> dict:
         """Plain nested dict (for run.json)."""
         return asdict(self)
+
+
+_PROPOSAL_FIELDS = ("above_plane_m", "explain_tol_m", "move_fraction", "jump_prob", "flip_prob", "turn_prob")
+_PROPOSAL_FIELDS += ("swap_prob", "hidden_prob", "tilt_prob", "surface_prob", "segment_prob")
+# The fields that moved when the configuration was split by concept (old dotted path -> new one): a
+# run.json or --config file written before names the old ones (:func:`renamed_overrides`).
+RENAMED_FIELDS = {
+    **{f"filter.{name}": f"proposals.{name}" for name in _PROPOSAL_FIELDS},
+    "filter.refine_iterations": "refinement.rounds",
+    "filter.refine_step_m": "refinement.step_m",
+    "filter.refine_step_rad": "refinement.step_rad",
+    "filter.refine_min_step_m": "refinement.min_step_m",
+    "filter.refine_global_every": "refinement.global_every",
+    "filter.refine_placements": "refinement.placements",
+    "filter.sweeps": "sweep.sweeps",
+    "filter.sweep_keep": "sweep.keep",
+    "filter.sweep_polish": "sweep.polish.rounds",
+    "sequence.refine_rounds": "sequence.refinement.rounds",
+    "sequence.refine_step_m": "sequence.refinement.step_m",
+    "sequence.refine_step_rad": "sequence.refinement.step_rad",
+    "sequence.sweep_keep": "sequence.sweep.keep",
+    "sequence.sweep_polish": "sequence.sweep.polish.rounds",
+    "sequence.moved_m": "sequence.moved.position_m",
+    "sequence.moved_deg": "sequence.moved.turn_deg",
+}
+
+
+def renamed_overrides(overrides: dict) -> tuple[dict, list[str]]:
+    """``overrides`` (nested as in run.json's ``config``) with every field of :data:`RENAMED_FIELDS`
+    moved to its new place, and the old paths it found (``[]``: nothing to move)."""
+    out = _copy_nested(overrides)
+    found = []
+    for old, new in RENAMED_FIELDS.items():
+        *parents, leaf = old.split(".")
+        holder = out
+        for key in parents:
+            holder = holder.get(key) if isinstance(holder, dict) else None
+        if not isinstance(holder, dict) or leaf not in holder:
+            continue
+        value = holder.pop(leaf)
+        *new_parents, new_leaf = new.split(".")
+        target = out
+        for key in new_parents:
+            target = target.setdefault(key, {})
+        target.setdefault(new_leaf, value)
+        found.append(old)
+    return out, found
+
+
+def _copy_nested(d):
+    """A copy of the nested dicts of ``d`` (other values shared)."""
+    return {k: _copy_nested(v) for k, v in d.items()} if isinstance(d, dict) else d
