@@ -280,3 +280,19 @@ def test_catalogue_recording_blueprint_and_entities(catalogue_recordings):
     assert [line.split(" | ")[0][2:] for line in table] == [
         catalogue_recording.short_id(r["annotation_id"], key) for r in rows
     ]
+
+
+def test_rendered_depth_of_meshes_is_drawn_as_the_evaluator_draws_them(pose_run):
+    """Models without a ray shape (any mesh) get a rendered depth too (pyrender, the evaluator's
+    ObjectDepth): on the boxes' own meshes it agrees with their exact ray cast."""
+    from dataclasses import replace
+
+    record = pose_run.result.record
+    boxes = [next(m for m in pose_run.models if m.obj_id == g.obj_id) for g in record.gt]
+    meshes = [replace(m, is_box=False, cylinder_axis=-1) for m in boxes]
+    T = np.stack([g.T_cam_obj for g in record.gt])
+    cast, drawn = recording.rendered_depth(record, boxes, T), recording.rendered_depth(record, meshes, T)
+    assert drawn.shape == cast.shape
+    both = (cast > 0) & (drawn > 0)
+    assert np.count_nonzero(both) > 0.9 * np.count_nonzero(cast > 0)
+    assert np.median(np.abs(drawn - cast)[both]) < 0.001

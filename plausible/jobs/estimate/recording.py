@@ -12,10 +12,10 @@ iteration), so it opens ready to read:
   behind the eye (zoom out);
 * right, top: the RGB image (the observed depth when there is none) with the estimate's box
   edges projected with the intrinsics and its labels, zoomed on the objects;
-* right, middle: observed depth, the estimate's rendered depth (ray cast, same colour range)
-  and their residual (rendered - observed; blue = rendered nearer, red = rendered farther,
-  white = agree, saturating at 3 cm; grey = one of them has no depth), same zoom; the rendered
-  views exist only when every model is a box;
+* right, middle: observed depth, the estimate's rendered depth (drawn as the evaluator scores:
+  boxes and cylinders ray cast, other meshes by pyrender; same colour range) and their residual
+  (rendered - observed; blue = rendered nearer, red = rendered farther, white = agree, saturating
+  at 3 cm; grey = one of them has no depth), same zoom;
 * right, bottom: one log-likelihood plot (best so far as a line, iteration best as dots,
   iteration mean as a line, a diamond where the refinement starts; its initial range shows the
   first two in full) beside the phase log (one entry per phase change, the stage's name or
@@ -136,16 +136,19 @@ def top_centres(T_cam_obj: np.ndarray, half_extents: np.ndarray, up_cam: np.ndar
     return np.array(out).reshape(-1, 3)
 
 
-def rendered_depth(record, models: list, T_cam_obj: np.ndarray) -> np.ndarray | None:
+def rendered_depth(record, models: list, T_cam_obj: np.ndarray) -> np.ndarray:
     """Depth (h, w) float32 m of ``models`` at ``T_cam_obj`` (m, 4, 4, camera frame, shape frames) on
-    the table of ``record`` at the image's full resolution, by ray casting; None unless every model
-    is a box or a cylinder."""
+    the table of ``record`` at the image's full resolution, drawn the way the evaluator scores
+    (:class:`plausible.workers.rendering.ObjectDepth`: boxes and cylinders ray cast, other meshes
+    rasterised by pyrender)."""
+    from plausible.workers.rendering import ObjectDepth
 
-    if not all(m.ray_shape is not None for m in models):
-        return None
-    rays = raycast.RayGrid.of(record.intrinsics)
-    background = raycast.table_depth(rays, record.T_cam_world, half_size_m=raycast.TABLE_HALF_SIZE_M)
-    return raycast.shapes_depth(background, rays, np.asarray(T_cam_obj), [m.ray_shape for m in models])
+    depth = ObjectDepth()
+    try:
+        view = depth.view(models, record.intrinsics, record.T_world_cam)
+        return depth.draw(view, record.T_world_cam @ np.asarray(T_cam_obj, np.float64))
+    finally:
+        depth.close()
 
 
 def residual_image(rendered_m: np.ndarray, observed_m: np.ndarray, range_m: float = RESIDUAL_RANGE_M) -> np.ndarray:
@@ -180,7 +183,6 @@ def _depth_range(depth_m: np.ndarray, bounds: tuple | None) -> list[float] | Non
 def blueprint(
     *,
     has_rgb: bool,
-    has_rendered: bool,
     eye: rrb.EyeControls3D | None,
     bounds: tuple | None,
     loglik_range: tuple | None = None,
@@ -206,18 +208,15 @@ def blueprint(
         visual_bounds=bounds,
     )
     depth_views = [
-        rrb.Spatial2DView(name="observed depth", origin=CAMERA, contents=[f"+ {DEPTH}"], visual_bounds=bounds)
+        rrb.Spatial2DView(name="observed depth", origin=CAMERA, contents=[f"+ {DEPTH}"], visual_bounds=bounds),
+        rrb.Spatial2DView(name="rendered depth", origin=CAMERA, contents=[f"+ {RENDERED}"], visual_bounds=bounds),
+        rrb.Spatial2DView(
+            name=f"residual ±{residual_range_m * 100:.0f} cm",
+            origin=CAMERA,
+            contents=[f"+ {RESIDUAL}"],
+            visual_bounds=bounds,
+        ),
     ]
-    if has_rendered:
-        depth_views += [
-            rrb.Spatial2DView(name="rendered depth", origin=CAMERA, contents=[f"+ {RENDERED}"], visual_bounds=bounds),
-            rrb.Spatial2DView(
-                name=f"residual ±{residual_range_m * 100:.0f} cm",
-                origin=CAMERA,
-                contents=[f"+ {RESIDUAL}"],
-                visual_bounds=bounds,
-            ),
-        ]
     plots = rrb.Horizontal(
         rrb.TimeSeriesView(
             name="log-likelihood per iteration",
@@ -284,7 +283,6 @@ def write_image_recording(
         rec.save(str(tmp))
         layout = blueprint(
             has_rgb=rgb is not None,
-            has_rendered=rendered is not None,
             eye=eye,
             bounds=bounds,
             loglik_range=loglik_range(result.history),
@@ -292,9 +290,8 @@ def write_image_recording(
         rec.send_blueprint(layout, make_active=True, make_default=True)
         _log_camera_images(rec, record, depth, rgb, depth_range, cam_dist)
         tops_cam = _log_outlines(rec, record, boxes)
-        if rendered is not None:
-            rec.log(RENDERED, rr.DepthImage(rendered, meter=1.0, depth_range=depth_range), static=True)
-            rec.log(RESIDUAL, rr.Image(residual_image(rendered, depth)), static=True)
+        rec.log(RENDERED, rr.DepthImage(rendered, meter=1.0, depth_range=depth_range), static=True)
+        rec.log(RESIDUAL, rr.Image(residual_image(rendered, depth)), static=True)
         _log_cloud(rec, record, depth, rgb, bounds)
         _log_scene_boxes(rec, record, boxes, np.asarray(result.states_world)[present_mask(result)], tops_cam)
         # particles hold every instance
