@@ -61,7 +61,7 @@ def test_fields_moved_by_the_split_by_concept_are_read_in_their_new_places():
     old = {"filter": {"n_particles": 12, "refine_iterations": 0, "sweep_polish": 2, "segment_prob": 0.0}}
     old["sequence"] = {"moved_m": 0.02, "sweep_keep": 1}
     new, found = renamed_overrides(old)
-    assert sorted(found) == sorted(
+    assert sorted(old for old, _ in found) == sorted(
         [
             "filter.refine_iterations",
             "filter.sweep_polish",
@@ -70,11 +70,14 @@ def test_fields_moved_by_the_split_by_concept_are_read_in_their_new_places():
             "sequence.sweep_keep",
         ]
     )
+    assert ("filter.sweep_polish", "sweep.polish.rounds") in found
     assert old["filter"]["refine_iterations"] == 0  # the input is not changed
     cfg = with_overrides(EstimatorConfig(), new)
     assert cfg.filter.n_particles == 12 and cfg.refinement.rounds == 0 and cfg.sweep.polish.rounds == 2
     assert cfg.proposals.segment_prob == 0.0 and cfg.sequence.moved.position_m == 0.02 and cfg.sequence.sweep.keep == 1
     assert renamed_overrides({"filter": {"n_particles": 3}}) == ({"filter": {"n_particles": 3}}, [])
+    # a new place that is no object: the old field stays, for the overrides to name
+    assert renamed_overrides({"filter": {"sweeps": 2}, "sweep": 5}) == ({"filter": {"sweeps": 2}, "sweep": 5}, [])
 
 
 def test_an_earlier_run_json_still_gives_its_configuration(tmp_path):
@@ -85,3 +88,20 @@ def test_an_earlier_run_json_still_gives_its_configuration(tmp_path):
     (tmp_path / "run.json").write_text(json.dumps({"config": {"filter": {"refine_iterations": 5, "sweeps": 0}}}))
     cfg = run_config(tmp_path)
     assert cfg.refinement.rounds == 5 and cfg.sweep.sweeps == 0
+
+
+def test_a_config_file_with_old_names_is_read_with_a_warning_naming_both(tmp_path, caplog):
+    import json
+    import logging
+
+    from plausible.jobs.common.config_file import apply_config_file
+    from plausible.pipeline.pose.config import renamed_overrides
+
+    f = tmp_path / "old.json"
+    f.write_text(json.dumps({"filter": {"refine_iterations": 0}}))
+    with caplog.at_level(logging.WARNING):
+        cfg = apply_config_file(EstimatorConfig(), f, renamed=renamed_overrides)
+    assert cfg.refinement.rounds == 0
+    assert "filter.refine_iterations is now refinement.rounds" in caplog.text and str(f) in caplog.text
+    with pytest.raises(ConfigError, match="refine_iterations: unknown field"):
+        apply_config_file(EstimatorConfig(), f)  # without the renaming: an unknown field, as any other

@@ -32,7 +32,7 @@ from plausible.jobs.estimate import recording, recording_policy, rows, traces
 from plausible.jobs.estimate import steps as estimation
 from plausible.pipeline.config_overrides import ConfigError
 from plausible.pipeline.pose import methods
-from plausible.pipeline.pose.config import EstimatorConfig, FilterConfig
+from plausible.pipeline.pose.config import EstimatorConfig, FilterConfig, renamed_overrides
 from plausible.pipeline.pose.methods import METHODS
 from plausible.pipeline.types import ImageKey
 from plausible.schemas import estimates as S
@@ -435,7 +435,7 @@ def build_parser(prog: str = "plausible estimate") -> argparse.ArgumentParser:
 
 def run_from_args(args: argparse.Namespace, progress: bool) -> int:
     """The job for parsed ``args``: configuration, run, the closing line; the exit status."""
-    base = apply_config_file(EstimatorConfig(), args.config)
+    base = apply_config_file(EstimatorConfig(), args.config, renamed=renamed_overrides)
     config = build_config(args.method, args.seed, args.particles, args.iterations, base)
     if args.sequence is not None:
         config = replace(config, sequence=replace(config.sequence, mode=args.sequence))

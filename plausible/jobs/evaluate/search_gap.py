@@ -39,8 +39,6 @@ def run_config(out_dir: str | Path) -> EstimatorConfig:
         saved = json.loads(path.read_text())["config"]
     except (OSError, ValueError, KeyError, TypeError):
         return EstimatorConfig()
-    if not isinstance(saved, dict):
-        return EstimatorConfig()
     return with_overrides(EstimatorConfig(), renamed_overrides(saved)[0])  # a run.json of an earlier version too
 
 

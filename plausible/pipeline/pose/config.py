@@ -232,26 +232,32 @@ RENAMED_FIELDS = {
 }
 
 
-def renamed_overrides(overrides: dict) -> tuple[dict, list[str]]:
+def renamed_overrides(overrides: dict) -> tuple[dict, list[tuple[str, str]]]:
     """``overrides`` (nested as in run.json's ``config``) with every field of :data:`RENAMED_FIELDS`
-    moved to its new place, and the old paths it found (``[]``: nothing to move)."""
+    moved to its new place, and the (old, new) paths it moved (``[]``: none). A field whose new place is
+    not an object stays where it is (the overrides then name it as unknown)."""
     out = _copy_nested(overrides)
     found = []
     for old, new in RENAMED_FIELDS.items():
         *parents, leaf = old.split(".")
-        holder = out
-        for key in parents:
-            holder = holder.get(key) if isinstance(holder, dict) else None
-        if not isinstance(holder, dict) or leaf not in holder:
-            continue
-        value = holder.pop(leaf)
         *new_parents, new_leaf = new.split(".")
-        target = out
-        for key in new_parents:
-            target = target.setdefault(key, {})
-        target.setdefault(new_leaf, value)
-        found.append(old)
+        holder = _dict_at(out, parents)
+        if holder is None or leaf not in holder:
+            continue
+        target = _dict_at(out, new_parents, create=True)
+        if target is not None:
+            target.setdefault(new_leaf, holder.pop(leaf))
+            found.append((old, new))
     return out, found
+
+
+def _dict_at(d, keys: list[str], create: bool = False) -> dict | None:
+    """The dict at ``keys`` inside the nested dicts ``d`` (made on the way when ``create``), or None."""
+    for key in keys:
+        if not isinstance(d, dict):
+            return None
+        d = d.setdefault(key, {}) if create else d.get(key)
+    return d if isinstance(d, dict) else None
 
 
 def _copy_nested(d):
