@@ -90,7 +90,7 @@ def test_an_earlier_run_json_still_gives_its_configuration(tmp_path):
     assert cfg.refinement.rounds == 5 and cfg.sweep.sweeps == 0
 
 
-def test_a_config_file_with_old_names_is_read_with_a_warning_naming_both(tmp_path, caplog):
+def test_a_config_file_with_old_names_is_read_with_a_warning_naming_both(tmp_path, caplog, monkeypatch):
     import json
     import logging
 
@@ -99,6 +99,9 @@ def test_a_config_file_with_old_names_is_read_with_a_warning_naming_both(tmp_pat
 
     f = tmp_path / "old.json"
     f.write_text(json.dumps({"filter": {"refine_iterations": 0}}))
+    # a job run earlier in this process may have set up the console (logger "plausible" not
+    # propagating to the root, where caplog listens): hand the message to caplog either way
+    monkeypatch.setattr(logging.getLogger("plausible"), "propagate", True)
     with caplog.at_level(logging.WARNING):
         cfg = apply_config_file(EstimatorConfig(), f, renamed=renamed_overrides)
     assert cfg.refinement.rounds == 0
