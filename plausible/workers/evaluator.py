@@ -32,6 +32,8 @@ class SceneContext:
     likelihood: LikelihoodConfig
     physics: PhysicsConfig
     final: FinalCheckConfig = FinalCheckConfig()  # the final estimate's rest test and re-settling
+    segments: np.ndarray | None = None  # (h', w') int32: the window's smooth surface segments (-1: none), for
+    #                                     the likelihood's segment accounting; None: none
 
 
 @dataclass(frozen=True)
@@ -94,7 +96,7 @@ class ParticleEvaluator:
         view = self.depth.view(ctx.models, ctx.intrinsics, ctx.T_world_cam, ctx.likelihood.renderer == "auto")
         prep = _Prepared(
             specs,
-            likelihood.ObservedDepth.of(ctx.observed_depth_m),
+            likelihood.ObservedDepth.of(ctx.observed_depth_m, ctx.segments),
             view.T_cam_world,
             np.array([0.5 * np.linalg.norm(m.size) for m in ctx.models]),
             view,
@@ -112,7 +114,10 @@ class ParticleEvaluator:
         """The log-likelihood of ``state`` (m, 7) whose rendered depth is ``depth``: the depth
         agreement plus the penalty of objects out of view."""
         lk = ctx.likelihood
-        ll = prep.observed.log_likelihood(depth, lk.sigma_m, lk.clip_m, lk.pixel_weight, lk.occluder_clip_m)
+        partial = None
+        if lk.partial_clip_m > 0:
+            partial = likelihood.PartialCover(lk.partial_clip_m, lk.partial_share, lk.covered_tol_m)
+        ll = prep.observed.log_likelihood(depth, lk.sigma_m, lk.clip_m, lk.pixel_weight, lk.occluder_clip_m, partial)
         centres_cam = state[:, :3] @ prep.T_cam_world[:3, :3].T + prep.T_cam_world[:3, 3]
         ll += likelihood.out_of_view_log_penalty(
             centres_cam, prep.radii, ctx.intrinsics, lk.sigma_m, lk.clip_m, lk.pixel_weight

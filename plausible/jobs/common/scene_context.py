@@ -12,12 +12,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from plausible.datasets.bop_io import DatasetError
-from plausible.datasets.dataset import Dataset
+from plausible.datasets.dataset import Dataset, load_dataset_rgb
 from plausible.jobs.common.world_frame import framed_image
 from plausible.pipeline import table_region
 from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.transforms import transform_points
 from plausible.pipeline.pose.config import EstimatorConfig, FinalCheckConfig
+from plausible.pipeline.pose import surface_segments
 from plausible.pipeline.pose.methods import METHODS
 from plausible.pipeline.types import ImageKey, ImageRecord, ObjectModel
 from plausible.workers.evaluator import SceneContext
@@ -40,14 +41,24 @@ class ImageEvidence:
     above: np.ndarray
 
 
-def compared_window(record: ImageRecord, points_cam: np.ndarray, cfg) -> tuple[np.ndarray, camera.Intrinsics]:
-    """The observed depth the likelihood compares: the objects' window, block-median downsampled.
+@dataclass(frozen=True)
+class ComparedWindow:
+    """The observed depth the likelihood compares: the objects' window of the image, block-median
+    downsampled by ``factor``; ``crop`` = (u0, v0, w, h) of the full image it covers."""
 
-    Returns
-    -------
-    depth_m : (h', w') float32
-    intrinsics : camera.Intrinsics of that window
-    """
+    depth_m: np.ndarray  # (h', w') float32
+    intrinsics: camera.Intrinsics  # of the window
+    crop: tuple
+    factor: int
+
+    def rgb(self, image_rgb: np.ndarray | None) -> np.ndarray | None:
+        """The window's colours (h', w', 3) in 0-1 from the image's (H, W, 3) uint8, or None."""
+        return surface_segments.window_rgb(image_rgb, *self.crop, self.factor)
+
+
+def compared_window(record: ImageRecord, points_cam: np.ndarray, cfg) -> ComparedWindow:
+    """The window around ``points_cam`` (the observed points above the table, camera frame) padded
+    by ``cfg.roi_margin_px`` and downsampled until at most ``cfg.max_pixels`` remain."""
     intr = record.intrinsics
     uv = camera.project(points_cam, intr)
     u0, v0, w, h = camera.region_of_interest(uv, intr.width, intr.height, cfg.roi_margin_px)
@@ -55,7 +66,24 @@ def compared_window(record: ImageRecord, points_cam: np.ndarray, cfg) -> tuple[n
     while (w // factor) * (h // factor) > cfg.max_pixels:
         factor += 1
     crop = record.depth_m[v0 : v0 + h, u0 : u0 + w]
-    return camera.downsample_depth(crop, factor), intr.cropped(u0, v0, w, h).downsampled(factor)
+    depth = camera.downsample_depth(crop, factor)
+    return ComparedWindow(depth, intr.cropped(u0, v0, w, h).downsampled(factor), (u0, v0, w, h), factor)
+
+
+def window_segments(dataset: Dataset, record: ImageRecord, window: ComparedWindow, config: EstimatorConfig):
+    """The window's smooth surface segments (h', w') int32 (-1: none), colour edges from the image's
+    RGB where the dataset has one; None when the likelihood has no segment accounting."""
+    if config.likelihood.partial_clip_m <= 0:
+        return None
+    rgb = load_dataset_rgb(dataset.root, dataset.split, record.key, record.depth_m.shape)
+    return surface_segments.segment_labels(
+        window.depth_m,
+        window.intrinsics,
+        record.T_world_cam,
+        config.likelihood.segmentation,
+        config.proposals.above_plane_m,
+        window.rgb(rgb),
+    )
 
 
 def final_check_config(config: EstimatorConfig) -> FinalCheckConfig:
@@ -90,15 +118,16 @@ def image_evidence(
         raise DatasetError(
             f"{dataset.scene_dir(key.scene_id)}: image {key.im_id} shows nothing above the support plane"
         )
-    depth_win, intr_win = compared_window(record, points_cam[above], config.likelihood)
+    window = compared_window(record, points_cam[above], config.likelihood)
     ctx = SceneContext(
         key=f"{key.name}-{config.seed}",
         models=tuple(models),
-        observed_depth_m=depth_win,
-        intrinsics=intr_win,
+        observed_depth_m=window.depth_m,
+        intrinsics=window.intrinsics,
         T_world_cam=record.T_world_cam,
         likelihood=config.likelihood,
         physics=config.physics,
         final=final_check_config(config),
+        segments=window_segments(dataset, record, window, config),
     )
     return ImageEvidence(record, models, ctx, valid, points_world, above)

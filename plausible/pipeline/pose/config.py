@@ -60,8 +60,27 @@ class FinalCheckConfig:
 
 
 @dataclass(frozen=True)
+class SegmentationConfig:
+    """How the observed surface above the table is cut into smooth segments
+    (``pipeline/pose/surface_segments.py``), which the likelihood's segment accounting reads."""
+
+    depth_jump_m: float = 0.006  # neighbouring pixels further apart in depth than this ...
+    depth_jump_per_m: float = 0.012  # ... plus this per metre of depth are across a depth edge
+    normal_step_px: int = 2  # normals from the points this many (window) pixels away
+    crease_deg: float = 60.0  # neighbours whose normals turn more than this are across a crease (noisy real
+    #                           normals turn 30-40 degrees between neighbours on a smooth curved surface)
+    colour_edge: float = 0.3  # neighbours whose RGB (0-1, smoothed) differ by more than this (Euclidean) are
+    #                           across a colour edge; 0: no colour edges (a frame without RGB has none)
+    colour_sigma_px: float = 1.0  # the RGB is smoothed by a Gaussian of this many window pixels first (print
+    #                               and texture inside an object should not cut it)
+    min_pixels: int = 12  # smaller segments are noise or slivers: their pixels are scored as if unsegmented
+    fill_px: float = 2.0  # crease and colour-edge pixels and slivers take the nearest segment's label this close
+
+
+@dataclass(frozen=True)
 class LikelihoodConfig:
-    """Depth-image likelihood: the paper's sum of squared differences over valid pixels."""
+    """Depth-image likelihood: the paper's sum of squared differences over valid pixels, with the
+    segment accounting of :class:`SegmentationConfig`'s segments (``likelihood.segment_penalty``)."""
 
     max_pixels: int = 24000  # the compared window (objects' region) is downsampled by block medians
     #                          until it has at most this many pixels
@@ -75,6 +94,12 @@ class LikelihoodConfig:
     #                                paper's symmetric clipped SSD
     renderer: str = "auto"  # "auto": scenes of boxes are ray cast exactly (pipeline.raycast), others
     #                         rasterised by pyrender; "pyrender": always pyrender
+    partial_clip_m: float = 0.05  # the uncovered pixels of a segment a model covers only in part cost up to
+    #                               this, not occluder_clip_m: an object does not end in the middle of a smooth
+    #                               surface. 0: no segment accounting (every pixel alone, as the paper)
+    partial_share: float = 0.5  # ... in full once the covered share reaches this, in proportion below it
+    covered_tol_m: float = 0.015  # a segment's pixel is covered where the render is within this of it
+    segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
 
 
 @dataclass(frozen=True)

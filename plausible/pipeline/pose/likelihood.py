@@ -72,18 +72,32 @@ class ObservedDepth:
     values_m : (k,) float32
         Their observed depth, m.
     shape : (h, w)
+    segments : (k,) int64 or None
+        Each pixel's smooth surface segment (``pipeline/pose/surface_segments.py``), -1 for none;
+        None: no segment accounting.
+    segment_px : (s,) int64 or None
+        Pixels per segment.
     """
 
     index: np.ndarray
     values_m: np.ndarray
     shape: tuple
+    segments: np.ndarray | None = None
+    segment_px: np.ndarray | None = None
 
     @classmethod
-    def of(cls, observed_m: np.ndarray) -> ObservedDepth:
-        """Prepare ``observed_m`` (h, w) float, m, 0 = no reading."""
+    def of(cls, observed_m: np.ndarray, segments: np.ndarray | None = None) -> ObservedDepth:
+        """Prepare ``observed_m`` (h, w) float, m, 0 = no reading, with its segment labels
+        ``segments`` (h, w) int (-1: none) when given."""
         flat = np.asarray(observed_m, dtype=np.float32).reshape(-1)
         index = np.flatnonzero(flat > 0)
-        return cls(index, flat[index], tuple(np.shape(observed_m)))
+        if segments is None or np.max(segments, initial=-1) < 0:
+            return cls(index, flat[index], tuple(np.shape(observed_m)))
+        if np.shape(segments) != np.shape(observed_m):
+            raise ValueError(f"segments: expected shape {np.shape(observed_m)}, got {np.shape(segments)}")
+        labels = np.asarray(segments, dtype=np.int64).reshape(-1)[index]
+        sizes = np.bincount(labels[labels >= 0], minlength=int(labels.max()) + 1)
+        return cls(index, flat[index], tuple(np.shape(observed_m)), labels, sizes)
 
     def log_likelihood(
         self,
@@ -92,12 +106,14 @@ class ObservedDepth:
         clip_m: float,
         pixel_weight: float = 1.0,
         occluder_clip_m: float | None = None,
+        partial: PartialCover | None = None,
     ) -> float:
         """``-pixel_weight * SSD / (2 sigma^2)`` of a render (h, w) float, m, 0 = nothing there.
 
         With ``occluder_clip_m`` (< ``clip_m``), the robust pixel model of
         :func:`robust_differences`: a pixel observed nearer than the render costs at most
-        ``occluder_clip_m``; None (or ``clip_m``) is the paper's clipped SSD.
+        ``occluder_clip_m``; None (or ``clip_m``) is the paper's clipped SSD. With ``partial``
+        (and segments), the segment accounting of :func:`segment_penalty` is added to the SSD.
         """
         r = np.asarray(rendered_m, dtype=np.float32).reshape(-1)[self.index]
         if occluder_clip_m is None or occluder_clip_m >= clip_m:
@@ -106,7 +122,64 @@ class ObservedDepth:
         else:
             d = robust_differences(r, self.values_m, clip_m, occluder_clip_m)
         ssd = float(np.dot(d, d))
+        if partial is not None and self.segments is not None and occluder_clip_m is not None:
+            ssd += segment_penalty(r, self.values_m, self.segments, self.segment_px, occluder_clip_m, partial)
         return -pixel_weight * ssd / (2.0 * sigma_m * sigma_m)
+
+
+@dataclass(frozen=True)
+class PartialCover:
+    """The segment accounting's constants (``LikelihoodConfig.partial_clip_m``, ``partial_share``,
+    ``covered_tol_m``), m and shares."""
+
+    clip_m: float
+    share: float
+    covered_tol_m: float
+
+
+def segment_penalty(
+    rendered_m: np.ndarray,
+    observed_m: np.ndarray,
+    segments: np.ndarray,
+    segment_px: np.ndarray,
+    occluder_clip_m: float,
+    partial: PartialCover,
+) -> float:
+    """What the pixels of partly covered segments cost beyond the robust pixel model (m^2).
+
+    A segment's covered share ``c`` is the share of its pixels whose render lies within
+    ``partial.covered_tol_m`` of the reading. Its uncovered pixels that the robust model charges
+    as outliers (observed nearer than the render, or nothing rendered) cost
+    ``min(c / partial.share, 1) * (partial.clip_m^2 - occluder_clip_m^2)`` more each: nothing
+    more for a segment no model covers (an unlisted object: the outlier rate), the full amount
+    for one a model covers half of. A model is then worth placing only where its visible
+    surface covers whole segments.
+
+    Parameters
+    ----------
+    rendered_m, observed_m : (k,) float32
+        Rendered (0 = nothing there) and observed depth of the compared pixels (m).
+    segments : (k,) int64
+        Each pixel's segment, -1 for none.
+    segment_px : (s,) int64
+        Pixels per segment.
+    occluder_clip_m : float
+        The robust model's outlier bound (m).
+    partial : PartialCover
+
+    Returns
+    -------
+    float (>= 0), m^2
+    """
+    labelled = segments >= 0
+    diff = rendered_m - observed_m
+    covered = (rendered_m > 0) & (np.abs(diff) <= partial.covered_tol_m)
+    outlier = labelled & ~covered & ((rendered_m <= 0) | (diff > 0))
+    s = len(segment_px)
+    share = np.bincount(segments[covered & labelled], minlength=s) / np.maximum(segment_px, 1)
+    uncovered = np.bincount(segments[outlier], minlength=s)
+    extra = max(partial.clip_m**2 - occluder_clip_m**2, 0.0)
+    return float(extra * np.dot(np.minimum(share / partial.share, 1.0), uncovered))
 
 
 def robust_differences(

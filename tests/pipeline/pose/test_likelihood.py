@@ -51,3 +51,58 @@ def test_robust_pixel_model_saturates_occluders_early_and_free_space_late():
     same = obs.log_likelihood(rendered.reshape(2, 2), 0.01, 0.05, occluder_clip_m=0.05)
     robust = obs.log_likelihood(rendered.reshape(2, 2), 0.01, 0.05, occluder_clip_m=0.02)
     assert same == ssd and robust > ssd
+
+
+def _two_segments():
+    """A 10 x 10 image at 1 m: segment 0 (left half, 50 px), segment 1 (right half), one
+    unsegmented row on top."""
+    obs = np.full((10, 10), 1.0, np.float32)
+    seg = np.zeros((10, 10), np.int32)
+    seg[:, 5:] = 1
+    seg[0] = -1
+    return obs, seg
+
+
+PARTIAL = likelihood.PartialCover(clip_m=0.05, share=0.5, covered_tol_m=0.015)
+
+
+def test_segment_accounting_charges_a_segment_covered_in_part_not_one_left_alone():
+    obs, seg = _two_segments()
+    od = likelihood.ObservedDepth.of(obs, seg)
+    assert list(od.segment_px) == [45, 45]
+    whole = np.where(seg == 0, 1.0, 0.0).astype(np.float32)  # covers segment 0, leaves segment 1 alone
+    half = np.where((seg == 0) & (np.arange(10)[:, None] >= 5), 1.0, 0.0).astype(np.float32)
+    half_other = half.copy()
+    half_other[0, :5] = 1.0  # covers unsegmented pixels too: they never count for a segment
+    score = {
+        name: od.log_likelihood(r, 0.01, 0.05, 1.0, 0.02, PARTIAL)
+        for name, r in (("whole", whole), ("half", half), ("half_other", half_other))
+    }
+    plain = {name: od.log_likelihood(r, 0.01, 0.05, 1.0, 0.02) for name, r in (("whole", whole), ("half", half))}
+    assert np.isclose(score["whole"], plain["whole"])  # a whole segment and an untouched one: as the pixel model
+    # half of segment 0 covered (25 of 45 pixels: share 0.56 >= 0.5): its 20 uncovered pixels cost 5 cm each
+    extra = 20 * (0.05**2 - 0.02**2) / (2 * 0.01**2)
+    assert np.isclose(score["half"], plain["half"] - extra)
+    assert score["whole"] > score["half"]
+
+
+def test_segment_penalty_grows_with_the_covered_share_below_partial_share():
+    obs, seg = _two_segments()
+    od = likelihood.ObservedDepth.of(obs, seg)
+    rows = np.arange(10)[:, None]
+    penalties = []
+    for first in (9, 8, 7, 6):  # cover 5, 10, 15, 20 pixels of segment 0
+        r = np.where((seg == 0) & (rows >= first), 1.0, 0.0).astype(np.float32)
+        penalties.append(likelihood.segment_penalty(r.ravel()[od.index], od.values_m, od.segments, od.segment_px, 0.02, PARTIAL))
+    assert np.all(np.diff(penalties) > 0)
+    r = np.where(seg == 0, 1.04, 0.0).astype(np.float32)  # rendered 4 cm behind: not covered
+    assert likelihood.segment_penalty(r.ravel()[od.index], od.values_m, od.segments, od.segment_px, 0.02, PARTIAL) == 0.0
+
+
+def test_observed_depth_without_segments_or_with_a_wrong_shape():
+    obs, seg = _two_segments()
+    assert likelihood.ObservedDepth.of(obs, np.full_like(seg, -1)).segments is None
+    import pytest
+
+    with pytest.raises(ValueError, match="segments: expected shape"):
+        likelihood.ObservedDepth.of(obs, seg[:5])
