@@ -143,7 +143,8 @@ def draw_legend(image: np.ndarray, lines: list[str], colors: np.ndarray, title: 
     return np.asarray(pil)
 
 
-def _mesh(model):
+def trimesh_of(model):
+    """A ``plausible.pipeline.types.ObjectModel`` (m, its model frame) as a trimesh mesh, for pyrender."""
     import trimesh
 
     return trimesh.Trimesh(np.asarray(model.vertices), np.asarray(model.faces), process=False)
@@ -161,7 +162,7 @@ def overlay_image(dataset: Dataset, key: ImageKey, rows: list[dict], renderer, n
     """The overlay (h, w, 3) uint8 of one image's estimated instances ``rows``."""
     record = dataset.load_image(key, require_targets=False)
     models = {i: dataset.load_model(i) for i in {int(r["obj_id"]) for r in rows} | {g.obj_id for g in record.gt}}
-    meshes = {i: _mesh(m) for i, m in models.items()}
+    meshes = {i: trimesh_of(m) for i, m in models.items()}
     image = background(dataset, key, record.depth_m)
     if record.gt:
         T_gt = np.array([g.T_cam_obj for g in record.gt])

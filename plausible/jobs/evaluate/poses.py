@@ -30,6 +30,7 @@ from plausible.datasets import atomic, bop_io, models_io, results_io
 from plausible.datasets.bop_io import DatasetError
 from plausible.datasets.dataset import Dataset, in_shape_frame
 from plausible.jobs.common import cli, world_frame
+from plausible.jobs.evaluate.labels import LabelChecks
 from plausible.jobs.evaluate.search_gap import GapScorer, failure_counts, instance_right, outcome
 from plausible.pipeline.evaluation import events as event_counts
 from plausible.pipeline.evaluation import pose_errors
@@ -73,7 +74,11 @@ def evaluate(
     ``search_gap``, each image also has the ground truth's and the estimate's log-likelihood
     and its ``outcome`` (right, search or model failure: :mod:`plausible.jobs.evaluate.search_gap`).
     When the dataset's scenes have ``scene_events.json``, also ``events`` and ``presence``
-    (:func:`sequence_summaries`).
+    (:func:`sequence_summaries`). Where a scene has ``boxes2d_eval_only.json``, its images have
+    ``on_box``, ``labelled_boxes`` and ``box_iou_min`` and the report ``boxes2d`` (one row per
+    estimated instance and per labelled object left without one, with its IoU); where
+    ``dataset_info.json`` states ``relations``, each image has them checked
+    (:mod:`plausible.jobs.evaluate.labels`).
     Raises FileNotFoundError naming the CSV when there is none.
     """
     ds = Dataset(dataset_dir, split)
@@ -85,7 +90,8 @@ def evaluate(
     models = _Models(ds)
     physics = _Plausibility() if plausibility else None
     gaps = GapScorer(ds, out_dir, models.shape) if search_gap else None
-    instances, images = [], []
+    labels = LabelChecks(ds, models.model)
+    instances, images, boxes = [], [], []
     try:
         for (scene_id, im_id), est in sorted(by_image.items()):
             rec = load_image_with_frame(ds, ImageKey(scene_id, im_id), settings)
@@ -94,18 +100,23 @@ def evaluate(
             rows = instance_rows(ds, rec, meta, est, er, models)
             instances += rows
             image = image_row(rec.key, meta, est, er)
+            checked, box_rows = labels.of_image(rec, est, er)
+            image.update(checked)
+            boxes += box_rows
             if physics is not None:
                 image.update(physics.of_image(rec, est, models))
             if gaps is not None and rec.gt:
                 image.update(_gap_of_image(gaps, rec, est, rows, models))
             images.append(image)
     finally:
-        for worker in (physics, gaps):
+        for worker in (physics, gaps, labels):
             if worker is not None:
                 worker.close()
     report = {"method": method, "dataset": ds.name, "split": split, "csv": str(csv_path)}
     report.update(summaries(instances, images))
     report.update(sequence_summaries(ds, estimates))
+    if boxes:
+        report["boxes2d"] = boxes
     atomic.write_json(Path(out_dir) / "eval" / f"{method}.json", report)
     return report
 
@@ -200,6 +211,7 @@ def instance_rows(ds: Dataset, rec, meta: dict, est: list[dict], er: list[dict] 
                 "category": meta.get("category", "all"),
                 "role": roles[gi],
                 "confidence": _estimate_row_value(er, e, "confidence"),
+                "diameter_mm": float(model.diameter * 1000.0),
                 **pose_errors.instance_errors(
                     e["R"],
                     e["t_m"],
@@ -234,6 +246,7 @@ def image_row(key: ImageKey, meta: dict, est: list[dict], er: list[dict] | None)
         image["evaluations"] = int(first["evaluations"] or 0)
         image["iterations"] = int(first["iterations"] or 0)
         image["explained_share"] = first.get("explained_share")
+        image["latency_s"] = first.get("latency_s")
     return image
 
 
@@ -282,6 +295,7 @@ def image_summary(group: list[dict]) -> dict:
         out["explained_share_min"] = float(np.min(shares))
     if group and "evaluations" in group[0]:
         out["evaluations_mean"] = float(np.mean([x["evaluations"] for x in group]))
+    out.update(label_summary(group))
     if group and "max_penetration_mm" in group[0]:
         out.update(
             {
@@ -297,6 +311,47 @@ def image_summary(group: list[dict]) -> dict:
             }
         )
     return out
+
+
+def label_summary(group: list[dict]) -> dict:
+    """Sums over image rows of the labelled-box and relation checks (:mod:`plausible.jobs.evaluate.labels`):
+    ``labelled_boxes``, ``on_box``, ``box_iou_min``; ``relations_stated``, ``relations_held``; ``{}``
+    without either."""
+    out = {}
+    boxed = [x for x in group if "labelled_boxes" in x]
+    if boxed:
+        mins = [x["box_iou_min"] for x in boxed if x["box_iou_min"] is not None]
+        out["labelled_boxes"] = int(sum(x["labelled_boxes"] for x in boxed))
+        out["on_box"] = int(sum(x["on_box"] for x in boxed))
+        out["box_iou_min"] = float(min(mins)) if mins else None
+    related = [x for x in group if "relations_stated" in x]
+    if related:
+        out["relations_stated"] = int(sum(x["relations_stated"] for x in related))
+        out["relations_held"] = int(sum(x["relations_held"] for x in related))
+    return out
+
+
+def label_lines(images: list[dict]) -> list[str]:
+    """Per image with labelled boxes or stated relations: the objects on their box and the relations held."""
+    lines = []
+    for x in images:
+        parts = []
+        if "labelled_boxes" in x:
+            low = "-" if x["box_iou_min"] is None else f"{x['box_iou_min']:.2f}"
+            parts.append(f"{x['on_box']}/{x['labelled_boxes']} on box (min IoU {low})")
+        if "relations_stated" in x:
+            broken = [f"{r['obj_id']} on {r['on']}" for r in x["relations"] if not r["held"]]
+            parts.append(f"{x['relations_held']}/{x['relations_stated']} relations held" + (
+                f" (not: {', '.join(broken)})" if broken else ""))  # fmt: skip
+        if parts:
+            lines.append(f"{x['scene_id']:06d}_{x['im_id']:06d}: " + ", ".join(parts))
+    if lines:
+        lines.insert(
+            0,
+            "labels: on box = the box around the estimate's visible silhouette overlaps the labelled box "
+            "with IoU >= 0.5 (an object with no estimate: IoU 0); relations = dataset_info's, in supported_by",
+        )
+    return lines
 
 
 def summaries(instances: list[dict], images: list[dict]) -> dict:
@@ -399,6 +454,7 @@ def format_table(report: dict) -> str:
         shown = ", ".join(f"{x['scene_id']:06d}_{x['im_id']:06d} {x['explained_share']:.0%}" for x in low[:12])
         more = f" and {len(low) - 12} more" if len(low) > 12 else ""
         lines.append(f"images explained below {LOW_EXPLAINED:.0%}: {shown}{more}")
+    lines += label_lines(report.get("images", []))
     if "events" in report:
         lines += ["", *sequence_table(report)]
     return "\n".join(lines)

@@ -25,6 +25,7 @@ from plausible.datasets.dataset import Dataset
 from plausible.jobs.common.scene_context import ImageEvidence, image_evidence
 from plausible.pipeline.config_overrides import with_overrides
 from plausible.pipeline.geometry.transforms import make_transform, matrix_to_pose7
+from plausible.pipeline.pose import explanation
 from plausible.pipeline.pose.config import EstimatorConfig, renamed_overrides
 from plausible.pipeline.types import ImageKey, ObjectModel
 
@@ -94,7 +95,9 @@ class GapScorer:
     def of_image(self, key: ImageKey, est: list[dict]) -> dict:
         """``loglik_truth``, ``loglik_estimate`` and ``search_gap`` of image ``key`` with its BOP CSV
         rows ``est`` (None each, with ``search_gap_note``, when the truth or the estimate does
-        not fill the listed instances)."""
+        not fill the listed instances), and ``explained_share_truth`` and ``explained_share_estimate``:
+        the share of every observed point above the support plane that each explains
+        (:func:`plausible.pipeline.pose.explanation.explained_share`, the estimator's measure)."""
         ev = image_evidence(self.ds, key, self.config, self.model_of)
         truth = states_in_slots(ev, [(g.obj_id, g.R_m2c, g.t_m2c_m) for g in ev.record.gt])
         estimate = states_in_slots(ev, [(e["obj_id"], e["R"], e["t_m"]) for e in est])
@@ -105,7 +108,19 @@ class GapScorer:
         project = self.config.filter.project
         lt = float(self.evaluator.evaluate(ev.context, truth[None], project=project).loglik[0])
         le = float(self.evaluator.evaluate(ev.context, estimate[None], project=False).loglik[0])
-        return {"loglik_truth": lt, "loglik_estimate": le, "search_gap": lt - le}
+        points = ev.points_world[ev.above]
+        shapes = [m.ray_shape if m.ray_shape is not None else m.half_extents for m in ev.models]
+        return {
+            "loglik_truth": lt,
+            "loglik_estimate": le,
+            "search_gap": lt - le,
+            "explained_share_truth": explanation.explained_share(
+                points, truth, shapes, self.config.proposals.explain_tol_m
+            ),
+            "explained_share_estimate": explanation.explained_share(
+                points, estimate, shapes, self.config.proposals.explain_tol_m
+            ),
+        }
 
     def close(self) -> None:
         self.evaluator.close()
