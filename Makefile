@@ -135,6 +135,12 @@ bench-sequences: $(STAMP) ## issue 24: sequences tracked frame by frame vs every
 	  $(if $(filter command line environment,$(origin SCENES)),--scenes $(SCENES)) $(if $(FRAMES),--frames $(FRAMES)) \
 	  $(if $(OBJECTS),--objects $(OBJECTS)) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS)
 
+.PHONY: bench-real
+REAL ?= ../shared/real
+bench-real: $(STAMP) ## issue 30's measurement on the real frames of REAL (default ../shared/real): estimate each *_bop frame (WORKERS, default 2), evaluate, one line per frame (2D boxes, ground truth, relations, plausibility, explained share, seconds) and PASS/FAIL: OUT (default out/bench-real) ARGS='--reuse' or plausible estimate options ('--config my.json')
+	$(PY) -m bench.bench_real --real $(REAL) --out $(if $(filter out/run,$(OUT)),out/bench-real,$(OUT)) \
+	  --workers $(or $(WORKERS),2) $(ARGS)
+
 clean: ## remove outputs and generated data (keeps .venv)
 	rm -rf out data .pytest_cache
 

@@ -12,22 +12,12 @@ The estimator never reads these; ``plausible evaluate`` does.
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
-from plausible.datasets.bop_io import DatasetError
+from plausible.datasets.bop_io import DatasetError, _read_json
 
 BOXES2D_FILE = "boxes2d_eval_only.json"
-
-
-def _read(path: Path):
-    try:
-        return json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError) as e:
-        raise DatasetError(f"{path}: cannot be read ({e})") from e
-    except json.JSONDecodeError as e:
-        raise DatasetError(f"{path}: not valid JSON ({e})") from e
 
 
 def _box(path: Path, where: str, value) -> tuple[int, int, int, int]:
@@ -37,27 +27,27 @@ def _box(path: Path, where: str, value) -> tuple[int, int, int, int]:
     return tuple(int(round(v)) for v in value)
 
 
+def _image_boxes(path: Path, key: str, items) -> list[tuple[int, tuple[int, int, int, int]]]:
+    if not isinstance(items, list):
+        raise DatasetError(f"{path}: image {key} must hold a list of boxes")
+    boxes = []
+    for i, item in enumerate(items):
+        if not isinstance(item, dict) or not isinstance(item.get("obj_id"), int) or "bbox_xyxy" not in item:
+            raise DatasetError(f"{path}: image {key} box {i} needs an integer obj_id and a bbox_xyxy")
+        boxes.append((item["obj_id"], _box(path, f"image {key} box {i}", item["bbox_xyxy"])))
+    return boxes
+
+
 def load_boxes2d(path: str | os.PathLike) -> dict[int, list[tuple[int, tuple[int, int, int, int]]]]:
     """Read a scene's ``boxes2d_eval_only.json``: ``{im_id: [(obj_id, (x0, y0, x1, y1)), ...]}``.
 
     Raises DatasetError naming the file when it is not such a map."""
     path = Path(path)
-    raw = _read(path)
+    raw = _read_json(path)
     if not isinstance(raw, dict):
         raise DatasetError(f'{path}: expected {{"<im_id>": [{{"obj_id", "bbox_xyxy"}}, ...]}}')
-    out = {}
-    for key, items in raw.items():
-        if not key.isdigit():
-            continue  # a note such as "convention"
-        if not isinstance(items, list):
-            raise DatasetError(f"{path}: image {key} must hold a list of boxes")
-        boxes = []
-        for i, item in enumerate(items):
-            if not isinstance(item, dict) or not isinstance(item.get("obj_id"), int) or "bbox_xyxy" not in item:
-                raise DatasetError(f"{path}: image {key} box {i} needs an integer obj_id and a bbox_xyxy")
-            boxes.append((item["obj_id"], _box(path, f"image {key} box {i}", item["bbox_xyxy"])))
-        out[int(key)] = boxes
-    return out
+    # keys other than image ids are notes (the file's "convention")
+    return {int(k): _image_boxes(path, k, v) for k, v in raw.items() if k.isdigit()}
 
 
 def scene_boxes2d(split_dir: str | os.PathLike, scene_id: int) -> dict | None:
@@ -72,7 +62,7 @@ def load_relations(info_path: str | os.PathLike) -> list[dict]:
     path = Path(info_path)
     if not path.is_file():
         return []
-    raw = _read(path)
+    raw = _read_json(path)
     rels = raw.get("relations", []) if isinstance(raw, dict) else []
     if not isinstance(rels, list):
         raise DatasetError(f'{path}: relations must be a list of {{"obj_id": int, "on": [int, ...]}}')
