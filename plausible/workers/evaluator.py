@@ -94,17 +94,23 @@ class ParticleEvaluator:
             return self._cache[ctx.key]
         specs = [self.physics.shapes.body_spec(m) for m in ctx.models]
         view = self.depth.view(ctx.models, ctx.intrinsics, ctx.T_world_cam, ctx.likelihood.renderer == "auto")
+        observed = likelihood.ObservedDepth.of(ctx.observed_depth_m, ctx.segments)
+        if observed.segments is not None:
+            observed = observed.with_background(self.depth.draw(view, self._out_of_sight(len(ctx.models))))
         prep = _Prepared(
-            specs,
-            likelihood.ObservedDepth.of(ctx.observed_depth_m, ctx.segments),
-            view.T_cam_world,
-            np.array([0.5 * np.linalg.norm(m.size) for m in ctx.models]),
-            view,
+            specs, observed, view.T_cam_world, np.array([0.5 * np.linalg.norm(m.size) for m in ctx.models]), view
         )
         self._cache[ctx.key] = prep
         while len(self._cache) > self.CACHE_IMAGES:
             self._cache.popitem(last=False)
         return prep
+
+    @staticmethod
+    def _out_of_sight(m: int) -> np.ndarray:
+        """(m, 4, 4) poses 100 m under the table: a render of them is the table's alone."""
+        T = np.tile(np.eye(4), (m, 1, 1))
+        T[:, 2, 3] = -100.0
+        return T
 
     def _draw(self, prep: _Prepared, state: np.ndarray) -> np.ndarray:
         return self.depth.draw(prep.view, pose7_to_matrix(state))

@@ -98,7 +98,7 @@ class LikelihoodConfig:
     #                               this, not occluder_clip_m: an object does not end in the middle of a smooth
     #                               surface. 0: no segment accounting (every pixel alone, as the paper)
     partial_share: float = 0.5  # ... in full once the covered share reaches this, in proportion below it
-    covered_tol_m: float = 0.015  # a segment's pixel is covered where the render is within this of it
+    covered_tol_m: float = 0.05  # a segment's pixel is covered where a model is drawn at most this behind it
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -77,6 +77,9 @@ class ObservedDepth:
         None: no segment accounting.
     segment_px : (s,) int64 or None
         Pixels per segment.
+    background_m : (k,) float32 or None
+        What the table alone renders at each pixel (m, 0: nothing), to tell the objects' silhouettes
+        from the table's (:meth:`with_background`); None: every rendered pixel is an object's.
     """
 
     index: np.ndarray
@@ -84,6 +87,7 @@ class ObservedDepth:
     shape: tuple
     segments: np.ndarray | None = None
     segment_px: np.ndarray | None = None
+    background_m: np.ndarray | None = None
 
     @classmethod
     def of(cls, observed_m: np.ndarray, segments: np.ndarray | None = None) -> ObservedDepth:
@@ -98,6 +102,11 @@ class ObservedDepth:
         labels = np.asarray(segments, dtype=np.int64).reshape(-1)[index]
         sizes = np.bincount(labels[labels >= 0], minlength=int(labels.max()) + 1)
         return cls(index, flat[index], tuple(np.shape(observed_m)), labels, sizes)
+
+    def with_background(self, table_m: np.ndarray) -> ObservedDepth:
+        """This observation with the render of the table alone, (h, w) float m, 0 = nothing."""
+        flat = np.asarray(table_m, dtype=np.float32).reshape(-1)[self.index]
+        return replace(self, background_m=flat)
 
     def log_likelihood(
         self,
@@ -123,7 +132,9 @@ class ObservedDepth:
             d = robust_differences(r, self.values_m, clip_m, occluder_clip_m)
         ssd = float(np.dot(d, d))
         if partial is not None and self.segments is not None and occluder_clip_m is not None:
-            ssd += segment_penalty(r, self.values_m, self.segments, self.segment_px, occluder_clip_m, partial)
+            ssd += segment_penalty(
+                r, self.values_m, self.segments, self.segment_px, occluder_clip_m, partial, self.background_m
+            )
         return -pixel_weight * ssd / (2.0 * sigma_m * sigma_m)
 
 
@@ -144,16 +155,18 @@ def segment_penalty(
     segment_px: np.ndarray,
     occluder_clip_m: float,
     partial: PartialCover,
+    background_m: np.ndarray | None = None,
 ) -> float:
     """What the pixels of partly covered segments cost beyond the robust pixel model (m^2).
 
-    A segment's covered share ``c`` is the share of its pixels whose render lies within
-    ``partial.covered_tol_m`` of the reading. Its uncovered pixels that the robust model charges
-    as outliers (observed nearer than the render, or nothing rendered) cost
+    A segment's covered share ``c`` is the share of its pixels where a model is drawn, at most
+    ``partial.covered_tol_m`` behind the reading, the table not counted (the silhouette's share of the segment: how well
+    the model is aligned in depth is the pixel model's business). Its uncovered pixels (nothing
+    drawn, or drawn farther behind: the robust model charges them as outliers) cost
     ``min(c / partial.share, 1) * (partial.clip_m^2 - occluder_clip_m^2)`` more each: nothing
     more for a segment no model covers (an unlisted object: the outlier rate), the full amount
-    for one a model covers half of. A model is then worth placing only where its visible
-    surface covers whole segments.
+    for one a model covers half of. A model is then worth placing only where its silhouette
+    covers whole segments.
 
     Parameters
     ----------
@@ -166,15 +179,20 @@ def segment_penalty(
     occluder_clip_m : float
         The robust model's outlier bound (m).
     partial : PartialCover
+    background_m : (k,) float32, optional
+        The table alone's render (0 = nothing): a pixel is an object's only where the render is
+        nearer than that. None: every rendered pixel is an object's.
 
     Returns
     -------
     float (>= 0), m^2
     """
     labelled = segments >= 0
-    diff = rendered_m - observed_m
-    covered = (rendered_m > 0) & (np.abs(diff) <= partial.covered_tol_m)
-    outlier = labelled & ~covered & ((rendered_m <= 0) | (diff > 0))
+    drawn = rendered_m > 0
+    if background_m is not None:
+        drawn &= (background_m <= 0) | (rendered_m < background_m - 1e-4)
+    covered = drawn & (rendered_m - observed_m <= partial.covered_tol_m)
+    outlier = labelled & ~covered
     s = len(segment_px)
     share = np.bincount(segments[covered & labelled], minlength=s) / np.maximum(segment_px, 1)
     uncovered = np.bincount(segments[outlier], minlength=s)

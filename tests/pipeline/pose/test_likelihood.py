@@ -63,7 +63,7 @@ def _two_segments():
     return obs, seg
 
 
-PARTIAL = likelihood.PartialCover(clip_m=0.05, share=0.5, covered_tol_m=0.015)
+PARTIAL = likelihood.PartialCover(clip_m=0.05, share=0.5, covered_tol_m=0.05)
 
 
 def test_segment_accounting_charges_a_segment_covered_in_part_not_one_left_alone():
@@ -95,7 +95,7 @@ def test_segment_penalty_grows_with_the_covered_share_below_partial_share():
         r = np.where((seg == 0) & (rows >= first), 1.0, 0.0).astype(np.float32)
         penalties.append(likelihood.segment_penalty(r.ravel()[od.index], od.values_m, od.segments, od.segment_px, 0.02, PARTIAL))
     assert np.all(np.diff(penalties) > 0)
-    r = np.where(seg == 0, 1.04, 0.0).astype(np.float32)  # rendered 4 cm behind: not covered
+    r = np.where(seg == 0, 1.06, 0.0).astype(np.float32)  # rendered 6 cm behind (hidden): not covered
     assert likelihood.segment_penalty(r.ravel()[od.index], od.values_m, od.segments, od.segment_px, 0.02, PARTIAL) == 0.0
 
 
