@@ -3,6 +3,7 @@ likelihood, driver) of the pose-estimation job, for 1 and 2 workers.
 
     python -m bench.bench_evaluations [--set clutter|tabletop] [--particles N] [--iterations T] [--scenes S]
         [--seed 1000]
+    python -m bench.bench_evaluations --real ../shared/real/posecnn_demo_bop [--key 1,0] [--particles N]
 
 ``--set clutter`` (the default) measures the search the job runs by default (filter, refinement,
 object-wise sweeps) on realistic clutter of 4-6 boxes (``plausible generate cuboids --profile
@@ -13,6 +14,13 @@ figure: every Table I category on the tabletop profile, PI-PF at 64 particles x 
 The scenes come from the generator seed ``--seed``: a held-out one (1000-1999, :mod:`bench.seeds`,
 the default 1000) unless it says otherwise; the figures before issue 29 were measured on seed 5
 (clutter) and 0 (tabletop), tuning seeds. The output says which seed was used.
+
+``--real DIR`` measures instead, in this one process, the evaluations of one real frame's scoring
+context (image ``--key``, default the first; its listed models, meshes mostly): ``--particles``
+(default 64) scenes of every object upright at a random observed point above the table, random
+yaw (seeded), each evaluated with ``ParticleEvaluator.evaluate`` without and with physical
+projection, once per renderer (``LikelihoodConfig.renderer``: "auto", meshes ray cast with open3d;
+"pyrender", rasterised): ms per evaluation of the render alone and of the whole evaluation.
 """
 
 from __future__ import annotations
@@ -46,6 +54,64 @@ def _scenes_and_config(tmp: Path, args):
     return ds, replace(cfg, filter=replace(cfg.filter, min_iterations=iterations))
 
 
+def _random_scenes(ev, k: int, seed: int):
+    """(k, m, 7) scenes of a frame's objects: each upright at a random observed point above the
+    table (resting on it), random yaw."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    points = ev.points_world[ev.above]
+    scenes = np.zeros((k, len(ev.models), 7))
+    for j, model in enumerate(ev.models):
+        scenes[:, j, :2] = points[rng.choice(len(points), k), :2]
+        scenes[:, j, 2] = model.half_extents[2]
+        yaw = rng.uniform(0.0, 2 * np.pi, k)
+        scenes[:, j, 3], scenes[:, j, 6] = np.cos(yaw / 2), np.sin(yaw / 2)
+    return scenes
+
+
+def real_frame(root: str, key: str | None, particles: int, seed: int) -> list[dict]:
+    """ms per evaluation (render alone, whole) of one real frame's context, per renderer and with
+    and without projection, in this process (module docstring)."""
+    import time
+    from dataclasses import replace
+
+    from plausible.datasets.dataset import Dataset
+    from plausible.jobs.common.scene_context import image_evidence
+    from plausible.pipeline.types import ImageKey
+    from plausible.workers.evaluator import ParticleEvaluator
+
+    ds = Dataset(root)
+    image = ImageKey(*(int(x) for x in key.split(","))) if key else ds.image_keys()[0]
+    models: dict = {}
+    base = estimate_poses.build_config("pipf", seed, None, None)
+    ev = image_evidence(ds, image, base, lambda i: models.setdefault(i, ds.load_shape_model(i)))
+    scenes, rows = _random_scenes(ev, particles, seed), []
+    for renderer in ("auto", "pyrender"):
+        ctx = replace(ev.context, likelihood=replace(ev.context.likelihood, renderer=renderer))
+        evaluator = ParticleEvaluator(base.physics)
+        evaluator.evaluate(ctx, scenes[:2], project=False)  # the renderer's context, the models' shapes
+        for project in (False, True):
+            t0 = time.perf_counter()
+            r = evaluator.evaluate(ctx, scenes, project=project)
+            wall = time.perf_counter() - t0
+            rows.append(
+                {
+                    "renderer": renderer,
+                    "project": project,
+                    "evaluations": r.evaluations,
+                    "ms_per_eval_render": round(1000 * r.render_s / r.evaluations, 2),
+                    "ms_per_eval_physics": round(1000 * r.physics_s / r.evaluations, 2),
+                    "ms_per_eval_whole": round(1000 * wall / r.evaluations, 2),
+                }
+            )
+        evaluator.close()
+    meshes = sum(m.ray_shape is None for m in ev.models)
+    print(f"{root} image {image.name}: {len(ev.models)} objects ({meshes} meshes), window {ctx.intrinsics.width}x"
+          f"{ctx.intrinsics.height} px, {particles} scenes, 1 process")  # fmt: skip
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the job on a generated dataset with 1 and 2 workers and print the figures."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -57,7 +123,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--seed", type=int, default=seeds.DEFAULT, help="generator seed (held out: 1000-1999; tuning: 0-999)"
     )
+    ap.add_argument("--real", default=None, help="a real frame's dataset: ms per evaluation of its context instead")
+    ap.add_argument("--key", default=None, help="with --real: the image, scene,im (default: the first)")
     args = ap.parse_args(argv)
+    if args.real:
+        print(json.dumps(real_frame(args.real, args.key, args.particles or 64, args.seed), indent=2))
+        return 0
     seeds.warn_unless_held_out(args.seed, "generator seed")
     import ray
 

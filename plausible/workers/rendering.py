@@ -1,5 +1,6 @@
 """Headless depth and colour rendering of posed meshes with pyrender (EGL), and the one depth
-renderer of posed object models (:class:`ObjectDepth`: ray cast boxes and cylinders, pyrender else)."""
+renderer of posed object models (:class:`ObjectDepth`: boxes and cylinders ray cast exactly, other
+meshes ray cast with open3d, or everything rasterised by pyrender)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import numpy as np
 from plausible.pipeline.geometry import raycast
 from plausible.pipeline.geometry.camera import Intrinsics
 from plausible.pipeline.geometry.raycast import TABLE_HALF_SIZE_M
+from plausible.workers.mesh_raycast import MeshCaster, MeshShape
 
 # OpenCV camera (x right, y down, z forward) -> OpenGL camera (x right, y up, z backward).
 CV_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -136,8 +138,8 @@ class Renderer:
 @dataclass
 class ObjectsView:
     """How one image's objects are drawn (:meth:`ObjectDepth.view`): by ray casting (``rays``, the
-    table's depth ``background_m`` and each object's ``ObjectModel.ray_shape``) or in a pyrender
-    ``scene`` (the table and the models' meshes)."""
+    table's depth ``background_m`` and per object its ``ObjectModel.ray_shape`` or, for another
+    mesh, its :class:`MeshShape`) or in a pyrender ``scene`` (the table and the models' meshes)."""
 
     T_cam_world: np.ndarray  # (4, 4)
     rays: raycast.RayGrid | None = None
@@ -147,22 +149,24 @@ class ObjectsView:
 
 
 class ObjectDepth:
-    """Depth images of posed object models on the table, one way for every shape: exact ray
-    casting when every model has a ray shape (boxes, cylinders), else pyrender's meshes (its EGL
-    context made on first need and owned here). The particle evaluator scores with it and the
-    report draws with it."""
+    """Depth images of posed object models on the table, one way for every shape: ray casting
+    (boxes and cylinders exactly, :mod:`plausible.pipeline.geometry.raycast`; any other mesh with
+    open3d, :class:`MeshCaster`, its scene built once per model mesh and kept here), or pyrender's
+    meshes (its EGL context made on first need and owned here). The particle evaluator scores with
+    it and the report draws with it."""
 
     def __init__(self):
         self.renderer: Renderer | None = None
+        self.meshes: MeshCaster | None = None
 
     def view(self, models, intr: Intrinsics, T_world_cam: np.ndarray, ray_cast: bool = True) -> ObjectsView:
         """What drawing ``models`` (``ObjectModel`` per object) seen with ``intr`` from
-        ``T_world_cam`` (4, 4) needs; ray cast when ``ray_cast`` and every model has a ray shape."""
+        ``T_world_cam`` (4, 4) needs: ray cast when ``ray_cast``, else rasterised."""
         T_cam_world = np.linalg.inv(T_world_cam)
-        if ray_cast and all(m.ray_shape is not None for m in models):
+        if ray_cast:
             rays = raycast.RayGrid.of(intr)
             background = raycast.table_depth(rays, T_cam_world, raycast.TABLE_HALF_SIZE_M)
-            return ObjectsView(T_cam_world, rays, background, [m.ray_shape for m in models])
+            return ObjectsView(T_cam_world, rays, background, [self._ray_shape(m) for m in models])
         import trimesh
 
         if self.renderer is None:
@@ -170,14 +174,31 @@ class ObjectDepth:
         meshes = [trimesh.Trimesh(m.vertices, m.faces, process=False) for m in models]
         return ObjectsView(T_cam_world, scene=self.renderer.make_scene(meshes, intr, T_world_cam))
 
+    def _ray_shape(self, model) -> tuple | MeshShape:
+        """``model``'s exact ray shape, else its mesh's open3d scene (made once per mesh)."""
+        if model.ray_shape is not None:
+            return model.ray_shape
+        if self.meshes is None:
+            self.meshes = MeshCaster()
+        return self.meshes.shape(model.vertices, model.faces)
+
     def draw(self, view: ObjectsView, T_world_obj: np.ndarray) -> np.ndarray:
         """Depth (h, w) float32 m (0 = nothing) of the objects at ``T_world_obj`` (m, 4, 4)."""
-        if view.rays is not None:
-            return raycast.shapes_depth(view.background_m, view.rays, view.T_cam_world @ T_world_obj, view.shapes)
-        return self.renderer.render_depth(view.scene, T_world_obj)
+        if view.rays is None:
+            return self.renderer.render_depth(view.scene, T_world_obj)
+        T_cam_obj = view.T_cam_world @ T_world_obj
+        exact = [i for i, s in enumerate(view.shapes) if not isinstance(s, MeshShape)]
+        if len(exact) == len(view.shapes):
+            return raycast.shapes_depth(view.background_m, view.rays, T_cam_obj, view.shapes)
+        depth = raycast.shapes_depth(view.background_m, view.rays, T_cam_obj[exact], [view.shapes[i] for i in exact])
+        for T, shape in zip(T_cam_obj, view.shapes):
+            if isinstance(shape, MeshShape):
+                self.meshes.add(depth, view.rays, T, shape)
+        return depth
 
     def close(self) -> None:
-        """Release the EGL context, when one was made."""
+        """Release the EGL context, when one was made, and the ray casting scenes."""
         if self.renderer is not None:
             self.renderer.close()
             self.renderer = None
+        self.meshes = None

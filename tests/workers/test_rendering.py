@@ -60,9 +60,9 @@ def test_ray_casting_draws_what_pyrender_rasterises():
     assert np.median(diff) < 1e-3 and np.mean(diff > 0.01) < 0.03  # only depth edges differ by more
 
 
-def test_one_depth_renderer_ray_casts_boxes_and_cylinders_and_rasterises_other_meshes():
+def test_one_depth_renderer_ray_casts_cylinders_exactly_and_rasterises_when_asked():
     """ObjectDepth, which the evaluator scores with and the report draws with: a can is ray cast (its
-    depth the pyrender mesh's within the mesh's facets), a mesh without a ray shape rasterised."""
+    depth the pyrender mesh's within the mesh's facets), a mesh rasterised when ray casting is off."""
     from plausible.pipeline.types import ObjectModel
     from plausible.workers.rendering import ObjectDepth
 
@@ -78,7 +78,7 @@ def test_one_depth_renderer_ray_casts_boxes_and_cylinders_and_rasterises_other_m
     depth = ObjectDepth()
     ray = depth.view([model], intr, T_world_cam)
     assert ray.rays is not None and ray.scene is None and depth.renderer is None  # no EGL context needed
-    raster = depth.view([mesh_only], intr, T_world_cam)
+    raster = depth.view([mesh_only], intr, T_world_cam, ray_cast=False)
     assert raster.scene is not None and depth.renderer is not None
     d_ray, d_raster = depth.draw(ray, T), depth.draw(raster, T)
     on_top = (np.abs(d_ray - 0.9) < 1e-4) & (np.abs(d_raster - 0.9) < 1e-3)

@@ -13,7 +13,7 @@ iteration), so it opens ready to read:
 * right, top: the RGB image (the observed depth when there is none) with the estimate's box
   edges projected with the intrinsics and its labels, zoomed on the objects;
 * right, middle: observed depth, the estimate's rendered depth (drawn as the evaluator scores:
-  boxes and cylinders ray cast, other meshes by pyrender; same colour range) and their residual
+  boxes and cylinders ray cast exactly, other meshes with open3d; same colour range) and their residual
   (rendered - observed; blue = rendered nearer, red = rendered farther, white = agree, saturating
   at 3 cm; grey = one of them has no depth), same zoom;
 * right, bottom: one log-likelihood plot (best so far as a line, iteration best as dots,
@@ -139,8 +139,8 @@ def top_centres(T_cam_obj: np.ndarray, half_extents: np.ndarray, up_cam: np.ndar
 def rendered_depth(record, models: list, T_cam_obj: np.ndarray) -> np.ndarray:
     """Depth (h, w) float32 m of ``models`` at ``T_cam_obj`` (m, 4, 4, camera frame, shape frames) on
     the table of ``record`` at the image's full resolution, drawn the way the evaluator scores
-    (:class:`plausible.workers.rendering.ObjectDepth`: boxes and cylinders ray cast, other meshes
-    rasterised by pyrender)."""
+    (:class:`plausible.workers.rendering.ObjectDepth`: boxes and cylinders ray cast exactly, other
+    meshes with open3d)."""
     from plausible.workers.rendering import ObjectDepth
 
     depth = ObjectDepth()

@@ -2,8 +2,8 @@
 estimate rendered on the table, and the residual (rendered - observed).
 
 Estimates are drawn with the particle evaluator's depth renderer
-(:class:`plausible.workers.rendering.ObjectDepth`: boxes and cylinders ray cast, other models
-through pyrender), so every shape is drawn as the estimator scored it.
+(:class:`plausible.workers.rendering.ObjectDepth`: boxes and cylinders ray cast exactly, other
+models with open3d), so every shape is drawn as the estimator scored it.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ def _estimate_poses(estimates: dict, key: ImageKey) -> list[dict] | None:
 
 class _DepthRenderer:
     """Depth of posed models on the table, drawn as the particle evaluator draws them
-    (:class:`plausible.workers.rendering.ObjectDepth`: boxes and cylinders ray cast, else pyrender)."""
+    (:class:`plausible.workers.rendering.ObjectDepth`: every shape ray cast)."""
 
     def __init__(self, ds: Dataset):
         from plausible.workers.rendering import ObjectDepth

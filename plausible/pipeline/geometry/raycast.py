@@ -74,7 +74,7 @@ def table_depth(rays: RayGrid, T_cam_world: np.ndarray, half_size_m: float) -> n
     return np.where(ok, t, 0.0)
 
 
-def _window(corners_cam: np.ndarray, intr: Intrinsics) -> tuple[int, int, int, int] | None:
+def pixel_window(corners_cam: np.ndarray, intr: Intrinsics) -> tuple[int, int, int, int] | None:
     """Pixel window (u0, v0, u1, v1), exclusive ends, that a box's corners (8, 3) project into;
     the whole image when a corner is behind the camera, None when the box cannot be seen."""
     z = corners_cam[:, 2]
@@ -91,24 +91,31 @@ def _window(corners_cam: np.ndarray, intr: Intrinsics) -> tuple[int, int, int, i
     return u0, v0, u1, v1
 
 
-def add_box(depth_m: np.ndarray, rays: RayGrid, T_cam_obj: np.ndarray, half_extents: np.ndarray) -> None:
-    """Draw one box into ``depth_m`` (h, w) float, in place: each pixel keeps the nearer of its
-    depth and the box's (0 = nothing yet).
+def box_slabs(
+    rays: RayGrid, T_cam_obj: np.ndarray, half_extents: np.ndarray
+) -> tuple[tuple[int, int, int, int], np.ndarray, np.ndarray] | None:
+    """Where the rays of a box's pixel window enter and leave it (slab intersection).
 
     Parameters
     ----------
-    depth_m : (h, w) float32 or float64, m
     rays : RayGrid
     T_cam_obj : (4, 4) float64
         Box-to-camera transform; the box is centred on its frame's origin.
     half_extents : (3,) float64, m
+
+    Returns
+    -------
+    ((u0, v0, u1, v1), t_near, t_far) or None
+        The pixel window (:func:`pixel_window`, exclusive ends) and (v1 - v0, u1 - u0) float64
+        ray parameters (= depths, m) of entry and exit: a ray hits the box where
+        ``t_far >= t_near``; None when the box cannot be seen.
     """
     T_cam_obj = checks.pose("T_cam_obj", T_cam_obj)
     R, t = T_cam_obj[:3, :3], T_cam_obj[:3, 3]
     h = checks.vector("half_extents", half_extents)
-    win = _window((CORNER_SIGNS * h) @ R.T + t, rays.intrinsics)
+    win = pixel_window((CORNER_SIGNS * h) @ R.T + t, rays.intrinsics)
     if win is None:
-        return
+        return None
     u0, v0, u1, v1 = win
     # Ray directions in the box frame, one contiguous row per axis: R^T (x, y, 1).
     x, y = rays.x[u0:u1][None, :], rays.y[v0:v1][:, None]
@@ -121,6 +128,25 @@ def add_box(depth_m: np.ndarray, rays: RayGrid, T_cam_obj: np.ndarray, half_exte
             lo, hi = np.minimum(a, b), np.maximum(a, b)
             t_near = lo if t_near is None else np.maximum(t_near, lo)
             t_far = hi if t_far is None else np.minimum(t_far, hi)
+    return win, t_near, t_far
+
+
+def add_box(depth_m: np.ndarray, rays: RayGrid, T_cam_obj: np.ndarray, half_extents: np.ndarray) -> None:
+    """Draw one box into ``depth_m`` (h, w) float, in place: each pixel keeps the nearer of its
+    depth and the box's (0 = nothing yet).
+
+    Parameters
+    ----------
+    depth_m : (h, w) float32 or float64, m
+    rays : RayGrid
+    T_cam_obj : (4, 4) float64
+        Box-to-camera transform; the box is centred on its frame's origin.
+    half_extents : (3,) float64, m
+    """
+    slabs = box_slabs(rays, T_cam_obj, half_extents)
+    if slabs is None:
+        return
+    (u0, v0, u1, v1), t_near, t_far = slabs
     hit = (t_far >= t_near) & (t_near > 0)
     window = depth_m[v0:v1, u0:u1]
     nearer = hit & ((window <= 0) | (window > t_near))
@@ -146,7 +172,7 @@ def add_cylinder(
     R, t = T_cam_obj[:3, :3], T_cam_obj[:3, 3]
     h = np.full(3, float(radius_m))
     h[axis] = half_height_m
-    win = _window((CORNER_SIGNS * h) @ R.T + t, rays.intrinsics)
+    win = pixel_window((CORNER_SIGNS * h) @ R.T + t, rays.intrinsics)
     if win is None:
         return
     u0, v0, u1, v1 = win

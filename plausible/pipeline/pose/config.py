@@ -92,8 +92,8 @@ class LikelihoodConfig:
     #                                nothing rendered there) costs at most this (likelihood.robust_differences):
     #                                a listed box is not pulled onto an unlisted one; 0.05 (= clip_m) is the
     #                                paper's symmetric clipped SSD
-    renderer: str = "auto"  # "auto": scenes of boxes are ray cast exactly (pipeline.raycast), others
-    #                         rasterised by pyrender; "pyrender": always pyrender
+    renderer: str = "auto"  # "auto": every shape ray cast (boxes and cylinders exactly, pipeline.raycast;
+    #                         other meshes with open3d, workers.mesh_raycast); "pyrender": always pyrender
     partial_clip_m: float = 0.05  # the uncovered pixels of a segment a model covers only in part cost up to
     #                               this, not occluder_clip_m: an object does not end in the middle of a smooth
     #                               surface. 0: no segment accounting (every pixel alone, as the paper)
