@@ -17,8 +17,8 @@ from plausible.jobs.common.world_frame import framed_image
 from plausible.pipeline import table_region
 from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.transforms import transform_points
-from plausible.pipeline.pose.config import EstimatorConfig, FinalCheckConfig
 from plausible.pipeline.pose import surface_segments
+from plausible.pipeline.pose.config import EstimatorConfig, FinalCheckConfig
 from plausible.pipeline.pose.methods import METHODS
 from plausible.pipeline.types import ImageKey, ImageRecord, ObjectModel
 from plausible.workers.evaluator import SceneContext

@@ -127,7 +127,9 @@ def segment_labels(
     chord = 2.0 * np.sin(0.5 * np.deg2rad(config.crease_deg))  # |n1 - n2| of two unit normals at that angle
     cut = edge | neighbour_edges(normals, chord)
     if rgb is not None and config.colour_edge > 0:
-        smooth = ndimage.gaussian_filter(np.asarray(rgb, dtype=np.float64), (config.colour_sigma_px, config.colour_sigma_px, 0))
+        smooth = ndimage.gaussian_filter(
+            np.asarray(rgb, dtype=np.float64), (config.colour_sigma_px, config.colour_sigma_px, 0)
+        )
         cut |= neighbour_edges(smooth, config.colour_edge)
     labels, n = ndimage.label(inside & ~cut)
     sizes = np.bincount(labels.ravel(), minlength=n + 1)

@@ -93,10 +93,14 @@ def test_segment_penalty_grows_with_the_covered_share_below_partial_share():
     penalties = []
     for first in (9, 8, 7, 6):  # cover 5, 10, 15, 20 pixels of segment 0
         r = np.where((seg == 0) & (rows >= first), 1.0, 0.0).astype(np.float32)
-        penalties.append(likelihood.segment_penalty(r.ravel()[od.index], od.values_m, od.segments, od.segment_px, 0.02, PARTIAL))
+        penalties.append(
+            likelihood.segment_penalty(r.ravel()[od.index], od.values_m, od.segments, od.segment_px, 0.02, PARTIAL)
+        )
     assert np.all(np.diff(penalties) > 0)
     r = np.where(seg == 0, 1.06, 0.0).astype(np.float32)  # rendered 6 cm behind (hidden): not covered
-    assert likelihood.segment_penalty(r.ravel()[od.index], od.values_m, od.segments, od.segment_px, 0.02, PARTIAL) == 0.0
+    assert (
+        likelihood.segment_penalty(r.ravel()[od.index], od.values_m, od.segments, od.segment_px, 0.02, PARTIAL) == 0.0
+    )
 
 
 def test_observed_depth_without_segments_or_with_a_wrong_shape():

@@ -7,7 +7,9 @@ from plausible.pipeline.pose import surface_segments
 from plausible.pipeline.pose.config import SegmentationConfig
 
 INTR = camera.Intrinsics(100.0, 100.0, 39.5, 29.5, 80, 60)
-T_WORLD_CAM = np.array([[1.0, 0, 0, 0], [0, -1.0, 0, 0], [0, 0, -1.0, 1.0], [0, 0, 0, 1.0]])  # looking straight down from 1 m
+T_WORLD_CAM = np.array(
+    [[1.0, 0, 0, 0], [0, -1.0, 0, 0], [0, 0, -1.0, 1.0], [0, 0, 0, 1.0]]
+)  # looking straight down from 1 m
 
 
 def _scene():
