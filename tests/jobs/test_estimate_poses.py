@@ -30,6 +30,9 @@ from plausible.schemas import estimates as S
 
 RERUN = Path(sys.executable).parent / "rerun"
 FILTER_ONLY = Path(__file__).parents[1] / "data" / "filter_only.json"  # no refinement, no sweep
+# Every stage of the search (filter, pattern search with a global round, sweep with its polish) on a
+# small budget: ~470 evaluations an image, not the defaults' ~2100, for tests of what the paths report
+LIGHT_SEARCH = apply_config_file(EstimatorConfig(), Path(__file__).parents[1] / "data" / "light_search.json")
 
 
 def _errors(dataset: Path, out: Path, method="pipf"):
@@ -164,7 +167,7 @@ def _estimates(out: Path) -> dict:
     return {(r[S.SCENE_ID], r[S.OBJ_ID]): tuple(r[c] for c in COMPARED) for r in results_io.load_all_estimates(out)}
 
 
-SEED3 = estimate_poses.build_config("pipf", seed=3, particles=6, iterations=2)
+SEED3 = estimate_poses.build_config("pipf", seed=3, particles=6, iterations=2, base=LIGHT_SEARCH)
 
 
 @pytest.fixture(scope="module")
@@ -186,16 +189,17 @@ def test_serial_and_ray_paths_agree(ray_local, cuboid_dataset, serial_seed3, tmp
     assert len(serial) >= 4
     assert _estimates(tmp_path / "ray1") == serial
     assert _estimates(tmp_path / "ray2") == serial
-    other = estimate_poses.build_config("pipf", seed=4, particles=6, iterations=2)
-    estimate_poses.run(str(cuboid_dataset), str(tmp_path / "seed4"), other, serial=True, limit=2, progress=False)
-    assert _estimates(tmp_path / "seed4") != serial
+    other = estimate_poses.build_config("pipf", seed=4, particles=6, iterations=2, base=LIGHT_SEARCH)
+    estimate_poses.run(str(cuboid_dataset), str(tmp_path / "seed4"), other, serial=True, limit=1, progress=False)
+    seed4 = _estimates(tmp_path / "seed4")  # the first image's instances: another seed, other estimates
+    assert seed4 and seed4 != {k: v for k, v in serial.items() if k[0] == min(s for s, _ in serial)}
 
 
 def test_a_re_settled_estimate_is_what_both_paths_report(ray_local, cuboid_dataset, serial_seed3, tmp_path):
     """With a rest tolerance (10 um) the estimates do not meet, they are re-settled: the serial and
     the Ray path report the same re-settled poses, in the rows and in the BOP CSV, with their own
     log-likelihood; the filter's estimates (the default tolerance's rows) are left behind."""
-    strict = replace(EstimatorConfig(), final=FinalCheckConfig(rest_tol_m=1e-5))
+    strict = replace(LIGHT_SEARCH, final=FinalCheckConfig(rest_tol_m=1e-5))
     cfg = estimate_poses.build_config("pipf", seed=3, particles=6, iterations=2, base=strict)
     estimate_poses.run(str(cuboid_dataset), str(tmp_path / "serial"), cfg, serial=True, limit=2, progress=False)
     estimate_poses.run(

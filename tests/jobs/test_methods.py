@@ -1,13 +1,20 @@
 """Every method on a small scene, on the 2-worker Ray, with the shared outputs, then the report."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from plausible.datasets import bop_io, results_io
+from plausible.jobs.common.config_file import apply_config_file
 from plausible.jobs.estimate import job as estimate_poses
 from plausible.jobs.evaluate import poses as evaluate_poses
 from plausible.jobs.evaluate import report
+from plausible.pipeline.pose.config import EstimatorConfig
 from plausible.schemas import estimates as S
+
+# Every stage of each method's search (filter, pattern search with a global round, sweep) on a small budget
+LIGHT_SEARCH = apply_config_file(EstimatorConfig(), Path(__file__).parents[1] / "data" / "light_search.json")
 
 
 @pytest.fixture(scope="module")
@@ -15,7 +22,7 @@ def method_runs(ray_local, cuboid_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("methods")
     summaries = {}
     for m in estimate_poses.METHODS:
-        cfg = estimate_poses.build_config(m, seed=0, particles=24, iterations=4)
+        cfg = estimate_poses.build_config(m, seed=0, particles=24, iterations=4, base=LIGHT_SEARCH)
         summaries[m] = estimate_poses.run(str(cuboid_dataset), str(out / m), cfg, workers=2, limit=2, progress=False)
     return out, summaries
 
