@@ -2,14 +2,14 @@
 
     python -m bench.bench_sequences [--seed 1000] [--scenes 3] [--frames 10] [--objects 4]
         [--width 640 --height 480] [--camera fixed|moving] [--workers 2] [--particles N --iterations T]
-        [--method pipf] [--out out/bench-sequences] [--dataset DIR] [--reuse] [--per-frame]
+        [--method pipf] [--config FILE.json] [--out out/bench-sequences] [--dataset DIR] [--reuse] [--per-frame]
 
 Generates a sequence dataset (``plausible generate sequences``), cached under
 ``data/bench-sequences/`` (reused when its ``dataset_info.json`` says it was generated with the
 same options), runs ``plausible estimate`` on it twice, ``--sequence on`` (each frame from the
 previous frame's scene) and ``--sequence off`` (every frame alone), with the same workers and
-budget, evaluates both (``plausible evaluate``, without the physics and search-gap checks), and
-prints a markdown table, also written to ``OUT/bench_sequences.md``:
+budget (and ``--config`` file, passed to both), evaluates both (``plausible evaluate``, without
+the physics and search-gap checks), and prints a markdown table, also written to ``OUT/bench_sequences.md``:
 
 per run, over the frames after each scene's first (the first frame is estimated alone in both
 runs), the matched instances' mean position error (cm) and symmetric rotation error (deg), the
@@ -93,7 +93,8 @@ def estimate(data: Path, out: Path, sequence: str, args) -> float:
     returns its wall time (s)."""
     from bench.bench_clutter import estimate as run_estimate
 
-    return run_estimate(data, out, args, ("--sequence", sequence))
+    config = ("--config", str(args.config)) if args.config else ()
+    return run_estimate(data, out, args, ("--sequence", sequence, *config))
 
 
 def _mean(xs) -> float:
@@ -284,6 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--workers", type=int, default=2, help="Ray workers of both runs")
     ap.add_argument("--particles", type=int, default=None, help="passed to plausible estimate (default: its own)")
     ap.add_argument("--iterations", type=int, default=None, help="passed to plausible estimate (default: its own)")
+    ap.add_argument("--config", default=None, help="passed to plausible estimate: a FILE.json of overrides")
     ap.add_argument("--reuse", action="store_true", help="keep the runs already in OUT")
     ap.add_argument("--per-frame", action="store_true", help="also one line per frame")
     return ap
@@ -306,6 +308,7 @@ def main(argv: list[str] | None = None) -> int:
         estimates[name] = results_io.estimates_by_image(run)
         figures[name] = run_figures(reports[name], estimates[name], held)
     budget = f"particles {args.particles or 'default'}, iterations {args.iterations or 'default'}"
+    budget += f", config {args.config}" if args.config else ""
     t, a = figures["tracked"], figures["alone"]
     parts = [
         f"# Sequences: tracked vs every frame alone, seed {args.seed}, {_n(args.scenes, 'scene')} x "

@@ -1,8 +1,11 @@
 """bench_sequences: the figures of a run from constructed rows, and one tiny real bench run."""
 
 import math
+from pathlib import Path
 
 from bench import bench_sequences as bench
+
+FILTER_ONLY = Path(__file__).parents[1] / "data" / "filter_only.json"  # the page is tested, not the search
 
 
 def _row(im, obj, evals, t, event="none", present=True):
@@ -71,12 +74,13 @@ def test_a_box_reported_away_when_present_and_one_reported_present_when_away_cou
 
 def test_a_tiny_bench_run_prints_both_runs_the_events_and_every_frame(tmp_path, capsys):
     args = ["--seed", "3", "--scenes", "1", "--frames", "2", "--objects", "2", "--width", "320", "--height", "240"]
-    args += ["--particles", "12", "--iterations", "1", "--per-frame"]
+    args += ["--particles", "12", "--iterations", "1", "--config", str(FILTER_ONLY), "--per-frame"]
     args += ["--out", str(tmp_path / "out"), "--dataset", str(tmp_path / "data" / "seq")]
     assert bench.main(args) == 0
     text = capsys.readouterr().out
     assert text == (tmp_path / "out" / "bench_sequences.md").read_text()
     assert "generator seed 3 (tuning: 0-999; a check, not a measurement" in text  # which seeds it used
+    assert f"config {FILTER_ONLY}" in text  # and the configuration both runs were given
     lines = text.splitlines()
     runs = {ln.split("|")[1].strip(): ln for ln in lines if ln.startswith(("| tracked", "| alone"))}
     assert set(runs) == {"tracked", "alone", "tracked / alone"}
