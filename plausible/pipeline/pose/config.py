@@ -182,6 +182,9 @@ class SweepConfig:
     # ... each polished by a pattern search of the objects it moved (4 rounds, the refinement's first steps,
     # shared by the candidates, no step floor, no global moves) before they are compared
     polish: PatternSearchConfig = PatternSearchConfig(rounds=4, min_step_m=0.0, global_every=0)
+    polish_margin: float = 80.0  # a candidate scoring more than this below the estimate is not polished (on
+    #                              tuning scenes polishing gained at most ~65; on real frames no candidate
+    #                              more than ~40 below won)
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,8 @@ explained first (the share of its box's top and sides that observed points cover
 1. scores the object's global moves, the rest held: re-placements on the observed points the
    other objects leave unexplained, quarter turns, tip-overs onto neighbouring faces, its
    best-matching patches and its fitted hypotheses (:meth:`ObjectSweep._candidates`);
-2. keeps the ``SweepConfig.keep`` best, distinct ones, and polishes each by a pattern search over
+2. keeps the ``SweepConfig.keep`` best, distinct ones no more than ``SweepConfig.polish_margin``
+   below the estimate (none: the object is done), and polishes each by a pattern search over
    the poses of the objects it moved (:class:`plausible.pipeline.pose.search.PatternSearch`),
    ``SweepConfig.polish.rounds`` rounds with the steps halved when a round gains nothing;
 3. takes the best polished scene when it beats the estimate.
@@ -151,6 +152,7 @@ class ObjectSweep:
             states = np.asarray(scores.best_states, dtype=np.float64)
             loglik = np.asarray(scores.best_loglik, dtype=np.float64)
             keep = _distinct_best(states, loglik, self.object, self.config.keep)
+            keep = keep[loglik[keep] >= self.loglik - self.config.polish_margin]
             self._polish = PatternSearch(self.config.polish, objects=self._polished_objects)
             self._polish.start(states[keep], loglik[keep])
         else:

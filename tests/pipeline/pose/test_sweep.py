@@ -112,6 +112,18 @@ def test_a_sweep_never_returns_a_worse_scene():
     assert sw.loglik == 0.0 and np.array_equal(sw.state, s)
 
 
+def test_candidates_far_below_the_estimate_are_not_polished():
+    s = _scene()
+    for below, want_steps in ((200.0, 2), (50.0, 2 * (1 + 2))):  # beyond polish_margin (80): one step an object
+        sw = _sweep(2, 2, 4, s, 0.0, _evidence(), 3)
+        steps = 0
+        while not sw.done:
+            cands = sw.proposals()
+            sw.update(ShardResult.from_scores(cands, np.full(len(cands), -below)))
+            steps += 1
+        assert steps == want_steps and sw.loglik == 0.0 and np.array_equal(sw.state, s)
+
+
 def test_the_filter_sweeps_after_its_refinement_and_keeps_the_better_scene():
     from plausible.pipeline import seeding
     from plausible.pipeline.pose.particle_filter import ParticleFilter
