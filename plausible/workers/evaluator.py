@@ -1,4 +1,8 @@
-"""Particle evaluation: physical projection (pybullet), depth rendering (pyrender) and scoring."""
+"""Particle evaluation: physical projection (pybullet), depth rendering and scoring.
+
+Depth is ray cast (boxes and cylinders exactly, other meshes by open3d), or rasterised by pyrender on
+request (``LikelihoodConfig.renderer``).
+"""
 
 from __future__ import annotations
 
@@ -72,7 +76,7 @@ class _Prepared:
     observed: likelihood.ObservedDepth
     T_cam_world: np.ndarray  # (4, 4)
     radii: np.ndarray  # (m,) object half diagonals, m
-    view: ObjectsView  # how its objects are drawn (ray cast boxes and cylinders, else pyrender)
+    view: ObjectsView  # how its objects are drawn (ray cast, or pyrender with LikelihoodConfig.renderer)
 
 
 class ParticleEvaluator:
