@@ -58,7 +58,8 @@ def _errors(dataset: Path, out: Path, method="pipf"):
 def job_out(ray_local, cuboid_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("est")
     cfg = estimate_poses.build_config("pipf", seed=0, particles=64, iterations=24)
-    summary = estimate_poses.run(str(cuboid_dataset), str(out), cfg, workers=2, progress=False)
+    # one commit for the whole run however slow the machine (the default flushes every 60 s)
+    summary = estimate_poses.run(str(cuboid_dataset), str(out), cfg, workers=2, progress=False, flush_s=3600.0)
     return out, summary
 
 

@@ -110,3 +110,17 @@ def test_observed_depth_without_segments_or_with_a_wrong_shape():
 
     with pytest.raises(ValueError, match="segments: expected shape"):
         likelihood.ObservedDepth.of(obs, seg[:5])
+
+
+def test_the_tables_own_render_covers_no_segment():
+    obs, seg = _two_segments()
+    table = np.full(obs.shape, 1.03, np.float32)  # the table alone, drawn 3 cm behind the readings
+    od = likelihood.ObservedDepth.of(obs, seg).with_background(table)
+    half = np.where((seg == 0) & (np.arange(10)[:, None] >= 5), 1.0, table).astype(np.float32)
+    r = half.ravel()[od.index]
+    with_table = likelihood.segment_penalty(r, od.values_m, od.segments, od.segment_px, 0.02, PARTIAL, od.background_m)
+    every_pixel = likelihood.segment_penalty(r, od.values_m, od.segments, od.segment_px, 0.02, PARTIAL)
+    # the object covers 25 of segment 0's 45 pixels: its 20 others are charged; segment 1, where only
+    # the table is drawn, is not covered (without the background it would count as wholly covered)
+    assert np.isclose(with_table, 20 * (0.05**2 - 0.02**2))
+    assert every_pixel == 0.0
