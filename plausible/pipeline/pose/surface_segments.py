@@ -50,6 +50,22 @@ def neighbour_edges(values: np.ndarray, threshold: np.ndarray | float) -> np.nda
     return edge
 
 
+def colour_edges(rgb: np.ndarray, sigma_px: float, threshold: float) -> np.ndarray:
+    """(h, w) bool: pixels where the smoothed colour changes by more than ``threshold`` across two pixels.
+
+    The RGB is smoothed by a Gaussian of ``sigma_px`` (print and sensor noise inside an object should
+    not cut it), then differentiated over the two neighbours on each side (a step smoothed over a few
+    pixels still counts in full, where the difference of adjacent pixels would be a fraction of it).
+
+    Parameters
+    ----------
+    rgb : (h, w, 3) float in 0-1
+    """
+    smooth = ndimage.gaussian_filter(np.asarray(rgb, dtype=np.float64), (sigma_px, sigma_px, 0))
+    gy, gx = np.gradient(smooth, axis=(0, 1))  # central differences: half the change across two pixels
+    return 2.0 * np.sqrt(np.sum(gx * gx + gy * gy, axis=-1)) > threshold
+
+
 def surface_normals(cloud: np.ndarray, step: int = 1) -> np.ndarray:
     """(h, w, 3) unit normals of an organised cloud (NaN where a neighbour has no reading).
 
@@ -127,10 +143,7 @@ def segment_labels(
     chord = 2.0 * np.sin(0.5 * np.deg2rad(config.crease_deg))  # |n1 - n2| of two unit normals at that angle
     cut = edge | neighbour_edges(normals, chord)
     if rgb is not None and config.colour_edge > 0:
-        smooth = ndimage.gaussian_filter(
-            np.asarray(rgb, dtype=np.float64), (config.colour_sigma_px, config.colour_sigma_px, 0)
-        )
-        cut |= neighbour_edges(smooth, config.colour_edge)
+        cut |= colour_edges(rgb, config.colour_sigma_px, config.colour_edge)
     labels, n = ndimage.label(inside & ~cut)
     sizes = np.bincount(labels.ravel(), minlength=n + 1)
     keep = sizes >= config.min_pixels
