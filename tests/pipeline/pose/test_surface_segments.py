@@ -48,3 +48,13 @@ def test_window_rgb_crops_and_block_averages():
     out = surface_segments.window_rgb(rgb, 2, 2, 4, 4, 2)
     assert out.shape == (2, 2, 3) and np.allclose(out[0, 0], 1.0) and np.allclose(out[1, 1], 0.0)
     assert surface_segments.window_rgb(None, 0, 0, 4, 4, 2) is None
+
+
+def test_colour_edges_find_a_soft_step_and_not_faint_noise():
+    rgb = np.full((20, 20, 3), 0.5)
+    rgb[:, 10:] = (0.5, 0.75, 0.5)  # a 0.25 step, the kind between two pale objects in shadow
+    rgb[:, 9] = (0.5, 0.625, 0.5)  # spread over a pixel, as block averaging leaves it
+    noise = np.random.default_rng(0).normal(0.0, 0.01, rgb.shape)
+    edges = surface_segments.colour_edges(rgb + noise, 0.7, 0.12)
+    assert edges[:, 9:11].all(axis=1).mean() > 0.9  # the step cut along its whole length
+    assert not edges[:, :6].any() and not edges[:, 14:].any()  # the noise on each side cuts nothing
