@@ -94,9 +94,11 @@ class LikelihoodConfig:
     #                                paper's symmetric clipped SSD
     renderer: str = "auto"  # "auto": every shape ray cast (boxes and cylinders exactly, pipeline.raycast;
     #                         other meshes with open3d, workers.mesh_raycast); "pyrender": always pyrender
-    partial_clip_m: float = 0.05  # the uncovered pixels of a segment a model covers only in part cost up to
-    #                               this, not occluder_clip_m: an object does not end in the middle of a smooth
-    #                               surface. 0: no segment accounting (every pixel alone, as the paper)
+    partial_clip_m: float = 0.0  # > 0 (0.05 is the tested setting): the uncovered pixels of a segment a model
+    #                              covers only in part cost up to this, not occluder_clip_m (an object does not
+    #                              end in the middle of a smooth surface). 0 (default): no segment accounting,
+    #                              every pixel alone as the paper. Off by default: on held-out box clutter it made
+    #                              the search fail more often (62 % -> 41 % of boxes within 1 cm, 5 deg)
     partial_share: float = 0.5  # ... in full once the covered share reaches this, in proportion below it
     covered_tol_m: float = 0.05  # a segment's pixel is covered where a model is drawn at most this behind it
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
