@@ -26,9 +26,9 @@ a stand-in for another CPU: the pipf clutter estimate then turns a square-faced 
 symmetry) and moves by 0.7 mm, and every check still holds. The pipf rows were recorded again when the search
 gained its object-wise sweeps (issue 22: the clutter scene's log-likelihood went from -41.8 to
 -27.5, the touching scene's optimum is flat along one box's yaw and moved by 4.7 deg at equal
-likelihood), on an AMD EPYC (AVX2), and passed again under that stand-in; and again when the likelihood gained its
-segment accounting, meshes their open3d ray cast and the sweeps their polish margin (issue 30: the pose job's
-log-likelihoods and estimates moved, the generators' and the catalogue's outputs did not). ``python
+likelihood), on an AMD EPYC (AVX2), and passed again under that stand-in; and again in issue 30 (the sweeps'
+polish margin, the ray cast's box slabs shared with the meshes' open3d ray cast): the pipf rows did not move, the
+ICP baseline's log-likelihood by 1.2e-4, the generators' and the catalogue's outputs by last bits (3e-11). ``python
 tests/test_reference_outputs.py --record`` rewrites the whole file.
 
 Each comparison (settled truth, depth blocks, icp, pipf converged, pipf search, pipf vs truth,
