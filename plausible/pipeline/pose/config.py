@@ -69,8 +69,9 @@ class SegmentationConfig:
     normal_step_px: int = 2  # normals from the points this many (window) pixels away
     crease_deg: float = 60.0  # neighbours whose normals turn more than this are across a crease (noisy real
     #                           normals turn 30-40 degrees between neighbours on a smooth curved surface)
-    colour_edge: float = 0.12  # neighbours whose RGB (0-1, smoothed) differ by more than this (Euclidean) are
-    #                           across a colour edge; 0: no colour edges (a frame without RGB has none)
+    colour_edge: float = 0.12  # a pixel where the smoothed RGB (0-1) changes by more than this (Euclidean) across
+    #                           two pixels is on a colour edge (surface_segments.colour_edges); 0: no colour
+    #                           edges (a frame without RGB has none)
     colour_sigma_px: float = 0.7  # the RGB is smoothed by a Gaussian of this many window pixels first (print
     #                               and texture inside an object should not cut it)
     min_pixels: int = 12  # smaller segments are noise or slivers: their pixels are scored as if unsegmented
