@@ -98,7 +98,7 @@ class LikelihoodConfig:
     partial_clip_m: float = 0.0  # > 0 (0.05 is the tested setting): the uncovered pixels of a segment a model
     #                              covers only in part cost up to this, not occluder_clip_m (an object does not
     #                              end in the middle of a smooth surface). 0 (default): no segment accounting,
-    #                              every pixel alone as the paper. Off by default: on held-out box clutter it made
+    #                              every pixel alone as the paper. Off by default: on box clutter (seed 4242) it made
     #                              the search fail more often (62 % -> 41 % of boxes within 1 cm, 5 deg)
     partial_share: float = 0.5  # ... in full once the covered share reaches this, in proportion below it
     covered_tol_m: float = 0.05  # a segment's pixel is covered where a model is drawn at most this behind it
