@@ -20,6 +20,7 @@ import numpy as np
 from scipy import ndimage
 
 from plausible.pipeline.geometry import camera
+from plausible.pipeline.pose import segments
 from plausible.pipeline.pose.config import SegmentationConfig
 
 
@@ -64,29 +65,6 @@ def colour_edges(rgb: np.ndarray, sigma_px: float, threshold: float) -> np.ndarr
     smooth = ndimage.gaussian_filter(np.asarray(rgb, dtype=np.float64), (sigma_px, sigma_px, 0))
     gy, gx = np.gradient(smooth, axis=(0, 1))  # central differences: half the change across two pixels
     return 2.0 * np.sqrt(np.sum(gx * gx + gy * gy, axis=-1)) > threshold
-
-
-def surface_normals(cloud: np.ndarray, step: int = 1) -> np.ndarray:
-    """(h, w, 3) unit normals of an organised cloud (NaN where a neighbour has no reading).
-
-    From the cross product of the differences ``step`` pixels left/right and up/down, turned
-    toward the camera (negative z in the camera frame).
-
-    Parameters
-    ----------
-    cloud : (h, w, 3) float
-        Camera-frame points (m), NaN without a reading.
-    """
-    p = np.asarray(cloud, dtype=np.float64)
-    du = np.full_like(p, np.nan)
-    dv = np.full_like(p, np.nan)
-    du[:, step:-step] = p[:, 2 * step :] - p[:, : -2 * step]
-    dv[step:-step] = p[2 * step :] - p[: -2 * step]
-    n = np.cross(du, dv)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        n /= np.linalg.norm(n, axis=-1, keepdims=True)
-        n *= -np.sign(n[..., 2:3])
-    return n
 
 
 def window_rgb(rgb: np.ndarray | None, u0: int, v0: int, w: int, h: int, factor: int) -> np.ndarray | None:
@@ -139,7 +117,7 @@ def segment_labels(
     inside = np.isfinite(z_cam) & (z_world > above_m)
     jump = config.depth_jump_m + config.depth_jump_per_m * np.nan_to_num(z_cam)
     edge = neighbour_edges(z_cam, jump)
-    normals = surface_normals(cloud, config.normal_step_px)
+    normals = segments.surface_normals(cloud, np.isfinite(z_cam), config.normal_step_px)
     chord = 2.0 * np.sin(0.5 * np.deg2rad(config.crease_deg))  # |n1 - n2| of two unit normals at that angle
     cut = edge | neighbour_edges(normals, chord)
     if rgb is not None and config.colour_edge > 0:
