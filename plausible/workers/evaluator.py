@@ -77,6 +77,7 @@ class _Prepared:
     T_cam_world: np.ndarray  # (4, 4)
     radii: np.ndarray  # (m,) object half diagonals, m
     view: ObjectsView  # how its objects are drawn (ray cast, or pyrender with LikelihoodConfig.renderer)
+    partial: likelihood.PartialCover | None = None  # the segment accounting's constants, None when it is off
 
 
 class ParticleEvaluator:
@@ -98,12 +99,14 @@ class ParticleEvaluator:
             return self._cache[ctx.key]
         specs = [self.physics.shapes.body_spec(m) for m in ctx.models]
         view = self.depth.view(ctx.models, ctx.intrinsics, ctx.T_world_cam, ctx.likelihood.renderer == "auto")
+        lk = ctx.likelihood
         observed = likelihood.ObservedDepth.of(ctx.observed_depth_m, ctx.segments)
-        if observed.segments is not None:
+        partial = None
+        if observed.segments is not None and lk.partial_clip_m > 0:
             observed = observed.with_background(self.depth.draw(view, self._out_of_sight(len(ctx.models))))
-        prep = _Prepared(
-            specs, observed, view.T_cam_world, np.array([0.5 * np.linalg.norm(m.size) for m in ctx.models]), view
-        )
+            partial = likelihood.PartialCover(lk.partial_clip_m, lk.partial_share, lk.covered_tol_m)
+        radii = np.array([0.5 * np.linalg.norm(m.size) for m in ctx.models])
+        prep = _Prepared(specs, observed, view.T_cam_world, radii, view, partial)
         self._cache[ctx.key] = prep
         while len(self._cache) > self.CACHE_IMAGES:
             self._cache.popitem(last=False)
@@ -124,10 +127,9 @@ class ParticleEvaluator:
         """The log-likelihood of ``state`` (m, 7) whose rendered depth is ``depth``: the depth
         agreement plus the penalty of objects out of view."""
         lk = ctx.likelihood
-        partial = None
-        if lk.partial_clip_m > 0:
-            partial = likelihood.PartialCover(lk.partial_clip_m, lk.partial_share, lk.covered_tol_m)
-        ll = prep.observed.log_likelihood(depth, lk.sigma_m, lk.clip_m, lk.pixel_weight, lk.occluder_clip_m, partial)
+        ll = prep.observed.log_likelihood(
+            depth, lk.sigma_m, lk.clip_m, lk.pixel_weight, lk.occluder_clip_m, prep.partial
+        )
         centres_cam = state[:, :3] @ prep.T_cam_world[:3, :3].T + prep.T_cam_world[:3, 3]
         ll += likelihood.out_of_view_log_penalty(
             centres_cam, prep.radii, ctx.intrinsics, lk.sigma_m, lk.clip_m, lk.pixel_weight
