@@ -94,18 +94,24 @@ def datasets(
     return {"with": with_ext, "without": without_ext}
 
 
+def run_estimate(dataset: Path, out: Path, method: str, options: list) -> int:
+    """``plausible estimate`` on ``dataset`` into ``out`` with ``method``, no recordings or progress bar,
+    and ``options`` (a subprocess: the command users run, printed first); its exit status."""
+    cmd = [sys.executable, "-m", "plausible", "estimate", "--dataset", str(dataset), "--out", str(out), *options]
+    cmd += ["--method", method, "--recordings", "none", "--no-progress"]
+    print(" ".join(cmd), file=sys.stderr)
+    return subprocess.run(cmd, env={**os.environ, "PYOPENGL_PLATFORM": "egl"}).returncode
+
+
 def estimate(dataset: Path, out: Path, args, extra: tuple = ()) -> float:
-    """``plausible estimate`` on ``dataset`` into ``out`` (a subprocess: the command users run), with
-    ``args``' method, seed, workers and budget and the ``extra`` options; returns its wall time (s).
-    Exit status 3 (some images failed) is a result, not an error."""
-    cmd = [sys.executable, "-m", "plausible", "estimate", "--dataset", str(dataset), "--out", str(out), *extra]
-    cmd += ["--method", args.method, "--seed", str(args.run_seed), "--recordings", "none", "--no-progress"]
+    """:func:`run_estimate` with ``args``' method, seed, workers and budget and the ``extra`` options;
+    returns its wall time (s). Exit status 3 (some images failed) is a result, not an error."""
+    options = [*extra, "--seed", str(args.run_seed)]
     for flag in ("workers", "particles", "iterations"):
         if getattr(args, flag) is not None:
-            cmd += [f"--{flag}", str(getattr(args, flag))]
-    print(" ".join(cmd), file=sys.stderr)
+            options += [f"--{flag}", str(getattr(args, flag))]
     t0 = time.perf_counter()
-    rc = subprocess.run(cmd, env={**os.environ, "PYOPENGL_PLATFORM": "egl"}).returncode
+    rc = run_estimate(dataset, out, args.method, options)
     if rc not in (0, 3):
         raise SystemExit(f"plausible estimate exited with {rc} on {dataset}")
     return time.perf_counter() - t0

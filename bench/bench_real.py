@@ -30,12 +30,11 @@ also written to ``OUT/bench_real.txt``. ``--reuse`` skips the estimation of a fr
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
 
+from bench.bench_clutter import run_estimate
 from plausible.datasets import bop_io
 from plausible.jobs.evaluate import poses as evaluate_poses
 
@@ -55,11 +54,9 @@ def has_estimates(out: Path) -> bool:
 
 
 def estimate(dataset: Path, out: Path, method: str, workers: int, extra: list[str]) -> int:
-    """``plausible estimate`` on ``dataset`` into ``out`` (a subprocess: the command users run); its exit status."""
-    cmd = [sys.executable, "-m", "plausible", "estimate", "--dataset", str(dataset), "--out", str(out)]
-    cmd += ["--method", method, "--workers", str(workers), "--recordings", "none", "--no-progress", *extra]
-    print(" ".join(cmd), file=sys.stderr)
-    return subprocess.run(cmd, env={**os.environ, "PYOPENGL_PLATFORM": "egl"}).returncode
+    """``plausible estimate`` on ``dataset`` into ``out`` with ``workers`` and the ``extra`` options
+    (:func:`bench.bench_clutter.run_estimate`); its exit status."""
+    return run_estimate(dataset, out, method, ["--workers", str(workers), *extra])
 
 
 def truth_count(dataset: Path, images: list[dict]) -> int | None:
