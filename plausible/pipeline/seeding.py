@@ -28,6 +28,7 @@ class Stream(IntEnum):
     HYPOTHESES = 8  # the models' surface samples of the pose hypotheses, key (HYPOTHESES,)
     HYPOTHESIS_DRAWS = 9  # which initial particles draw their objects from the hypotheses, and which
     SWEEP = 10  # the object-wise sweeps' global moves, key (SWEEP, object, sweep)
+    TREE = 11  # the support tree's placements, key (TREE, level, node, object)
 
 
 def image_seed(run_seed: int, scene_id: int, im_id: int) -> np.random.SeedSequence:

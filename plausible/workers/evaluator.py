@@ -14,7 +14,7 @@ import numpy as np
 
 from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.transforms import pose7_to_matrix
-from plausible.pipeline.pose import likelihood, mcmc
+from plausible.pipeline.pose import likelihood, mcmc, parking
 from plausible.pipeline.pose.config import FinalCheckConfig, LikelihoodConfig, PhysicsConfig
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.workers.physics.world import PhysicsWorld
@@ -125,14 +125,16 @@ class ParticleEvaluator:
     @staticmethod
     def _log_likelihood(ctx: SceneContext, prep: _Prepared, state: np.ndarray, depth: np.ndarray) -> float:
         """The log-likelihood of ``state`` (m, 7) whose rendered depth is ``depth``: the depth
-        agreement plus the penalty of objects out of view."""
+        agreement plus the penalty of objects out of view (a parked object is not in the scene: no
+        penalty, wherever the camera has it)."""
         lk = ctx.likelihood
         ll = prep.observed.log_likelihood(
             depth, lk.sigma_m, lk.clip_m, lk.pixel_weight, lk.occluder_clip_m, prep.partial
         )
-        centres_cam = state[:, :3] @ prep.T_cam_world[:3, :3].T + prep.T_cam_world[:3, 3]
+        here = ~parking.is_parked(state)
+        centres_cam = state[here, :3] @ prep.T_cam_world[:3, :3].T + prep.T_cam_world[:3, 3]
         ll += likelihood.out_of_view_log_penalty(
-            centres_cam, prep.radii, ctx.intrinsics, lk.sigma_m, lk.clip_m, lk.pixel_weight
+            centres_cam, prep.radii[here], ctx.intrinsics, lk.sigma_m, lk.clip_m, lk.pixel_weight
         )
         return ll
 
@@ -157,7 +159,9 @@ class ParticleEvaluator:
             particle of the shard): single-site Metropolis-Hastings moves, each projected
             before its acceptance test (PI-MCPF, PI-MCMC); and/or ``bases`` ((k, m, 7), the
             projected scene each particle was drawn from): the objects a particle left where
-            its base has them are held still in its projection (:meth:`PhysicsWorld.project`).
+            its base has them are held still in its projection (:meth:`PhysicsWorld.project`);
+            and/or ``project`` False: the shard is scored as given, unprojected, whatever ``project``
+            says (the support tree's partial scenes).
 
         Returns
         -------
@@ -175,6 +179,8 @@ class ParticleEvaluator:
         out = ShardResult.empty(k, len(ctx.models))
 
         bases = None if not moves else moves.get("bases")
+        if moves and moves.get("project") is False:
+            project = False
 
         def score(state: np.ndarray, base: np.ndarray | None = None):
             t0 = time.perf_counter()

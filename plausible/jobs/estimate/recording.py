@@ -50,7 +50,12 @@ RESIDUAL_RANGE_M = 0.03  # the residual's colour scale saturates at +-3 cm
 ESTIMATE_COLOR = [255, 50, 50]
 GT_COLOR = [40, 230, 90]
 ITERATION_BEST_COLOR = [255, 170, 0]
-PARTICLE_COLORS = {"filter": [90, 140, 255, 45], "refinement": [200, 110, 255, 70], "sweep": [200, 110, 255, 70]}
+PARTICLE_COLORS = {
+    "assignment": [255, 170, 60, 60],
+    "filter": [90, 140, 255, 45],
+    "refinement": [200, 110, 255, 70],
+    "sweep": [200, 110, 255, 70],
+}
 MEAN_COLOR = [90, 140, 255]
 CLOUD_COLOR = [150, 150, 150]
 # Corner k of a box has signs raycast.CORNER_SIGNS[k] (x slowest, z fastest); _OUTLINE visits all 12
@@ -102,7 +107,7 @@ def _boxes(states: np.ndarray, half_extents: np.ndarray, color, labels=None, rad
 
 def _in_scene(states: np.ndarray, half_extents: np.ndarray, color, radius: float) -> rr.Boxes3D:
     """The boxes of ``states`` (k, 7) that are in the scene (a sequence's objects away are not drawn)."""
-    from plausible.pipeline.pose.tracking import is_parked
+    from plausible.pipeline.pose.parking import is_parked
 
     states, half = np.asarray(states).reshape(-1, 7), np.asarray(half_extents).reshape(-1, 3)
     here = ~is_parked(states)

@@ -20,7 +20,7 @@ import numpy as np
 from plausible.datasets.dataset import Dataset
 from plausible.pipeline.geometry.sampling import sample_surface_with_faces
 from plausible.pipeline.geometry.transforms import invert_transform, make_transform, matrix_to_pose7, quat_to_matrix
-from plausible.pipeline.pose import tracking
+from plausible.pipeline.pose import parking, tracking
 from plausible.pipeline.pose.config import EstimatorConfig
 from plausible.pipeline.pose.methods import METHODS
 from plausible.pipeline.types import ImageKey, ObjectModel
@@ -164,7 +164,7 @@ def _prior_of_rows(rows: list, insts: list) -> tracking.FramePrior:
         seen[m.obj_id] = inst + 1
         r = by_inst.get((m.obj_id, inst))
         if r is None or not r.get(S.PRESENT, True) or r.get(S.R_M2C) is None:
-            states.append(tracking.parked_pose(j, half[j]))
+            states.append(parking.parked_pose(j, half[j]))
             continue
         T_world_model = make_transform(quat_to_matrix(np.asarray(r[S.QUAT_WXYZ])), [r[S.X_M], r[S.Y_M], r[S.Z_M]])
         T_cam_model = make_transform(np.reshape(r[S.R_M2C], (3, 3)), np.asarray(r[S.T_M2C_MM]) / 1000.0)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -189,15 +189,17 @@ def pose_hypotheses(
     record: ImageRecord, points_world: np.ndarray, models: list, rests: list, config: EstimatorConfig, seed
 ) -> hypotheses.Hypotheses | None:
     """The objects' poses fitted to the observed segments (:mod:`plausible.pipeline.pose.hypotheses`),
-    for images with a model that is not a box (boxes have their planar-patch placements); None
-    when off (``FilterConfig.hypothesis_share`` 0) or every model is a box."""
-    if config.filter.hypothesis_share <= 0 or all(m.is_box for m in models):
+    for images with a model that is not a box (boxes have their planar-patch placements) and, with the
+    support tree on (``SupportTreeConfig.beam`` > 0), for every image, a segment taller than a model
+    then standing for it with something on top (``HypothesisConfig.one_sided_height``); None when off
+    (``FilterConfig.hypothesis_share`` 0) or every model is a box without the tree."""
+    tree = config.tree.beam > 0
+    if config.filter.hypothesis_share <= 0 or (all(m.is_box for m in models) and not tree):
         return None
-    evidence = hypotheses.DepthEvidence.of(
-        record.depth_m, record.intrinsics, record.T_cam_world, config.hypotheses.edge_px
-    )
+    cfg = replace(config.hypotheses, one_sided_height=True) if tree else config.hypotheses
+    evidence = hypotheses.DepthEvidence.of(record.depth_m, record.intrinsics, record.T_cam_world, cfg.edge_px)
     rng = seeding.stream(seed, Stream.HYPOTHESES)
-    return hypotheses.object_hypotheses(evidence, points_world, models, rests, rng, config.hypotheses)
+    return hypotheses.object_hypotheses(evidence, points_world, models, rests, rng, cfg)
 
 
 def observed_patches(

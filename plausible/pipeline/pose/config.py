@@ -191,6 +191,23 @@ class SweepConfig:
 
 
 @dataclass(frozen=True)
+class SupportTreeConfig:
+    """The search over which object stands where, built from the support up (``pipeline/pose/support_tree.py``):
+    a beam search that places one object per level on the table or on the objects placed before it."""
+
+    beam: int = 0  # partial scenes kept at each level (0: the stage is off)
+    placements: int = 3  # re-placements on the free points tried per object and partial scene, besides its
+    #                      best-matching free patches and its fitted hypotheses
+    distinct_m: float = 0.02  # two partial scenes are one when their placed boxes' corners are this close
+    margin: float = 150.0  # a child scoring more than this below its level's best is pruned (a bound: the
+    #                        objects still to place cannot explain more than they cover)
+    project_partial: bool = False  # False: a partial scene is scored as placed, unprojected (a quarter of
+    #                                the cost; a top box may be placed before what holds it up), and only
+    #                                the complete scenes of the last level are projected; True: every child
+    #                                is projected with its parent's objects held
+
+
+@dataclass(frozen=True)
 class TrackingConfig:
     """Sequences: each frame estimated from the last one's scene (``pipeline/pose/tracking.py``)."""
 
@@ -227,6 +244,7 @@ class EstimatorConfig:
     proposals: ProposalConfig = field(default_factory=ProposalConfig)
     refinement: PatternSearchConfig = field(default_factory=PatternSearchConfig)  # after the filter
     sweep: SweepConfig = field(default_factory=SweepConfig)  # after the refinement (off when it is)
+    tree: SupportTreeConfig = field(default_factory=SupportTreeConfig)  # before the filter (off with beam 0)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     likelihood: LikelihoodConfig = field(default_factory=LikelihoodConfig)
     hypotheses: HypothesisConfig = field(default_factory=HypothesisConfig)

@@ -37,7 +37,8 @@ class IterationRecord:
     sigma_rot_rad: float
     best_state: np.ndarray | None = None  # (m, 7) most likely scene so far
     evaluations: int = 0  # particle evaluations so far
-    phase: str = "filter"  # the name of the stage that proposed these particles (``Stage.name``): "filter",
+    phase: str = "filter"  # the name of the stage that proposed these particles (``Stage.name``): "assignment"
+    #                        (the support tree), "filter",
     #                        "refinement", "sweep"; a tracked frame's "carry"; ICP's "registration"
 
 

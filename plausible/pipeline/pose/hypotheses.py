@@ -41,6 +41,8 @@ class HypothesisConfig:
     min_rest_prob: float = 0.005  # ... down to this probability
     height_tol_m: float = 0.03  # where the segment's top near a start is farther than this from the rest's top ...
     height_tol_share: float = 0.35  # ... and than this share of its height, the model cannot stand there that way
+    one_sided_height: bool = False  # True: only a segment lower than the rest's top is refused (a taller one
+    #                                 may have something on top of the model: the support tree's setting)
     icp_iterations: int = 6
     icp_trim_m: tuple = (0.04, 0.025, 0.015)  # correspondence cut-off, tightened over the iterations
     agree_m: float = 0.01  # a model point within this of the observed depth lands on the surface
@@ -141,7 +143,7 @@ def _rz(yaw: float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class _Model:
+class ModelSamples:
     """A model's surface samples (shape frame, m) and its resting rotations."""
 
     points: np.ndarray  # (n, 3)
@@ -151,7 +153,7 @@ class _Model:
 
 def model_samples(
     vertices: np.ndarray, faces: np.ndarray, rests, n: int, rng: np.random.Generator, min_prob: float = 0.0
-) -> _Model:
+) -> ModelSamples:
     """Surface samples with their faces' outward normals, and the resting rotations to try.
 
     ``rests``: ((r, 3, 3), (r,)) stable rotations and probabilities, or None (a box or a
@@ -165,10 +167,10 @@ def model_samples(
         R = box_faces.face_down_rotations()
     else:
         R = np.asarray(rests[0], np.float64)[np.asarray(rests[1]) >= min_prob]
-    return _Model(pts, normals, R)
+    return ModelSamples(pts, normals, R)
 
 
-def _score(evidence: DepthEvidence, R: np.ndarray, t: np.ndarray, model: _Model, cfg: HypothesisConfig) -> float:
+def _score(evidence: DepthEvidence, R: np.ndarray, t: np.ndarray, model: ModelSamples, cfg: HypothesisConfig) -> float:
     """Landed minus weighted free-space camera-facing samples of the model at (R, t), world frame."""
     p = model.points @ R.T + t
     n = model.normals @ R.T
@@ -186,8 +188,8 @@ def _score(evidence: DepthEvidence, R: np.ndarray, t: np.ndarray, model: _Model,
     return float(landed - cfg.free_space_weight * free)
 
 
-def _planar_icp(
-    seg_tree: cKDTree, seg: np.ndarray, R: np.ndarray, t: np.ndarray, model: _Model, cam: np.ndarray, cfg
+def planar_icp(
+    seg_tree: cKDTree, seg: np.ndarray, R: np.ndarray, t: np.ndarray, model: ModelSamples, cam: np.ndarray, cfg
 ) -> tuple[np.ndarray, np.ndarray]:
     """Move the model from ``y`` starts at once, each in (x, y, yaw), so its camera-facing samples
     meet the segment's points: ``R`` (y, 3, 3), ``t`` (y, 3) in, the moved poses out."""
@@ -239,12 +241,12 @@ def _local_top(seg: np.ndarray, xy: np.ndarray, radius_m: float) -> float:
 
 
 def fit_model(
-    evidence: DepthEvidence, seg: np.ndarray, model: _Model, cfg: HypothesisConfig = HypothesisConfig()
+    evidence: DepthEvidence, seg: np.ndarray, model: ModelSamples, cfg: HypothesisConfig = HypothesisConfig()
 ) -> tuple[np.ndarray, np.ndarray]:
     """Fitted world states (k, 7) of one model in one segment (k, 3), and their scores (k,), best first.
 
     From each resting rotation whose height matches the segment's around a start position, and
-    each turn of the yaw grid, the model stands on the table and is moved by :func:`_planar_icp`.
+    each turn of the yaw grid, the model stands on the table and is moved by :func:`planar_icp`.
     """
     cam, tree = evidence.camera_world, cKDTree(seg)
     poses, scores = [], []
@@ -254,11 +256,12 @@ def fit_model(
         height = float(np.ptp(rested[:, 2]))
         radius = 0.5 * float(np.ptp(rested[:, :2], axis=0).max())
         for xy in _seeds(seg, radius):
-            if abs(_local_top(seg, xy, radius) - height) > max(cfg.height_tol_m, cfg.height_tol_share * height):
+            gap = _local_top(seg, xy, radius) - height  # > 0: the segment is taller than the model there
+            if (-gap if cfg.one_sided_height else abs(gap)) > max(cfg.height_tol_m, cfg.height_tol_share * height):
                 continue
             R = np.array([_rz(yaw) @ R_rest for yaw in yaws])
             t = np.array([[xy[0], xy[1], -float(rested[:, 2].min())]] * len(yaws))
-            R, t = _planar_icp(tree, seg, R, t, model, cam, cfg)
+            R, t = planar_icp(tree, seg, R, t, model, cam, cfg)
             for R_k, t_k in zip(R, t):
                 poses.append((R_k, t_k))
                 scores.append(_score(evidence, R_k, t_k, model, cfg))
@@ -289,7 +292,7 @@ def _distinct(
     return states[keep], scores[keep]
 
 
-def _best_over_segments(evidence: DepthEvidence, segs: list, samples: _Model, cfg: HypothesisConfig) -> tuple:
+def _best_over_segments(evidence: DepthEvidence, segs: list, samples: ModelSamples, cfg: HypothesisConfig) -> tuple:
     """A model's best ``keep_per_segment`` distinct fits in every segment, best first, at most
     ``keep_per_model``: a model is tried in every place that could be it, not only the best one."""
     per = [_distinct(*fit_model(evidence, seg, samples, cfg), cfg, cfg.keep_per_segment) for seg in segs]

@@ -30,7 +30,15 @@ def _filter(config: EstimatorConfig, evidence: SceneEvidence, seed, symmetries, 
     from plausible.pipeline.pose.particle_filter import ParticleFilter
 
     return ParticleFilter(
-        evidence, seed, config.filter, config.proposals, config.refinement, config.sweep, symmetries, hypotheses
+        evidence,
+        seed,
+        config.filter,
+        config.proposals,
+        config.refinement,
+        config.sweep,
+        symmetries,
+        hypotheses,
+        config.tree,
     )
 
 

@@ -1,4 +1,4 @@
-"""The physics-informed particle filter (PI-PF): the search ``[filter, refinement, sweeps]``.
+"""The physics-informed particle filter (PI-PF): the search ``[(support tree), filter, refinement, sweeps]``.
 
 The filter never evaluates particles itself: a driver asks it for the particles of the
 next iteration (:meth:`ParticleFilter.proposals`), has them physically projected, rendered
@@ -6,8 +6,10 @@ and scored anywhere (serially, or sharded across Ray actors), and hands the resu
 (:meth:`ParticleFilter.update`). The same object therefore drives the serial reference path
 and the distributed one, and both give the same estimates from the same seed.
 
-:class:`ParticleFilter` is a :class:`plausible.pipeline.pose.search.StagedSearch` of three kinds of
-stage: the particle filter itself (:class:`FilterStage`, phase ``filter``), then the pattern search
+:class:`ParticleFilter` is a :class:`plausible.pipeline.pose.search.StagedSearch` of up to four kinds
+of stage: with ``SupportTreeConfig.beam`` > 0 first the support tree
+(:class:`plausible.pipeline.pose.support_tree.SupportTree`, phase ``assignment``), whose complete
+scenes start the filter; the particle filter itself (:class:`FilterStage`, phase ``filter``), then the pattern search
 of the best scene (:class:`plausible.pipeline.pose.search.PatternSearch`, phase ``refinement``), then
 ``SweepConfig.sweeps`` object-wise sweeps (:class:`plausible.pipeline.pose.sweep.ObjectSweep`, phase
 ``sweep``); without a refinement (``PatternSearchConfig.rounds`` 0) there is no sweep either.
@@ -20,7 +22,13 @@ import numpy as np
 from plausible.pipeline import seeding
 from plausible.pipeline.geometry import symmetry
 from plausible.pipeline.pose import ambiguity, diffusion, resampling
-from plausible.pipeline.pose.config import FilterConfig, PatternSearchConfig, ProposalConfig, SweepConfig
+from plausible.pipeline.pose.config import (
+    FilterConfig,
+    PatternSearchConfig,
+    ProposalConfig,
+    SupportTreeConfig,
+    SweepConfig,
+)
 from plausible.pipeline.pose.estimator import IterationRecord
 from plausible.pipeline.pose.evidence import SceneEvidence, require_points
 from plausible.pipeline.pose.hypotheses import Hypotheses, hypothesis_moves, seed_scenes
@@ -28,6 +36,7 @@ from plausible.pipeline.pose.proposals import perturb_scene, propose_scene
 from plausible.pipeline.pose.refinement import global_moves
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.pipeline.pose.search import PatternSearch, StagedSearch
+from plausible.pipeline.pose.support_tree import SupportTree
 from plausible.pipeline.pose.sweep import ObjectSweep
 from plausible.pipeline.seeding import Stream
 
@@ -72,15 +81,26 @@ class FilterStage:
         self.sigmas = (0.0, 0.0)  # the diffusion of the pending proposals
         self._bases: np.ndarray | None = None  # (n, m, 7) with hold_unmoved: the scene each proposal was drawn from
         self.search: StagedSearch | None = None
+        self._t0 = 0  # the search's iteration the filter began at
 
     def begin(self, search: StagedSearch) -> None:
-        """The filter runs on ``search``'s iterations, history and best scene."""
-        self.search = search
+        """The filter runs on ``search``'s iterations, history and best scene, its own iterations
+        counted from now; the scenes earlier stages left (``search.starts``, the support tree's)
+        replace the first of its initial particles."""
+        self.search, self._t0 = search, search.iteration
+        starts = np.asarray(search.starts, np.float64)[: len(self.initial)]
+        if len(starts):
+            self.initial = np.concatenate([starts, self.initial[len(starts) :]])  # (a driver may hold it read-only)
+
+    @property
+    def iteration(self) -> int:
+        """The filter's own iteration (0: the initial draw)."""
+        return self.search.iteration - self._t0
 
     @property
     def done(self) -> bool:
         """True once the filter converged or ran out of iterations."""
-        return self.converged or self.search.iteration > self.config.max_iterations
+        return self.converged or self.iteration > self.config.max_iterations
 
     def proposals(self) -> np.ndarray:
         """Particles (n, m, 7) to project and score in this iteration.
@@ -93,7 +113,7 @@ class FilterStage:
         """
         self._bases = None
         cfg = self.config
-        if self.search.iteration == 0:
+        if self.iteration == 0:
             self.sigmas = (cfg.sigma_pos_m, cfg.sigma_rot_rad) if cfg.mcmc_steps else (0.0, 0.0)
             return self.initial.copy()
         if not cfg.resample:
@@ -104,7 +124,7 @@ class FilterStage:
         """This iteration's diffusion sigmas (m, rad)."""
         cfg = self.config
         return diffusion.annealed_sigmas(
-            self.search.iteration,
+            self.iteration,
             cfg.sigma_pos_m,
             cfg.sigma_rot_rad,
             cfg.anneal,
@@ -115,10 +135,10 @@ class FilterStage:
     def _continued_chains(self) -> np.ndarray:
         """PI-MCMC: each chain continues from where it stopped (after the initial iteration, the
         chains start from the best of the initial draws)."""
-        history = self.search.history
-        if len(history) == 1 and len(self.initial) > self.config.n_particles:
-            keep = np.argsort(-history[0].loglik)[: self.config.n_particles]
-            history[0] = _subset(history[0], keep)
+        history, t0 = self.search.history, self._t0
+        if len(history) - t0 == 1 and len(self.initial) > self.config.n_particles:
+            keep = np.argsort(-history[t0].loglik)[: self.config.n_particles]
+            history[t0] = _subset(history[t0], keep)
         self.sigmas = self._annealed_sigmas()
         return history[-1].particles.copy()
 
@@ -132,12 +152,12 @@ class FilterStage:
         beta = resampling.tempering_exponent(pool_ll, cfg.target_ess)
         w = resampling.normalized_weights(pool_ll, beta)
         idx = resampling.systematic_resample(
-            w, seeding.stream(self.seed, Stream.RESAMPLE, s.iteration), cfg.n_particles
+            w, seeding.stream(self.seed, Stream.RESAMPLE, self.iteration), cfg.n_particles
         )
         self.sigmas = self._annealed_sigmas()
         if cfg.hold_unmoved:
             self._bases = pool[idx]
-        streams = (seeding.stream(self.seed, Stream.MOVE, s.iteration, i) for i in range(len(idx)))
+        streams = (seeding.stream(self.seed, Stream.MOVE, self.iteration, i) for i in range(len(idx)))
         return np.stack(
             [
                 perturb_scene(pool[j], self.evidence, rng, self.proposal_config, *self.sigmas)
@@ -151,12 +171,12 @@ class FilterStage:
         with ``FilterConfig.hold_unmoved`` each proposal's ``bases``, the projected scene it was
         drawn from (its unmoved objects are held still); None when neither applies."""
         cfg, req = self.config, {}
-        if cfg.mcmc_steps and self.search.iteration > 0:
+        if cfg.mcmc_steps and self.iteration > 0:
             req = {
                 "steps": int(cfg.mcmc_steps),
                 "sigma_pos_m": self.sigmas[0],
                 "sigma_rot_rad": self.sigmas[1],
-                "seeds": seeding.particle_seeds(self.seed, self.search.iteration, cfg.n_particles),
+                "seeds": seeding.particle_seeds(self.seed, self.iteration, cfg.n_particles),
             }
         if self._bases is not None:
             req["bases"] = self._bases
@@ -166,7 +186,7 @@ class FilterStage:
         """Converged: the best log-likelihood (the search's record of this iteration included) gained
         less than ``tol_loglik`` over the last ``patience`` iterations, after ``min_iterations``."""
         cfg, s = self.config, self.search
-        if s.iteration < cfg.min_iterations or len(s.history) <= cfg.patience:
+        if self.iteration < cfg.min_iterations or len(s.history) - self._t0 <= cfg.patience:
             return
         then = s.history[-1 - cfg.patience].best_loglik
         self.converged = s.best_loglik - then < cfg.tol_loglik
@@ -193,6 +213,10 @@ class ParticleFilter(StagedSearch):
     hypotheses : hypotheses.Hypotheses, optional
         Per object, its poses fitted to the observed segments: ``hypothesis_share`` of the initial
         particles draw from them, and the refinement tries each object at each of them.
+    tree : SupportTreeConfig
+        With ``beam`` > 0 the search begins with the support tree
+        (:class:`plausible.pipeline.pose.support_tree.SupportTree`, phase ``assignment``), whose
+        complete scenes start the filter.
     """
 
     def __init__(
@@ -205,6 +229,7 @@ class ParticleFilter(StagedSearch):
         sweep: SweepConfig = SweepConfig(),
         symmetries: list | None = None,
         hypotheses: Hypotheses | None = None,
+        tree: SupportTreeConfig = SupportTreeConfig(),
     ):
         self.evidence = require_points(evidence)
         self.config, self.proposal_config, self.refinement = config, proposals, refinement
@@ -213,7 +238,8 @@ class ParticleFilter(StagedSearch):
             symmetries = [symmetry.box_symmetries(2.0 * h) for h in evidence.half_extents]
         self.archive = ambiguity.HypothesisArchive(symmetries)  # the best distinct scenes, for the margins
         self.filter = FilterStage(config, proposals, evidence, seed, hypotheses)
-        stages = [self.filter]
+        stages = [SupportTree(evidence, tree, proposals, seed, hypotheses)] if tree.beam > 0 else []
+        stages.append(self.filter)
         if refinement.rounds > 0:
             hold = config.hold_unmoved
             stages.append(PatternSearch(refinement, global_moves=self._global_moves, hold=hold))
@@ -248,7 +274,8 @@ class ParticleFilter(StagedSearch):
             likely state each particle's MH chain visited (see :meth:`ShardResult.from_scores`
             for particles scored once).
         """
-        self.archive.add(scores.best_states, scores.best_loglik)
+        if not getattr(self.stage, "partial", False):  # a partial scene is no alternative place
+            self.archive.add(scores.best_states, scores.best_loglik)
         return super().update(scores)
 
     def margins(self) -> np.ndarray:

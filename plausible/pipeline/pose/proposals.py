@@ -309,6 +309,27 @@ def _above_others(
     return pose
 
 
+LIFT_DEPTH_M = 0.01  # lift_over: a box this deep in another starts on top of it
+
+
+def lift_over(
+    scene: np.ndarray, half_extents: np.ndarray, j: int, others: list[int], clearance_m: float = CLEARANCE_M
+) -> np.ndarray:
+    """A copy of ``scene`` (m, 7) with object ``j`` started on top of each of ``others`` its box is more
+    than :data:`LIFT_DEPTH_M` deep in (:func:`plausible.pipeline.geometry.box_overlap.penetration_depth`;
+    a box that only touches or grazes a neighbour stays where it is, and the projection separates
+    them; ``half_extents`` (m, 3))."""
+    from plausible.pipeline.geometry.box_overlap import penetration_depth
+
+    out = np.array(scene, dtype=np.float64, copy=True)
+    for i in others:
+        if penetration_depth(out[j], half_extents[j], out[i], half_extents[i]) > LIFT_DEPTH_M:
+            oa = world_aabb_half_extents(half_extents[i], quat_to_matrix(out[i, 3:7]))
+            aabb = world_aabb_half_extents(half_extents[j], quat_to_matrix(out[j, 3:7]))
+            out[j, 2] = out[i, 2] + oa[2] + aabb[2] + clearance_m
+    return out
+
+
 def lift_onto(states: np.ndarray, half_extents: np.ndarray, j: int, clearance_m: float = 0.002) -> np.ndarray:
     """Lift every object whose box overlaps object ``j``'s to rest above it (the scene (m, 7), copied)."""
     out = np.array(states, dtype=np.float64, copy=True)

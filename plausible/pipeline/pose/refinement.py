@@ -93,7 +93,7 @@ def object_moves(
     if evidence.rests_of(j) is None:  # a box or a cylinder: tipped onto its neighbouring faces
         out += tip_overs(state, j, half[j])
     if evidence.patches is not None and evidence.matches is not None:
-        out += _patch_candidates(state, j, half, evidence.patches, evidence.matches[j], rng)
+        out += patch_candidates(state, j, half, evidence.patches, evidence.matches[j], rng)
     return out
 
 
@@ -187,7 +187,7 @@ def tip_overs(state: np.ndarray, j: int, half_j: np.ndarray) -> list[np.ndarray]
 PATCH_CANDIDATES = 4  # per object, the best-matching (patch, face) placements tried in each global round
 
 
-def _patch_candidates(
+def patch_candidates(
     state: np.ndarray, j: int, half_extents: np.ndarray, patches, matches: tuple, rng: np.random.Generator
 ) -> list[np.ndarray]:
     """Scenes with object ``j`` on each of its ``PATCH_CANDIDATES`` best-matching free patches

@@ -38,6 +38,9 @@ class Stage(Protocol):
         What the recordings' phase log says when it starts.
     sigmas : (float, float)
         The diffusion (m, rad) that produced its last proposals (0 for deterministic moves).
+    partial : bool, optional
+        True while its proposals leave objects parked (:mod:`plausible.pipeline.pose.parking`):
+        they are scored and recorded but never the search's best scene (absent: False).
     """
 
     name: str
@@ -88,6 +91,7 @@ class StagedSearch:
         self.best_state: np.ndarray | None = None
         self.best_loglik = -np.inf
         self.best_settled = False
+        self.starts = np.zeros((0, n_objects, 7))  # scenes a stage left for the next ones to start from
         self._k = -1
         self._next_stage()
 
@@ -132,17 +136,21 @@ class StagedSearch:
         """Take the round's scores: keep the best scene, record the round under the stage's name, hand
         the stage its scores, and go on to the next stage when it is done."""
         self.n_evaluations += int(scores.evaluations)
-        self._take_best(scores)
         stage = self.stage
+        if getattr(stage, "partial", False):
+            best_state, best_loglik = self._round_best(scores)
+        else:
+            self._take_best(scores)
+            best_state, best_loglik = self.best_state, self.best_loglik
         rec = IterationRecord(
             self.iteration,
             scores.states,
             scores.loglik,
             scores.settled,
-            self.best_loglik,
+            best_loglik,
             *self._weights(scores.loglik),
             *stage.sigmas,
-            best_state=self.best_state.copy(),
+            best_state=best_state.copy(),
             evaluations=self.n_evaluations,
             phase=stage.name,
         )
@@ -153,8 +161,17 @@ class StagedSearch:
             self._next_stage()
         return rec
 
+    def _round_best(self, scores: ShardResult) -> tuple[np.ndarray, float]:
+        """The record's best scene of a partial stage's round: the best so far when there is one, else
+        the round's best partial scene."""
+        if self.best_state is not None:
+            return self.best_state, self.best_loglik
+        k = int(np.argmax(scores.best_loglik))
+        return np.asarray(scores.best_states[k], np.float64), float(scores.best_loglik[k])
+
     def _take_best(self, scores: ShardResult) -> None:
-        """Keep the round's best scene (each proposal's best visited state) when it beats the best so far."""
+        """Keep the round's best scene (each proposal's best visited state) when it beats the best so far
+        (never a partial stage's: its scenes leave objects parked, they are not estimates)."""
         k = int(np.argmax(scores.best_loglik))
         if self.best_state is None or scores.best_loglik[k] > self.best_loglik:
             self.best_loglik = float(scores.best_loglik[k])

@@ -18,9 +18,9 @@ t+1's world frame and
 
 An object is suspect when the new depth sees through its camera-facing surface
 (:func:`seen_through_share`): where it was, the camera now sees what is behind it. An object
-that is away is *parked*: far outside every camera's view on the table plane
-(:func:`parked_pose`), where physics and rendering leave it alone and the likelihood does not
-see it. Events are the differences between two frames' reports (:func:`frame_events`).
+that is away is *parked* (:mod:`plausible.pipeline.pose.parking`): far outside every camera's view
+on the table plane, where physics and rendering leave it alone and the likelihood does not see it.
+Events are the differences between two frames' reports (:func:`frame_events`).
 """
 
 from __future__ import annotations
@@ -35,31 +35,10 @@ from plausible.pipeline.geometry.transforms import matrix_to_pose7, pose7_to_mat
 from plausible.pipeline.pose import proposals
 from plausible.pipeline.pose.config import ProposalConfig, TrackingConfig
 from plausible.pipeline.pose.evidence import SceneEvidence
+from plausible.pipeline.pose.parking import is_parked, park
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.pipeline.pose.search import PatternSearch, StagedSearch
 from plausible.pipeline.pose.sweep import ObjectSweep
-
-PARK_RADIUS_M = 50.0  # an object farther than this from the world origin is parked (not in the scene)
-PARK_SPACING_M = 10.0  # parked objects stand this far apart, beyond PARK_RADIUS_M
-
-
-def parked_pose(j: int, half_extents: np.ndarray) -> np.ndarray:
-    """(7,) the pose where object ``j`` waits while it is away: upright on the table plane, 2 PARK_RADIUS_M
-    plus ``j`` PARK_SPACING_M from the origin (world frame, m; ``half_extents`` (3,) m its box's half sizes)."""
-    return np.array([2 * PARK_RADIUS_M + PARK_SPACING_M * j, 0.0, float(half_extents[2]), 1.0, 0.0, 0.0, 0.0])
-
-
-def is_parked(states: np.ndarray) -> np.ndarray:
-    """(m,) bool: which objects of ``states`` (m, 7) are parked (away)."""
-    s = np.asarray(states, np.float64)
-    return np.linalg.norm(s[..., :2], axis=-1) > PARK_RADIUS_M
-
-
-def park(state: np.ndarray, j: int, half_extents: np.ndarray) -> np.ndarray:
-    """A copy of ``state`` (m, 7) with object ``j`` parked (``half_extents`` (m, 3))."""
-    out = np.array(state, dtype=np.float64)
-    out[j] = parked_pose(j, half_extents[j])
-    return out
 
 
 def seen_through_share(

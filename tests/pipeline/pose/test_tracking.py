@@ -6,7 +6,7 @@ import pytest
 from plausible.pipeline.geometry import camera
 from plausible.pipeline.geometry.symmetry import box_symmetries
 from plausible.pipeline.geometry.transforms import make_transform, matrix_to_quat, pose7_to_matrix, rpy_to_matrix
-from plausible.pipeline.pose import tracking
+from plausible.pipeline.pose import parking, tracking
 from plausible.pipeline.pose.config import ProposalConfig, TrackingConfig
 from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.scores import ShardResult
@@ -24,11 +24,11 @@ def _scene() -> np.ndarray:
 
 
 def test_parked_objects_are_far_apart_on_the_table_and_recognised():
-    s = tracking.park(_scene(), 1, HALF)
-    assert list(tracking.is_parked(s)) == [False, True, False]
+    s = parking.park(_scene(), 1, HALF)
+    assert list(parking.is_parked(s)) == [False, True, False]
     assert np.isclose(s[1, 2], HALF[1, 2])  # standing on the table plane
-    both = tracking.park(s, 2, HALF)
-    assert np.linalg.norm(both[1, :3] - both[2, :3]) >= tracking.PARK_SPACING_M
+    both = parking.park(s, 2, HALF)
+    assert np.linalg.norm(both[1, :3] - both[2, :3]) >= parking.PARK_SPACING_M
 
 
 def _box_samples(half: np.ndarray, n: int = 400):
@@ -68,7 +68,7 @@ def test_events_say_what_changed_and_a_symmetric_turn_is_no_move():
     after = before.copy()
     after[0, 3:7] = matrix_to_quat(rpy_to_matrix(np.array([0.0, 0.0, np.pi])))  # a half turn of a box: the same
     after[1, 0] += 0.05  # pushed 5 cm
-    after = tracking.park(after, 2, HALF)  # picked up
+    after = parking.park(after, 2, HALF)  # picked up
     cfg = TrackingConfig()
     assert tracking.frame_events(before, after, SYMS, cfg) == ["none", "moved", "removed"]
     assert tracking.frame_events(after, before, SYMS, cfg) == ["none", "moved", "added"]
@@ -81,7 +81,7 @@ def test_events_say_what_changed_and_a_symmetric_turn_is_no_move():
 
 
 def test_the_scene_is_carried_with_the_world_frame_or_with_a_still_camera():
-    s = tracking.park(_scene(), 2, HALF)
+    s = parking.park(_scene(), 2, HALF)
     T_wc = make_transform(rpy_to_matrix(np.array([-2.2, 0.0, 0.3])), np.array([0.5, -0.6, 0.7]))
     prior = tracking.FramePrior(s, T_wc, True, 10)
     assert np.allclose(tracking.carry(prior, np.eye(4), True), s)  # the scene's world frame: as it was
@@ -112,7 +112,7 @@ def _evidence(target: np.ndarray) -> SceneEvidence:
     """Observed points on the target's present boxes (tops and sides)."""
     rng = np.random.default_rng(1)
     pts = []
-    for j in np.flatnonzero(~tracking.is_parked(target)):
+    for j in np.flatnonzero(~parking.is_parked(target)):
         q = rng.uniform(-HALF[j], HALF[j], (200, 3))
         q[:, 2] = HALF[j, 2]
         pts.append((pose7_to_matrix(target[j])[:3, :3] @ q.T).T + target[j, :3])
@@ -121,7 +121,7 @@ def _evidence(target: np.ndarray) -> SceneEvidence:
 
 def test_the_tracker_keeps_what_stayed_finds_a_removal_and_a_move():
     prior = _scene()
-    target = tracking.park(prior, 2, HALF)  # object 2 picked up
+    target = parking.park(prior, 2, HALF)  # object 2 picked up
     target[1, :2] = [0.35, -0.1]  # object 1 put down elsewhere
     tc = TrackingConfig()
     tr = tracking.SceneTracker(
@@ -133,7 +133,7 @@ def test_the_tracker_keeps_what_stayed_finds_a_removal_and_a_move():
         -1
     ].phase == "sweep"
     best, ll = tr.estimate()
-    assert tracking.is_parked(best)[2] and not tracking.is_parked(best)[1]
+    assert parking.is_parked(best)[2] and not parking.is_parked(best)[1]
     assert np.linalg.norm(best[1, :2] - target[1, :2]) < 0.03
     assert np.linalg.norm(best[0, :3] - prior[0, :3]) < 0.01  # the one that stayed stays
     assert tr.n_evaluations < 1500
