@@ -101,7 +101,7 @@ format: $(STAMP) ## apply ruff's fixes and formatting
 # The benches measure on held-out seeds (1000-1999, bench/seeds.py; tune on 0-999) and say which they used.
 BENCH_SEED ?= 1000
 
-bench: $(STAMP) ## benchmark particle evaluations/s (each scene hypothesis projected whole: hold_unmoved is off) and the time split, 1 and 2 workers, on BENCH_SEED's clutter
+bench: $(STAMP) ## benchmark particle evaluations/s (each scene hypothesis projected whole: hold_unmoved and the support tree off) and the time split, 1 and 2 workers, on BENCH_SEED's clutter
 	$(PY) -m bench.bench_evaluations --seed $(BENCH_SEED) $(ARGS)
 
 .PHONY: bench-driver
@@ -123,7 +123,7 @@ bench-peer: $(STAMP) ## evals/s per core on the Blender peer's scene vs the peer
 
 .PHONY: bench-clutter
 CLUTTER_SEED ?= $(BENCH_SEED)
-bench-clutter: $(STAMP) ## issue 13's measurement on held-out realistic clutter, with and without extrinsics, failed images counted wrong: CLUTTER_SEED (1000-1999: measure, never tune) SCENES WORKERS OUT (default out/bench-clutter) ARGS='--particles N --iterations T --reuse'
+bench-clutter: $(STAMP) ## issue 13's measurement on held-out realistic clutter, with and without extrinsics, failed images counted wrong: CLUTTER_SEED (1000-1999: measure, never tune) SCENES WORKERS OUT (default out/bench-clutter) ARGS='--particles N --iterations T --config FILE.json --categories clutter6,clutter8 --reuse'
 	$(PY) -m bench.bench_clutter --out $(if $(filter out/run,$(OUT)),out/bench-clutter,$(OUT)) --seed $(CLUTTER_SEED) \
 	  --scenes-per-category $(SCENES) $(if $(WORKERS),--workers $(WORKERS)) $(ARGS)
 

@@ -1,7 +1,7 @@
 """Measurement on held-out realistic clutter: issue 13's "Done when", with and without extrinsics.
 
     python -m bench.bench_clutter --out out/bench-clutter [--seed 1000] [--scenes-per-category 5]
-        [--workers 2] [--particles N --iterations T] [--method pipf] [--reuse]
+        [--workers 2] [--particles N --iterations T] [--config FILE.json] [--method pipf] [--reuse]
         [--categories clutter6,clutter8,mixed]
 
 Generates a realistic set (``plausible generate cuboids --profile realistic``: finite table,
@@ -107,7 +107,7 @@ def estimate(dataset: Path, out: Path, args, extra: tuple = ()) -> float:
     """:func:`run_estimate` with ``args``' method, seed, workers and budget and the ``extra`` options;
     returns its wall time (s). Exit status 3 (some images failed) is a result, not an error."""
     options = [*extra, "--seed", str(args.run_seed)]
-    for flag in ("workers", "particles", "iterations"):
+    for flag in ("workers", "particles", "iterations", "config"):
         if getattr(args, flag) is not None:
             options += [f"--{flag}", str(getattr(args, flag))]
     t0 = time.perf_counter()
@@ -310,6 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=",".join(CATEGORIES),
         help="comma-separated categories of the set (default: the paper's; the harder: clutter6,clutter8,mixed)",
     )
+    ap.add_argument("--config", default=None, help="passed to plausible estimate: a FILE.json of overrides")
     ap.add_argument("--reuse", action="store_true", help="keep the datasets and estimates already in OUT")
     ap.add_argument(
         "--random-model-axes", action="store_true", help="models' frames turned arbitrarily against the boxes' axes"
@@ -346,6 +347,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     data = datasets(out, args.seed, args.scenes_per_category, args.reuse, args.random_model_axes, categories)
     budget = f"particles {args.particles or 'default'}, iterations {args.iterations or 'default'}"
+    if args.config:
+        budget += f", config {args.config}: {Path(args.config).read_text().strip()}"
     parts = [
         f"# Realistic clutter, seed {args.seed}, {args.scenes_per_category} scenes per category"
         + ("" if categories == CATEGORIES else f" ({', '.join(categories)})"),

@@ -5,11 +5,12 @@ likelihood, driver) of the pose-estimation job, for 1 and 2 workers.
         [--seed 1000]
     python -m bench.bench_evaluations --real ../shared/real/posecnn_demo_bop [--key 1,0] [--particles N]
 
-``--set clutter`` (the default) measures the search the job runs by default (filter, refinement,
-object-wise sweeps) on realistic clutter of 4-6 boxes (``plausible generate cuboids --profile
-realistic --categories clutter``): one evaluation is one scene hypothesis scored after projecting
-every object of it with physics (``FilterConfig.hold_unmoved`` is off by default: no object is
-held still), and the goal is 1000 evaluations/s on 2 workers. ``--set tabletop`` is the earlier
+``--set clutter`` (the default) measures the search the job runs by default without its support
+tree (filter, refinement, object-wise sweeps: the tree scores its partial scenes unprojected, which
+this figure would count as evaluations) on realistic clutter of 4-6 boxes (``plausible generate
+cuboids --profile realistic --categories clutter``): one evaluation is one scene hypothesis scored
+after projecting every object of it with physics (``FilterConfig.hold_unmoved`` is off by default:
+no object is held still), and the goal is 1000 evaluations/s on 2 workers. ``--set tabletop`` is the earlier
 figure: every Table I category on the tabletop profile, PI-PF at 64 particles x 10 iterations.
 The scenes come from the generator seed ``--seed``: a held-out one (1000-1999, :mod:`bench.seeds`,
 the default 1000) unless it says otherwise; the figures before issue 29 were measured on seed 5
@@ -45,7 +46,8 @@ def _scenes_and_config(tmp: Path, args):
             scenes_per_category=args.scenes or 2, categories=("clutter",), seed=args.seed, profile="realistic"
         )
         ds = generate(tmp / "clutter", gen, progress=False)
-        return ds, estimate_poses.build_config("pipf", 0, args.particles, args.iterations)
+        cfg = estimate_poses.build_config("pipf", 0, args.particles, args.iterations)
+        return ds, replace(cfg, tree=replace(cfg.tree, beam=0))  # every evaluation projected whole
     gen = GeneratorConfig(scenes_per_category=args.scenes or 1, seed=args.seed)
     ds = generate(tmp / "cuboids", gen, progress=False)
     iterations = args.iterations or 10

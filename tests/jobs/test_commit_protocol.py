@@ -20,8 +20,9 @@ from plausible.schemas import estimates as S
 
 HEADER = {"method": "pipf", "seed": 0, "config_digest": "abc", "dataset": "d", "split": "test"}
 TIMES = (S.TIME_S, S.LATENCY_S)  # seconds measured, not estimated: differ between any two runs
-# The filter alone (no refinement, no sweep: tests/data/filter_only.json): the store is what is tested, and a
-# search of 10 evaluations instead of about 2000 saves some 10 s of each of the 9 images these tests estimate.
+# The filter alone (no support tree, refinement or sweep: tests/data/filter_only.json): the store is what is
+# tested, and a search of 10 evaluations instead of about 2000 saves some 10 s of each of the 9 images these
+# tests estimate.
 FILTER_ONLY = Path(__file__).parents[1] / "data" / "filter_only.json"
 ARGS = ["--serial", "--limit", "1", "--particles", "2", "--iterations", "1", "--no-progress", "--flush-images", "1"]
 ARGS += ["--config", str(FILTER_ONLY)]

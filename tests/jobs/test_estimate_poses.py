@@ -29,9 +29,9 @@ from plausible.pipeline.pose.config import (
 from plausible.schemas import estimates as S
 
 RERUN = Path(sys.executable).parent / "rerun"
-FILTER_ONLY = Path(__file__).parents[1] / "data" / "filter_only.json"  # no refinement, no sweep
-# Every stage of the search (filter, pattern search with a global round, sweep with its polish) on a
-# small budget: ~470 evaluations an image, not the defaults' ~2100, for tests of what the paths report
+FILTER_ONLY = Path(__file__).parents[1] / "data" / "filter_only.json"  # no support tree, refinement or sweep
+# Every stage of the search (support tree, filter, pattern search with a global round, sweep with its polish)
+# on a small budget, for tests of what the paths report
 LIGHT_SEARCH = apply_config_file(EstimatorConfig(), Path(__file__).parents[1] / "data" / "light_search.json")
 
 

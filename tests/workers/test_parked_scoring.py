@@ -10,21 +10,10 @@ from plausible.pipeline.geometry.camera import Intrinsics
 from plausible.pipeline.pose.config import LikelihoodConfig, PhysicsConfig
 from plausible.pipeline.pose.parking import park
 from plausible.pipeline.synth.views import look_at
-from plausible.pipeline.types import ObjectModel
 from plausible.workers.evaluator import ParticleEvaluator, SceneContext
+from tests.workers.test_final_check import H, _box_model
 
-H = np.array([0.05, 0.04, 0.03])  # half extents (m)
 SCENE = np.array([[0.0, 0.0, H[2], 1, 0, 0, 0], [0.0, 0.15, H[2], 1, 0, 0, 0]], float)
-
-
-def _box_model(obj_id: int) -> ObjectModel:
-    import trimesh
-
-    mesh = trimesh.creation.box(2 * H)
-    return ObjectModel(
-        obj_id, np.asarray(mesh.vertices), np.asarray(mesh.faces, np.int64), 2 * H, float(np.linalg.norm(2 * H)),
-        True, 0.2, 0.6, 0.0,
-    )  # fmt: skip
 
 
 @pytest.fixture(scope="module")

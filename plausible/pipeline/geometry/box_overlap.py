@@ -40,10 +40,13 @@ def penetration_depth(state_a: np.ndarray, half_a: np.ndarray, state_b: np.ndarr
     return float(np.min(ra + rb - np.abs(A @ d)))
 
 
-def _corners(state: np.ndarray, half: np.ndarray) -> np.ndarray:
-    """(8, 3) the world corners of a posed box."""
-    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
-    return (signs * np.asarray(half, np.float64)) @ quat_to_matrix(np.asarray(state)[3:7]).T + np.asarray(state)[:3]
+def box_corners(state: np.ndarray, half_extent: np.ndarray) -> np.ndarray:
+    """(8, 3) the world corners of a box posed at ``state`` (7,) (``half_extent`` (3,), m), in the order of
+    :data:`plausible.pipeline.geometry.raycast.CORNER_SIGNS`."""
+    from plausible.pipeline.geometry.raycast import CORNER_SIGNS
+
+    state = np.asarray(state, np.float64)
+    return (CORNER_SIGNS * np.asarray(half_extent, np.float64)) @ quat_to_matrix(state[3:7]).T + state[:3]
 
 
 def footprint_overlap_m(state_a: np.ndarray, half_a: np.ndarray, state_b: np.ndarray, half_b: np.ndarray) -> float:
@@ -54,7 +57,7 @@ def footprint_overlap_m(state_a: np.ndarray, half_a: np.ndarray, state_b: np.nda
 
     outlines = []
     for state, half in ((state_a, half_a), (state_b, half_b)):
-        xy = _corners(state, half)[:, :2]
+        xy = box_corners(state, half)[:, :2]
         try:
             outlines.append(xy[ConvexHull(xy).vertices])
         except Exception:  # a degenerate outline (a box seen edge-on from above): its points

@@ -195,7 +195,7 @@ class SupportTreeConfig:
     """The search over which object stands where, built from the support up (``pipeline/pose/support_tree.py``):
     a beam search that places one object per level on the table or on the objects placed before it."""
 
-    beam: int = 0  # partial scenes kept at each level (0: the stage is off)
+    beam: int = 4  # partial scenes kept at each level (0: the stage is off)
     placements: int = 3  # re-placements on the free points tried per object and partial scene, besides its
     #                      best-matching free patches and its fitted hypotheses
     distinct_m: float = 0.02  # two partial scenes are one when their placed boxes' corners are this close

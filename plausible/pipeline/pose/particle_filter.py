@@ -1,4 +1,4 @@
-"""The physics-informed particle filter (PI-PF): the search ``[(support tree), filter, refinement, sweeps]``.
+"""The physics-informed particle filter (PI-PF): the search ``[support tree, filter, refinement, sweeps]``.
 
 The filter never evaluates particles itself: a driver asks it for the particles of the
 next iteration (:meth:`ParticleFilter.proposals`), has them physically projected, rendered
@@ -193,7 +193,7 @@ class FilterStage:
 
 
 class ParticleFilter(StagedSearch):
-    """PI-PF over scenes of ``m`` objects: the search ``[filter, refinement, sweeps]`` (module docstring).
+    """PI-PF over scenes of ``m`` objects: the search ``[support tree, filter, refinement, sweeps]`` (module docstring).
 
     Parameters
     ----------

@@ -2,7 +2,7 @@
 
 An estimator (:class:`plausible.pipeline.pose.estimator.Estimator`) is a :class:`StagedSearch`: a
 list of :class:`Stage` run one after another, each from the best scene found so far. PI-PF is
-``[filter, refinement, sweep]`` (:class:`plausible.pipeline.pose.particle_filter.ParticleFilter`),
+``[assignment, filter, refinement, sweep]`` (:class:`plausible.pipeline.pose.particle_filter.ParticleFilter`),
 a tracked frame ``[carry, refinement of the present objects, sweep of the suspects]``
 (:class:`plausible.pipeline.pose.tracking.SceneTracker`), ICP ``[registration]``. Each round the
 current stage proposes scenes, the drivers have them projected and scored, and the search keeps the

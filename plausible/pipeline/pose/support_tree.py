@@ -35,7 +35,8 @@ from __future__ import annotations
 import numpy as np
 
 from plausible.pipeline import seeding
-from plausible.pipeline.geometry.transforms import quat_to_matrix
+from plausible.pipeline.geometry.box_overlap import box_corners
+from plausible.pipeline.geometry.transforms import quat_to_matrix, rpy_to_matrix
 from plausible.pipeline.pose import proposals, refinement
 from plausible.pipeline.pose.config import ProposalConfig, SupportTreeConfig
 from plausible.pipeline.pose.evidence import SceneEvidence
@@ -44,17 +45,10 @@ from plausible.pipeline.pose.parking import is_parked, parked_pose
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.pipeline.seeding import Stream
 
-_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
-
 
 def empty_scene(half_extents: np.ndarray) -> np.ndarray:
     """(m, 7) the tree's root: every object parked (``half_extents`` (m, 3), m)."""
     return np.stack([parked_pose(j, h) for j, h in enumerate(np.asarray(half_extents, np.float64))])
-
-
-def box_corners(state: np.ndarray, half_extent: np.ndarray) -> np.ndarray:
-    """(8, 3) the world corners of an object's box at ``state`` (7,) (``half_extent`` (3,), m)."""
-    return (_CORNERS * half_extent) @ quat_to_matrix(state[3:7]).T + state[:3]
 
 
 def same_placement(a: np.ndarray, b: np.ndarray, half_extents: np.ndarray, tol_m: float) -> bool:
@@ -110,11 +104,6 @@ def _yaw(R: np.ndarray) -> float:
     """The turn (rad) about the vertical of the body axis nearest horizontal."""
     a = int(np.argmin(np.abs(R[2, :])))
     return float(np.arctan2(R[1, a], R[0, a]))
-
-
-def _rz(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def box_surface(half_extent: np.ndarray, spacing_m: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
@@ -197,7 +186,11 @@ def support_placements(
             for R in rotations
             if abs(2.0 * world_aabb_half_extents(half[j], R)[2] - gap) <= max(SUPPORT_FIT[0], SUPPORT_FIT[1] * gap)
         ]
-        starts = [_rz(_yaw(Rk) + turn) @ R for R in fits for turn in (0.0, 0.25 * np.pi, 0.5 * np.pi, 0.75 * np.pi)]
+        starts = [
+            rpy_to_matrix(np.array([0.0, 0.0, _yaw(Rk) + turn])) @ R
+            for R in fits
+            for turn in (0.0, 0.25 * np.pi, 0.5 * np.pi, 0.75 * np.pi)
+        ]
         for c in centres:
             for R in starts[::2]:  # as the floating object is turned, and a quarter more
                 height = 2.0 * world_aabb_half_extents(half[j], R)[2]
@@ -279,8 +272,9 @@ def unsupportable(scene: np.ndarray, evidence: SceneEvidence) -> bool:
     """Whether a partial scene (m, 7) can no longer be completed to one that stands: a placed object
     floats (its bottom more than :data:`SUPPORT_GAP_M` above the table), no placed object under its
     footprint holds it up (a top within ``SUPPORT_FIT[0]`` of its bottom), and the parked objects
-    cannot fill the gap under it (to the highest placed top under it, else the table; :func:`fillable`). The bound that prunes a box put under a floating one it does not
-    reach: no completion of the scene can hold that one up."""
+    cannot fill the gap under it (to the highest placed top under it, else the table;
+    :func:`fillable`). The bound that prunes a box put under a floating one it does not reach: no
+    completion of the scene can hold that one up."""
     from plausible.pipeline.geometry.box_overlap import footprint_overlap_m
     from plausible.pipeline.pose.initialization import world_aabb_half_extents
 
