@@ -28,8 +28,10 @@ gained its object-wise sweeps (issue 22: the clutter scene's log-likelihood went
 -27.5, the touching scene's optimum is flat along one box's yaw and moved by 4.7 deg at equal
 likelihood), on an AMD EPYC (AVX2), and passed again under that stand-in; and again in issue 30 (the sweeps'
 polish margin, the ray cast's box slabs shared with the meshes' open3d ray cast): the pipf rows did not move, the
-ICP baseline's log-likelihood by 1.2e-4, the generators' and the catalogue's outputs by last bits (3e-11). ``python
-tests/test_reference_outputs.py --record`` rewrites the whole file.
+ICP baseline's log-likelihood by 1.2e-4, the generators' and the catalogue's outputs by last bits (3e-11); and in
+issue 31 (the support tree first in the search): the touching scene's log-likelihood went from -8.53 to -8.09, the
+clutter scene's from -27.5 to -29.9 at this small budget, the other rows did not move, and it passed again under the
+stand-in. ``python tests/test_reference_outputs.py --record`` rewrites the whole file.
 
 Each comparison (settled truth, depth blocks, icp, pipf converged, pipf search, pipf vs truth,
 log-likelihood, strokes, catalogue) is a named function in ``COMPARISONS`` with the tolerances it
