@@ -310,7 +310,14 @@ def test_cli_reports_a_missing_dataset(tmp_path, capsys):
 def test_config_file_changes_the_filter_and_bad_files_are_named(cuboid_dataset, tmp_path, capsys):
     good = tmp_path / "fast.json"
     good.write_text(
-        json.dumps({"filter": {"initial_factor": 1}, "refinement": {"rounds": 0}, "physics": {"max_time_s": 0.3}})
+        json.dumps(
+            {
+                "filter": {"initial_factor": 1},
+                "refinement": {"rounds": 0},
+                "tree": {"beam": 0},
+                "physics": {"max_time_s": 0.3},
+            }
+        )
     )
     out = tmp_path / "o"
     rc = estimate_poses.main(

@@ -213,8 +213,9 @@ class ParticleFilter(StagedSearch):
     hypotheses : hypotheses.Hypotheses, optional
         Per object, its poses fitted to the observed segments: ``hypothesis_share`` of the initial
         particles draw from them, and the refinement tries each object at each of them.
-    tree : SupportTreeConfig
-        With ``beam`` > 0 the search begins with the support tree
+    tree : SupportTreeConfig, optional
+        With one (``EstimatorConfig.tree``, the methods pass it) whose ``beam`` is > 0, the search begins
+        with the support tree
         (:class:`plausible.pipeline.pose.support_tree.SupportTree`, phase ``assignment``), whose
         complete scenes start the filter.
     """
@@ -229,7 +230,7 @@ class ParticleFilter(StagedSearch):
         sweep: SweepConfig = SweepConfig(),
         symmetries: list | None = None,
         hypotheses: Hypotheses | None = None,
-        tree: SupportTreeConfig = SupportTreeConfig(),
+        tree: SupportTreeConfig | None = None,
     ):
         self.evidence = require_points(evidence)
         self.config, self.proposal_config, self.refinement = config, proposals, refinement
@@ -238,7 +239,7 @@ class ParticleFilter(StagedSearch):
             symmetries = [symmetry.box_symmetries(2.0 * h) for h in evidence.half_extents]
         self.archive = ambiguity.HypothesisArchive(symmetries)  # the best distinct scenes, for the margins
         self.filter = FilterStage(config, proposals, evidence, seed, hypotheses)
-        stages = [SupportTree(evidence, tree, proposals, seed, hypotheses)] if tree.beam > 0 else []
+        stages = [SupportTree(evidence, tree, proposals, seed, hypotheses)] if tree and tree.beam > 0 else []
         stages.append(self.filter)
         if refinement.rounds > 0:
             hold = config.hold_unmoved

@@ -73,6 +73,8 @@ def test_every_registered_method_builds_an_estimator_of_the_protocol_from_the_ev
             p = est.proposals()
             est.update(ShardResult.from_scores(p, -np.linalg.norm(p[:, 0, :3], axis=1)))
         phases = [h.phase for h in est.history]
-        assert phases[0] == ("registration" if name == "icp" else "filter") and set(phases) <= set(est.phases)
+        first = ["registration"] if name == "icp" else ["assignment", "filter"]  # the support tree, then the filter
+        assert [p for i, p in enumerate(phases) if i == 0 or p != phases[i - 1]][: len(first)] == first
+        assert set(phases) <= set(est.phases)
         assert est.present().tolist() == [True] and est.searched.tolist() == [True]
         assert est.n_evaluations >= sum(len(h.loglik) for h in est.history)  # PI-MCMC keeps its best initial draws
