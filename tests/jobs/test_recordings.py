@@ -20,6 +20,7 @@ from plausible.jobs.catalogue import recording as catalogue_recording
 from plausible.jobs.estimate import job as estimate_poses
 from plausible.jobs.estimate import recording
 from plausible.pipeline.geometry import raycast
+from plausible.pipeline.pose.support_tree import SupportTree
 
 RERUN = Path(sys.executable).parent / "rerun"
 
@@ -185,14 +186,15 @@ def test_labels_only_on_the_estimate(pose_run):
 def test_phase_is_recorded_and_marked(pose_run):
     history = pose_run.result.history
     phases = [it.phase for it in history]
-    assert phases[0] == "filter" and "refinement" in phases and "sweep" in phases
-    first_refine, first_sweep = phases.index("refinement"), phases.index("sweep")
+    assert phases[0] == "assignment" and "filter" in phases and "refinement" in phases and "sweep" in phases
+    first_filter, first_refine, first_sweep = phases.index("filter"), phases.index("refinement"), phases.index("sweep")
+    assert set(phases[:first_filter]) == {"assignment"}  # the support tree first, then the filter
     assert set(phases[first_refine:first_sweep]) == {"refinement"}  # the refinement comes once, after the filter
     assert set(phases[first_sweep:]) == {"sweep"}  # then the sweep, recorded as its own phase
     ents = _entities(pose_run.with_rgb)
     log = ents[recording.PHASE]
-    assert log["TextLog:text"] == [["filter"], ["refinement"], ["object-wise sweep"]]
-    assert log["iteration"] == [history[i].iteration for i in (0, first_refine, first_sweep)]
+    assert log["TextLog:text"] == [[SupportTree.text], ["filter"], ["refinement"], ["object-wise sweep"]]
+    assert log["iteration"] == [history[i].iteration for i in (0, first_filter, first_refine, first_sweep)]
     marker = ents[f"{recording.LOGLIK}/refinement_starts"]
     assert marker["iteration"] == [history[first_refine].iteration]
 
