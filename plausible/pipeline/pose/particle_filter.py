@@ -275,7 +275,7 @@ class ParticleFilter(StagedSearch):
             likely state each particle's MH chain visited (see :meth:`ShardResult.from_scores`
             for particles scored once).
         """
-        if not getattr(self.stage, "partial", False):  # a partial scene is no alternative place
+        if not self.partial:  # a partial scene is no alternative place
             self.archive.add(scores.best_states, scores.best_loglik)
         return super().update(scores)
 

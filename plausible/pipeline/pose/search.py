@@ -111,6 +111,11 @@ class StagedSearch:
         return {s.name: s.text for s in self.stages}
 
     @property
+    def partial(self) -> bool:
+        """True while the running stage scores partial scenes (objects parked): not estimates."""
+        return bool(getattr(self.stage, "partial", False))
+
+    @property
     def done(self) -> bool:
         """True once every stage is over."""
         return self._k >= len(self.stages)
@@ -137,7 +142,7 @@ class StagedSearch:
         the stage its scores, and go on to the next stage when it is done."""
         self.n_evaluations += int(scores.evaluations)
         stage = self.stage
-        if getattr(stage, "partial", False):
+        if self.partial:
             best_state, best_loglik = self._round_best(scores)
         else:
             self._take_best(scores)

@@ -149,6 +149,19 @@ def fitted_on_table(
     return [np.concatenate([t_k, matrix_to_quat(R_k)]) for R_k, t_k in zip(R, t)]
 
 
+def rest_rotations(evidence: SceneEvidence, j: int) -> np.ndarray:
+    """(r, 3, 3) the rotations object ``j`` rests in: a box's six faces down, or its stable rests."""
+    from plausible.pipeline.geometry import box_faces
+
+    rests = evidence.rests_of(j)
+    return box_faces.face_down_rotations() if rests is None else np.asarray(rests[0], np.float64)
+
+
+def fits_gap(height_m: float, gap_m: float) -> bool:
+    """Whether an object standing ``height_m`` tall fills a gap of ``gap_m`` (within :data:`SUPPORT_FIT`)."""
+    return abs(height_m - gap_m) <= max(SUPPORT_FIT[0], SUPPORT_FIT[1] * gap_m)
+
+
 def support_placements(
     scene: np.ndarray, j: int, evidence: SceneEvidence, free: np.ndarray, placed: list[int]
 ) -> list[np.ndarray]:
@@ -157,13 +170,11 @@ def support_placements(
     fills the gap (:data:`SUPPORT_FIT`), turned as the floating object is and a quarter more, centred
     under it and under the free points below its bottom near it: the hidden support a partial scene
     placed as seen asks for (``free`` (k,) bool: the observed points no placed object explains)."""
-    from plausible.pipeline.geometry import box_faces
     from plausible.pipeline.geometry.transforms import matrix_to_quat
     from plausible.pipeline.pose.initialization import world_aabb_half_extents
 
     half = evidence.half_extents
-    rests = evidence.rests_of(j)
-    rotations = box_faces.face_down_rotations() if rests is None else np.asarray(rests[0], np.float64)
+    rotations = rest_rotations(evidence, j)
     out = []
     for k in placed:
         Rk = quat_to_matrix(scene[k, 3:7])
@@ -181,11 +192,7 @@ def support_placements(
         )
         if np.count_nonzero(near) >= 8:
             centres.append(evidence.points[near, :2].mean(axis=0))
-        fits = [
-            R
-            for R in rotations
-            if abs(2.0 * world_aabb_half_extents(half[j], R)[2] - gap) <= max(SUPPORT_FIT[0], SUPPORT_FIT[1] * gap)
-        ]
+        fits = [R for R in rotations if fits_gap(2.0 * world_aabb_half_extents(half[j], R)[2], gap)]
         starts = [
             rpy_to_matrix(np.array([0.0, 0.0, _yaw(Rk) + turn])) @ R
             for R in fits
@@ -240,7 +247,7 @@ def child_scenes(
         out.append(proposals.lift_onto(cand, half, j) if hidden else cand)
     if evidence.rests_of(j) is None:
         out = [_laid_flat(c, j, half[j]) for c in out]
-    return [c for c in out if not _interpenetrating(c, half) and not unsupportable(c, evidence)]
+    return [c for c in out if not _interpenetrating(c, scene, half) and not unsupportable(c, evidence)]
 
 
 def _laid_flat(scene: np.ndarray, j: int, half_j: np.ndarray) -> np.ndarray:
@@ -258,14 +265,11 @@ def _laid_flat(scene: np.ndarray, j: int, half_j: np.ndarray) -> np.ndarray:
 
 
 def rest_heights(evidence: SceneEvidence, j: int) -> np.ndarray:
-    """(r,) the heights (m) object ``j`` stands to: its box's three sizes, or those of its stable rests."""
+    """(r,) the heights (m) object ``j`` stands to in each of its :func:`rest_rotations`."""
     from plausible.pipeline.pose.initialization import world_aabb_half_extents
 
     h = evidence.half_extents[j]
-    rests = evidence.rests_of(j)
-    if rests is None:
-        return np.sort(2.0 * h)
-    return np.array([2.0 * world_aabb_half_extents(h, R)[2] for R in np.asarray(rests[0])])
+    return np.array([2.0 * world_aabb_half_extents(h, R)[2] for R in rest_rotations(evidence, j)])
 
 
 def unsupportable(scene: np.ndarray, evidence: SceneEvidence) -> bool:
@@ -305,23 +309,25 @@ def fillable(gap_m: float, heights: list[np.ndarray]) -> bool:
     """Whether a gap of ``gap_m`` under a floating object can be filled by the parked objects of rest
     ``heights`` (one (r,) array each, m): one of them stands to it (within :data:`SUPPORT_FIT`), or
     there are two or more and one stands lower than it (plus :data:`FILL_TOL_M`; another may go on it)."""
-    tol = max(SUPPORT_FIT[0], SUPPORT_FIT[1] * gap_m)
-    if any(np.any(np.abs(h - gap_m) <= tol) for h in heights):
+    if any(fits_gap(float(x), gap_m) for h in heights for x in h):
         return True
     return len(heights) >= 2 and min(h.min() for h in heights) <= gap_m + FILL_TOL_M
 
 
-def _interpenetrating(scene: np.ndarray, half_extents: np.ndarray) -> bool:
-    """Whether two placed boxes of ``scene`` (m, 7) are more than ``proposals.LIFT_DEPTH_M`` deep in
-    each other (a partial scene scored as placed would otherwise explain the depth with boxes the
+def _interpenetrating(scene: np.ndarray, parent: np.ndarray, half_extents: np.ndarray) -> bool:
+    """Whether a placed box of ``scene`` (m, 7) that moved from ``parent`` (the partial scene it was
+    made from, whose boxes passed this test) is more than ``proposals.LIFT_DEPTH_M`` deep in another
+    placed box (a partial scene scored as placed would otherwise explain the depth with boxes the
     projection must then push apart)."""
     from plausible.pipeline.geometry.box_overlap import penetration_depth
 
     idx = np.flatnonzero(~is_parked(scene))
+    moved = set(np.flatnonzero(np.any(scene != parent, axis=1)).tolist())
     return any(
         penetration_depth(scene[a], half_extents[a], scene[b], half_extents[b]) > proposals.LIFT_DEPTH_M
         for n, a in enumerate(idx)
         for b in idx[n + 1 :]
+        if a in moved or b in moved
     )
 
 
