@@ -3,6 +3,7 @@
     python -m bench.bench_sequences [--seed 1000] [--scenes 3] [--frames 10] [--objects 4]
         [--width 640 --height 480] [--camera fixed|moving] [--workers 2] [--particles N --iterations T]
         [--method pipf] [--config FILE.json] [--out out/bench-sequences] [--dataset DIR] [--reuse] [--per-frame]
+        [--distractors] [--runs tracked,alone]
 
 Generates a sequence dataset (``plausible generate sequences``), cached under
 ``data/bench-sequences/`` (reused when its ``dataset_info.json`` says it was generated with the
@@ -52,9 +53,17 @@ RUNS = {"tracked": "on", "alone": "off"}  # run name -> --sequence
 
 def dataset_tag(args) -> str:
     """The cached dataset's folder name: every option it was generated with."""
-    return f"seq{args.seed}-s{args.scenes}-f{args.frames}-k{args.objects}-{args.width}x{args.height}" + (
-        "" if args.camera == "fixed" else f"-{args.camera}"
+    return (
+        f"seq{args.seed}-s{args.scenes}-f{args.frames}-k{args.objects}-{args.width}x{args.height}"
+        + ("" if args.camera == "fixed" else f"-{args.camera}")
+        + ("-distractors" if args.distractors else "")
     )
+
+
+def box_range(text: str) -> tuple[int, int]:
+    """``N`` or ``lo-hi`` as an inclusive (lo, hi) of boxes per scene."""
+    lo, _, hi = str(text).partition("-")
+    return int(lo), int(hi or lo)
 
 
 def dataset(args) -> Path:
@@ -64,11 +73,12 @@ def dataset(args) -> Path:
     want = {
         "seed": args.seed,
         "scenes": args.scenes,
-        "objects": [args.objects, args.objects],
+        "objects": list(box_range(args.objects)),
         "frames": [args.frames, args.frames],
         "camera": args.camera,
         "width": args.width,
         "height": args.height,
+        "distractors": args.distractors,
     }
     info = root / "dataset_info.json"
     if info.exists():
@@ -78,11 +88,12 @@ def dataset(args) -> Path:
     print(f"generating {root}", file=sys.stderr)
     cfg = gen.SequenceGeneratorConfig(
         scenes=args.scenes,
-        objects=(args.objects, args.objects),
+        objects=box_range(args.objects),
         seed=args.seed,
         camera=args.camera,
         width=args.width,
         height=args.height,
+        distractors=args.distractors,
         sequence=SequenceConfig(frames=(args.frames, args.frames)),
     )
     return gen.generate(root, cfg, progress=False)
@@ -276,7 +287,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--scenes", type=int, default=3, help="scenes (one sequence each)")
     ap.add_argument("--frames", type=int, default=10, help="frames per scene")
-    ap.add_argument("--objects", type=int, default=4, help="boxes per scene")
+    ap.add_argument("--objects", default="4", help="boxes per scene: N or lo-hi (drawn per scene)")
+    ap.add_argument("--distractors", action="store_true", help="unlisted distractors beside the boxes in some scenes")
+    ap.add_argument(
+        "--runs", default="tracked,alone", help="which runs: tracked (frame by frame), alone (every frame alone)"
+    )
     ap.add_argument("--width", type=int, default=640, help="image width (px)")
     ap.add_argument("--height", type=int, default=480, help="image height (px)")
     ap.add_argument("--camera", choices=gen.CAMERAS, default="fixed", help="fixed, or moving (orbiting slowly)")
@@ -299,7 +314,12 @@ def main(argv: list[str] | None = None) -> int:
     data = dataset(args)
     held = held_instances(data)
     walls, reports, estimates, figures = {}, {}, {}, {}
-    for name, sequence in RUNS.items():
+    wanted = [r.strip() for r in args.runs.split(",") if r.strip()]
+    unknown = sorted(set(wanted) - set(RUNS))
+    if unknown or "tracked" not in wanted:
+        print(f"--runs {args.runs}: runs are {', '.join(RUNS)}, tracked among them", file=sys.stderr)
+        return 2
+    for name, sequence in ((n, RUNS[n]) for n in wanted):
         run = out / name
         if not args.reuse and run.exists():
             shutil.rmtree(run)  # the job would skip the frames done by another dataset's run
@@ -309,10 +329,10 @@ def main(argv: list[str] | None = None) -> int:
         figures[name] = run_figures(reports[name], estimates[name], held)
     budget = f"particles {args.particles or 'default'}, iterations {args.iterations or 'default'}"
     budget += f", config {args.config}" if args.config else ""
-    t, a = figures["tracked"], figures["alone"]
+    t, a = figures["tracked"], figures.get("alone", figures["tracked"])
     parts = [
         f"# Sequences: tracked vs every frame alone, seed {args.seed}, {_n(args.scenes, 'scene')} x "
-        f"{_n(args.frames, 'frame')}, {_n(args.objects, 'box')}",
+        f"{_n(args.frames, 'frame')}, {args.objects} boxes" + (", distractors" if args.distractors else ""),
         f"\n{seeds.seed_note(args.seed, 'generator seed')}; method {args.method}, {budget}, "
         f"{args.workers} workers, run seed {args.run_seed}, "
         f"{args.width}x{args.height}, camera {args.camera}; dataset {data}",

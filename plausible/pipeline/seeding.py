@@ -29,6 +29,7 @@ class Stream(IntEnum):
     HYPOTHESIS_DRAWS = 9  # which initial particles draw their objects from the hypotheses, and which
     SWEEP = 10  # the object-wise sweeps' global moves, key (SWEEP, object, sweep)
     TREE = 11  # the support tree's placements, key (TREE, level, node, object)
+    TRACKING = 12  # a tracked frame's final check: the relocations of a vetoed object, key (TRACKING, object)
 
 
 def image_seed(run_seed: int, scene_id: int, im_id: int) -> np.random.SeedSequence:

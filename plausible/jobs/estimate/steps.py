@@ -169,20 +169,25 @@ def tracker(record, models, carried, prior, evidence, hyps, config: EstimatorCon
     """The :class:`plausible.pipeline.pose.tracking.SceneTracker` of a frame: the previous frame's scene
     ``carried`` into this frame's world, its objects this frame's depth sees through as suspects, and
     the objects away looked for when more of the observed points (``evidence.points``) are unexplained
-    than before."""
+    than before, and the frame's estimate checked against what its depth sees through."""
     from plausible.jobs.estimate.sequence import surface_samples
 
     tc = config.sequence
     rng = seeding.stream(seed, Stream.SUBSAMPLE, 1)
     samples = [surface_samples(m, rng) for m in models]
-    T_cam_obj = record.T_cam_world @ pose7_to_matrix(carried)
-    shares = tracking.seen_through_share(T_cam_obj, samples, record.depth_m, record.intrinsics, tc.seen_through_tol_m)
-    suspects = tracking.suspects_of(shares, tc)
+
+    def shares_of(state: np.ndarray) -> np.ndarray:
+        T_cam_obj = record.T_cam_world @ pose7_to_matrix(state)
+        return tracking.seen_through_share(T_cam_obj, samples, record.depth_m, record.intrinsics, tc.seen_through_tol_m)
+
+    suspects = tracking.suspects_of(shares_of(carried), tc)
     tol = config.proposals.explain_tol_m
     unexplained = tracking.unexplained_points(evidence.points, carried, evidence.half_extents, tol)
     before = unexplained if prior.unexplained is None else prior.unexplained
     look = unexplained > before + tc.added_points
-    return tracking.SceneTracker(carried, suspects, look, evidence, config.proposals, tc, seed, hyps, record.key.im_id)
+    return tracking.SceneTracker(
+        carried, suspects, look, evidence, config.proposals, tc, seed, hyps, record.key.im_id, shares_of
+    )
 
 
 def pose_hypotheses(

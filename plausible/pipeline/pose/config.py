@@ -215,6 +215,7 @@ class TrackingConfig:
     #                     image alone; "on": every scene's images are frames in im_id order; "off": never
     seen_through_tol_m: float = 0.015  # the depth reads this much farther than an object's surface: seen through
     changed_share: float = 0.2  # an object seen through on this share of its visible surface may have moved
+    veto_share: float = 0.5  # ... and on this share it is not there: a tracked frame's estimate never has it so
     # every present object of the carried scene refined: 2 rounds from half a single image's first steps,
     # no global moves, no step floor
     refinement: PatternSearchConfig = PatternSearchConfig(

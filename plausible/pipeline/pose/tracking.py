@@ -14,7 +14,14 @@ t+1's world frame and
    shows more unexplained points than the last one, their placements on those points; in a frame
    with nothing to search, ``TrackingConfig.revisit`` of the other objects instead, in turn from
    frame to frame, so that over the still frames every object gets the global search a single
-   image gives it (what that corrects is the estimate, not the scene: no event).
+   image gives it (what that corrects is the estimate, not the scene: no event). A swept object is
+   also tried at every place the support tree would give it with the others where they are
+   (:func:`plausible.pipeline.pose.support_tree.child_scenes`: its free patches, its fitted
+   hypotheses, under an object that floats);
+4. checks the estimate against what the depth sees (:class:`SeenThroughCheck`, phase ``check``): an
+   object the depth sees straight through (:attr:`TrackingConfig.veto_share` of its surface) is
+   never the answer: it is relocated or taken away, whichever scores better, even when the
+   likelihood preferred it there.
 
 An object is suspect when the new depth sees through its camera-facing surface
 (:func:`seen_through_share`): where it was, the camera now sees what is behind it. An object
@@ -29,16 +36,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plausible.pipeline import events
+from plausible.pipeline import events, seeding
 from plausible.pipeline.geometry import camera, checks
 from plausible.pipeline.geometry.transforms import matrix_to_pose7, pose7_to_matrix
-from plausible.pipeline.pose import proposals
+from plausible.pipeline.pose import proposals, support_tree
 from plausible.pipeline.pose.config import ProposalConfig, TrackingConfig
 from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.parking import is_parked, park
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.pipeline.pose.search import PatternSearch, StagedSearch
 from plausible.pipeline.pose.sweep import ObjectSweep
+from plausible.pipeline.seeding import Stream
 
 
 def seen_through_share(
@@ -198,6 +206,68 @@ class Carry:
         self.done = True
 
 
+class SeenThroughCheck:
+    """The last stage of a tracked frame (phase ``check``): no object stands where the depth sees through it.
+
+    It takes the search's best scene; each present object seen through on more than ``veto_share`` of
+    its surface (``shares_of``) is vetoed, and the round scores the scene with each vetoed object
+    taken away (parked) and at each of its relocations (:func:`support_tree.child_scenes` with it
+    parked), and with all of them taken away. The best scored scene in which no present object is seen
+    through beyond ``veto_share`` becomes the estimate, even when it scores below the vetoed one: the
+    likelihood is a model of the sensor, the see-through is what the sensor says."""
+
+    name = "check"
+    text = "tracked: no object where the depth sees through it"
+    sigmas = (0.0, 0.0)
+
+    def __init__(
+        self, shares_of, veto_share: float, evidence: SceneEvidence, proposals_cfg: ProposalConfig, seed, hyps
+    ):
+        self.shares_of, self.veto_share = shares_of, float(veto_share)
+        self.evidence, self.proposal_config, self.seed, self.hyps = evidence, proposals_cfg, seed, hyps
+        self.done, self.vetoed, self.search = True, [], None
+
+    def vetoed_in(self, state: np.ndarray) -> list[int]:
+        """The present objects of ``state`` (m, 7) seen through on more than ``veto_share`` of their surface."""
+        shares = np.nan_to_num(np.asarray(self.shares_of(state), np.float64), nan=0.0)
+        return [int(j) for j in np.flatnonzero((shares > self.veto_share) & ~is_parked(state))]
+
+    def begin(self, search) -> None:
+        """Check ``search``'s best scene; nothing to do when no object in it is seen through."""
+        self.search = search
+        self.vetoed = [] if search.best_state is None else self.vetoed_in(search.best_state)
+        self.done = not self.vetoed
+
+    def proposals(self) -> np.ndarray:
+        """(c, m, 7) the best scene with each vetoed object taken away or relocated, and with all taken away."""
+        best, half = self.search.best_state, self.evidence.half_extents
+        out = []
+        for j in self.vetoed:
+            away = park(best, j, half)
+            rng = seeding.stream(self.seed, Stream.TRACKING, j)
+            out += [away] + support_tree.child_scenes(away, j, self.evidence, rng, self.proposal_config, 2, self.hyps)
+        every = best.copy()
+        for j in self.vetoed:
+            every = park(every, j, half)
+        return np.stack(out + [every])
+
+    def move_request(self) -> None:
+        """Only projected and scored."""
+        return None
+
+    def update(self, scores: ShardResult) -> None:
+        """Make the best scene that passes the check the search's estimate (the vetoed one cannot be)."""
+        states = np.asarray(scores.best_states, np.float64)
+        order = np.argsort(-np.asarray(scores.best_loglik, np.float64))
+        for k in order:
+            if not self.vetoed_in(states[k]):
+                s = self.search
+                s.best_state, s.best_loglik = states[k].copy(), float(scores.best_loglik[k])
+                s.best_settled = bool(scores.best_settled[k])
+                break
+        self.done = True
+
+
 class SceneTracker(StagedSearch):
     """A frame of a sequence estimated from the previous frame's scene (see the module docstring): the
     search ``[carry, refinement of the present objects, sweep of the suspects]``, the drivers'
@@ -223,6 +293,10 @@ class SceneTracker(StagedSearch):
     turn : int
         Which of the present objects that are not suspect this frame revisits (``tracking.revisit`` of them,
         from this index on, in turn: the frame's index in its sequence).
+    shares_of : callable, optional
+        ``state (m, 7) -> (m,)`` the share of each object's surface the depth sees through
+        (:func:`seen_through_share` in this frame's camera); with it the search ends with
+        :class:`SeenThroughCheck`.
     """
 
     converged = True  # a tracked frame is a local search: it ends, it does not run out
@@ -238,6 +312,7 @@ class SceneTracker(StagedSearch):
         seed,
         hyps=None,
         turn: int = 0,
+        shares_of=None,
     ):
         self.prior = np.array(prior_state, dtype=np.float64)
         self.evidence, self.tracking, self.seed, self.hyps = evidence, tracking, seed, hyps
@@ -255,13 +330,21 @@ class SceneTracker(StagedSearch):
             TrackingSweep(evidence, tracking.sweep, proposals, seed, hyps=hyps, index=i, objects=order)
             for i in range(tracking.sweep.sweeps)
         ]
-        super().__init__([Carry(self.prior, self.suspects, evidence.half_extents), refine] + sweeps, len(self.prior))
+        for sweep in sweeps:
+            sweep.prior = self.prior
+        check = []
+        if shares_of is not None:
+            check = [SeenThroughCheck(shares_of, tracking.veto_share, evidence, proposals, seed, hyps)]
+        stages = [Carry(self.prior, self.suspects, evidence.half_extents), refine] + sweeps + check
+        super().__init__(stages, len(self.prior))
 
     @property
     def searched(self) -> np.ndarray:
-        """(m,) bool: the objects searched globally (the suspects, and the objects away looked for)."""
+        """(m,) bool: the objects searched globally (the suspects, the objects away looked for, and the
+        objects the final check vetoed)."""
         out = np.zeros(len(self.prior), bool)
-        out[self.suspects + self.parked] = True
+        vetoed = [j for st in self.stages if isinstance(st, SeenThroughCheck) for j in st.vetoed]
+        out[self.suspects + self.parked + vetoed] = True
         return out
 
     def present(self) -> np.ndarray:
@@ -273,6 +356,124 @@ class SceneTracker(StagedSearch):
 def _present(state: np.ndarray) -> list[int]:
     """The indices of the objects of ``state`` (m, 7) that are not parked."""
     return [int(j) for j in np.flatnonzero(~is_parked(state))]
+
+
+RELOCATION_TURNS_DEG = (0.0, 30.0, -30.0, 60.0, -60.0, 90.0)  # a relocated object's turns about the vertical
+CLUSTER_LINK_M = 0.015  # free points this near each other are one cluster
+MIN_CLUSTER_POINTS = 20  # ... and a cluster of fewer is noise
+RELOCATION_REACH_M = 0.3  # a present object is looked for this far from where it was
+
+
+def free_clusters(points: np.ndarray, free: np.ndarray, near_xy=None, reach_m: float = np.inf) -> list[np.ndarray]:
+    """Index arrays into ``points`` (k, 3) of the clusters of the ``free`` (k,) bool points (linked within
+    :data:`CLUSTER_LINK_M`, at least :data:`MIN_CLUSTER_POINTS`), largest first; with ``near_xy`` (2,),
+    only the free points within ``reach_m`` of it horizontally."""
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    idx = np.flatnonzero(free)
+    if near_xy is not None:
+        idx = idx[np.linalg.norm(points[idx, :2] - np.asarray(near_xy)[None], axis=1) < reach_m]
+    if len(idx) < MIN_CLUSTER_POINTS:
+        return []
+    graph = cKDTree(points[idx]).sparse_distance_matrix(cKDTree(points[idx]), CLUSTER_LINK_M, output_type="coo_matrix")
+    _, label = connected_components(graph, directed=False)
+    groups = [idx[label == c] for c in np.unique(label)]
+    return sorted((g for g in groups if len(g) >= MIN_CLUSTER_POINTS), key=len, reverse=True)
+
+
+def relocations(
+    state: np.ndarray, j: int, evidence: SceneEvidence, tol_m: float, was=None, max_clusters: int = 3, max_fits: int = 6
+) -> list:
+    """Scenes (each (m, 7)) with object ``j`` of ``state`` fitted to a cluster of the observed points the other
+    present objects leave unexplained (:func:`free_clusters`; when it was present, at ``was`` (7,), its
+    pose in the last frame, within :data:`RELOCATION_REACH_M` of there): each of the ``max_clusters``
+    largest, the object on the face it rested on (turned by :data:`RELOCATION_TURNS_DEG`: a push slides and
+    turns it) and on each of its rests (a box's faces, a quarter turn apart), started at a few places of the
+    cluster (:func:`cluster_starts`), moved in (x, y, yaw) onto the cluster's points near there
+    (:func:`plausible.pipeline.pose.support_tree.fitted_on_table`) and lifted onto what it overlaps
+    (:func:`plausible.pipeline.pose.proposals.lift_over`: a box put onto another); the ``max_fits`` that
+    explain the most free points, each also slid along its length (:func:`slid_along`)."""
+    from plausible.pipeline.geometry.transforms import quat_to_matrix, rpy_to_matrix
+    from plausible.pipeline.pose.initialization import world_aabb_half_extents
+
+    half = evidence.half_extents
+    others = [i for i in np.flatnonzero(~is_parked(state)) if i != j]
+    free = ~proposals.explained(evidence.points, state[others], half[others], tol_m)
+    was = None if was is None or is_parked(np.asarray(was)[None])[0] else np.asarray(was, np.float64)
+    clusters = free_clusters(evidence.points, free, None if was is None else was[:2], RELOCATION_REACH_M)
+    turns = [rpy_to_matrix(np.array([0.0, 0.0, a])) for a in (0.0, 0.5 * np.pi)]
+    rotations = [T @ R for R in support_tree.rest_rotations(evidence, j) for T in turns]
+    if was is not None:
+        R_was = quat_to_matrix(was[3:7])
+        rotations += [rpy_to_matrix(np.array([0.0, 0.0, np.deg2rad(d)])) @ R_was for d in RELOCATION_TURNS_DEG]
+    reach = float(np.linalg.norm(half[j, :2])) + 0.01
+    rotations = np.array(rotations)
+    heights = np.round([2.0 * world_aabb_half_extents(half[j], R)[2] for R in rotations], 3)
+    fits = []
+    for idx in clusters[:max_clusters]:
+        pts = evidence.points[idx]
+        for centre in cluster_starts(pts[:, :2], reach, None if was is None else was[:2]):
+            local = pts[np.linalg.norm(pts[:, :2] - centre, axis=1) < reach]
+            for h in np.unique(heights):  # only the points an object this tall can show (not a taller neighbour's)
+                low = local[local[:, 2] < h + tol_m]
+                fits += support_tree.fitted_on_table(
+                    low, half[j], rotations[heights == h], centre, evidence.camera_world
+                )
+    if not fits:
+        return []
+    fits = np.array(fits)
+    # the best fits first: the most free points within the explaining tolerance of the box
+    free_pts = evidence.points[free]
+    hits = np.array([np.count_nonzero(proposals.box_distances(free_pts, f, half[j]) < tol_m) for f in fits])
+    out = []
+    for k in np.argsort(-hits, kind="stable")[:max_fits]:
+        for pose in slid_along(fits[k], half[j]):
+            cand = np.array(state, dtype=np.float64)
+            cand[j] = pose
+            out.append(proposals.lift_over(cand, half, j, others))
+    return out
+
+
+SLIDES = (-0.5, 0.5)  # a fit slid along its longest horizontal axis by these shares of its length
+
+
+def slid_along(pose: np.ndarray, half_extent: np.ndarray, shares=SLIDES) -> list[np.ndarray]:
+    """``pose`` (7,) and it slid along its longest horizontal axis by each of ``shares`` of half that side: a
+    box half hidden matches its visible part anywhere along its length, the likelihood tells where."""
+    from plausible.pipeline.geometry.transforms import quat_to_matrix
+
+    R = quat_to_matrix(pose[3:7])
+    horizontal = np.abs(R[2, :]) < 0.5
+    lengths = np.where(horizontal, half_extent, 0.0)
+    a = int(np.argmax(lengths))
+    out = [np.array(pose, np.float64)]
+    for share in shares:
+        p = np.array(pose, np.float64)
+        p[:2] += share * lengths[a] * R[:2, a]
+        out.append(p)
+    return out
+
+
+def cluster_starts(xy: np.ndarray, radius_m: float, was_xy=None, n: int = 3) -> list[np.ndarray]:
+    """Where to start fitting an object of footprint radius ``radius_m`` to a cluster of points ``xy`` (k, 2):
+    its centroid, and the local means (within ``radius_m``) about ``n`` of its points spread by farthest-point
+    sampling from there (a cluster may hold the object and a neighbour); with ``was_xy`` (2,), the local mean
+    nearest it first."""
+    starts = [xy.mean(axis=0)]
+    picked = [int(np.argmax(np.linalg.norm(xy - starts[0], axis=1)))]
+    d = np.linalg.norm(xy - xy[picked[0]], axis=1)
+    for _ in range(n - 1):
+        picked.append(int(np.argmax(d)))
+        d = np.minimum(d, np.linalg.norm(xy - xy[picked[-1]], axis=1))
+    for i in picked:
+        near = np.linalg.norm(xy - xy[i], axis=1) < radius_m
+        starts.append(xy[near].mean(axis=0))
+    if was_xy is not None:
+        near = np.linalg.norm(xy - np.asarray(was_xy), axis=1) < radius_m
+        if near.any():
+            starts.insert(0, xy[near].mean(axis=0))
+    return starts
 
 
 YAW_SCAN_DEG = (15.0, 30.0, 45.0)  # a swept object is also turned by these about the vertical, both ways
@@ -295,14 +496,20 @@ class TrackingSweep(ObjectSweep):
     include its removal (parked) and turns about the vertical (:func:`yaw_scan`); a removal is not polished."""
 
     text = "tracked: the suspects swept"
+    prior = None  # (m, 7) the last frame's scene carried (set by the tracker): where a swept object was
 
     def _candidates(self, j: int, rng: np.random.Generator) -> np.ndarray:
-        """The swept object's global candidates, and for a present one its removal and yaw scan."""
+        """The swept object's global candidates, its support-tree placements given the others and its fits
+        to the clusters of points they leave unexplained (:func:`relocations`; for an object away, where it
+        would be added), and for a present one its removal and yaw scan."""
         cands = super()._candidates(j, rng)
+        away = park(self.state, j, self.evidence.half_extents)
+        extra = support_tree.child_scenes(away, j, self.evidence, rng, self.proposal_config, 0, self.hyps)
+        was = None if self.prior is None else self.prior[j]
+        extra += relocations(self.state, j, self.evidence, self.proposal_config.explain_tol_m, was)
         if not is_parked(self.state[j : j + 1])[0]:
-            extra = [park(self.state, j, self.evidence.half_extents)] + yaw_scan(self.state, j)
-            cands = np.concatenate([cands, np.stack(extra)])
-        return cands
+            extra += [away] + yaw_scan(self.state, j)
+        return np.concatenate([cands, np.stack(extra)]) if extra else cands
 
     def _polished_objects(self, candidate: np.ndarray) -> list[int]:
         """The present objects a candidate moved (none for a removal: the candidate is scored as it is)."""

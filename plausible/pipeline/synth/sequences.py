@@ -13,7 +13,8 @@ acted on (:func:`choose_action`):
 - ``place``: the box (picked before, or present: picked and put down in one go) is put down at
   a free spot of the table, upright or on its side (:func:`free_spot`);
 - ``push``: a box on the table slides 3-15 cm and/or turns 15-60 deg about the vertical
-  (:func:`push_pose`);
+  (:func:`push_pose`), or, with :attr:`SequenceConfig.contact_push_probability`, slides until it
+  touches another box on the table (:func:`contact_push_pose`);
 - ``stack``: the box is put onto another one (:func:`stack_pose`).
 
 :func:`frame_events` derives the ``moved``/``added``/``removed`` events from two frames (the
@@ -58,6 +59,8 @@ class SequenceConfig:
     push_turn_deg: tuple = (15.0, 60.0)
     push_mode_odds: tuple = (0.5, 0.2, 0.3)  # slide, turn, both
     push_clearance_m: float = 0.002  # the pushed box's path keeps this far from the others
+    contact_push_probability: float = 0.3  # a push slides the box until it touches another one
+    contact_gap_m: tuple = (0.0005, 0.003)  # ... ending this far from it (drawn per try)
     clearance_m: tuple = (0.005, 0.04)  # a placed box's least distance to the others, drawn per try
     start_radius_m: float = 0.14  # the first frame's boxes have their centres in this disc (x area_scale)
     start_stack_probability: float = 0.3  # a first-frame box is put onto an earlier one
@@ -227,6 +230,47 @@ def push_pose(
     return None
 
 
+def contact_push_pose(
+    rng: np.random.Generator,
+    shape: Shape,
+    T_world_obj: np.ndarray,
+    others: list[tuple[Shape, np.ndarray]],
+    ws: Workspace,
+    cfg: SequenceConfig = SequenceConfig(),
+) -> np.ndarray | None:
+    """``T_world_obj`` (4, 4) of ``shape`` (on the table at ``T_world_obj``) slid along the table towards
+    one of ``others`` that stands on the table (drawn, its centre's direction turned by up to 20 deg) until
+    it is a drawn
+    :attr:`~SequenceConfig.contact_gap_m` from it: pushed into contact. The slide is at least the
+    smallest :attr:`~SequenceConfig.push_distance_m`, its path clear of the rest and its end in ``ws``;
+    None when no try fits (no other box, all too near)."""
+    on_table = [k for k, (s, T) in enumerate(others) if lowest_z(s, T) < cfg.on_table_m]
+    if not on_table:
+        return None
+    for _ in range(cfg.tries):
+        k = on_table[int(rng.integers(len(on_table)))]
+        target, rest = [others[k]], others[:k] + others[k + 1 :]
+        rel = target[0][1][:2, 3] - T_world_obj[:2, 3]
+        a = np.arctan2(rel[1], rel[0]) + np.deg2rad(rng.uniform(-20.0, 20.0))
+        d = np.array([np.cos(a), np.sin(a), 0.0])
+        gap = rng.uniform(*cfg.contact_gap_m)
+        reach = float(np.linalg.norm(rel)) + 0.05
+        if min_distance(shape, _push_step(T_world_obj, d * reach, 0.0, 1.0), target) > gap:
+            continue  # the slide passes beside the target
+        lo, hi = 0.0, reach  # bisection: ``lo`` clear of the target by more than ``gap``, ``hi`` not
+        for _ in range(16):
+            mid = (lo + hi) / 2
+            clear = min_distance(shape, _push_step(T_world_obj, d * mid, 0.0, 1.0), target) > gap
+            lo, hi = (mid, hi) if clear else (lo, mid)
+        if lo < cfg.push_distance_m[0]:
+            continue
+        T_end = _push_step(T_world_obj, d * lo, 0.0, 1.0)
+        path = [_push_step(T_world_obj, d * lo, 0.0, s) for s in (0.25, 0.5, 0.75, 1.0)]
+        if ws.holds(shape, T_end) and all(min_distance(shape, T, rest) > cfg.push_clearance_m for T in path):
+            return T_end
+    return None
+
+
 def stack_pose(
     rng: np.random.Generator,
     shape: Shape,
@@ -337,6 +381,10 @@ def propose(
     if action.kind == "place":
         return free_spot(rng, shapes[i], others, ws, cfg)
     if action.kind == "push":
+        if rng.random() < cfg.contact_push_probability:
+            T = contact_push_pose(rng, shapes[i], T_world_obj[i], others, ws, cfg)
+            if T is not None:
+                return T
         return push_pose(rng, shapes[i], T_world_obj[i], others, ws, cfg)
     target = (shapes[action.target], T_world_obj[action.target])
     return stack_pose(rng, shapes[i], target, others, ws, cfg)

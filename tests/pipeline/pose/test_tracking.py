@@ -184,3 +184,75 @@ def test_the_yaw_scan_turns_one_object_about_the_vertical():
     for t in turned:
         assert np.allclose(t[[0, 2]], s[[0, 2]]) and np.allclose(t[1, :3], s[1, :3])
         assert np.isclose(quat_to_matrix(t[1, 3:7])[2, 2], 1.0)  # still upright
+
+
+def test_the_final_check_never_leaves_an_object_where_the_depth_sees_through_it():
+    truth = parking.park(_scene(), 2, HALF)  # object 2 was picked up ...
+    prior = _scene()
+
+    def shares_of(state):  # the depth sees through object 2's old place, nowhere else
+        out = np.zeros(len(state))
+        out[2] = 0.9 if np.linalg.norm(state[2, :2] - prior[2, :2]) < 0.02 else 0.0
+        return out
+
+    def biased(cands, target):  # ... but a likelihood that prefers it there anyway
+        s = _scores(cands, target)
+        bonus = np.array([300.0 if np.linalg.norm(c[2, :2] - prior[2, :2]) < 0.02 else 0.0 for c in cands])
+        return ShardResult.from_scores(cands, s.loglik + bonus)
+
+    cfg, tc = ProposalConfig(), TrackingConfig()
+    tr = tracking.SceneTracker(
+        prior, np.zeros(3, bool), False, _evidence(truth), cfg, tc, np.random.SeedSequence(6), shares_of=shares_of
+    )
+    rounds = 0
+    while not tr.done and rounds < 200:
+        tr.update(biased(tr.proposals(), truth))
+        rounds += 1
+    assert tr.history[-1].phase == "check"
+    best, _ = tr.estimate()
+    assert shares_of(best)[2] < tc.veto_share  # taken away or put elsewhere, never left there
+    assert tr.searched[2] and not tr.searched[:2].any()  # the vetoed object is an event's candidate
+    assert np.linalg.norm(best[0, :3] - prior[0, :3]) < 0.01
+    plain = tracking.SceneTracker(prior, np.zeros(3, bool), False, _evidence(truth), cfg, tc, np.random.SeedSequence(6))
+    while not plain.done:
+        plain.update(biased(plain.proposals(), truth))
+    assert shares_of(plain.estimate()[0])[2] > tc.veto_share  # without the check the likelihood keeps it
+
+
+def _top_points(state: np.ndarray, j: int, n: int = 300, seed: int = 2) -> np.ndarray:
+    q = np.random.default_rng(seed).uniform(-HALF[j], HALF[j], (n, 3))
+    q[:, 2] = HALF[j, 2]
+    return (pose7_to_matrix(state[j])[:3, :3] @ q.T).T + state[j, :3]
+
+
+def test_free_points_fall_into_clusters_largest_first_and_noise_is_dropped():
+    a = _top_points(_scene(), 0, 300)
+    b = _top_points(_scene(), 2, 120)
+    noise = np.array([[0.5, 0.5, 0.02], [0.6, -0.4, 0.03]])
+    pts = np.concatenate([a, b, noise])
+    clusters = tracking.free_clusters(pts, np.ones(len(pts), bool))
+    assert [len(c) for c in clusters] == [300, 120]
+    assert tracking.free_clusters(pts, np.ones(len(pts), bool), near_xy=[0.0, 0.2], reach_m=0.1)[0].max() < 420
+    assert len(tracking.free_clusters(pts, np.ones(len(pts), bool), near_xy=[0.0, 0.2], reach_m=0.1)) == 1
+
+
+def test_a_pushed_box_is_refound_on_the_points_it_left_free():
+    prior = _scene()
+    now = prior.copy()
+    now[0, :2] += [0.07, -0.12]  # object 0 pushed 14 cm ...
+    now[0, 3:7] = matrix_to_quat(rpy_to_matrix(np.array([0.0, 0.0, 0.5])))  # ... and turned 29 deg
+    pts = np.concatenate([_top_points(now, j) for j in range(3)])
+    ev = SceneEvidence.of(pts, HALF, np.array([0.0, -1.0, 1.0]))
+    cands = tracking.relocations(prior, 0, ev, 0.01, was=prior[0])
+    assert cands and all(np.allclose(c[1:], prior[1:]) for c in cands)  # only object 0 moves
+    best = min(cands, key=lambda c: np.linalg.norm(c[0, :2] - now[0, :2]))
+    assert np.linalg.norm(best[0, :2] - now[0, :2]) < 0.015
+    picked = SceneEvidence.of(np.concatenate([_top_points(now, j) for j in (1, 2)]), HALF, np.array([0.0, -1.0, 1.0]))
+    assert tracking.relocations(prior, 0, picked, 0.01, was=prior[0]) == []  # picked: no free points to fit
+
+
+def test_a_fit_is_slid_along_its_longest_horizontal_side():
+    pose = _state([0.1, 0.0, 0.02], np.pi / 2)  # the box's long x axis along world y
+    out = tracking.slid_along(pose, HALF[0])
+    assert np.allclose(out[0], pose)
+    assert np.allclose(sorted(p[1] for p in out), [-0.03, 0.0, 0.03]) and all(np.isclose(p[0], 0.1) for p in out)

@@ -238,3 +238,24 @@ def test_written_cameras_share_one_calibration_error(n):
     D = [W @ invert_transform(C) for W, C in zip(written, cams)]
     assert all(np.allclose(d, D[0], atol=1e-12) for d in D)
     assert not np.allclose(D[0], make_transform(np.eye(3), np.zeros(3)))
+
+
+def test_a_contact_push_ends_touching_a_box_on_the_table_and_clear_of_the_rest():
+    ws = sq.Workspace(np.zeros(2), 0.4)
+    T0 = _on_table(SMALL, [0.0, 0.0])
+    target = (BOX, _on_table(BOX, [0.15, 0.02], 0.3))
+    aside = (BOX, _on_table(BOX, [-0.15, 0.1]))
+    on_top = (SMALL, sq.standing_pose(SMALL, np.eye(3), [-0.15, 0.1], sq.top_z(*aside)))  # not on the table
+    found = 0
+    for seed in range(10):
+        T = sq.contact_push_pose(np.random.default_rng(seed), SMALL, T0, [target, aside, on_top], ws, CFG)
+        if T is None:
+            continue
+        found += 1
+        gaps = [min_distance(SMALL, T, [o]) for o in (target, aside)]
+        assert min(gaps) <= CFG.contact_gap_m[1] + 1e-4 and min(gaps) > 0.0  # touching one of them, not in it
+        assert T[2, 3] == T0[2, 3] and np.allclose(T[:3, :3], T0[:3, :3])  # slid, not turned
+        assert np.linalg.norm(T[:2, 3] - T0[:2, 3]) >= CFG.push_distance_m[0]
+        assert min_distance(SMALL, T, [on_top]) > 0.0
+    assert found >= 5
+    assert sq.contact_push_pose(np.random.default_rng(0), SMALL, T0, [on_top], ws, CFG) is None  # nothing on the table
