@@ -307,18 +307,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Generate (or reuse), estimate tracked and alone, evaluate both, print and write the tables."""
+    """Generate (or reuse), estimate tracked and alone (``--runs``), evaluate, print and write the tables;
+    2 when ``--runs`` names an unknown run or leaves out the tracked one."""
     args = build_parser().parse_args(argv)
-    seeds.warn_unless_held_out(args.seed, "generator seed")
-    out = Path(args.out)
-    data = dataset(args)
-    held = held_instances(data)
-    walls, reports, estimates, figures = {}, {}, {}, {}
     wanted = [r.strip() for r in args.runs.split(",") if r.strip()]
     unknown = sorted(set(wanted) - set(RUNS))
     if unknown or "tracked" not in wanted:
         print(f"--runs {args.runs}: runs are {', '.join(RUNS)}, tracked among them", file=sys.stderr)
         return 2
+    seeds.warn_unless_held_out(args.seed, "generator seed")
+    out = Path(args.out)
+    data = dataset(args)
+    held = held_instances(data)
+    walls, reports, estimates, figures = {}, {}, {}, {}
     for name, sequence in ((n, RUNS[n]) for n in wanted):
         run = out / name
         if not args.reuse and run.exists():

@@ -23,7 +23,7 @@ PLANE_REFINED_DEG, PLANE_REFINED_MM = "plane_refined_deg", "plane_refined_mm"
 MARGIN, CONFIDENCE, EXPLAINED_SHARE = "margin_loglik", "confidence", "explained_share"
 SUPPORTED_BY, DISPLACEMENT_1S_MM = "supported_by", "displacement_1s_mm"
 AT_REST, RESETTLED = "at_rest", "resettled"
-PRESENT, EVENT = "present", "event"
+PRESENT, EVENT, EVENT_CONFIDENCE, CORRECTED = "present", "event", "event_confidence", "corrected"
 TABLE_OBJ_ID = 0  # what supported_by names the support plane by
 
 ESTIMATES_SCHEMA = pa.schema(
@@ -90,6 +90,14 @@ ESTIMATES_SCHEMA = pa.schema(
         # since the previous frame: "none", "moved", "added" or "removed" (null on error rows)
         pa.field(PRESENT, pa.bool_()),
         pa.field(EVENT, pa.string()),
+        # how sure the event is: 1 / (1 + exp(-margin)), the margin the frame's log-likelihood over the same
+        # scene with this instance's change undone (where the last frame had it, or away again); null when the
+        # event is "none" or the change was not scored
+        pa.field(EVENT_CONFIDENCE, pa.float64()),
+        # the instance's reported pose changed past the "moved" rule with no event: the last frame's estimate
+        # was corrected (a tracked frame's search of an object the depth did not say had moved); null outside
+        # sequences and on error rows
+        pa.field(CORRECTED, pa.bool_()),
     ]
 )
 

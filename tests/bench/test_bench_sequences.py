@@ -88,3 +88,13 @@ def test_a_tiny_bench_run_prints_both_runs_the_events_and_every_frame(tmp_path, 
     assert "## Events of the tracked run" in text and any(ln.startswith("| all |") for ln in lines)
     assert sum(ln.startswith("| 1 | ") for ln in lines) == 2  # one line per frame
     assert (tmp_path / "data" / "seq" / "dataset_info.json").exists()
+
+
+def test_box_counts_and_runs_are_read_and_a_bad_run_is_refused(capsys):
+    assert bench.box_range("5") == (5, 5) and bench.box_range("5-9") == (5, 9)
+    ap = bench.build_parser()
+    args = ap.parse_args(["--objects", "5-9", "--distractors", "--camera", "moving"])
+    assert bench.dataset_tag(args).endswith("-k5-9-640x480-moving-distractors")
+    assert bench.main(["--runs", "alone"]) == 2  # the tracked run is what the page is about
+    assert bench.main(["--runs", "tracked,twice"]) == 2
+    assert "--runs" in capsys.readouterr().err

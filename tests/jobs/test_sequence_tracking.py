@@ -51,6 +51,11 @@ def test_the_frames_are_tracked_in_order_with_events(tracked, dataset):
         for r in rs:
             assert r[S.EVENT] in S.EVENTS
             assert (r[S.R_M2C] is None) == (not r[S.PRESENT])
+            assert not r[S.CORRECTED] or r[S.EVENT] == "none"  # a correction is no event
+            sure = r[S.EVENT_CONFIDENCE]
+            assert (sure is None) if r[S.EVENT] == "none" else (sure is None or 0.0 < sure < 1.0 + 1e-12)
+    sure = [r[S.EVENT_CONFIDENCE] for rs in rows.values() for r in rs if (r[S.IM_ID], r[S.OBJ_ID], r[S.EVENT]) in truth]
+    assert sure and all(c is not None and c >= 0.5 for c in sure)  # a change found scores at least as it undone
 
 
 def test_instances_away_have_no_bop_row(tracked, dataset):

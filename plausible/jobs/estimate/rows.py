@@ -32,12 +32,15 @@ def result_rows(result: ImageResult, config: EstimatorConfig) -> list[dict]:
     margins = np.full(n, np.nan) if result.margins is None else np.asarray(result.margins, float)
     final = final_columns(result)
     events = result.events or ["none"] * n
+    sure = event_confidences(events, result.event_margins)
+    corrected = [None] * n if result.corrected is None else [bool(c) for c in result.corrected]
     rows, seen = [], {}
     for i, obj_id in enumerate(result.obj_ids):
         inst = seen.get(obj_id, 0)
         seen[obj_id] = inst + 1
         if not result.present[i]:  # away in this frame of a sequence: no pose
-            rows.append(_away_row(base, obj_id, inst, events[i], score, result.loglik))
+            away = _away_row(base, obj_id, inst, events[i], score, result.loglik)
+            rows.append({**away, S.EVENT_CONFIDENCE: sure[i], S.CORRECTED: corrected[i]})
             continue
         rows.append(
             {
@@ -49,9 +52,21 @@ def result_rows(result: ImageResult, config: EstimatorConfig) -> list[dict]:
                 **{name: column[i] for name, column in final.items()},
                 S.PRESENT: True,
                 S.EVENT: events[i],
+                S.EVENT_CONFIDENCE: sure[i],
+                S.CORRECTED: corrected[i],
             }
         )
     return rows
+
+
+def event_confidences(events: list[str], margins) -> list[float | None]:
+    """Per instance, how sure its event is (``ambiguity.confidence`` of its margin over the change undone);
+    None for ``none`` and where no margin was scored (``margins`` (m,) or None)."""
+    out: list[float | None] = []
+    for i, event in enumerate(events):
+        m = np.nan if margins is None else float(margins[i])
+        out.append(None if event == "none" or not np.isfinite(m) else float(ambiguity.confidence(m)))
+    return out
 
 
 def _pose_row(result: ImageResult, i: int, margin: float) -> dict:

@@ -89,6 +89,8 @@ class ImageResult:
     phases: dict = field(default_factory=dict)  # phase -> its text in the recording's phase log
     events: list | None = None  # per instance, tracking.EVENTS since the previous frame (None: not a sequence)
     frame_prior: tracking.FramePrior | None = None  # what a frame of a sequence hands the next one
+    event_margins: np.ndarray | None = None  # (m,) log-likelihood margin of each change over it undone (NaN: none)
+    corrected: np.ndarray | None = None  # (m,) bool: moved past the rule without an event (the estimate corrected)
 
 
 class ModelCache:
@@ -312,6 +314,11 @@ def _frame_report(job: ImageJob, result: ImageResult) -> None:
     syms = [symmetry.object_symmetries(m) for m in job.models]
     searched = job.estimator.searched
     result.events = tracking.frame_events(job.carried, result.states_world, syms, job.tracking, searched)
+    if job.carried is not None:  # a scene's first frame corrects nothing
+        moved = tracking.moved_objects(job.carried, result.states_world, syms, job.tracking.moved)
+        result.corrected = moved & ~np.asarray(searched, bool)
+    stage = getattr(job.estimator, "event_margins", None)
+    result.event_margins = None if stage is None else np.array(stage.margins)
     half = np.array([m.half_extents for m in job.models])
     unexplained = tracking.unexplained_points(job.points_world, result.states_world, half, job.explain_tol_m)
     result.frame_prior = tracking.FramePrior(

@@ -226,6 +226,7 @@ class TrackingConfig:
     added_points: int = 150  # away objects are looked for when this many more observed points are unexplained
     revisit: int = 1  # a frame with no suspect sweeps this many of its objects instead, in turn (over the still
     #                   frames the estimate gets the search a single image gets; what that changes is no event)
+    doubt_share: float = 0.05  # ... and first the one seen through most, when on more than this share
     moved: MovedRule = field(default_factory=MovedRule)  # when a present object moved (pipeline/events.py)
 
     def __post_init__(self):

@@ -12,16 +12,20 @@ t+1's world frame and
 3. sweeps the suspect objects (:class:`TrackingSweep`, ``TrackingConfig.sweep``, phase ``sweep``, the rest
    held): their global moves, their removal, and, for objects that are away while the frame
    shows more unexplained points than the last one, their placements on those points; in a frame
-   with nothing to search, ``TrackingConfig.revisit`` of the other objects instead, in turn from
-   frame to frame, so that over the still frames every object gets the global search a single
-   image gives it (what that corrects is the estimate, not the scene: no event). A swept object is
-   also tried at every place the support tree would give it with the others where they are
+   with nothing to search, the object the depth sees through most (:func:`revisits`) and
+   ``TrackingConfig.revisit`` of the other objects instead, in turn from frame to frame, so that
+   over the still frames every object gets the global search a single image gives it (what that
+   corrects is the estimate, not the scene: no event). A swept object is also tried at every place
+   the support tree would give it with the others where they are
    (:func:`plausible.pipeline.pose.support_tree.child_scenes`: its free patches, its fitted
-   hypotheses, under an object that floats);
+   hypotheses, under an object that floats) and fitted to the clusters of points the others leave
+   free (:func:`relocations`); a candidate never changes another object's presence;
 4. checks the estimate against what the depth sees (:class:`SeenThroughCheck`, phase ``check``): an
    object the depth sees straight through (:attr:`TrackingConfig.veto_share` of its surface) is
    never the answer: it is relocated or taken away, whichever scores better, even when the
-   likelihood preferred it there.
+   likelihood preferred it there;
+5. scores each change against it undone (:class:`EventMargins`, phase ``events``): the events'
+   confidence.
 
 An object is suspect when the new depth sees through its camera-facing surface
 (:func:`seen_through_share`): where it was, the camera now sees what is behind it. An object
@@ -268,6 +272,67 @@ class SeenThroughCheck:
         self.done = True
 
 
+class EventMargins:
+    """The very last stage of a tracked frame (phase ``events``): how sure each change is.
+
+    For each searched object whose place or presence the estimate changed from the carried scene (more than
+    ``moved``'s distance or angle, or taken away, or come back), the estimate is scored with that change
+    undone (the object where the last frame had it, or away again); the change's margin is the estimate's
+    log-likelihood over that (:attr:`margins`; ``plausible.pipeline.pose.ambiguity.confidence`` makes it
+    the rows' ``event_confidence``). An undone change that scores better replaces the estimate (the search's
+    best is kept): then it was no change, and its margin is the new estimate's over the change."""
+
+    name = "events"
+    text = "tracked: each change scored against it undone"
+    sigmas = (0.0, 0.0)
+
+    def __init__(self, prior: np.ndarray, rule: events.MovedRule):
+        self.prior, self.rule = prior, rule
+        self.changed: list[int] = []
+        self.margins = np.full(len(prior), np.nan)
+        self.done, self.search = True, None
+
+    def begin(self, search) -> None:
+        """The searched objects the estimate changed; nothing to do when none."""
+        from plausible.pipeline.geometry.transforms import geodesic_angle
+
+        self.search = search
+        self.margins = np.full(len(self.prior), np.nan)  # made here: the stage may arrive read-only (from a Ray task)
+        best = search.best_state
+        if best is None:
+            return
+        was, now = ~is_parked(self.prior), ~is_parked(best)
+        self.changed = []
+        for j in np.flatnonzero(search.searched):
+            if was[j] != now[j]:
+                self.changed.append(int(j))
+            elif now[j]:
+                R_a, R_b = pose7_to_matrix(self.prior[j])[:3, :3], pose7_to_matrix(best[j])[:3, :3]
+                far = np.linalg.norm(best[j, :3] - self.prior[j, :3]) > self.rule.position_m
+                if far or np.degrees(geodesic_angle(R_a, R_b)) > self.rule.turn_deg:
+                    self.changed.append(int(j))
+        self.done = not self.changed
+
+    def proposals(self) -> np.ndarray:
+        """(c, m, 7) the estimate with each change undone."""
+        out = []
+        for j in self.changed:
+            undone = np.array(self.search.best_state, dtype=np.float64)
+            undone[j] = self.prior[j]
+            out.append(undone)
+        return np.stack(out)
+
+    def move_request(self) -> None:
+        """Only projected and scored."""
+        return None
+
+    def update(self, scores: ShardResult) -> None:
+        """The margins of the changes over their undoing (after the search took the round's best)."""
+        best = self.search.best_loglik
+        self.margins[self.changed] = best - np.asarray(scores.best_loglik, np.float64)
+        self.done = True
+
+
 class SceneTracker(StagedSearch):
     """A frame of a sequence estimated from the previous frame's scene (see the module docstring): the
     search ``[carry, refinement of the present objects, sweep of the suspects]``, the drivers'
@@ -320,10 +385,9 @@ class SceneTracker(StagedSearch):
         self.suspects = [int(j) for j in np.flatnonzero(np.asarray(suspects, bool) & present)]
         self.parked = [int(j) for j in np.flatnonzero(~present)] if look_for_added else []
         calm = [int(j) for j in np.flatnonzero(present) if j not in self.suspects]
-        n = (
-            min(tracking.revisit, len(calm)) if not (self.suspects or self.parked) else 0
-        )  # a still frame's spare search
-        self.revisited = [calm[(turn + k) % len(calm)] for k in range(n)]
+        still = not (self.suspects or self.parked)  # a still frame has search to spare
+        shares = None if shares_of is None else shares_of(self.prior)
+        self.revisited = revisits(calm, turn, tracking, shares) if still else []
         order = self.suspects + self.parked + self.revisited
         refine = PatternSearch(tracking.refinement, objects=_present, text="tracked: every present object refined")
         sweeps = [
@@ -335,8 +399,9 @@ class SceneTracker(StagedSearch):
         check = []
         if shares_of is not None:
             check = [SeenThroughCheck(shares_of, tracking.veto_share, evidence, proposals, seed, hyps)]
+        self.event_margins = EventMargins(self.prior, tracking.moved)
         stages = [Carry(self.prior, self.suspects, evidence.half_extents), refine] + sweeps + check
-        super().__init__(stages, len(self.prior))
+        super().__init__(stages + [self.event_margins], len(self.prior))
 
     @property
     def searched(self) -> np.ndarray:
@@ -351,6 +416,20 @@ class SceneTracker(StagedSearch):
         """(m,) bool: the objects the estimate has in the scene (not parked; the carried scene's before
         any score)."""
         return ~is_parked(self.prior if self.best_state is None else self.best_state)
+
+
+def revisits(calm: list[int], turn: int, tracking: TrackingConfig, shares=None) -> list[int]:
+    """The objects a still frame sweeps, of its ``calm`` ones (present, not suspect): the one the depth sees
+    through most (``shares`` (m,), when one is seen through on more than ``TrackingConfig.doubt_share``:
+    an estimate a little off) and ``TrackingConfig.revisit`` others in turn from index ``turn`` (over the
+    still frames every object gets the search a single image gets)."""
+    out = []
+    if shares is not None and calm:
+        s = np.nan_to_num(np.asarray(shares, np.float64)[calm], nan=0.0)
+        if s.max() > tracking.doubt_share:
+            out.append(calm[int(np.argmax(s))])
+    rest = [j for j in calm if j not in out]
+    return out + [rest[(turn + k) % len(rest)] for k in range(min(tracking.revisit, len(rest)))]
 
 
 def _present(state: np.ndarray) -> list[int]:
@@ -503,12 +582,18 @@ class TrackingSweep(ObjectSweep):
         to the clusters of points they leave unexplained (:func:`relocations`; for an object away, where it
         would be added), and for a present one its removal and yaw scan."""
         cands = super()._candidates(j, rng)
+        others = np.arange(len(self.state)) != j
+        # what leaves or comes is the swept object: an exchange with an object away (one in the other's place,
+        # the other away) would say two events where the points say none
+        cands = cands[np.all(is_parked(cands)[:, others] == is_parked(self.state)[others], axis=1)]
         away = park(self.state, j, self.evidence.half_extents)
         extra = support_tree.child_scenes(away, j, self.evidence, rng, self.proposal_config, 0, self.hyps)
         was = None if self.prior is None else self.prior[j]
         extra += relocations(self.state, j, self.evidence, self.proposal_config.explain_tol_m, was)
         if not is_parked(self.state[j : j + 1])[0]:
             extra += [away] + yaw_scan(self.state, j)
+        else:  # an object away is looked for: a candidate that leaves it away is none
+            cands = cands[~is_parked(cands[:, j])]
         return np.concatenate([cands, np.stack(extra)]) if extra else cands
 
     def _polished_objects(self, candidate: np.ndarray) -> list[int]:

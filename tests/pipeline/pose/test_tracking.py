@@ -129,9 +129,10 @@ def test_the_tracker_keeps_what_stayed_finds_a_removal_and_a_move():
     )
     _run(tr, target)
     assert tr.done and list(tr.searched) == [False, True, True] and tr.present().tolist() == [True, True, False]
-    assert [h.phase for h in tr.history[:3]] == ["carry", "refinement", "refinement"] and tr.history[
-        -1
-    ].phase == "sweep"
+    phases = [h.phase for h in tr.history]
+    assert phases[:3] == ["carry", "refinement", "refinement"] and phases[-2:] == ["sweep", "events"]
+    margins = tr.event_margins.margins  # the removal and the move, each scored against it undone
+    assert margins[1] > 0 and margins[2] > 0 and np.isnan(margins[0])
     best, ll = tr.estimate()
     assert parking.is_parked(best)[2] and not parking.is_parked(best)[1]
     assert np.linalg.norm(best[1, :2] - target[1, :2]) < 0.03
@@ -200,7 +201,7 @@ def test_the_final_check_never_leaves_an_object_where_the_depth_sees_through_it(
         bonus = np.array([300.0 if np.linalg.norm(c[2, :2] - prior[2, :2]) < 0.02 else 0.0 for c in cands])
         return ShardResult.from_scores(cands, s.loglik + bonus)
 
-    cfg, tc = ProposalConfig(), TrackingConfig()
+    cfg, tc = ProposalConfig(), TrackingConfig(doubt_share=1.0)  # the check alone: no revisit of object 2
     tr = tracking.SceneTracker(
         prior, np.zeros(3, bool), False, _evidence(truth), cfg, tc, np.random.SeedSequence(6), shares_of=shares_of
     )
@@ -208,7 +209,7 @@ def test_the_final_check_never_leaves_an_object_where_the_depth_sees_through_it(
     while not tr.done and rounds < 200:
         tr.update(biased(tr.proposals(), truth))
         rounds += 1
-    assert tr.history[-1].phase == "check"
+    assert [h.phase for h in tr.history][-2:] == ["check", "events"]
     best, _ = tr.estimate()
     assert shares_of(best)[2] < tc.veto_share  # taken away or put elsewhere, never left there
     assert tr.searched[2] and not tr.searched[:2].any()  # the vetoed object is an event's candidate
@@ -256,3 +257,30 @@ def test_a_fit_is_slid_along_its_longest_horizontal_side():
     out = tracking.slid_along(pose, HALF[0])
     assert np.allclose(out[0], pose)
     assert np.allclose(sorted(p[1] for p in out), [-0.03, 0.0, 0.03]) and all(np.isclose(p[0], 0.1) for p in out)
+
+
+def test_a_still_frame_revisits_first_the_object_the_depth_doubts_most():
+    tc = TrackingConfig(revisit=1, doubt_share=0.05)
+    calm = [0, 2, 3]
+    assert tracking.revisits(calm, 0, tc, np.array([0.3, 0.9, 0.02, 0.1])) == [0, 2]  # 1 is not calm
+    assert tracking.revisits(calm, 1, tc, np.array([0.0, 0.0, 0.04, 0.01])) == [2]  # none doubted: in turn
+    assert tracking.revisits(calm, 1, tc, None) == [2]
+    assert tracking.revisits([], 0, tc, np.zeros(4)) == []
+
+
+def test_a_swept_objects_candidates_change_no_other_objects_presence():
+    from plausible.pipeline.pose.config import SweepConfig
+
+    prior = parking.park(parking.park(_scene(), 1, HALF), 2, HALF)  # objects 1 and 2 away
+    truth = parking.park(_scene(), 2, HALF)  # ... and 1 put back
+    ev = _evidence(truth)
+    for j in (0, 1):
+        sweep = tracking.TrackingSweep(ev, SweepConfig(), ProposalConfig(), np.random.SeedSequence(7), objects=[j])
+        sweep.prior = prior
+        sweep.start(prior, 0.0)
+        cands = sweep._candidates(j, np.random.default_rng(0))
+        others = np.arange(3) != j
+        assert len(cands) and np.all(parking.is_parked(cands)[:, others] == parking.is_parked(prior)[others])
+        if j == 1:  # looked for: every candidate puts it somewhere, one of them on its free points
+            assert not parking.is_parked(cands[:, 1]).any()
+            assert min(np.linalg.norm(c[1, :2] - truth[1, :2]) for c in cands) < 0.03
