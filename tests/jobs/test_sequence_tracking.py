@@ -137,3 +137,22 @@ def test_the_overlays_draw_the_instances_present(tracked, dataset):
     assert len(lines) == sum(r[S.PRESENT] for r in rows[1])
     moved = [r for r in rows[1] if r[S.PRESENT] and r[S.EVENT] != "none"]
     assert sum(f"({r[S.EVENT]})" in ln for r in moved for ln in lines) == len(moved)
+
+
+def test_a_tracked_frame_fits_no_pose_hypotheses_unless_asked(tracked, dataset):
+    from plausible.datasets.dataset import Dataset
+    from plausible.jobs.estimate import sequence, steps
+    from plausible.pipeline.types import ImageKey
+
+    out, _ = tracked
+    ds = Dataset(dataset)
+    models = steps.ModelCache(ds)
+    rows = [r for r in _rows(out)[0] if r[S.STATUS] == "ok"]
+    key = ImageKey(1, 1)
+    insts = steps.image_evidence(ds, key, CONFIG, models.get).models
+    prior = sequence.priors_from_rows({ImageKey(1, 0): rows}, lambda k: insts)[1][1]
+    plain = steps.prepare_image(ds, key, CONFIG, models, prior, sequence=True)
+    asked = replace(CONFIG, sequence=replace(CONFIG.sequence, hypotheses=True))
+    fitted = steps.prepare_image(ds, key, asked, models, prior, sequence=True)
+    assert plain.estimator.phase == "carry" and plain.estimator.hyps is None  # its relocations fit the free points
+    assert fitted.estimator.hyps is not None

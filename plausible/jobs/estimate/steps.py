@@ -147,14 +147,16 @@ def prepare_image(
         pts = pts[seeding.stream(seed, Stream.SUBSAMPLE).choice(len(pts), MAX_PROPOSAL_POINTS, replace=False)]
     method = METHODS[config.method]
     patches, syms, hyps, carried = None, None, None, None
+    tracked = sequence and prior is not None and method.tracks
     if method.proposes:
         patches = observed_patches(record, ev.valid, points_world, above) if config.proposals.segment_prob > 0 else None
         syms = [symmetry.object_symmetries(m) for m in instance_models]
-        hyps = pose_hypotheses(record, points_world[above], instance_models, rests, config, seed)
+        if not tracked or config.sequence.hypotheses:
+            hyps = pose_hypotheses(record, points_world[above], instance_models, rests, config, seed)
     evidence = SceneEvidence.of(
         pts, half, record.T_world_cam[:3, 3], patches, rests, use_patches=config.proposals.segment_prob > 0
     )
-    if sequence and prior is not None and method.tracks:
+    if tracked:
         carried = tracking.carry(prior, record.T_world_cam, not record.plane_estimated)
         estimator = tracker(record, instance_models, carried, prior, evidence, hyps, config, seed)
     else:

@@ -227,6 +227,9 @@ class TrackingConfig:
     revisit: int = 1  # a frame with no suspect sweeps this many of its objects instead, in turn (over the still
     #                   frames the estimate gets the search a single image gets; what that changes is no event)
     doubt_share: float = 0.05  # ... and first the one seen through most, when on more than this share
+    hypotheses: bool = False  # fit the models to the frame's segments (pose_hypotheses), as a single image does:
+    #                           off, a tracked frame's relocations fit the free points where objects may have gone
+    #                           (on a 5-box tuning frame the hypotheses took 3.0 s of 7.9)
     moved: MovedRule = field(default_factory=MovedRule)  # when a present object moved (pipeline/events.py)
 
     def __post_init__(self):

@@ -224,10 +224,16 @@ def push_pose(
         T_end = _push_step(T_world_obj, d, turn, 1.0)
         if not ws.holds(shape, T_end):
             continue
-        path = [_push_step(T_world_obj, d, turn, s) for s in (0.25, 0.5, 0.75, 1.0)]
-        if all(min_distance(shape, T, others) > cfg.push_clearance_m for T in path):
+        if _path_clear(shape, T_world_obj, d, turn, others, cfg.push_clearance_m):
             return T_end
     return None
+
+
+def _path_clear(shape: Shape, T: np.ndarray, d: np.ndarray, turn: float, others: list, clearance_m: float) -> bool:
+    """Whether ``shape`` pushed from ``T`` by ``d`` and ``turn`` keeps ``clearance_m`` from ``others`` at
+    four poses along the push (its end included)."""
+    path = [_push_step(T, d, turn, s) for s in (0.25, 0.5, 0.75, 1.0)]
+    return all(min_distance(shape, P, others) > clearance_m for P in path)
 
 
 def contact_push_pose(
@@ -240,8 +246,7 @@ def contact_push_pose(
 ) -> np.ndarray | None:
     """``T_world_obj`` (4, 4) of ``shape`` (on the table at ``T_world_obj``) slid along the table towards
     one of ``others`` that stands on the table (drawn, its centre's direction turned by up to 20 deg) until
-    it is a drawn
-    :attr:`~SequenceConfig.contact_gap_m` from it: pushed into contact. The slide is at least the
+    it is a drawn :attr:`~SequenceConfig.contact_gap_m` from it: pushed into contact. The slide is at least the
     smallest :attr:`~SequenceConfig.push_distance_m`, its path clear of the rest and its end in ``ws``;
     None when no try fits (no other box, all too near)."""
     on_table = [k for k, (s, T) in enumerate(others) if lowest_z(s, T) < cfg.on_table_m]
@@ -265,8 +270,7 @@ def contact_push_pose(
         if lo < cfg.push_distance_m[0]:
             continue
         T_end = _push_step(T_world_obj, d * lo, 0.0, 1.0)
-        path = [_push_step(T_world_obj, d * lo, 0.0, s) for s in (0.25, 0.5, 0.75, 1.0)]
-        if ws.holds(shape, T_end) and all(min_distance(shape, T, rest) > cfg.push_clearance_m for T in path):
+        if ws.holds(shape, T_end) and _path_clear(shape, T_world_obj, d * lo, 0.0, rest, cfg.push_clearance_m):
             return T_end
     return None
 
