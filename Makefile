@@ -86,8 +86,8 @@ overlay: $(STAMP) ## draw each estimate's silhouette over its RGB image -> OUT/o
 report: $(STAMP) ## Table I for every method in OUT/<method>/ beside the paper, with plots: DATASET OUT
 	$(PLAUSIBLE) report --dataset $(or $(DATASET),$(SAMPLE)) --out $(OUT)
 
-test: $(STAMP) browser-deps ## run the test suite (real pybullet, pyrender/EGL, 2-worker Ray, headless chromium), the layer contracts included
-	$(PY) -m pytest -q $(ARGS)
+test: $(STAMP) browser-deps ## run the test suite (real pybullet, pyrender/EGL, 2-worker Ray, headless chromium), the layer contracts included; the 25 slowest listed
+	$(PY) -m pytest -q --durations=25 $(ARGS)
 
 lint: $(STAMP) ## ruff (lint and format check) and the import contracts between the layers (pyproject.toml)
 	$(VENV)/bin/ruff check plausible tests bench

@@ -17,7 +17,8 @@ runs), the matched instances' mean position error (cm) and symmetric rotation er
 share within 1 cm and 5 deg of every instance counted: every one the frames' ground truth holds
 and every one reported present that it does not, so that an instance reported away when present,
 one reported present when away and one of a failed frame each count as wrong; the mean particle
-evaluations and work seconds per frame (the estimates' ``evaluations`` and ``time_s`` columns)
+evaluations, work seconds and latency per frame (the estimates' ``evaluations``, ``time_s`` and
+``latency_s`` columns: the latency from starting the frame to its estimate, waits included)
 and their ratio tracked / alone, the wall time of the whole estimation job (Ray's start
 included), and the presence errors (instances reported present that the frame's ground truth
 does not hold, instances it holds reported away, instances of frames that failed);
@@ -124,6 +125,7 @@ def frame_work(estimates: dict[tuple[int, int], list[dict]]) -> dict[tuple[int, 
         out[key] = {
             "evaluations": int(max(evals)) if evals else 0,
             "time_s": float(ok[0]["time_s"]),
+            "latency_s": float(ok[0].get("latency_s") or float("nan")),
             "events": [(r["obj_id"], r["event"]) for r in ok if r.get("event") in events.EVENT_KINDS],
         }
     return out
@@ -189,6 +191,7 @@ def run_figures(report: dict, estimates: dict[tuple[int, int], list[dict]], held
         "within_share": counts["within"] / counts["counted"] if counts["counted"] else float("nan"),
         "evaluations": _mean([w["evaluations"] for w in frames]),
         "time_s": _mean([w["time_s"] for w in frames]),
+        "latency_s": _mean([w["latency_s"] for w in frames]),
         "first_evaluations": _mean([w["evaluations"] for k, w in work.items() if k in first]),
         "first_time_s": _mean([w["time_s"] for k, w in work.items() if k in first]),
     }
@@ -210,23 +213,26 @@ def runs_table(figures: dict[str, dict], walls: dict[str, float]) -> str:
     """One row per run and one of the ratios tracked / alone."""
     lines = [
         "| run | frames after the first | instances counted (in truth + invented) | matched | pos. cm | rot. deg "
-        "| within 1 cm & 5 deg (of all counted) | evaluations / frame | work s / frame | wall s (whole run) "
+        "| within 1 cm & 5 deg (of all counted) | evaluations / frame | work s / frame | latency s / frame "
+        "| wall s (whole run) "
         "| present, not in truth | in truth, reported away | in truth, no row (failed) |",
-        "|" + "---|" * 13,
+        "|" + "---|" * 14,
     ]
     for name, f in figures.items():
         failed = f" ({f['failed']} failed)" if f["failed"] else ""
         lines.append(
             f"| {name} | {f['frames']}{failed} | {f['counted']} | {f['matched']} | {_f(f['position_cm'], '.2f')} "
             f"| {_f(f['rotation_deg'], '.1f')} | {_f(f['within_share'], '.0%')} ({f['within']} / {f['counted']}) "
-            f"| {_f(f['evaluations'], '.0f')} | {_f(f['time_s'], '.2f')} | {walls[name]:.0f} "
+            f"| {_f(f['evaluations'], '.0f')} | {_f(f['time_s'], '.2f')} | {_f(f['latency_s'], '.2f')} "
+            f"| {walls[name]:.0f} "
             f"| {f['present_not_in_truth']} | {f['away_in_truth']} | {f['unreported']} |"
         )
     if {"tracked", "alone"} <= set(figures):
         t, a = figures["tracked"], figures["alone"]
         lines.append(
             f"| tracked / alone | | | | | | | {_f(_ratio(t['evaluations'], a['evaluations']), '.2f')} "
-            f"| {_f(_ratio(t['time_s'], a['time_s']), '.2f')} | {_f(_ratio(walls['tracked'], walls['alone']), '.2f')} "
+            f"| {_f(_ratio(t['time_s'], a['time_s']), '.2f')} | {_f(_ratio(t['latency_s'], a['latency_s']), '.2f')} "
+            f"| {_f(_ratio(walls['tracked'], walls['alone']), '.2f')} "
             "| | | |"
         )
     return "\n".join(lines)

@@ -10,6 +10,7 @@ FILTER_ONLY = Path(__file__).parents[1] / "data" / "filter_only.json"  # the pag
 
 def _row(im, obj, evals, t, event="none", present=True):
     return {
+        "latency_s": 2 * t,
         "scene_id": 1,
         "im_id": im,
         "obj_id": obj,
@@ -40,9 +41,10 @@ def test_the_figures_leave_out_each_scenes_first_frame():
     assert f["position_cm"] == 1.25 and f["within"] == 1 and f["within_share"] == 1 / 3
     assert f["evaluations"] == 200 and f["time_s"] == 2.0  # a row away has no evaluations
     assert f["first_evaluations"] == 1000 and f["present_not_in_truth"] == 0 and f["away_in_truth"] == 0
-    alone = {**f, "evaluations": 800.0, "time_s": 8.0}
+    assert f["latency_s"] == 4.0
+    alone = {**f, "evaluations": 800.0, "time_s": 8.0, "latency_s": 8.0}
     table = bench.runs_table({"tracked": f, "alone": alone}, {"tracked": 10.0, "alone": 40.0})
-    assert table.splitlines()[-1].startswith("| tracked / alone | | | | | | | 0.25 | 0.25 | 0.25 |")
+    assert table.splitlines()[-1].startswith("| tracked / alone | | | | | | | 0.25 | 0.25 | 0.50 | 0.25 |")
     assert "| 33% (1 / 3) |" in table.splitlines()[2]
     assert bench.frame_work(estimates)[(1, 1)]["events"] == [(3, "removed")]
     assert math.isnan(bench.run_figures({"instances": []}, {}, {})["position_cm"])
