@@ -21,11 +21,12 @@ from plausible.jobs.common.scene_context import image_evidence
 from plausible.pipeline import seeding
 from plausible.pipeline.geometry import symmetry
 from plausible.pipeline.geometry.transforms import matrix_to_pose7, pose7_to_matrix
-from plausible.pipeline.pose import explanation, hypotheses, segments, tracking
+from plausible.pipeline.pose import explanation, hypotheses, proposals, segments, tracking
 from plausible.pipeline.pose.config import EstimatorConfig, TrackingConfig
 from plausible.pipeline.pose.estimator import Estimator
 from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.methods import METHODS
+from plausible.pipeline.pose.parking import is_parked
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.pipeline.seeding import Stream
 from plausible.pipeline.types import ImageKey, ImageRecord, ObjectModel
@@ -186,11 +187,17 @@ def tracker(record, models, carried, prior, evidence, hyps, config: EstimatorCon
 
     suspects = tracking.suspects_of(shares_of(carried), tc)
     tol = config.proposals.explain_tol_m
-    unexplained = tracking.unexplained_points(evidence.points, carried, evidence.half_extents, tol)
-    before = unexplained if prior.unexplained is None else prior.unexplained
-    look = unexplained > before + tc.added_points
+    present = ~is_parked(carried)
+    free = ~proposals.explained(evidence.points, carried[present], evidence.half_extents[present], tol)
+    before = tracking.carry_points(prior, record.T_world_cam, not record.plane_estimated)
+    new = None if before is None else tracking.newly_free(evidence.points, free, before)
+    if new is not None:  # away objects are looked for where the frame shows enough newly unexplained points
+        look = int(np.count_nonzero(new)) > tc.added_points
+    else:  # a resumed run: more unexplained points than the last frame had
+        unexplained = int(np.count_nonzero(free))
+        look = unexplained > (unexplained if prior.unexplained is None else prior.unexplained) + tc.added_points
     return tracking.SceneTracker(
-        carried, suspects, look, evidence, config.proposals, tc, seed, hyps, record.key.im_id, shares_of
+        carried, suspects, look, evidence, config.proposals, tc, seed, hyps, record.key.im_id, shares_of, new
     )
 
 
@@ -322,9 +329,11 @@ def _frame_report(job: ImageJob, result: ImageResult) -> None:
     stage = getattr(job.estimator, "event_margins", None)
     result.event_margins = None if stage is None else np.array(stage.margins)
     half = np.array([m.half_extents for m in job.models])
-    unexplained = tracking.unexplained_points(job.points_world, result.states_world, half, job.explain_tol_m)
+    state = np.asarray(result.states_world)
+    present = ~is_parked(state)
+    free = ~proposals.explained(job.points_world, state[present], half[present], job.explain_tol_m)
     result.frame_prior = tracking.FramePrior(
-        np.array(result.states_world), job.record.T_world_cam, not job.record.plane_estimated, unexplained
+        np.array(state), job.record.T_world_cam, not job.record.plane_estimated, int(free.sum()), job.points_world[free]
     )
 
 

@@ -223,7 +223,8 @@ class TrackingConfig:
     )
     # the suspects' sweep, lighter than a single image's (a frame changes little): 2 kept, polished 3 rounds
     sweep: SweepConfig = SweepConfig(keep=2, polish=PatternSearchConfig(rounds=3, min_step_m=0.0, global_every=0))
-    added_points: int = 150  # away objects are looked for when this many more observed points are unexplained
+    added_points: int = 150  # away objects are looked for when this many observed points are newly unexplained
+    #                          (none of the last frame's unexplained ones within 1.5 cm: not an unlisted object)
     revisit: int = 1  # a frame with no suspect sweeps this many of its objects instead, in turn (over the still
     #                   frames the estimate gets the search a single image gets; what that changes is no event)
     doubt_share: float = 0.05  # ... and first the one seen through most, when on more than this share

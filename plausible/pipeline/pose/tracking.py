@@ -11,7 +11,7 @@ t+1's world frame and
    ``TrackingConfig.refinement``, phase ``refinement``);
 3. sweeps the suspect objects (:class:`TrackingSweep`, ``TrackingConfig.sweep``, phase ``sweep``, the rest
    held): their global moves, their removal, and, for objects that are away while the frame
-   shows more unexplained points than the last one, their placements on those points; in a frame
+   shows newly unexplained points (:func:`newly_free`), their placements on those points; in a frame
    with nothing to search, the object the depth sees through most (:func:`revisits`) and
    ``TrackingConfig.revisit`` of the other objects instead, in turn from frame to frame, so that
    over the still frames every object gets the global search a single image gives it (what that
@@ -137,14 +137,6 @@ def frame_events(
     return out
 
 
-def unexplained_points(points: np.ndarray, state: np.ndarray, half_extents: np.ndarray, tol_m: float) -> int:
-    """How many observed points (k, 3) no present object of ``state`` (m, 7) explains (within ``tol_m``)."""
-    present = ~is_parked(state)
-    if not present.any():
-        return len(points)
-    return int(np.count_nonzero(~proposals.explained(points, state[present], half_extents[present], tol_m)))
-
-
 @dataclass(frozen=True)
 class FramePrior:
     """What a frame hands the next one (world frame of that frame, m).
@@ -160,12 +152,49 @@ class FramePrior:
         the scene); else from its own support plane (the camera then held still between frames).
     unexplained : int
         Observed points above the table its estimate left unexplained.
+    free_points : (k, 3) float64, optional
+        Those points themselves (world frame of the frame, m): what the next frame's newly unexplained
+        points are told apart from (:func:`newly_free`); None when not known (a resumed run).
     """
 
     states_world: np.ndarray
     T_world_cam: np.ndarray
     extrinsics_given: bool
     unexplained: int
+    free_points: np.ndarray | None = None
+
+
+NEW_POINT_M = 0.015  # an unexplained point farther than this from every one of the last frame's is new
+
+
+def carry_points(prior: FramePrior, T_world_cam: np.ndarray, extrinsics_given: bool) -> np.ndarray | None:
+    """(k, 3) the prior's unexplained points in the next frame's world frame, as :func:`carry` moves its scene
+    (None when the prior has none)."""
+    if prior.free_points is None:
+        return None
+    p = np.asarray(prior.free_points, np.float64)
+    if prior.extrinsics_given and extrinsics_given:
+        return p
+    M = np.asarray(T_world_cam, np.float64) @ np.linalg.inv(prior.T_world_cam)
+    return p @ M[:3, :3].T + M[:3, 3]
+
+
+def newly_free(points: np.ndarray, free: np.ndarray, before: np.ndarray | None) -> np.ndarray:
+    """(k,) bool: the ``free`` (k,) points of ``points`` (k, 3) farther than :data:`NEW_POINT_M` from every
+    point unexplained in the last frame (``before`` (j, 3), carried: :func:`carry_points`): what came into
+    view since, where an object may have been added (an unlisted object that stood there is no news). All
+    of ``free`` when ``before`` is None."""
+    free = np.asarray(free, bool)
+    if before is None or len(before) == 0:
+        return free.copy()
+    from scipy.spatial import cKDTree
+
+    out = free.copy()
+    idx = np.flatnonzero(free)
+    if len(idx):
+        d, _ = cKDTree(np.asarray(before, np.float64)).query(points[idx], distance_upper_bound=NEW_POINT_M)
+        out[idx] = ~np.isfinite(d)
+    return out
 
 
 def carry(prior: FramePrior, T_world_cam: np.ndarray, extrinsics_given: bool) -> np.ndarray:
@@ -362,6 +391,9 @@ class SceneTracker(StagedSearch):
         ``state (m, 7) -> (m,)`` the share of each object's surface the depth sees through
         (:func:`seen_through_share` in this frame's camera); with it the search ends with
         :class:`SeenThroughCheck`.
+    new_points : (k,) bool, optional
+        Over ``evidence.points``: the points newly unexplained since the last frame (:func:`newly_free`); an
+        object away is looked for only where it explains some of them.
     """
 
     converged = True  # a tracked frame is a local search: it ends, it does not run out
@@ -378,6 +410,7 @@ class SceneTracker(StagedSearch):
         hyps=None,
         turn: int = 0,
         shares_of=None,
+        new_points=None,
     ):
         self.prior = np.array(prior_state, dtype=np.float64)
         self.evidence, self.tracking, self.seed, self.hyps = evidence, tracking, seed, hyps
@@ -395,7 +428,7 @@ class SceneTracker(StagedSearch):
             for i in range(tracking.sweep.sweeps)
         ]
         for sweep in sweeps:
-            sweep.prior = self.prior
+            sweep.prior, sweep.new_points = self.prior, new_points
         check = []
         if shares_of is not None:
             check = [SeenThroughCheck(shares_of, tracking.veto_share, evidence, proposals, seed, hyps)]
@@ -462,7 +495,14 @@ def free_clusters(points: np.ndarray, free: np.ndarray, near_xy=None, reach_m: f
 
 
 def relocations(
-    state: np.ndarray, j: int, evidence: SceneEvidence, tol_m: float, was=None, max_clusters: int = 3, max_fits: int = 6
+    state: np.ndarray,
+    j: int,
+    evidence: SceneEvidence,
+    tol_m: float,
+    was=None,
+    max_clusters: int = 3,
+    max_fits: int = 6,
+    only=None,
 ) -> list:
     """Scenes (each (m, 7)) with object ``j`` of ``state`` fitted to a cluster of the observed points the other
     present objects leave unexplained (:func:`free_clusters`; when it was present, at ``was`` (7,), its
@@ -472,13 +512,16 @@ def relocations(
     cluster (:func:`cluster_starts`), moved in (x, y, yaw) onto the cluster's points near there
     (:func:`plausible.pipeline.pose.support_tree.fitted_on_table`) and lifted onto what it overlaps
     (:func:`plausible.pipeline.pose.proposals.lift_over`: a box put onto another); the ``max_fits`` that
-    explain the most free points, each also slid along its length (:func:`slid_along`)."""
+    explain the most free points, each also slid along its length (:func:`slid_along`). ``only`` (k,) bool:
+    the points that may count as free (an object away is fitted to the newly unexplained ones)."""
     from plausible.pipeline.geometry.transforms import quat_to_matrix, rpy_to_matrix
     from plausible.pipeline.pose.initialization import world_aabb_half_extents
 
     half = evidence.half_extents
     others = [i for i in np.flatnonzero(~is_parked(state)) if i != j]
     free = ~proposals.explained(evidence.points, state[others], half[others], tol_m)
+    if only is not None:
+        free &= np.asarray(only, bool)
     was = None if was is None or is_parked(np.asarray(was)[None])[0] else np.asarray(was, np.float64)
     clusters = free_clusters(evidence.points, free, None if was is None else was[:2], RELOCATION_REACH_M)
     turns = [rpy_to_matrix(np.array([0.0, 0.0, a])) for a in (0.0, 0.5 * np.pi)]
@@ -576,6 +619,7 @@ class TrackingSweep(ObjectSweep):
 
     text = "tracked: the suspects swept"
     prior = None  # (m, 7) the last frame's scene carried (set by the tracker): where a swept object was
+    new_points = None  # (k,) bool over the evidence's points: the newly unexplained ones (set by the tracker)
 
     def _candidates(self, j: int, rng: np.random.Generator) -> np.ndarray:
         """The swept object's global candidates, its support-tree placements given the others and its fits
@@ -589,12 +633,26 @@ class TrackingSweep(ObjectSweep):
         away = park(self.state, j, self.evidence.half_extents)
         extra = support_tree.child_scenes(away, j, self.evidence, rng, self.proposal_config, 0, self.hyps)
         was = None if self.prior is None else self.prior[j]
-        extra += relocations(self.state, j, self.evidence, self.proposal_config.explain_tol_m, was)
+        tol = self.proposal_config.explain_tol_m
         if not is_parked(self.state[j : j + 1])[0]:
+            extra += relocations(self.state, j, self.evidence, tol, was)
             extra += [away] + yaw_scan(self.state, j)
-        else:  # an object away is looked for: a candidate that leaves it away is none
-            cands = cands[~is_parked(cands[:, j])]
-        return np.concatenate([cands, np.stack(extra)]) if extra else cands
+            return np.concatenate([cands, np.stack(extra)]) if extra else cands
+        # an object away is looked for: on the newly unexplained points (not on an unlisted object that stood there)
+        extra += relocations(self.state, j, self.evidence, tol, was, only=self.new_points)
+        cands = np.concatenate([cands, np.stack(extra)]) if extra else cands
+        return cands[[self._lands_on_new(c, j) for c in cands]] if len(cands) else cands
+
+    def _lands_on_new(self, candidate: np.ndarray, j: int) -> bool:
+        """Whether object ``j`` of ``candidate`` is in the scene and, when the new points are known, explains
+        at least :data:`MIN_CLUSTER_POINTS` of them."""
+        if is_parked(candidate[j : j + 1])[0]:
+            return False
+        if self.new_points is None:
+            return True
+        pts = self.evidence.points[self.new_points]
+        near = proposals.box_distances(pts, candidate[j], self.evidence.half_extents[j])
+        return int(np.count_nonzero(near < self.proposal_config.explain_tol_m)) >= MIN_CLUSTER_POINTS
 
     def _polished_objects(self, candidate: np.ndarray) -> list[int]:
         """The present objects a candidate moved (none for a removal: the candidate is scored as it is)."""

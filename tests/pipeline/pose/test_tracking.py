@@ -284,3 +284,33 @@ def test_a_swept_objects_candidates_change_no_other_objects_presence():
         if j == 1:  # looked for: every candidate puts it somewhere, one of them on its free points
             assert not parking.is_parked(cands[:, 1]).any()
             assert min(np.linalg.norm(c[1, :2] - truth[1, :2]) for c in cands) < 0.03
+
+
+def test_newly_unexplained_points_are_those_far_from_the_last_frames():
+    before = np.array([[0.0, 0.0, 0.05], [0.3, 0.3, 0.05]])  # an unlisted object's points, there all along
+    pts = np.array([[0.001, 0.0, 0.05], [0.3, 0.31, 0.05], [0.1, -0.2, 0.02], [0.5, 0.5, 0.0]])
+    free = np.array([True, True, True, False])
+    new = tracking.newly_free(pts, free, before)
+    assert new.tolist() == [False, False, True, False]  # 1 cm from an old one is old; only the third is news
+    assert tracking.newly_free(pts, free, None).tolist() == free.tolist()
+    prior = tracking.FramePrior(_scene(), np.eye(4), False, 2, before)
+    T = make_transform(np.eye(3), np.array([0.1, 0.0, 0.0]))
+    assert np.allclose(tracking.carry_points(prior, T, False), before + [0.1, 0.0, 0.0])  # as the scene is carried
+    assert tracking.carry_points(tracking.FramePrior(_scene(), np.eye(4), True, 2), T, True) is None
+
+
+def test_an_object_away_is_looked_for_only_where_new_points_fit_it():
+    from plausible.pipeline.pose.config import SweepConfig
+
+    prior = parking.park(parking.park(_scene(), 1, HALF), 2, HALF)  # objects 1 and 2 away
+    truth = parking.park(_scene(), 2, HALF)  # 1 put back
+    ev = _evidence(truth)
+    near_1 = np.linalg.norm(ev.points[:, :2] - truth[1, :2], axis=1) < 0.08
+    for new, found in ((near_1, True), (np.zeros(len(ev.points), bool), False)):
+        sweep = tracking.TrackingSweep(ev, SweepConfig(), ProposalConfig(), np.random.SeedSequence(7), objects=[1])
+        sweep.prior, sweep.new_points = prior, new
+        sweep.start(prior, 0.0)
+        cands = sweep._candidates(1, np.random.default_rng(0))
+        assert (len(cands) > 0) == found  # no new points: nowhere to add it
+        if found:
+            assert max(np.linalg.norm(c[1, :2] - truth[1, :2]) for c in cands) < 0.12
