@@ -116,3 +116,20 @@ def test_a_principal_point_inside_the_middle_of_the_image_is_accepted(cuboid_dat
     cam_path.write_text(json.dumps(cams))
     rec = Dataset(ds_dir).load_image(ImageKey(1, 0))
     assert np.isclose(rec.intrinsics.cx, 448.0)
+
+
+@pytest.mark.parametrize("serial", [True, False])
+def test_a_search_round_of_no_scene_is_an_error_row_not_a_hang(serial, cuboid_dataset, tmp_path, monkeypatch, request):
+    from plausible.pipeline.pose.search import StagedSearch
+
+    if not serial:
+        request.getfixturevalue("ray_local")
+    monkeypatch.setattr(StagedSearch, "proposals", lambda self: np.zeros((0, self.n_objects, 7)))
+    cfg = estimate_poses.build_config("pipf", 0, 4, 1)
+    out = tmp_path / ("serial" if serial else "ray")
+    summary = estimate_poses.run(
+        str(cuboid_dataset), str(out), cfg, serial=serial, workers=2, progress=False, recordings="none", limit=2
+    )
+    assert summary["counts"] == {"ok": 0, "error": 2, "skipped": 0}  # every image has its row, none is lost
+    rows = [r for rs in results_io.estimates_by_image(out).values() for r in rs]
+    assert len(rows) == 2 and all("proposed no scene to score" in r[S.REASON] for r in rows)

@@ -215,7 +215,11 @@ class RayDriver:
             job.t_start = t_submitted  # latency on the driver's clock, preparation included
             slot, self._slot = self._slot, self._slot + 1
             self.active[slot] = _Image(job, ray.put(job.context), self.pool.take(self.group))
-            self._submit_iteration(slot)
+            try:
+                self._submit_iteration(slot)
+            except Exception as e:  # its first round failed (no scene to score, say): its error row
+                self.active.pop(slot, None)
+                yield estimation.error_result(key, e, t_submitted)
 
     def _submit_iteration(self, slot: int) -> None:
         im = self.active[slot]

@@ -345,8 +345,12 @@ def error_result(key: ImageKey, err: Exception, t_start: float) -> ImageResult:
 
 
 def _proposals(job: ImageJob) -> tuple[np.ndarray, dict | None]:
+    """The estimator's next round: its scenes (n, m, 7) and move request; a round of no scene is an error
+    (the image's error row), never a round that waits for nothing."""
     t0 = time.perf_counter()
     p = job.estimator.proposals()
+    if len(p) == 0:
+        raise RuntimeError(f"the search's phase {getattr(job.estimator, 'phase', None)!r} proposed no scene to score")
     moves = job.estimator.move_request()
     job.timings["driver_s"] += time.perf_counter() - t0
     return p, moves

@@ -641,7 +641,17 @@ class TrackingSweep(ObjectSweep):
         # an object away is looked for: on the newly unexplained points (not on an unlisted object that stood there)
         extra += relocations(self.state, j, self.evidence, tol, was, only=self.new_points)
         cands = np.concatenate([cands, np.stack(extra)]) if extra else cands
-        return cands[[self._lands_on_new(c, j) for c in cands]] if len(cands) else cands
+        cands = cands[[self._lands_on_new(c, j) for c in cands]] if len(cands) else cands
+        self._nowhere = not len(cands)
+        return self.state[None].copy() if self._nowhere else cands  # nowhere: the scene as it is, scored once
+
+    def update(self, scores: ShardResult) -> None:
+        """As an object sweep's; an object away with nowhere to go is done at once (nothing to polish)."""
+        if getattr(self, "_nowhere", False) and self._polish is None:
+            self._nowhere = False
+            self._k += 1
+            return
+        super().update(scores)
 
     def _lands_on_new(self, candidate: np.ndarray, j: int) -> bool:
         """Whether object ``j`` of ``candidate`` is in the scene and, when the new points are known, explains

@@ -311,6 +311,19 @@ def test_an_object_away_is_looked_for_only_where_new_points_fit_it():
         sweep.prior, sweep.new_points = prior, new
         sweep.start(prior, 0.0)
         cands = sweep._candidates(1, np.random.default_rng(0))
-        assert (len(cands) > 0) == found  # no new points: nowhere to add it
+        assert parking.is_parked(cands[:, 1]).any() != found  # no new points: nowhere to add it (the scene as is)
         if found:
             assert max(np.linalg.norm(c[1, :2] - truth[1, :2]) for c in cands) < 0.12
+
+
+def test_an_object_away_with_no_new_points_costs_one_evaluation_and_no_error():
+    prior = parking.park(_scene(), 2, HALF)
+    ev = _evidence(prior)  # nothing new: object 2 has nowhere to go
+    tr = tracking.SceneTracker(
+        prior, np.zeros(3, bool), True, ev, ProposalConfig(), TrackingConfig(), np.random.SeedSequence(8),
+        new_points=np.zeros(len(ev.points), bool),
+    )  # fmt: skip
+    _run(tr, prior)
+    assert tr.done and tr.parked == [2] and parking.is_parked(tr.estimate()[0])[2]
+    sweep_rounds = [h for h in tr.history if h.phase == "sweep"]
+    assert len(sweep_rounds) == 1 and len(sweep_rounds[0].particles) == 1
