@@ -28,9 +28,9 @@ EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for an interrupted 
 STOP_BOUND_S = 30.0  # generous (no timed assertions): the test is about stopping at all, and cleanly
 N_IMAGES = 12
 TIMES = (S.TIME_S, S.LATENCY_S)
-# A cheap budget (no refinement after the filter), 4 images in flight on 2 actors, each image its
-# own commit, recordings of 4 of the images (written by Ray tasks before their images commit).
-FILTER = {"filter": {"initial_factor": 1}, "refinement": {"rounds": 0}}
+# A cheap budget (no support tree, no refinement or sweep after the filter), 4 images in flight on 2 actors,
+# each image its own commit, recordings of 4 of the images (written by Ray tasks before their images commit).
+FILTER = {"filter": {"initial_factor": 1}, "refinement": {"rounds": 0}, "sweep": {"sweeps": 0}, "tree": {"beam": 0}}
 ARGS = ["--method", "pf", "--particles", "8", "--iterations", "2", "--seed", "3", "--no-progress"]
 RAY_ARGS = ["--workers", "2", "--in-flight", "4", "--flush-images", "1", "--recordings", "sample:4"]
 

@@ -10,11 +10,16 @@ from plausible.jobs.common.config_file import apply_config_file
 from plausible.jobs.estimate import job as estimate_poses
 from plausible.jobs.evaluate import poses as evaluate_poses
 from plausible.jobs.evaluate import report
+from plausible.pipeline.config_overrides import with_overrides
 from plausible.pipeline.pose.config import EstimatorConfig
 from plausible.schemas import estimates as S
 
-# Every stage of each method's search (filter, pattern search with a global round, sweep) on a small budget
-LIGHT_SEARCH = apply_config_file(EstimatorConfig(), Path(__file__).parents[1] / "data" / "light_search.json")
+# Every stage of each method's search (support tree, filter, pattern search with a global round, sweep) on a
+# small budget: the tree a single path (what is tested here is that every method runs, not the search)
+LIGHT_SEARCH = with_overrides(
+    apply_config_file(EstimatorConfig(), Path(__file__).parents[1] / "data" / "light_search.json"),
+    {"tree": {"beam": 1, "placements": 1}},
+)
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +27,7 @@ def method_runs(ray_local, cuboid_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("methods")
     summaries = {}
     for m in estimate_poses.METHODS:
-        cfg = estimate_poses.build_config(m, seed=0, particles=24, iterations=4, base=LIGHT_SEARCH)
+        cfg = estimate_poses.build_config(m, seed=0, particles=16, iterations=3, base=LIGHT_SEARCH)
         summaries[m] = estimate_poses.run(str(cuboid_dataset), str(out / m), cfg, workers=2, limit=2, progress=False)
     return out, summaries
 
@@ -45,7 +50,7 @@ def test_methods_spend_comparable_budgets(method_runs):
     for m in estimate_poses.METHODS:
         rows = results_io.load_all_estimates(out / m)
         evals[m] = max(r[S.EVALUATIONS] for r in rows)
-    # the filters' budget: a wide start and 4 iterations of 24, plus the same refinement for all
+    # the filters' budget: a wide start and 3 iterations of 16, plus the same refinement for all
     refine = [r[S.EVALUATIONS] for r in results_io.load_all_estimates(out / "pipf")]
     for m in ("pimcpf", "pimcmc", "pf"):
         assert 0.5 * max(refine) <= evals[m] <= 1.5 * max(refine), (m, evals[m], max(refine))

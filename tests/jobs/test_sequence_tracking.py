@@ -115,8 +115,8 @@ def test_a_rerun_starts_from_the_last_committed_frame(tracked, dataset, tmp_path
 
 
 def test_sequence_off_estimates_every_frame_alone(dataset, tmp_path, ray_local):
-    small = job.build_config("pipf", 0, 8, 1)  # every frame alone is a full search: a smaller one
-    config = replace(small, sequence=replace(small.sequence, mode="off"))
+    small = job.build_config("pipf", 0, 8, 1)  # every frame alone is a full search: a smaller one (no support tree)
+    config = replace(small, sequence=replace(small.sequence, mode="off"), tree=replace(small.tree, beam=0))
     summary = job.run(
         str(dataset), str(tmp_path / "alone"), config, workers=2, progress=False, recordings="none", limit=2
     )
