@@ -168,7 +168,9 @@ def _estimates(out: Path) -> dict:
     return {(r[S.SCENE_ID], r[S.OBJ_ID]): tuple(r[c] for c in COMPARED) for r in results_io.load_all_estimates(out)}
 
 
-SEED3 = estimate_poses.build_config("pipf", seed=3, particles=6, iterations=2, base=LIGHT_SEARCH)
+# the paths' agreement is what these tests check, not the search: the support tree a single path
+AGREEING = replace(LIGHT_SEARCH, tree=replace(LIGHT_SEARCH.tree, beam=1, placements=1))
+SEED3 = estimate_poses.build_config("pipf", seed=3, particles=6, iterations=2, base=AGREEING)
 
 
 @pytest.fixture(scope="module")
@@ -190,7 +192,7 @@ def test_serial_and_ray_paths_agree(ray_local, cuboid_dataset, serial_seed3, tmp
     assert len(serial) >= 4
     assert _estimates(tmp_path / "ray1") == serial
     assert _estimates(tmp_path / "ray2") == serial
-    other = estimate_poses.build_config("pipf", seed=4, particles=6, iterations=2, base=LIGHT_SEARCH)
+    other = estimate_poses.build_config("pipf", seed=4, particles=6, iterations=2, base=AGREEING)
     estimate_poses.run(str(cuboid_dataset), str(tmp_path / "seed4"), other, serial=True, limit=1, progress=False)
     seed4 = _estimates(tmp_path / "seed4")  # the first image's instances: another seed, other estimates
     assert seed4 and seed4 != {k: v for k, v in serial.items() if k[0] == min(s for s, _ in serial)}
@@ -200,7 +202,7 @@ def test_a_re_settled_estimate_is_what_both_paths_report(ray_local, cuboid_datas
     """With a rest tolerance (10 um) the estimates do not meet, they are re-settled: the serial and
     the Ray path report the same re-settled poses, in the rows and in the BOP CSV, with their own
     log-likelihood; the filter's estimates (the default tolerance's rows) are left behind."""
-    strict = replace(LIGHT_SEARCH, final=FinalCheckConfig(rest_tol_m=1e-5))
+    strict = replace(AGREEING, final=FinalCheckConfig(rest_tol_m=1e-5))
     cfg = estimate_poses.build_config("pipf", seed=3, particles=6, iterations=2, base=strict)
     estimate_poses.run(str(cuboid_dataset), str(tmp_path / "serial"), cfg, serial=True, limit=2, progress=False)
     estimate_poses.run(

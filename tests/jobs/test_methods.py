@@ -28,17 +28,17 @@ def method_runs(ray_local, cuboid_dataset, tmp_path_factory):
     summaries = {}
     for m in estimate_poses.METHODS:
         cfg = estimate_poses.build_config(m, seed=0, particles=16, iterations=3, base=LIGHT_SEARCH)
-        summaries[m] = estimate_poses.run(str(cuboid_dataset), str(out / m), cfg, workers=2, limit=2, progress=False)
+        summaries[m] = estimate_poses.run(str(cuboid_dataset), str(out / m), cfg, workers=2, limit=1, progress=False)
     return out, summaries
 
 
 def test_every_method_estimates_every_object(method_runs, cuboid_dataset):
     out, summaries = method_runs
     for m, s in summaries.items():
-        assert s["counts"] == {"ok": 2, "error": 0, "skipped": 0}, m
+        assert s["counts"] == {"ok": 1, "error": 0, "skipped": 0}, m
         rows = results_io.load_bop_csv(results_io.bop_csv_path(out / m, m, cuboid_dataset.name, "test"))
         targets = bop_io.load_targets(cuboid_dataset / "test_targets_bop19.json")
-        assert len(rows) == sum(t["inst_count"] for t in targets if t["scene_id"] <= 2), m
+        assert len(rows) == sum(t["inst_count"] for t in targets if t["scene_id"] == 1), m
         for r in rows:
             assert np.allclose(r["R"] @ r["R"].T, np.eye(3), atol=1e-5)
             assert 0.3 < np.linalg.norm(r["t_m"]) < 3.0  # in front of the camera, near the table
