@@ -21,12 +21,11 @@ from plausible.jobs.common.scene_context import image_evidence
 from plausible.pipeline import seeding
 from plausible.pipeline.geometry import symmetry
 from plausible.pipeline.geometry.transforms import matrix_to_pose7, pose7_to_matrix
-from plausible.pipeline.pose import explanation, hypotheses, proposals, segments, tracking
+from plausible.pipeline.pose import explanation, hypotheses, segments, tracking
 from plausible.pipeline.pose.config import EstimatorConfig, TrackingConfig
 from plausible.pipeline.pose.estimator import Estimator
 from plausible.pipeline.pose.evidence import SceneEvidence
 from plausible.pipeline.pose.methods import METHODS
-from plausible.pipeline.pose.parking import is_parked
 from plausible.pipeline.pose.scores import ShardResult
 from plausible.pipeline.seeding import Stream
 from plausible.pipeline.types import ImageKey, ImageRecord, ObjectModel
@@ -187,8 +186,7 @@ def tracker(record, models, carried, prior, evidence, hyps, config: EstimatorCon
 
     suspects = tracking.suspects_of(shares_of(carried), tc)
     tol = config.proposals.explain_tol_m
-    present = ~is_parked(carried)
-    free = ~proposals.explained(evidence.points, carried[present], evidence.half_extents[present], tol)
+    free = tracking.unexplained(evidence.points, carried, evidence.half_extents, tol)
     before = tracking.carry_points(prior, record.T_world_cam, not record.plane_estimated)
     new = None if before is None else tracking.newly_free(evidence.points, free, before)
     if new is not None:  # away objects are looked for where the frame shows enough newly unexplained points
@@ -330,8 +328,7 @@ def _frame_report(job: ImageJob, result: ImageResult) -> None:
     result.event_margins = None if stage is None else np.array(stage.margins)
     half = np.array([m.half_extents for m in job.models])
     state = np.asarray(result.states_world)
-    present = ~is_parked(state)
-    free = ~proposals.explained(job.points_world, state[present], half[present], job.explain_tol_m)
+    free = tracking.unexplained(job.points_world, state, half, job.explain_tol_m)
     result.frame_prior = tracking.FramePrior(
         np.array(state), job.record.T_world_cam, not job.record.plane_estimated, int(free.sum()), job.points_world[free]
     )

@@ -164,6 +164,12 @@ class FramePrior:
     free_points: np.ndarray | None = None
 
 
+def unexplained(points: np.ndarray, state: np.ndarray, half_extents: np.ndarray, tol_m: float) -> np.ndarray:
+    """(k,) bool: the observed points (k, 3) no present object of ``state`` (m, 7) explains (within ``tol_m``)."""
+    present = ~is_parked(state)
+    return ~proposals.explained(points, state[present], np.asarray(half_extents)[present], tol_m)
+
+
 NEW_POINT_M = 0.015  # an unexplained point farther than this from every one of the last frame's is new
 
 
@@ -323,23 +329,15 @@ class EventMargins:
 
     def begin(self, search) -> None:
         """The searched objects the estimate changed; nothing to do when none."""
-        from plausible.pipeline.geometry.transforms import geodesic_angle
-
         self.search = search
         self.margins = np.full(len(self.prior), np.nan)  # made here: the stage may arrive read-only (from a Ray task)
         best = search.best_state
         if best is None:
             return
         was, now = ~is_parked(self.prior), ~is_parked(best)
-        self.changed = []
-        for j in np.flatnonzero(search.searched):
-            if was[j] != now[j]:
-                self.changed.append(int(j))
-            elif now[j]:
-                R_a, R_b = pose7_to_matrix(self.prior[j])[:3, :3], pose7_to_matrix(best[j])[:3, :3]
-                far = np.linalg.norm(best[j, :3] - self.prior[j, :3]) > self.rule.position_m
-                if far or np.degrees(geodesic_angle(R_a, R_b)) > self.rule.turn_deg:
-                    self.changed.append(int(j))
+        # a symmetric turn is no event anyway (frame_events): scoring it undone costs one evaluation
+        moved = moved_objects(self.prior, best, [np.eye(3)[None]] * len(best), self.rule)
+        self.changed = [int(j) for j in np.flatnonzero(search.searched) if was[j] != now[j] or moved[j]]
         self.done = not self.changed
 
     def proposals(self) -> np.ndarray:
@@ -620,6 +618,7 @@ class TrackingSweep(ObjectSweep):
     text = "tracked: the suspects swept"
     prior = None  # (m, 7) the last frame's scene carried (set by the tracker): where a swept object was
     new_points = None  # (k,) bool over the evidence's points: the newly unexplained ones (set by the tracker)
+    _nowhere = False  # the object away being swept has no candidate: its round is the scene as it is
 
     def _candidates(self, j: int, rng: np.random.Generator) -> np.ndarray:
         """The swept object's global candidates, its support-tree placements given the others and its fits
@@ -647,7 +646,7 @@ class TrackingSweep(ObjectSweep):
 
     def update(self, scores: ShardResult) -> None:
         """As an object sweep's; an object away with nowhere to go is done at once (nothing to polish)."""
-        if getattr(self, "_nowhere", False) and self._polish is None:
+        if self._nowhere and self._polish is None:
             self._nowhere = False
             self._k += 1
             return
