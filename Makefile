@@ -165,7 +165,7 @@ run-catalogue: $(STAMP) ## build the object catalogue: DATASET=dir (default: gen
 eval-catalogue: $(STAMP) ## score a catalogue against ground truth: DATASET=dir OUT=dir -> OUT/catalogue/eval.md
 	$(PLAUSIBLE) evaluate-catalogue --dataset $(or $(DATASET),$(CAT_DATA)) --out $(OUT) --split $(SPLIT)
 
-bench-catalogue: $(STAMP) ## generate ANNOTATIONS annotations (PROFILE=realistic|close|multiview|anyview|anyview_multi, BENCH_SEED), build the catalogue with VIEWS=1,2,4 fused views, print the tables
+bench-catalogue: $(STAMP) ## generate ANNOTATIONS annotations (PROFILE=realistic|close|multiview|anyview|anyview_multi|careless|careless_multi, BENCH_SEED), build the catalogue with VIEWS=1,2,4 fused views, print the tables
 	$(PY) -m bench.bench_catalogue --annotations $(ANNOTATIONS) --seed $(BENCH_SEED) $(if $(WORKERS),--workers $(WORKERS)) \
 	  $(if $(PROFILE),--profile $(PROFILE)) $(if $(VIEWS),--views $(VIEWS)) $(ARGS)
 

@@ -41,7 +41,32 @@ def side_by_side(evals: dict[str, dict]) -> str:
             cells.append(f"{sim} | {f}")
         a0 = first["all"] if key is None else first[key][g]
         lines.append(f"| {g} | {a0['annotations']} | " + " | ".join(cells) + " |")
+    lines.append("")
+    for n in names[1:]:
+        worse = worse_than(first, evals[n])
+        lines.append(
+            f"{n} vs {names[0]}: {len(worse)} annotations more than {WORSE_POINTS:g} points worse"
+            + (": " + ", ".join(f"{a} ({d:+.1f})" for a, d in worse) if worse else "")
+        )
     return "\n".join(lines) + "\n"
+
+
+WORSE_POINTS = 2.0  # a run is worse on an annotation when its similarity is this many points lower
+
+
+def _similarities(ev: dict) -> dict:
+    """annotation_id -> similarity, failed annotations 0."""
+    out = {r["annotation_id"]: r["similarity"] for r in ev["annotations"]}
+    out.update({f["annotation_id"]: 0.0 for f in ev["failed"]})
+    return out
+
+
+def worse_than(base: dict, other: dict) -> list[tuple[str, float]]:
+    """(annotation_id, similarity difference) of the annotations ``other`` does more than ``WORSE_POINTS`` worse
+    on than ``base`` (two evaluations of the same annotations), worst first."""
+    a, b = _similarities(base), _similarities(other)
+    diffs = [(k, b[k] - a[k]) for k in a if k in b and b[k] < a[k] - WORSE_POINTS]
+    return sorted(diffs, key=lambda kd: kd[1])
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -98,7 +98,7 @@ def test_the_close_profile_rejects_the_realistic_shape_families(capsys):
     assert "hex_prism" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("kind", ["capsule", "can", "bottle", "blob"])
+@pytest.mark.parametrize("kind", ["capsule", "can", "bottle", "blob", "bowl", "cup"])
 def test_the_anyview_families_are_closed_solids_of_household_size(kind):
     from plausible.jobs.generate import shapes
 
@@ -115,6 +115,30 @@ def test_the_anyview_families_are_closed_solids_of_household_size(kind):
             assert len(sym.axes) == 1
     a, b = (shapes.random_shape("blob", np.random.default_rng(s))[0] for s in (0, 1))
     assert not np.allclose(a.extents, b.extents)  # each blob its own shape
+
+
+@pytest.mark.parametrize("kind", ["bowl", "cup"])
+def test_bowls_and_cups_are_open_thin_walled_vessels(kind):
+    from plausible.jobs.generate import shapes
+
+    for seed in range(3):
+        mesh, _ = shapes.random_shape(kind, np.random.default_rng(seed))
+        assert mesh.is_watertight and mesh.volume < 0.45 * mesh.convex_hull.volume  # walls, no filling
+        v = np.asarray(mesh.vertices)
+        lo, hi = mesh.bounds[:, 2]
+        axis = np.hypot(v[:, 0], v[:, 1]) < 0.3 * mesh.extents[0] / 2
+        assert v[axis, 2].max() < lo + 0.015 < hi - 0.01  # near the axis only the bottom: the top is open
+
+
+def test_the_careless_profile_draws_loosely_and_lays_most_objects_down():
+    from plausible.jobs.generate.strokes import PROFILES
+    from plausible.pipeline.synth import annotator
+
+    p = PROFILES["careless"]
+    assert p.annotator == annotator.SLOPPY and p.upright < 0.5
+    assert {"bowl", "cup", "mug", "hex_prism", "tri_prism", "cylinder", "blob"} <= set(p.kinds)
+    assert PROFILES["careless_multi"].views_per_scene == (4, 4)
+    assert PROFILES["realistic"].annotator == annotator.AnnotatorConfig()  # the other profiles unchanged
 
 
 def test_anyview_multi_draws_every_camera_on_its_own():

@@ -40,7 +40,7 @@ from plausible.jobs.common import cli
 from plausible.jobs.common.cli import EXIT_ALL_FAILED, EXIT_OK, EXIT_SOME_FAILED, EXIT_USAGE, exit_code  # noqa: F401 (job.EXIT_*)
 from plausible.jobs.common.config_file import apply_config_file
 from plausible.jobs.common.session import package_versions, start_ray
-from plausible.pipeline.catalogue.config import CatalogueConfig, ClosureConfig, SupportConfig
+from plausible.pipeline.catalogue.config import CatalogueConfig, ClosureConfig, OutlineConfig, SupportConfig
 from plausible.pipeline.config_overrides import ConfigError
 from plausible.schemas import catalogue as S
 
@@ -64,6 +64,7 @@ def paper_config() -> CatalogueConfig:
         reflection=dataclasses.replace(c.reflection, refine=False),
         support=SupportConfig(enabled=False),
         closure=ClosureConfig(enabled=False),
+        outline=OutlineConfig(enabled=False),
     )
 
 

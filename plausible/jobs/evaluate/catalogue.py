@@ -155,6 +155,11 @@ def evaluate_row(
     return out
 
 
+# An annotation whose Hausdorff distance exceeds half the object's diameter (similarity under this) is a
+# runaway: the shape reaches far outside the object.
+RUNAWAY_SIMILARITY = 50.0
+
+
 def _mean(xs):
     xs = [x for x in xs if x is not None]
     return float(np.mean(xs)) if xs else None
@@ -168,6 +173,7 @@ def _aggregate(results: list[dict], failed: list[dict]) -> dict:
     agg["similarity_mean_all"] = float(sum(r["similarity"] for r in results) / n_all) if n_all else None
     agg["similarity_median"] = float(np.median([r["similarity"] for r in results])) if results else None
     agg["share_similarity_ge_90"] = float(np.mean([r["similarity"] >= 90 for r in results])) if results else None
+    agg["runaways"] = int(sum(r["similarity"] < RUNAWAY_SIMILARITY for r in results))
     sub = [r["observed_reflected"] for r in results if "observed_reflected" in r]
     agg["observed_reflected"] = {f"{k}_mean": _mean([s[k] for s in sub]) for k in METRICS} if sub else None
     agg["hausdorff_breakdown_mean"] = {
@@ -185,12 +191,16 @@ def _fmt(x, nd=1):
 
 
 def group_table(groups: dict) -> list[str]:
-    """Markdown lines of a short table (n, failed, similarity, F@5mm, Chamfer) with one row per group."""
-    lines = ["| group | n | failed | similarity | F@5mm | Chamfer |", "|---|---|---|---|---|---|"]
+    """Markdown lines of a short table (n, failed, runaways, similarity, the same counting failures as 0,
+    F@5mm, Chamfer) with one row per group."""
+    lines = [
+        "| group | n | failed | runaways | similarity | sim. (failed = 0) | F@5mm | Chamfer |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for name, a in groups.items():
         lines.append(
-            f"| {name} | {a['annotations']} | {a['failed']} | {_fmt(a['similarity_mean'])} | "
-            f"{_fmt(a['fscore_mean'], 3)} | {_fmt(a['chamfer_mean'], 2)} |"
+            f"| {name} | {a['annotations']} | {a['failed']} | {a.get('runaways', 0)} | {_fmt(a['similarity_mean'])} | "
+            f"{_fmt(a['similarity_mean_all'])} | {_fmt(a['fscore_mean'], 3)} | {_fmt(a['chamfer_mean'], 2)} |"
         )
     return lines
 
@@ -236,6 +246,7 @@ def markdown(summary: dict) -> str:
         "",
         f"Mean similarity counting failures as 0: {_fmt(a['similarity_mean_all'])}; median "
         f"{_fmt(a['similarity_median'])}; share >= 90: {_fmt(100 * share if share is not None else None)} %.",
+        f"Runaways (Hausdorff distance above half the object's diameter): {a['runaways']}; failed: {a['failed']}.",
     ]
     if summary.get("job_wall_s_per_annotation") is not None:
         lines.append(

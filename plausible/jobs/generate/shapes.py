@@ -2,11 +2,11 @@
 
 Boxes of several aspect ratios, cubes, thin plates, hexagonal and triangular prisms, cones,
 cylinders, spheres, a shape-sorter toy (a box with a round, a square and a triangular hole
-in its top: concave), capsules, tall thin cans, bottles (a body, a shoulder and a neck, revolved)
-and organic blobs (a sphere stretched and bumped by low-frequency waves), built with trimesh (the
-toy as a voxel solid, iso-surfaced), each with its mirror planes and axes of revolution in the
-model frame (metres, centred on its bounding box). Meshes of pybullet_data (mug, duck, ...) are
-drawn at a random diameter by the generator.
+in its top: concave), capsules, tall thin cans, bottles (a body, a shoulder and a neck, revolved),
+thin-walled bowls and cups (open, revolved) and organic blobs (a sphere stretched and bumped by
+low-frequency waves), built with trimesh (the toy as a voxel solid, iso-surfaced), each with its
+mirror planes and axes of revolution in the model frame (metres, centred on its bounding box).
+Meshes of pybullet_data (mug, duck, ...) are drawn at a random diameter by the generator.
 """
 
 from __future__ import annotations
@@ -17,9 +17,12 @@ from scipy import ndimage
 from plausible.pipeline.geometry.mesh import is_watertight, largest_shell, marching_tetrahedra
 from plausible.pipeline.synth.mirror_symmetry import MirrorSymmetry
 
-SHAPE_KINDS = ("cube", "plate", "hex_prism", "tri_prism", "cone", "shape_sorter", "capsule", "can", "bottle", "blob")
+SHAPE_KINDS = (
+    "cube", "plate", "hex_prism", "tri_prism", "cone", "shape_sorter", "capsule", "can", "bottle", "blob",
+    "bowl", "cup",
+)  # fmt: skip
 # Kinds whose model has an axis of revolution (model z): BOP's continuous symmetry.
-REVOLUTION_KINDS = ("cylinder", "sphere", "cone", "capsule", "can", "bottle")
+REVOLUTION_KINDS = ("cylinder", "sphere", "cone", "capsule", "can", "bottle", "bowl", "cup")
 MESH_DIAMETER_M = (0.08, 0.30)  # diameters of the pybullet_data meshes in the realistic profile
 
 
@@ -87,6 +90,23 @@ def _bottle(rng: np.random.Generator):
     return trimesh.creation.revolve(profile, sections=48), _revolution_symmetry()
 
 
+def _vessel(rng: np.random.Generator, bowl: bool):
+    """A thin-walled open vessel standing on model z, revolved (48 sections): a bowl (wide, shallow, flaring
+    out) or a cup (straight, tall); walls 3-6 mm, the bottom as thick."""
+    import trimesh
+
+    if bowl:
+        top = rng.uniform(0.06, 0.13)
+        h, base = top * rng.uniform(0.4, 0.7), top * rng.uniform(0.4, 0.6)
+    else:
+        top = rng.uniform(0.03, 0.055)
+        h, base = top * rng.uniform(1.6, 2.8), top * rng.uniform(0.8, 0.95)
+    t = rng.uniform(0.003, 0.006)
+    outer = [[0, 0], [base, 0], [top, h]]
+    inner = [[top - t, h], [base - t, t], [0, t]]
+    return trimesh.creation.revolve(np.array(outer + inner, np.float64), sections=48), _revolution_symmetry()
+
+
 def _blob(rng: np.random.Generator):
     """An organic blob: an icosphere stretched to random semi-axes (3-12 cm) and bumped radially by
     three low-frequency waves (up to 15 %); no symmetry."""
@@ -111,7 +131,7 @@ def random_shape(kind: str, rng: np.random.Generator):
     ----------
     kind : str
         ``box``, ``cube``, ``plate``, ``hex_prism``, ``tri_prism``, ``cone``, ``cylinder``, ``sphere`` or
-        ``shape_sorter``, ``capsule``, ``can``, ``bottle`` or ``blob``.
+        ``shape_sorter``, ``capsule``, ``can``, ``bottle``, ``blob``, ``bowl`` or ``cup``.
     rng : numpy.random.Generator
         Draws the size.
     """
@@ -160,6 +180,8 @@ def random_shape(kind: str, rng: np.random.Generator):
         return _bottle(rng)
     if kind == "blob":
         return _blob(rng)
+    if kind in ("bowl", "cup"):
+        return _vessel(rng, bowl=kind == "bowl")
     if kind == "shape_sorter":
         a = rng.uniform(0.12, 0.30)
         return _shape_sorter(np.array([a, a * rng.uniform(0.7, 1.0), rng.uniform(0.08, 0.18)]), rng)

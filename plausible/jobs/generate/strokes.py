@@ -18,8 +18,10 @@ Profiles (``PROFILES``, ``--profile``): ``realistic`` (the command line's defaul
 ``multiview`` adds 2-4 posed views around the table per scene, strokes on the first only (the
 others are there to be fused); ``anyview`` puts the camera 0.7-1.3 m away at 35-70 deg and adds
 capsules, tall cans, bottles and organic blobs; ``anyview_multi`` gives it 4 views per scene from
-cameras drawn independently (any azimuth); ``close`` (the dataclass defaults) is the earlier 0.4-0.6 m view
-of fixed-size objects.
+cameras drawn independently (any azimuth); ``careless`` (and ``careless_multi``, 4 views) is closer to other
+people's annotations: outlines 5-15 px off, broken and overshooting, most objects lying, and more of the
+hard families (lying cylinders, prisms, mugs, cups, bowls, blobs); ``close`` (the dataclass defaults)
+is the earlier 0.4-0.6 m view of fixed-size objects.
 
 Run ``plausible generate strokes --out DIR --annotations 50`` (``--help`` for options).
 """
@@ -106,6 +108,7 @@ class StrokeGeneratorConfig:
     #                                       only (the others for fusion); None: images_per_scene, all annotated
     view_azimuths: str = "around"  # "around": the views spread evenly around the scene (+-20 deg); "random":
     #                                each view's azimuth drawn on its own, anywhere
+    annotator: annotator.AnnotatorConfig = annotator.AnnotatorConfig()  # how the simulated person draws
     profile: str = "close"  # the name recorded in dataset_info.json
 
 
@@ -141,6 +144,26 @@ PROFILES["anyview"] = replace(
 )
 PROFILES["anyview_multi"] = replace(
     PROFILES["anyview"], views_per_scene=(4, 4), view_azimuths="random", profile="anyview_multi"
+)
+# ``careless``: closer to other people's annotations. A careless annotator (``annotator.SLOPPY``: outlines
+# 5-15 px off, broken in two, overshooting), most objects lying in any stable pose (cylinders and prisms on
+# their side, mugs, cups and bowls tipped), more of the families that are hard to complete (lying
+# cylinders, prisms, mugs, cups, bowls, blobs, the bunny, the shape sorter); ``careless_multi``: 4 views of
+# each scene from independent cameras, strokes on the first.
+CARELESS_KINDS = ANYVIEW_KINDS + (
+    "hex_prism", "tri_prism", "mug", "cup", "cup", "bowl", "bowl", "bunny", "blob", "shape_sorter", "cylinder",
+)  # fmt: skip
+PROFILES["careless"] = replace(
+    PROFILES["anyview"],
+    kinds=CARELESS_KINDS,
+    camera_distance_m=(0.7, 1.5),
+    camera_elevation_deg=(30.0, 65.0),
+    upright=0.35,
+    annotator=annotator.SLOPPY,
+    profile="careless",
+)
+PROFILES["careless_multi"] = replace(
+    PROFILES["careless"], views_per_scene=(4, 4), view_azimuths="random", profile="careless_multi"
 )
 
 
@@ -376,7 +399,8 @@ def generate(out: str | Path, cfg: StrokeGeneratorConfig = StrokeGeneratorConfig
         renderer = Renderer(cfg.width, cfg.height)
         K = camera_matrix(cfg.width, cfg.height)
         bop_io.save_camera_json(tmp / "camera.json", bop_io.DatasetCamera(K, cfg.width, cfg.height, DEPTH_SCALE))
-        run = _Run(tmp, models, world, renderer, K, camera.Intrinsics.from_K(K, cfg.width, cfg.height), cfg)
+        intr = camera.Intrinsics.from_K(K, cfg.width, cfg.height)
+        run = _Run(tmp, models, world, renderer, K, intr, cfg, cfg.annotator)
         scene_id = 0
         while run.n_ann < cfg.annotations:
             scene_id += 1
@@ -559,7 +583,9 @@ def build_parser(prog: str = "plausible generate strokes") -> argparse.ArgumentP
         help="realistic: camera 0.7-1.5 m, every shape family at 5-40 cm; close: 0.4-0.6 m, fixed sizes (the "
         "earlier default); multiview: realistic with 2-4 views around each scene, strokes on the first; anyview: "
         "camera 0.7-1.3 m at 35-70 deg, more families (capsules, cans, bottles, blobs); anyview_multi: anyview "
-        "with 4 views per scene from cameras drawn independently",
+        "with 4 views per scene from cameras drawn independently; careless: a careless annotator (outlines 5-15 px "
+        "off, broken, overshooting), most objects lying, more mugs, cups, bowls, prisms, lying cylinders and "
+        "blobs; careless_multi: careless with 4 views per scene",
     )
     ap.add_argument("--annotations", type=int, default=50, help="annotated objects to generate")
     ap.add_argument("--kinds", default=None, help="comma-separated subset of " + ",".join(ALL_KINDS))

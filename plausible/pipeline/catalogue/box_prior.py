@@ -1,11 +1,14 @@
-"""A flat-faced prior: a box seen from one side is still a box.
+"""Flat-faced priors: a box seen from one side is still a box, and a prism standing is its top face extruded.
 
 A box resting on the table (on any face) shows its whole top face to a camera above it, so the
 selected points' footprint on the table (their projection) is the box's footprint and their
 highest points its top. When the top points cover the footprint's minimum-area rectangle (a
 cylinder's disc covers pi/4 of it, a hexagon 3/4, a ball's cap much less) and nearly every
 selected point lies on that box's surface, the object is taken for that box: its faces complete
-the cloud where no observation reached and close the mesh. Frames: camera, metres.
+the cloud where no observation reached and close the mesh. A prism standing on its base (a hexagonal or
+triangular one, turned any way: seen corner-on, its far corner is hidden) shows its whole top face too: when
+that face covers the footprint and the points lie on its extrusion down to the table
+(:func:`fit_prism`), the object is that prism. Frames: camera, metres.
 """
 
 from __future__ import annotations
@@ -143,3 +146,135 @@ def fit_box(
     if float(np.mean(box.explains(p, tolerance_m))) < min_inliers:
         return None
     return box
+
+
+@dataclass(frozen=True)
+class Prism:
+    """An upright prism on the support plane: a convex polygon (its top face) extruded down to the table.
+
+    Attributes
+    ----------
+    polygon : (m, 2) float64, m
+        The top face's corners, counter-clockwise in the plane basis ``basis``.
+    basis : (2, 3) float64
+        Two unit vectors spanning the table's plane (camera frame).
+    normal : (3,) float64
+        The plane's unit normal, up.
+    d : float, m
+        The plane's offset (``normal . x + d = 0``).
+    height : float, m
+    """
+
+    polygon: np.ndarray
+    basis: np.ndarray
+    normal: np.ndarray
+    d: float
+    height: float
+
+    def _local(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p = np.asarray(points, np.float64)
+        return p @ self.basis.T, p @ self.normal + self.d
+
+    def _edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """Outward unit normals (m, 2) of the polygon's edges and their offsets (m,): inside when n . q <= c."""
+        a, b = self.polygon, np.roll(self.polygon, -1, axis=0)
+        e = b - a
+        nrm = np.stack([e[:, 1], -e[:, 0]], axis=1) / np.linalg.norm(e, axis=1, keepdims=True)
+        return nrm, np.einsum("ij,ij->i", nrm, a)
+
+    def mesh(self) -> tuple[np.ndarray, np.ndarray]:
+        """The prism as a closed mesh: vertices (2m, 3) m (camera frame) and outward faces (4m - 4, 3) int64."""
+        m = len(self.polygon)
+        base = self.polygon @ self.basis - self.d * self.normal  # on the plane
+        verts = np.concatenate([base, base + self.height * self.normal])
+        fan = np.array([[0, i, i + 1] for i in range(1, m - 1)], np.int64)
+        sides = [[i, (i + 1) % m, m + (i + 1) % m] for i in range(m)] + [[i, m + (i + 1) % m, m + i] for i in range(m)]
+        faces = np.concatenate([fan[:, ::-1], fan + m, np.array(sides, np.int64)])
+        # counter-clockwise in (basis[0], basis[1]); outward when that frame and the normal are right-handed
+        if np.cross(self.basis[0], self.basis[1]) @ self.normal < 0:
+            faces = faces[:, ::-1]
+        return verts, faces
+
+    def surface_distance(self, points: np.ndarray) -> np.ndarray:
+        """(k,) m: distance of each point (k, 3) to the prism's surface."""
+        q, h = self._local(points)
+        nrm, c = self._edges()
+        side = q @ nrm.T - c  # (k, m) signed distance to each edge's line, > 0 outside
+        inside2 = np.all(side <= 0, axis=1)
+        out2 = np.where(inside2, 0.0, _polygon_distance(q, self.polygon))
+        dz = np.maximum(np.maximum(h - self.height, -h), 0.0)
+        outside = np.hypot(out2, dz)
+        inner = np.minimum(-side.max(axis=1), np.minimum(self.height - h, h))
+        return np.where(inside2 & (dz == 0), inner, outside)
+
+    def explains(self, points: np.ndarray, tolerance_m: float) -> np.ndarray:
+        """(k,) bool: points (k, 3) within ``tolerance_m`` of the surface (a point inside is not: a cup's
+        inside is no prism's)."""
+        return self.surface_distance(points) < tolerance_m
+
+
+def _polygon_distance(q: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """(k,) m: distance of 2D points (k, 2) to a closed polygon's edges (m, 2)."""
+    a, b = polygon, np.roll(polygon, -1, axis=0)
+    e = b - a
+    t = np.clip(np.einsum("kmj,mj->km", q[:, None, :] - a[None], e) / np.einsum("mj,mj->m", e, e), 0.0, 1.0)
+    closest = a[None] + t[..., None] * e[None]
+    return np.linalg.norm(q[:, None, :] - closest, axis=2).min(axis=1)
+
+
+def fit_prism(
+    points: np.ndarray,
+    plane: tuple[np.ndarray, float],
+    top_band_m: float,
+    min_top_cover: float,
+    tolerance_m: float,
+    min_inliers: float,
+    max_open_share: float = 0.05,
+) -> Prism | None:
+    """The upright prism the selected points ``points`` (k, 3) m show, or None when they do not show one.
+
+    Its top face is the convex hull, on the table's plane, of the points within ``top_band_m`` below the top
+    (the 98th percentile of heights), at their median height; it is taken when that face covers at least
+    ``min_top_cover`` of the convex hull of all the points' footprint (its walls come straight down: a
+    triangular or hexagonal prism standing, whichever way it is turned) and ``min_inliers`` of the points
+    lie within ``tolerance_m`` of its surface, with at most ``max_open_share`` of them below the top face
+    and more than ``tolerance_m`` inside its edges (seen through it: a cup's inside, a bowl's).
+
+    Parameters
+    ----------
+    points : (k, 3) float64, m, camera frame
+    plane : ((3,) float64, float)
+        Support plane ``n . x + d = 0``, n up (m).
+    top_band_m, min_top_cover, tolerance_m, min_inliers : as :func:`fit_box`
+    max_open_share : float
+    """
+    p = np.asarray(points, np.float64)
+    n, d = np.asarray(plane[0], np.float64), float(plane[1])
+    if len(p) < 50:
+        return None
+    h = p @ n + d
+    basis = _plane_basis(n)
+    q = p @ basis.T
+    h_top = float(np.quantile(h, 0.98))
+    top = h > h_top - top_band_m
+    if top.sum() < 20 or h_top < 2 * tolerance_m:
+        return None
+    try:
+        foot, face = ConvexHull(q), ConvexHull(q[top])
+    except (QhullError, ValueError):
+        return None
+    if face.volume < min_top_cover * foot.volume:
+        return None
+    polygon = q[top][face.vertices]  # counter-clockwise (scipy's 2D hulls are)
+    # the hull of noisy points is inflated by the noise: its corners are moved in by twice the top's scatter
+    height = float(np.median(h[top]))
+    noise = 1.4826 * float(np.median(np.abs(h[top] - height)))
+    centre = polygon.mean(axis=0)
+    out = np.linalg.norm(polygon - centre, axis=1, keepdims=True)
+    polygon = centre + (polygon - centre) * np.maximum(1.0 - 2.0 * noise / np.maximum(out, 1e-9), 0.5)
+    prism = Prism(polygon, basis, n, d, height)
+    nrm, c = prism._edges()
+    under_top = (-(q @ nrm.T - c).max(axis=1) > tolerance_m) & ~top  # seen through the top face: an opening
+    if float(np.mean(under_top)) > max_open_share or float(np.mean(prism.explains(p, tolerance_m))) < min_inliers:
+        return None
+    return prism

@@ -46,6 +46,8 @@ class SelectionConfig:
     plane_refine_band_m: float = 0.015  # points this close to the support plane refine it locally
     component_radius_m: float = 0.007  # points closer than this are connected
     min_component_fraction: float = 0.15  # components smaller than this share of the largest are dropped
+    #                                       (unless inside a closed outline), and ...
+    max_gap_m: float = 0.03  # ... every one farther than this from the largest
     roi_margin_px: int = 12  # image margin kept around the strokes' bounding box ...
     roi_snap_pad_px: int = 2  # ... at least the strokes' snap_radius_px plus this many px
     plane_window_divisor: int = 2  # the table window refining the support plane pads the strokes' bounding box
@@ -156,6 +158,8 @@ class BoxPriorConfig:
     min_top_cover: float = 0.85  # ... which covers this share of the footprint's rectangle (a disc: 0.785)
     tolerance_m: float = 0.008  # a selected point this close to the box's surface is explained by it ...
     min_inliers: float = 0.85  # ... and at least this share must be
+    prisms: bool = True  # not a box: an upright prism, its top face extruded to the table, when that face ...
+    prism_top_cover: float = 0.85  # ... covers this share of the footprint's convex hull (and the inliers as above)
 
 
 @dataclass(frozen=True)
@@ -198,6 +202,24 @@ class FusionConfig:
 
 
 @dataclass(frozen=True)
+class OutlineConfig:
+    """Where the annotated view says the object is not (``pipeline/catalogue/outline.py``)."""
+
+    enabled: bool = True  # completions stay inside the object's silhouette (unless hidden) and above the table
+    grow_px: int = 15  # the silhouette grows this many px over the object's readings beyond the selected points
+    #                    (an outline drawn inside the object), and those readings join the selection ...
+    inside_drawn: bool = True  # ... and anywhere inside a closed outline drawn (a loose outline lifts onto the
+    #                            table: the strokes' hull catches only part of the object) ...
+    grow_segment: bool = True  # ... (False: the silhouette grows, the selection does not)
+    step_m: float = 0.01  # ... over readings whose depth differs less than this from a neighbour in it
+    margin_px: int = 3  # the silhouette is then dilated this much
+    hidden_margin_m: float = 0.01  # outside it, a point is hidden when the reading there is this much nearer
+    below_m: float = 0.004  # a point this far below the support plane is outside
+    refuse_share: float = 0.1  # a completion (a plane's reflections, a revolution, a box) with more of its
+    #                            points outside than this is refused; with fewer, those points are trimmed
+
+
+@dataclass(frozen=True)
 class CatalogueConfig:
     """Everything that changes what the catalogue job computes."""
 
@@ -211,6 +233,7 @@ class CatalogueConfig:
     fusion: FusionConfig = field(default_factory=FusionConfig)
     box: BoxPriorConfig = field(default_factory=BoxPriorConfig)
     revolution: RevolutionConfig = field(default_factory=RevolutionConfig)
+    outline: OutlineConfig = field(default_factory=OutlineConfig)
     output_voxel_m: float = 0.0015  # voxel downsampling of the saved completed cloud
 
     def to_dict(self) -> dict:

@@ -28,6 +28,7 @@ from plausible.pipeline.catalogue import (
     fused,
     meshing,
     mls,
+    outline,
     reflection,
     revolution,
     rim_prior,
@@ -157,8 +158,9 @@ class _State:
     view_segment: np.ndarray | None = None  # (s', 3) m: those of the annotated view alone (before fusion)
     fused_object: np.ndarray | None = None  # (o, 3) m: the object's points on the fused surface alone
     fused_points: int = 0  # of those, the ones the fused surface of the other views added
+    silhouette: outline.Silhouette | None = None  # the object's image region (None: ``outline.enabled`` off)
     revolution_fit: revolution.RevolutionFit | None = None  # the accepted body of revolution, or None
-    box: box_prior.Box | None = None  # the box the segment shows, when it shows one
+    box: box_prior.Box | box_prior.Prism | None = None  # the box (or upright prism) the segment shows, if any
     fitted: list = field(default_factory=list)  # (stroke index, SymmetryPlane) per fitted symmetry stroke
     completed: np.ndarray | None = None  # (s + r, 3) m: segment and its accepted reflections
     source: np.ndarray | None = None  # (s + r,) int: 0 observed, > 0 reflected
@@ -276,7 +278,10 @@ def _build_hull(st: _State) -> None:
     Raises
     ------
     ExtractionError
-        ``degenerate_hull`` when the hull is thinner than ``selection.min_hull_thickness_m``.
+        ``degenerate_hull`` when the hull is thinner than ``selection.min_hull_thickness_m``, unless the person
+        drew a closed outline (:func:`drawn_outlines`) and ``outline.inside_drawn``: ``hull`` is then None (a
+        loose outline lifts onto the table, leaving the scribbles alone), with a warning, and the selection
+        starts near the strokes and grows inside the outline (:func:`_find_silhouette`).
     """
     sc = st.cfg.selection
     geo_pts = hull_pts = st.geometric_pts
@@ -286,7 +291,11 @@ def _build_hull(st: _State) -> None:
     try:
         st.hull = selection.convex_hull(hull_pts, sc.min_hull_thickness_m)
     except selection.DegenerateHullError as e:
-        raise ExtractionError("degenerate_hull", str(e)) from e
+        oc = st.cfg.outline
+        if not (oc.enabled and oc.inside_drawn and drawn_outlines([uv for k, uv in st.kept if k == GEOMETRIC])):
+            raise ExtractionError("degenerate_hull", str(e)) from e
+        st.hull = None  # the selection starts near the strokes and grows inside the drawn outline
+        st.warnings.append(f"{e}: the selection grows from the strokes over the object inside the drawn outline")
 
 
 def _select_segment(st: _State) -> None:
@@ -325,36 +334,193 @@ def _select_segment(st: _State) -> None:
     if len(seg) < sc.min_segment_points:
         raise ExtractionError(
             "empty_segment",
-            f"{len(seg)} points selected (need {sc.min_segment_points}); hull volume {st.hull.volume * 1e6:.1f} cm^3",
+            f"{len(seg)} points selected (need {sc.min_segment_points}); "
+            + (f"hull volume {st.hull.volume * 1e6:.1f} cm^3" if st.hull is not None else "no hull"),
         )
     st.segment = seg
+
+
+def drawn_outlines(geometric_uv: list) -> list:
+    """The closed outlines among a person's geometric strokes ((k, 2) float64 px each, in drawing order).
+
+    A stroke that closes on itself (:func:`plausible.pipeline.catalogue.selection.closed_outline`) and encloses
+    an area (not a scribble drawn back and forth: 4 pi area / perimeter^2 of 0.2 or more) is one; so are two
+    consecutive strokes that do so together, neither alone (an outline drawn with the pen lifted once).
+
+    Returns
+    -------
+    list of (m, 2) float64, px
+    """
+
+    def loop(uv: np.ndarray) -> bool:
+        if not selection.closed_outline(uv):
+            return False
+        x, y = uv[:, 0], uv[:, 1]
+        area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+        perimeter = float(np.linalg.norm(np.diff(np.vstack([uv, uv[:1]]), axis=0), axis=1).sum())
+        return perimeter > 0 and 4 * np.pi * area / perimeter**2 >= 0.2
+
+    closed = [loop(np.asarray(uv, np.float64)) for uv in geometric_uv]
+    out = [uv for uv, c in zip(geometric_uv, closed) if c]
+    i = 0
+    while i < len(geometric_uv) - 1:
+        pair = np.concatenate([geometric_uv[i], geometric_uv[i + 1]])
+        if not (closed[i] or closed[i + 1]) and loop(pair):
+            out.append(pair)
+            i += 1  # each stroke in one pair at most
+        i += 1
+    return out
+
+
+def _drawn_mask(st: _State) -> np.ndarray:
+    """(h, w) bool: the pixels inside the closed outlines the person drew (:func:`drawn_outlines`)."""
+    h, w = st.depth_m.shape
+    mask = np.zeros((h, w), bool)
+    for poly in drawn_outlines([uv for kind, uv in st.kept if kind == GEOMETRIC]):
+        u0, v0 = np.maximum(np.floor(poly.min(axis=0)).astype(int), 0)
+        u1, v1 = np.minimum(np.ceil(poly.max(axis=0)).astype(int) + 1, [w, h])
+        if u1 <= u0 or v1 <= v0:
+            continue
+        vv, uu = np.mgrid[v0:v1, u0:u1]
+        inside = selection.inside_polygon(np.c_[uu.ravel(), vv.ravel()], poly).reshape(vv.shape)
+        mask[v0:v1, u0:u1] |= inside
+    return mask
+
+
+def _find_silhouette(st: _State) -> None:
+    """The object's silhouette in the annotated view; the selection grown over its unselected readings.
+
+    Reads ``view_segment``, ``kept`` (the drawn outlines, with ``outline.inside_drawn``), ``cloud_cam``,
+    ``depth_m``, ``plane`` (``outline.enabled``). Sets ``silhouette``
+    (:func:`plausible.pipeline.catalogue.outline.silhouette`) and, with ``outline.grow_segment``, adds the
+    readings the silhouette grew over (an outline drawn inside the object) to ``segment`` and
+    ``view_segment`` ((s, 3) m, camera frame, voxel-downsampled to ``reflection.voxel_m``), with a warning.
+    """
+    oc, sc = st.cfg.outline, st.cfg.strokes
+    if not oc.enabled:
+        return
+    n_plane, d_plane = st.plane
+    heights = strokes.support_heights(st.cloud_cam, n_plane, d_plane)
+    stable = strokes.stable_depth(st.depth_m, sc.depth_edge_m / sc.stable_step_divisor)
+    st.silhouette = outline.silhouette(
+        st.view_segment,
+        st.depth_m,
+        heights,
+        stable,
+        st.intr,
+        oc.grow_px,
+        oc.step_m,
+        st.cfg.selection.plane_clearance_m,
+        oc.margin_px,
+        _drawn_mask(st) if oc.inside_drawn else None,
+    )
+    added = st.cloud_cam[st.silhouette.grown]
+    added = added[np.isfinite(added).all(axis=1)]
+    if not (oc.grow_segment and len(added)):
+        return
+    voxel = st.cfg.reflection.voxel_m
+    before = len(st.segment)
+    st.segment, _ = voxel_downsample(np.concatenate([st.segment, added]), voxel)
+    st.view_segment, _ = voxel_downsample(np.concatenate([st.view_segment, added]), voxel)
+    if len(st.segment) > before:
+        st.warnings.append(
+            f"selection grown by {len(st.segment) - before} points over the object's readings beyond the strokes"
+        )
+
+
+def _outside(st: _State, points: np.ndarray) -> np.ndarray:
+    """(k,) bool: which of ``points`` ((k, 3) m, camera frame) the annotated view says the object does not reach
+    (:func:`plausible.pipeline.catalogue.outline.outside_view`); all False without a silhouette."""
+    if st.silhouette is None or not len(points):
+        return np.zeros(len(points), bool)
+    oc = st.cfg.outline
+    return outline.outside_view(points, st.silhouette, st.depth_m, st.intr, st.plane, oc.hidden_margin_m, oc.below_m)
+
+
+def _trim_to_outline(st: _State) -> None:
+    """Refuse or trim the completions that reach where the annotated view says the object is not.
+
+    Reads ``completed``, ``source``, ``fitted``, ``silhouette``. A plane's reflections or the revolved points
+    with more than ``outline.refuse_share`` of them outside (:func:`_outside`) are all dropped, the plane
+    taken out of ``accepted`` (the revolution: ``revolution_fit`` None), with a warning; with fewer, the points
+    outside are dropped. Sets ``completed``, ``source`` and ``reflected``.
+    """
+    if st.silhouette is None:
+        return
+    out = _outside(st, st.completed)
+    keep = np.ones(len(st.source), bool)
+    for code in np.unique(st.source[st.source > 0]):
+        group = st.source == code
+        share = float(out[group].mean())
+        if code == _REVOLVED_CODE:
+            what = "body of revolution"
+        else:
+            i, pl = st.fitted[int(code) - 1]
+            what = f"stroke {i} (symmetry): plane"
+        if share <= st.cfg.outline.refuse_share:
+            if share > 0:
+                st.warnings.append(
+                    f"{what}: {int((group & out).sum())} points ({share:.0%}) outside the object's outline trimmed"
+                )
+            continue
+        keep &= ~group
+        if code == _REVOLVED_CODE:
+            st.revolution_fit = None
+        else:
+            st.accepted = [p for p in st.accepted if p is not pl]
+        st.warnings.append(f"{what} refused, {share:.0%} of its points lie outside the object's outline")
+    trimmed = keep & (st.source > 0) & out
+    keep &= ~trimmed
+    st.completed, st.source = st.completed[keep], st.source[keep]
+    st.reflected = st.completed[(st.source > 0) & (st.source != _REVOLVED_CODE)]
 
 
 def _large_components(seg: np.ndarray, geometric: list, intr: camera.Intrinsics, sc) -> np.ndarray:
     """(s,) bool: the points of ``seg`` ((s, 3) m, camera frame) in large enough connected components.
 
     Points closer than ``sc.component_radius_m`` connect; components smaller than ``sc.min_component_fraction``
-    of the largest are dropped, except points that project inside a closed outline among ``geometric``.
+    of the largest are dropped, except points that project inside a closed outline among ``geometric``; and
+    every component farther than ``sc.max_gap_m`` from the largest.
     """
-    outlines = [s.uv for s in geometric if selection.closed_outline(s.uv)]
+    outlines = drawn_outlines([s.uv for s in geometric])
     protected = None
     if outlines:
         seg_uv = camera.project(seg, intr)
         protected = np.any([selection.inside_polygon(seg_uv, o) for o in outlines], axis=0)
-    return selection.keep_large_components(seg, sc.component_radius_m, sc.min_component_fraction, protected)
+    return selection.keep_large_components(
+        seg, sc.component_radius_m, sc.min_component_fraction, protected, max_gap_m=sc.max_gap_m
+    )
 
 
 def _fit_box(st: _State) -> None:
-    """Take the object for a box when the segment shows one (``box.enabled``).
+    """Take the object for a box, or an upright prism, when the segment shows one (``box.enabled``).
 
-    Reads ``segment``, ``plane``. Sets ``box`` (:func:`plausible.pipeline.catalogue.box_prior.fit_box`, camera
-    frame), or leaves it None. A box replaces the symmetry planes, the footprint and the inflated solid.
+    Reads ``segment``, ``plane``, ``silhouette``. Sets ``box`` (:func:`plausible.pipeline.catalogue.box_prior.fit_box`,
+    then with ``box.prisms`` :func:`plausible.pipeline.catalogue.box_prior.fit_prism`, unless the points are a
+    body of revolution the view allows (:func:`_usable_revolution`: a cylinder is better revolved); camera
+    frame), or leaves it None; one with more than ``outline.refuse_share`` of its surface outside
+    (:func:`_outside`) is refused, with a warning. A box or prism replaces the symmetry planes, the footprint
+    and the inflated solid.
     """
     bc = st.cfg.box
-    if bc.enabled:
-        st.box = box_prior.fit_box(
-            st.segment, st.plane, bc.top_band_m, bc.min_top_cover, bc.tolerance_m, bc.min_inliers
-        )
+    if not bc.enabled:
+        return
+    fits = [("box", box_prior.fit_box)] + ([("prism", box_prior.fit_prism)] if bc.prisms else [])
+    for name, fit in fits:
+        cover = bc.min_top_cover if name == "box" else bc.prism_top_cover
+        shape = fit(st.segment, st.plane, bc.top_band_m, cover, bc.tolerance_m, bc.min_inliers)
+        if shape is None or (name == "prism" and _usable_revolution(st)[0] is not None):  # a cylinder: revolved
+            continue
+        if st.silhouette is not None:
+            verts, faces = shape.mesh()
+            # a fixed sample of its surface: the extraction's rng is the closure's alone
+            samples, _ = sample_surface_with_faces(verts, faces, 2000, np.random.default_rng(0))
+            share = float(_outside(st, samples).mean())
+            if share > st.cfg.outline.refuse_share:
+                st.warnings.append(f"{name} refused, {share:.0%} of its surface lies outside the object's outline")
+                continue
+        st.box = shape
+        return
 
 
 def _fit_symmetry_planes(st: _State) -> None:
@@ -444,21 +610,13 @@ def _reflect(st: _State) -> None:
     st.reflected = st.completed[st.source > 0]
 
 
-def _revolve(st: _State) -> None:
-    """Complete a body of revolution about its axis (``revolution.enabled``; not for a box).
-
-    Reads ``view_segment`` (the annotated view's points) and ``fused_object`` (its fused surface),
-    ``plane``, ``completed``, ``source``, ``depth_m``. When either lies on circles about a standing or
-    lying axis (:func:`plausible.pipeline.catalogue.revolution.best_fit`), sets
-    ``revolution_fit`` and appends the circles' points and the discs that close them (a standing profile
-    continued down to the table), outside observed free space and 1 mm or more above the support plane, to
-    ``completed`` (``source`` ``_REVOLVED_CODE``), in place of the mirror planes' reflections
-    (``revolution.replace_reflections``).
-    """
+def _revolution_fits(st: _State) -> list:
+    """The accepted bodies of revolution of the annotated view's points, best first
+    (:func:`plausible.pipeline.catalogue.revolution.accepted_fits`; none with ``revolution.enabled`` off), and
+    of the object's fused surface after them."""
     rv = st.cfg.revolution
-    if not rv.enabled or st.box is not None:
-        return
-    n_plane, d_plane = st.plane
+    if not rv.enabled:
+        return []
     kw = dict(
         max_rms=rv.max_rms_m,
         max_rms_ratio=rv.max_rms_ratio,
@@ -466,36 +624,87 @@ def _revolve(st: _State) -> None:
         min_arc_rad=np.deg2rad(rv.min_arc_deg),
         max_radius_m=rv.max_radius_m,
     )
-    fit = None
+    out = []
     # the annotated view's points first; with fusion, then the object's fused surface (smoother, more of
     # the round side)
     for seg in [st.view_segment, st.fused_object]:
-        if fit is None and seg is not None and len(seg) >= 30:
+        if seg is not None and len(seg) >= 30:
             normals = mls.estimate_normals(seg, st.cfg.reflection.normal_neighbours, viewpoint=np.zeros(3))
-            fit = revolution.best_fit(seg, n_plane, rv.bin_m, rv.noise_m, kw, normals)
-    if fit is None:
+            out += revolution.accepted_fits(seg, st.plane[0], rv.bin_m, rv.noise_m, kw, normals)
+    return out
+
+
+def _revolve(st: _State) -> None:
+    """Complete a body of revolution about its axis (``revolution.enabled``; not for a box).
+
+    Reads ``view_segment`` (the annotated view's points) and ``fused_object`` (its fused surface),
+    ``plane``, ``completed``, ``source``, ``depth_m``, ``silhouette``. When either lies on circles about a
+    standing or lying axis the view allows (:func:`_usable_revolution`; the refused ones get a warning),
+    sets ``revolution_fit`` and appends the circles' points and the discs that close them
+    (:func:`_revolved_points`) to ``completed`` (``source`` ``_REVOLVED_CODE``), in place of the mirror
+    planes' reflections (``revolution.replace_reflections``).
+    """
+    rv = st.cfg.revolution
+    if not rv.enabled or st.box is not None:
         return
-    standing = abs(fit.axis @ n_plane) > 0.9
+    found, refusals = _usable_revolution(st)
+    st.warnings += refusals
+    if found is None:
+        return
+    fit, ring, what = found
+    st.revolution_fit = fit
+    st.warnings.append(f"{what}: {len(ring)} points revolved")
+    keep = st.source == 0 if rv.replace_reflections else np.ones(len(st.source), bool)
+    st.completed = np.concatenate([st.completed[keep], ring])
+    st.source = np.concatenate([st.source[keep], np.full(len(ring), _REVOLVED_CODE)])
+
+
+def _usable_revolution(st: _State) -> tuple:
+    """The first of :func:`_revolution_fits` that the annotated view allows, and why the ones before were refused.
+
+    Returns
+    -------
+    ((fit, ring (r, 3) m, description) or None, list of str)
+        ``ring``: :func:`_revolved_points`. A fit is refused when more than ``outline.refuse_share`` of its
+        points lie outside the object's outline, or it reaches below the table by more than twice
+        ``outline.below_m`` and a tenth of its radius.
+    """
+    n_plane, oc, refusals = st.plane[0], st.cfg.outline, []
+    for fit in _revolution_fits(st):
+        fit, ring, below_m = _revolved_points(st, fit)
+        axis = "standing" if abs(fit.axis @ n_plane) > 0.9 else "lying"
+        size = f"radius {1000 * fit.mean_radius_m:.0f} mm, RMS {1000 * fit.rms_m:.1f} mm"
+        what = f"body of revolution ({axis} axis, {size})"
+        share = float(_outside(st, ring).mean()) if len(ring) else 0.0
+        if share > oc.refuse_share:
+            refusals.append(f"{what} refused, {share:.0%} of its points lie outside the object's outline")
+        elif st.silhouette is not None and below_m > max(2 * oc.below_m, 0.1 * fit.mean_radius_m):
+            refusals.append(f"{what} refused, it reaches {1000 * below_m:.0f} mm below the table")
+        else:
+            return (fit, ring, what), refusals
+    return None, refusals
+
+
+def _revolved_points(st: _State, fit: revolution.RevolutionFit) -> tuple:
+    """A fit's completion: (the fit, a standing profile continued down to the table; (r, 3) m, camera frame, its
+    circles and the discs that close its ends, outside observed free space and 1 mm or more above the table;
+    how far (m) the body reaches below the table, 0 when it does not: a lying body rests on it)."""
+    rv = st.cfg.revolution
+    n_plane, d_plane = st.plane
     floor_m = 0.001  # revolved points stop this far above the table
     ring = [revolution.end_disc(fit, rv.spacing_m, top=True)]
-    if standing:  # the profile continued down to the table, and closed there
+    if abs(fit.axis @ n_plane) > 0.9:  # standing: the profile continued down to the table, and closed there
         fit = revolution.extend_to(fit, revolution.height_at_plane(fit, st.plane), rv.bin_m)
         floor = revolution.height_at_plane(fit, (n_plane, d_plane - floor_m))
         ring.append(revolution.end_disc(fit, rv.spacing_m, top=False, height_m=floor))
     else:
         ring.append(revolution.end_disc(fit, rv.spacing_m, top=False))
     ring = np.concatenate([revolution.revolve(fit, rv.spacing_m)] + ring)
-    ring = ring[ring @ n_plane + d_plane > 0.5 * floor_m]
+    height = ring @ n_plane + d_plane
+    below = float(max(-height.min(), 0.0)) if len(ring) else 0.0
+    ring = ring[height > 0.5 * floor_m]
     ring = ring[~free_space.in_free_space(ring, st.depth_m, st.intr, st.cfg.reflection.free_space_margin_m)]
-    st.revolution_fit = fit
-    axis = "standing" if standing else "lying"
-    st.warnings.append(
-        f"body of revolution ({axis} axis, radius {1000 * fit.mean_radius_m:.0f} mm, RMS {1000 * fit.rms_m:.1f} mm): "
-        f"{len(ring)} points revolved"
-    )
-    keep = st.source == 0 if rv.replace_reflections else np.ones(len(st.source), bool)
-    st.completed = np.concatenate([st.completed[keep], ring])
-    st.source = np.concatenate([st.source[keep], np.full(len(ring), _REVOLVED_CODE)])
+    return fit, ring, below
 
 
 def _add_contact_footprint(st: _State) -> None:
@@ -503,7 +712,8 @@ def _add_contact_footprint(st: _State) -> None:
 
     Reads ``completed``, ``source``, ``plane``, ``depth_m``. Sets ``support_pts`` ((q, 3) m, camera frame;
     none when disabled), ``cloud`` (``completed`` then ``support_pts``) and ``labels`` (their SOURCE_*).
-    Footprint points in observed free space, or over a reading of the table, are dropped.
+    Footprint points in observed free space, over a reading of the table, or outside the object's outline
+    (:func:`_outside`) are dropped.
     """
     spc, rc = st.cfg.support, st.cfg.reflection
     n_plane, d_plane = st.plane
@@ -521,6 +731,7 @@ def _add_contact_footprint(st: _State) -> None:
             wall_max_cos=spc.wall_max_cos,
         )
         support_pts = support_pts[~free_space.in_free_space(support_pts, st.depth_m, st.intr, rc.free_space_margin_m)]
+        support_pts = support_pts[~_outside(st, support_pts)]
         support_pts = support_completion.drop_seen_table(
             support_pts, st.completed, st.depth_m, st.intr, spc.seen_tolerance_m, spc.wall_gap_m
         )
@@ -557,7 +768,8 @@ def _back_guess(st: _State) -> np.ndarray:
 
     Reads ``points``, ``segment``, ``plane``, ``accepted``, ``depth_m``: the cloud mirrored through its
     silhouette rim's plane (``closure.rim_reflection``, with at most ``closure.rim_max_planes`` accepted
-    planes; not with a fused surface, which saw the far side) and the resting point below its centroid
+    planes; not with a fused surface, which saw the far side, nor a body of revolution, whose circles are its
+    back) and the resting point below its centroid
     (``support.resting_point``, and always with a fused surface: its open shell is closed by the hull),
     outside free space.
     """
@@ -567,6 +779,7 @@ def _back_guess(st: _State) -> np.ndarray:
     if (
         cfg.closure.enabled
         and st.fused_cam is None
+        and st.revolution_fit is None
         and cfg.closure.rim_reflection
         and len(st.accepted) <= cfg.closure.rim_max_planes
     ):
@@ -591,7 +804,8 @@ def _close_mesh(st: _State) -> None:
 
     Reads ``points``, ``segment``, ``plane``, ``accepted``, ``depth_m``, ``revolution_fit``; with a fused
     surface (the inflated silhouette is one view's) or a body of revolution (its circles are its back) an
-    open shell is closed by the carved hull. Sets ``mesh`` (vertices (v, 3) m,
+    open shell is closed by the carved hull; the solid is emptied wherever the annotated view says the object
+    is not (``silhouette``, :func:`_outside`). Sets ``mesh`` (vertices (v, 3) m,
     camera frame; faces (f, 3) int64; method) and ``properties`` (mass from ``mesh.density_kg_m3``).
 
     Raises
@@ -603,7 +817,7 @@ def _close_mesh(st: _State) -> None:
     if st.box is not None:
         verts, faces = st.box.mesh()
         st.properties = mesh_properties(verts, faces, cfg.mesh.density_kg_m3)
-        st.mesh = (verts, faces, "box")
+        st.mesh = (verts, faces, "prism" if isinstance(st.box, box_prior.Prism) else "box")
         return
     guess = _back_guess(st)
     inflation = None
@@ -619,6 +833,7 @@ def _close_mesh(st: _State) -> None:
             [(p.normal, p.d) for p in st.accepted],
             inflation,
             st.views if cfg.fusion.carve_views else (),
+            (lambda q: _outside(st, q)) if st.silhouette is not None else None,
         )
         st.properties = mesh_properties(verts, faces, cfg.mesh.density_kg_m3)
     except MeshingError as e:
@@ -668,10 +883,12 @@ STAGES: tuple[tuple[str, Callable[[_State], None]], ...] = (
     ("strokes", _lift_strokes),
     ("selection", _build_hull),
     ("selection", _select_segment),
+    ("selection", _find_silhouette),
     ("selection", _fit_box),
     ("reflection", _fit_symmetry_planes),
     ("reflection", _reflect),
     ("reflection", _revolve),  # symmetry completion: the mirror planes, then the axis of revolution
+    ("reflection", _trim_to_outline),
     ("support", _add_contact_footprint),
     ("mls", _smooth_mls),
     ("mesh", _close_mesh),

@@ -198,6 +198,7 @@ def closed_mesh(
     planes: list | None = None,
     inflation: tuple | None = None,
     views: tuple = (),
+    outside=None,
 ) -> tuple[np.ndarray, np.ndarray, str]:
     """A watertight mesh around a completed cloud (see the module docstring).
 
@@ -215,6 +216,10 @@ def closed_mesh(
         :func:`interval_solid` instead of the convex hull.
     views : tuple of plausible.pipeline.catalogue.fused.OtherView
         Other posed views of the scene: what closes an open shell is carved by what each saw through too.
+    outside : callable, optional
+        ``outside(points (k, 3) m) -> (k,) bool``: where the object cannot be
+        (:func:`plausible.pipeline.catalogue.outline.outside_view`); the solid's voxels there are emptied,
+        whichever way it was made.
 
     Returns
     -------
@@ -233,6 +238,10 @@ def closed_mesh(
     pts = pts[np.isfinite(pts).all(axis=1)]
     hull = _volume_hull(pts)
     solid, grid, method = _solid(pts, hull, cfg, depth_m, intr, planes, inflation, views)
+    if outside is not None:
+        flat = solid.reshape(-1)
+        idx = np.flatnonzero(flat)
+        flat[idx[outside(grid.origin + grid.voxel * np.stack(np.unravel_index(idx, grid.shape), axis=1))]] = False
     surface = _iso_surface(solid, grid, cfg.smooth_sigma_voxels)
     if surface is not None:
         return (*surface, method)

@@ -283,13 +283,20 @@ def candidate_axes(points_cam: np.ndarray, up: np.ndarray) -> list[np.ndarray]:
     return [n, lying / np.linalg.norm(lying)]
 
 
-def best_fit(points_cam: np.ndarray, up: np.ndarray, bin_m: float, noise_m: float, accept_kw: dict, normals_cam=None):
-    """The accepted fit of :func:`candidate_axes` with the smallest RMS relative to its radius, or None.
+def accepted_fits(
+    points_cam: np.ndarray, up: np.ndarray, bin_m: float, noise_m: float, accept_kw: dict, normals_cam=None
+) -> list:
+    """The accepted fits of :func:`candidate_axes`, smallest RMS relative to the radius first.
 
     ``noise_m`` is the depth noise at 1 m; it grows with the square of the points' mean depth.
     ``accept_kw``: :func:`accept`'s thresholds but ``noise_m``."""
     fits = [fit_revolution(points_cam, a, bin_m, noise_m, normals_cam) for a in candidate_axes(points_cam, up)]
     z = float(np.mean(np.asarray(points_cam)[:, 2]))
     accept_kw = {**accept_kw, "noise_m": noise_m * z**2}
-    ok = [f for f in fits if accept(f, **accept_kw)]
-    return min(ok, key=lambda f: f.rms_m / f.mean_radius_m) if ok else None
+    return sorted([f for f in fits if accept(f, **accept_kw)], key=lambda f: f.rms_m / f.mean_radius_m)
+
+
+def best_fit(points_cam: np.ndarray, up: np.ndarray, bin_m: float, noise_m: float, accept_kw: dict, normals_cam=None):
+    """The first of :func:`accepted_fits`, or None."""
+    ok = accepted_fits(points_cam, up, bin_m, noise_m, accept_kw, normals_cam)
+    return ok[0] if ok else None

@@ -134,7 +134,7 @@ def inside_hull(hull: Hull, points: np.ndarray, tolerance_m: float = 0.0, chunk:
 def select_points(
     points: np.ndarray,
     tree: aabb_tree.AABBTree,
-    hull: Hull,
+    hull: Hull | None,
     epsilon_m: float,
     hull_tolerance_m: float,
 ) -> np.ndarray:
@@ -144,10 +144,10 @@ def select_points(
     ----------
     points : (k, 3) float64, m (finite)
     tree : AABBTree over the geometric strokes
-    hull : Hull of the geometric strokes' points
+    hull : Hull of the geometric strokes' points, or None (none: near the strokes only)
     """
     pts = checks.points("points", points)
-    keep = inside_hull(hull, pts, hull_tolerance_m)
+    keep = np.zeros(len(pts), bool) if hull is None else inside_hull(hull, pts, hull_tolerance_m)
     rest = np.flatnonzero(~keep)
     if len(rest):
         keep[rest] = aabb_tree.within(tree, pts[rest], epsilon_m)
@@ -196,6 +196,7 @@ def keep_large_components(
     min_fraction: float,
     protected: np.ndarray | None = None,
     min_protected: int = 8,
+    max_gap_m: float | None = None,
 ) -> np.ndarray:
     """(k,) bool: points of the connected clusters (links shorter than ``radius_m``) whose size
     is at least ``min_fraction`` of the largest cluster's, or most of whose points are ``protected``.
@@ -209,6 +210,10 @@ def keep_large_components(
         at a depth edge are still dropped). A self-occluded part (a mug's handle seen beside its
         body, a teddy's leg behind its belly) is cut off from the rest by a depth step, while
         a neighbour's piece caught by the strokes' hull lies outside the outline.
+    max_gap_m : float, optional
+        When given, a cluster farther than this from the largest one is dropped, however large or protected:
+        an outline drawn loosely around the object also encloses a neighbour's piece, and the strokes'
+        hull stretched along the rays a reading far in front or behind, which are not the object.
     """
     pts = checks.points("points", points)
     k = len(pts)
@@ -222,6 +227,12 @@ def keep_large_components(
     if protected is not None:
         share = np.bincount(labels, weights=np.asarray(protected, np.float64), minlength=len(sizes)) / sizes
         keep |= (share >= 0.5) & (sizes >= min_protected)
+    if max_gap_m is not None and keep.sum() > 1:
+        largest = int(np.argmax(sizes))
+        gap = cKDTree(pts[labels == largest]).query(pts)[0]
+        nearest = np.full(len(sizes), np.inf)
+        np.minimum.at(nearest, labels, gap)
+        keep &= nearest <= max_gap_m
     return keep[labels]
 
 

@@ -24,6 +24,12 @@ class AnnotatorConfig:
     outline_offset_px: tuple = (-2.5, 4.0)  # mean distance outside the silhouette (negative: inside)
     outline_wobble_px: float = 2.0  # amplitude of the slow wobble about that distance
     outline_overshoot: tuple = (1.0, 1.12)  # turns of the outline
+    outline_inside_share: float = 0.0  # probability that the outline's offset is drawn inside the silhouette
+    #                                    (|offset| then at most ``max_inside_radius`` of the object's radius)
+    max_inside_radius: float = 0.3
+    outline_gap_share: float = 0.0  # probability that the pen is lifted once: the outline in two strokes with
+    #                                 a gap of ``outline_gap_turn`` of a turn between them
+    outline_gap_turn: tuple = (0.05, 0.15)
     jitter_px: float = 0.6  # hand tremor, per point
     spacing_px: tuple = (2.0, 5.0)  # distance between consecutive device samples
     scribbles: tuple = (1, 2)  # how many scribbles (inclusive range)
@@ -34,8 +40,25 @@ class AnnotatorConfig:
     min_inside: float = 0.08  # a plane whose curve runs closer to the silhouette than this share of the
     #                           object's radius (median over the curve) is not drawn: it hugs the outline
     symmetry_wobble_px: float = 1.0
+    symmetry_offset_px: tuple = (0.0, 0.0)  # the whole symmetry stroke drawn beside the plane's curve by this
     min_symmetry_extent: float = 0.3  # a plane's visible curve shorter than this share of the object: skipped
     plane_tolerance_m: float = 0.0015  # surface points this close to a plane draw its curve
+
+
+# A careless annotator (other people's strokes): the outline 5-15 px off the silhouette (a quarter of the
+# time inside it), a wider wobble, the pen lifted once in half the outlines, overshooting up to a third
+# of a turn; symmetry strokes 1-4 px beside the plane, wobbling more.
+SLOPPY = AnnotatorConfig(
+    outline_offset_px=(5.0, 15.0),
+    outline_wobble_px=3.0,
+    outline_overshoot=(1.0, 1.3),
+    outline_inside_share=0.25,
+    outline_gap_share=0.5,
+    jitter_px=0.9,
+    symmetry_wobble_px=2.0,
+    symmetry_offset_px=(1.0, 4.0),
+    symmetry_overshoot_px=(0.0, 10.0),
+)
 
 
 def _device_resample(curve: np.ndarray, rng: np.random.Generator, spacing: tuple) -> np.ndarray:
@@ -61,8 +84,9 @@ def _smooth_noise(
     return amplitude * out / max(np.abs(out).max(), 1e-9)
 
 
-def outline_stroke(mask: np.ndarray, rng: np.random.Generator, cfg: AnnotatorConfig) -> np.ndarray:
-    """An outline traced around the mask's silhouette.
+def outline_strokes(mask: np.ndarray, rng: np.random.Generator, cfg: AnnotatorConfig) -> list[np.ndarray]:
+    """An outline traced around the mask's silhouette: one stroke, or two when the pen is lifted once
+    (``outline_gap_share``) and leaves a gap.
 
     Parameters
     ----------
@@ -71,7 +95,7 @@ def outline_stroke(mask: np.ndarray, rng: np.random.Generator, cfg: AnnotatorCon
 
     Returns
     -------
-    (k, 2) float64, px: ``(u, v)`` in drawing order.
+    list of (k, 2) float64, px: ``(u, v)`` in drawing order.
     """
     vs, us = np.nonzero(mask)
     c = np.array([us.mean(), vs.mean()])
@@ -94,10 +118,21 @@ def outline_stroke(mask: np.ndarray, rng: np.random.Generator, cfg: AnnotatorCon
     theta = theta0 + direction * np.linspace(0.0, 2 * np.pi * turns, n)
     rr = np.interp(np.mod(theta + np.pi, 2 * np.pi) - np.pi, centers, r, period=2 * np.pi)
     bias = rng.uniform(*cfg.outline_offset_px)
+    if cfg.outline_inside_share > 0 and rng.random() < cfg.outline_inside_share:
+        bias = -min(abs(bias), cfg.max_inside_radius * float(np.sqrt(mask.sum() / np.pi)))
     rr = np.maximum(rr + bias + _smooth_noise(n, rng, cfg.outline_wobble_px), 1.0)
     curve = c + rr[:, None] * np.stack([np.cos(theta), np.sin(theta)], axis=1)
-    pts = _device_resample(curve, rng, cfg.spacing_px)
-    return pts + rng.normal(0.0, cfg.jitter_px, pts.shape)
+    pieces = [curve]
+    if cfg.outline_gap_share > 0 and rng.random() < cfg.outline_gap_share:
+        gap = int(n / turns * rng.uniform(*cfg.outline_gap_turn))
+        at = int(rng.integers(n // 5, max(n // 5 + 1, 4 * n // 5 - gap)))
+        pieces = [curve[:at], curve[at + gap :]]
+    out = []
+    for piece in pieces:
+        if len(piece) >= 2:
+            pts = _device_resample(piece, rng, cfg.spacing_px)
+            out.append(pts + rng.normal(0.0, cfg.jitter_px, pts.shape))
+    return out
 
 
 def _catmull_rom(p: np.ndarray, per_segment: int = 40) -> np.ndarray:
@@ -227,7 +262,9 @@ def symmetry_stroke(curve: np.ndarray, rng: np.random.Generator, cfg: AnnotatorC
     tang = np.gradient(dense, axis=0)
     nrm = np.stack([-tang[:, 1], tang[:, 0]], axis=1)
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-9)
-    dense = dense + nrm * _smooth_noise(len(dense), rng, cfg.symmetry_wobble_px, periods=2, closed=False)[:, None]
+    offset = rng.uniform(*cfg.symmetry_offset_px) * rng.choice([-1.0, 1.0]) if cfg.symmetry_offset_px[1] > 0 else 0.0
+    wobble = _smooth_noise(len(dense), rng, cfg.symmetry_wobble_px, periods=2, closed=False) + offset
+    dense = dense + nrm * wobble[:, None]
     pts = _device_resample(dense, rng, cfg.spacing_px)
     return pts + rng.normal(0.0, cfg.jitter_px, pts.shape)
 
@@ -259,7 +296,7 @@ def annotate_object(
     -------
     list of (kind, (k, 2) float64 px), kind in {"geometric", "symmetry"}
     """
-    strokes = [("geometric", outline_stroke(mask, rng, cfg))]
+    strokes = [("geometric", uv) for uv in outline_strokes(mask, rng, cfg)]
     n_scr = int(rng.integers(cfg.scribbles[0], cfg.scribbles[1] + 1))
     for _ in range(n_scr):
         strokes.append(("geometric", scribble_stroke(mask, rng, cfg)))

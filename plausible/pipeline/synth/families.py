@@ -19,6 +19,8 @@ FAMILIES = {
     "blob": "organic",
     "shape_sorter": "concave",
     "mug": "mug",
+    "cup": "mug",
+    "bowl": "bowl",
     "duck": "organic",
     "teddy": "organic",
     "bunny": "organic",

@@ -51,6 +51,14 @@ def test_an_open_shell_falls_back_to_the_carved_hull():
     assert mesh.signed_volume(v, f) == pytest.approx(2 / 3 * np.pi * 0.05**3, rel=0.12)
 
 
+def test_the_solid_is_emptied_where_the_view_says_the_object_is_not():
+    pts = _sphere_points()
+    cap = pts[pts[:, 2] < 0.0] + [0, 0, 0.5]
+    v, f, _ = meshing.closed_mesh(cap, MeshConfig(), outside=lambda q: q[:, 0] > 0.01)
+    assert mesh.is_watertight(f)
+    assert v[:, 0].max() < 0.01 + MeshConfig().voxel_m and v[:, 0].min() < -0.045
+
+
 def test_properties_of_a_box():
     box = trimesh.creation.box((0.2, 0.1, 0.05))
     box.apply_translation((0.3, 0.0, 1.0))

@@ -105,3 +105,18 @@ def test_a_small_cluster_inside_the_outline_is_kept():
     # A piece mostly outside the outline (a neighbour seen past its edge) is still dropped.
     protected[4000:4045] = False
     assert not selection.keep_large_components(pts, 0.007, 0.15, protected)[4000:].any()
+
+
+def test_a_cluster_far_from_the_object_is_dropped_however_large_or_protected():
+    rng = np.random.default_rng(1)
+    body = rng.uniform(0, 0.05, (4000, 3))
+    near = rng.uniform(0, 0.01, (60, 3)) + [0.065, 0, 0]  # 1.5 cm off the body: a handle
+    far = rng.uniform(0, 0.01, (60, 3)) + [0.0, 0.0, 0.15]  # 10 cm behind it: a reading of something else
+    big = rng.uniform(0, 0.03, (1500, 3)) + [0.0, 0.12, 0.0]  # a neighbour's large piece, 7 cm away
+    pts = np.vstack([body, near, far, big])
+    keep = selection.keep_large_components(
+        pts, 0.007, 0.15, np.r_[np.ones(4120, bool), np.zeros(1500, bool)], max_gap_m=0.03
+    )
+    assert keep[:4060].all() and not keep[4060:].any()
+    without = selection.keep_large_components(pts, 0.007, 0.15, np.r_[np.ones(4120, bool), np.zeros(1500, bool)])
+    assert without.all()

@@ -26,7 +26,7 @@ def _ball_view():
 def test_outline_runs_near_the_silhouette_all_round():
     mask, _, _ = _ball_view()
     rng = np.random.default_rng(0)
-    uv = annotator.outline_stroke(mask, rng, annotator.AnnotatorConfig())
+    (uv,) = annotator.outline_strokes(mask, rng, annotator.AnnotatorConfig())
     inside = ndimage.distance_transform_edt(mask)
     outside = ndimage.distance_transform_edt(~mask)
     ui, vi = np.clip(np.round(uv).astype(int), 0, 199).T
@@ -36,6 +36,23 @@ def test_outline_runs_near_the_silhouette_all_round():
     assert len(np.unique(np.floor((ang + np.pi) / (2 * np.pi) * 12))) == 12  # goes all the way round
     steps = np.linalg.norm(np.diff(uv, axis=0), axis=1)
     assert 1.0 < np.median(steps) < 6.0
+
+
+def test_a_careless_outline_is_off_by_its_offset_and_may_break_in_two():
+    mask, _, _ = _ball_view()
+    inside = ndimage.distance_transform_edt(mask)
+    outside = ndimage.distance_transform_edt(~mask)
+    cfg = annotator.SLOPPY
+    offsets, pieces = [], []
+    for seed in range(12):
+        drawn = annotator.outline_strokes(mask, np.random.default_rng(seed), cfg)
+        pieces.append(len(drawn))
+        uv = np.concatenate(drawn)
+        ui, vi = np.clip(np.round(uv).astype(int), 0, 199).T
+        offsets.append(np.median(np.where(mask[vi, ui], -inside[vi, ui], outside[vi, ui])))
+    offsets = np.abs(offsets)
+    assert np.median(offsets) > 4.0 and offsets.max() < 20.0  # 5-15 px off, give or take the wobble
+    assert 1 in pieces and 2 in pieces  # the pen is lifted in some of them
 
 
 def test_scribbles_stay_on_the_object():
