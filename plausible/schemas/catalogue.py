@@ -69,7 +69,9 @@ CATALOGUE_SCHEMA = pa.schema(
         pa.field(N_POINTS, pa.int32()),  # points in points/<annotation_id>.ply
         pa.field(POINTS_PATH, pa.string()),  # relative to OUT/catalogue
         pa.field(MESH_PATH, pa.string()),  # relative to OUT/catalogue
-        pa.field(MESH_METHOD, pa.string()),  # "shell" | "inflated" | "carved_hull" | "convex_hull" | "box" | "prism"
+        pa.field(
+            MESH_METHOD, pa.string()
+        ),  # "shell" | "inflated" | "carved_hull" | "revolved" | "convex_hull" | "box" | "prism"
         pa.field(WATERTIGHT, pa.bool_()),
         pa.field(N_VERTICES, pa.int32()),
         pa.field(N_FACES, pa.int32()),

@@ -177,6 +177,8 @@ class RevolutionConfig:
     max_radius_m: float = 0.25  # ... on circles no wider than this
     spacing_m: float = 0.002  # spacing of the completed circles' points
     replace_reflections: bool = True  # an accepted body of revolution replaces the mirror planes' reflections
+    solid: bool = True  # its open shell is closed by the solid of revolution (minus free space), not the convex
+    #                     hull: a bottle's shoulder, a bowl's flared wall, a cone are not filled out
 
 
 @dataclass(frozen=True)

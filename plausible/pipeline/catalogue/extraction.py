@@ -496,9 +496,8 @@ def _fit_box(st: _State) -> None:
     """Take the object for a box, or an upright prism, when the segment shows one (``box.enabled``).
 
     Reads ``segment``, ``plane``, ``silhouette``. Sets ``box`` (:func:`plausible.pipeline.catalogue.box_prior.fit_box`,
-    then with ``box.prisms`` :func:`plausible.pipeline.catalogue.box_prior.fit_prism`, unless the points are a
-    body of revolution the view allows (:func:`_usable_revolution`: a cylinder is better revolved); camera
-    frame), or leaves it None; one with more than ``outline.refuse_share`` of its surface outside
+    then with ``box.prisms`` :func:`plausible.pipeline.catalogue.box_prior.fit_prism`: a standing cylinder is
+    one too; camera frame), or leaves it None; one with more than ``outline.refuse_share`` of its surface outside
     (:func:`_outside`) is refused, with a warning. A box or prism replaces the symmetry planes, the footprint
     and the inflated solid.
     """
@@ -509,7 +508,7 @@ def _fit_box(st: _State) -> None:
     for name, fit in fits:
         cover = bc.min_top_cover if name == "box" else bc.prism_top_cover
         shape = fit(st.segment, st.plane, bc.top_band_m, cover, bc.tolerance_m, bc.min_inliers)
-        if shape is None or (name == "prism" and _usable_revolution(st)[0] is not None):  # a cylinder: revolved
+        if shape is None:
             continue
         if st.silhouette is not None:
             verts, faces = shape.mesh()
@@ -834,11 +833,21 @@ def _close_mesh(st: _State) -> None:
             inflation,
             st.views if cfg.fusion.carve_views else (),
             (lambda q: _outside(st, q)) if st.silhouette is not None else None,
+            _solid_of_revolution(st),
         )
         st.properties = mesh_properties(verts, faces, cfg.mesh.density_kg_m3)
     except MeshingError as e:
         raise ExtractionError("meshing_failed", str(e)) from e
     st.mesh = (verts, faces, method)
+
+
+def _solid_of_revolution(st: _State):
+    """``points (k, 3) m -> (k,) bool``: inside the accepted body of revolution, or None without one or with
+    ``revolution.solid`` off."""
+    fit = st.revolution_fit
+    if fit is None or not st.cfg.revolution.solid:
+        return None
+    return lambda q: revolution.inside(fit, q)
 
 
 def _add_closure(st: _State) -> None:

@@ -199,6 +199,7 @@ def closed_mesh(
     inflation: tuple | None = None,
     views: tuple = (),
     outside=None,
+    solid_of=None,
 ) -> tuple[np.ndarray, np.ndarray, str]:
     """A watertight mesh around a completed cloud (see the module docstring).
 
@@ -220,13 +221,18 @@ def closed_mesh(
         ``outside(points (k, 3) m) -> (k,) bool``: where the object cannot be
         (:func:`plausible.pipeline.catalogue.outline.outside_view`); the solid's voxels there are emptied,
         whichever way it was made.
+    solid_of : callable, optional
+        ``solid_of(points (k, 3) m) -> (k,) bool``: the object's own solid when it is known (a body of
+        revolution: :func:`plausible.pipeline.catalogue.revolution.inside`); an open shell is then closed by
+        it, minus free space, in place of the convex hull (a bottle's shoulder, a bowl's flared wall).
 
     Returns
     -------
     vertices : (v, 3) float64, m
     faces : (f, 3) int64, outward
     method : str
-        ``"shell"`` (enclosed by the points), ``"inflated"``, ``"carved_hull"`` or ``"convex_hull"``.
+        ``"shell"`` (enclosed by the points), ``"inflated"``, ``"carved_hull"``, ``"revolved"`` (``solid_of``) or
+        ``"convex_hull"``.
 
     Raises
     ------
@@ -237,7 +243,7 @@ def closed_mesh(
     pts = checks.points("points", points)
     pts = pts[np.isfinite(pts).all(axis=1)]
     hull = _volume_hull(pts)
-    solid, grid, method = _solid(pts, hull, cfg, depth_m, intr, planes, inflation, views)
+    solid, grid, method = _solid(pts, hull, cfg, depth_m, intr, planes, inflation, views, solid_of)
     if outside is not None:
         flat = solid.reshape(-1)
         idx = np.flatnonzero(flat)
@@ -270,11 +276,13 @@ def _solid(
     planes: list | None,
     inflation: tuple | None,
     views: tuple = (),
+    solid_of=None,
 ) -> tuple[np.ndarray, Grid, str]:
     """The occupancy (nx, ny, nz) bool of the object on its grid, and how it was made: the closed
     shell of the points (``"shell"``), or when the shell is open (it encloses nothing, or a crust
     far below the hull's volume) the shell with the :func:`interval_solid` (``"inflated"``, with
-    ``inflation``) or the :func:`carved_hull_solid` (``"carved_hull"``) added."""
+    ``inflation``), the object's own solid ``solid_of`` minus free space (``"revolved"``) or the
+    :func:`carved_hull_solid` (``"carved_hull"``) added."""
     extent = pts
     if inflation is not None and intr is not None:
         extent = np.concatenate([pts, inflated_back_points(inflation[0], intr)])  # the grid must hold the back
@@ -283,10 +291,16 @@ def _solid(
     if not (enclosed < 0.05 or solid.sum() * grid.voxel**3 < 0.25 * hull.volume):
         return solid, grid, "shell"
     if inflation is None or intr is None:
-        carved = carved_hull_solid(pts, grid, depth_m, intr, cfg.free_space_margin_m, planes)
+        if solid_of is not None:
+            carved, method = solid_of(grid.centres()).reshape(grid.shape), "revolved"
+            if depth_m is not None and intr is not None:
+                carve_free_space(carved, grid, depth_m, intr, cfg.free_space_margin_m, planes)
+        else:
+            carved = carved_hull_solid(pts, grid, depth_m, intr, cfg.free_space_margin_m, planes)
+            method = "carved_hull"
         for v in views:
             carve_free_space(carved, grid, v.depth_m, v.intrinsics, cfg.free_space_margin_m, frame=v.T_view_cam)
-        return carved | solid, grid, "carved_hull"
+        return carved | solid, grid, method
     maps, support = inflation
     inflated = interval_solid(pts, grid, intr, maps, support, grid.voxel)
     if depth_m is not None:

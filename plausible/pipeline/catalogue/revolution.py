@@ -259,6 +259,20 @@ def height_at_plane(fit: RevolutionFit, plane: tuple[np.ndarray, float]) -> floa
     return float(-(d + n @ fit.origin) / c) if abs(c) > 0.5 else float("nan")
 
 
+def inside(fit: RevolutionFit, points_cam: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
+    """(k,) bool: points (k, 3) m (camera frame) inside the solid of revolution: between its lowest and highest
+    circles (half a slice beyond), no farther from the axis than the profile there (plus ``margin_m``)."""
+    p = checks.points("points_cam", points_cam)
+    rel = p - fit.origin
+    h = rel @ fit.axis
+    r = np.linalg.norm(rel - np.outer(h, fit.axis), axis=1)
+    order = np.argsort(fit.heights)
+    hs, rs = fit.heights[order], fit.radii[order]
+    half = 0.5 * float(np.median(np.diff(hs))) if len(hs) > 1 else 0.0
+    within = (h >= hs[0] - half - margin_m) & (h <= hs[-1] + half + margin_m)
+    return within & (r <= np.interp(h, hs, rs) + margin_m)
+
+
 def revolve(fit: RevolutionFit, spacing_m: float) -> np.ndarray:
     """(r, 3) float64, m, camera frame: points on every circle of ``fit``, ``spacing_m`` apart."""
     E = _basis(fit.axis)

@@ -121,3 +121,34 @@ def test_end_discs_close_the_profile():
     assert np.allclose(bottom @ fit.axis, fit.heights.min() - 0.01)
     rel = top - fit.origin
     assert np.max(np.linalg.norm(rel - np.outer(rel @ fit.axis, fit.axis), axis=1)) <= fit.radii.max() + 1e-9
+
+
+def _bottle_fit():
+    """A bottle's profile about a standing axis (camera frame, UP): a 4 cm body, a shoulder, a 1.2 cm neck."""
+    heights = np.arange(0.002, 0.2, 0.004)
+    radii = np.interp(heights, [0.0, 0.12, 0.15, 0.2], [0.04, 0.04, 0.012, 0.012])
+    return revolution.RevolutionFit(UP, np.array([0.0, 0.0, 0.8]), heights, radii, 0.001, 0.95, 2.0, True)
+
+
+def test_inside_the_solid_of_revolution_is_under_its_profile():
+    fit = _bottle_fit()
+    o = fit.origin
+    pts = np.array([o + 0.05 * UP, o + 0.05 * UP + [0.035, 0, 0], o + 0.17 * UP + [0.02, 0, 0], o + 0.25 * UP])
+    assert revolution.inside(fit, pts).tolist() == [True, True, False, False]  # the neck is thin; above the top
+    assert revolution.inside(fit, pts[2:3], margin_m=0.01).tolist() == [True]
+
+
+def test_an_open_shell_of_a_body_of_revolution_closes_to_its_solid_not_its_hull():
+    from plausible.pipeline.catalogue import meshing
+    from plausible.pipeline.catalogue.config import MeshConfig
+    from plausible.pipeline.geometry import mesh
+
+    fit = _bottle_fit()
+    seen = revolution.revolve(fit, 0.003)  # its circles, no end discs: an open shell (a tube)
+    v, f, method = meshing.closed_mesh(seen, MeshConfig(), solid_of=lambda q: revolution.inside(fit, q))
+    true = np.pi * (0.04**2 * 0.12 + 0.012**2 * 0.05) + np.pi * 0.03 / 3 * (0.04**2 + 0.04 * 0.012 + 0.012**2)
+    assert method == "revolved" and mesh.is_watertight(f)
+    revolved = mesh.signed_volume(v, f)
+    hull = meshing.closed_mesh(seen, MeshConfig())
+    filled = mesh.signed_volume(hull[0], hull[1])
+    assert hull[2] == "carved_hull" and abs(revolved - true) < 0.5 * abs(filled - true)  # the hull fills the shoulder
