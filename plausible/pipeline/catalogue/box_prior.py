@@ -14,6 +14,7 @@ that face covers the footprint and the points lie on its extrusion down to the t
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
@@ -69,6 +70,36 @@ def _plane_basis(n: np.ndarray) -> np.ndarray:
     return np.stack([e1, np.cross(n, e1)])
 
 
+class _OnPlane(NamedTuple):
+    """Selected points over the support plane: ``p`` (k, 3) m, the plane's ``n`` (3,) and ``d`` (m), heights
+    ``h`` (k,) m, the plane's ``basis`` (2, 3), the points on it ``q`` (k, 2) m and ``top`` (k,) bool, the
+    points of the top face (within the top band below the 98th percentile of heights)."""
+
+    p: np.ndarray
+    n: np.ndarray
+    d: float
+    h: np.ndarray
+    basis: np.ndarray
+    q: np.ndarray
+    top: np.ndarray
+
+
+def _on_plane(points: np.ndarray, plane: tuple, top_band_m: float, tolerance_m: float) -> _OnPlane | None:
+    """The points (k, 3) m over ``plane`` with their top face, or None: fewer than 50 points, fewer than 20 on
+    the top face, or a top lower than twice ``tolerance_m``."""
+    p = np.asarray(points, np.float64)
+    n, d = np.asarray(plane[0], np.float64), float(plane[1])
+    if len(p) < 50:
+        return None
+    h = p @ n + d
+    basis = _plane_basis(n)
+    h_top = float(np.quantile(h, 0.98))
+    top = h > h_top - top_band_m
+    if top.sum() < 20 or h_top < 2 * tolerance_m:
+        return None
+    return _OnPlane(p, n, d, h, basis, p @ basis.T, top)
+
+
 def _min_area_rectangle(q: np.ndarray) -> tuple[float, np.ndarray, np.ndarray] | None:
     """Minimum-area rectangle of 2D points (k, 2): (angle rad, centre (2,), half sizes (2,)), or None.
     Its sides run along ``(cos a, sin a)`` and ``(-sin a, cos a)``."""
@@ -113,25 +144,16 @@ def fit_box(
     min_inliers : float
         ... and this share of the points must be.
     """
-    p = np.asarray(points, np.float64)
-    n, d = np.asarray(plane[0], np.float64), float(plane[1])
-    if len(p) < 50:
-        return None
-    h = p @ n + d
-    basis = _plane_basis(n)
-    q = p @ basis.T
-    rect = _min_area_rectangle(q)
+    on = _on_plane(points, plane, top_band_m, tolerance_m)
+    rect = None if on is None else _min_area_rectangle(on.q)
     if rect is None:
         return None
+    p, n, d, h, basis, q, top = on
     ang, _, hull_half2 = rect
     c, s = np.cos(ang), np.sin(ang)
     r = q @ np.array([[c, -s], [s, c]])  # extents from quantiles: the hull is inflated by the noise
     lo, hi = np.quantile(r, 0.01, axis=0), np.quantile(r, 0.99, axis=0)
     centre2, half2 = np.array([[c, -s], [s, c]]) @ (0.5 * (lo + hi)), 0.5 * (hi - lo)
-    h_top = float(np.quantile(h, 0.98))
-    top = h > h_top - top_band_m
-    if top.sum() < 20 or h_top < 2 * tolerance_m:
-        return None
     try:
         top_area = ConvexHull(q[top]).volume
     except (QhullError, ValueError):
@@ -248,17 +270,10 @@ def fit_prism(
     top_band_m, min_top_cover, tolerance_m, min_inliers : as :func:`fit_box`
     max_open_share : float
     """
-    p = np.asarray(points, np.float64)
-    n, d = np.asarray(plane[0], np.float64), float(plane[1])
-    if len(p) < 50:
+    on = _on_plane(points, plane, top_band_m, tolerance_m)
+    if on is None:
         return None
-    h = p @ n + d
-    basis = _plane_basis(n)
-    q = p @ basis.T
-    h_top = float(np.quantile(h, 0.98))
-    top = h > h_top - top_band_m
-    if top.sum() < 20 or h_top < 2 * tolerance_m:
-        return None
+    p, n, d, h, basis, q, top = on
     try:
         foot, face = ConvexHull(q), ConvexHull(q[top])
     except (QhullError, ValueError):

@@ -1,7 +1,9 @@
 """Sketch-based geometry extraction (Algorithm 1 of Desingh et al.) of one annotated object, end to end.
 
 strokes (2D) -> lifted 3D strokes -> hull + AABB-tree selection -> support-plane removal ->
-cluster cleaning -> symmetry planes (refined) and reflection -> support footprint -> MLS ->
+cluster cleaning -> the silhouette (the selection grown over the object's readings) -> box or prism ->
+symmetry planes (refined) and reflection, or a body of revolution -> what lies outside the silhouette
+refused or trimmed -> support footprint -> MLS ->
 closed mesh (inflated silhouette, rim prior, resting point) and its properties -> closure
 (mesh samples where the cloud still has holes). Failures raise
 :class:`ExtractionError` with a short code (``FAILURES``).
@@ -279,9 +281,10 @@ def _build_hull(st: _State) -> None:
     ------
     ExtractionError
         ``degenerate_hull`` when the hull is thinner than ``selection.min_hull_thickness_m``, unless the person
-        drew a closed outline (:func:`drawn_outlines`) and ``outline.inside_drawn``: ``hull`` is then None (a
-        loose outline lifts onto the table, leaving the scribbles alone), with a warning, and the selection
-        starts near the strokes and grows inside the outline (:func:`_find_silhouette`).
+        drew a closed outline (:func:`plausible.pipeline.catalogue.selection.drawn_outlines`) and
+        ``outline.inside_drawn``: ``hull`` is then None (a loose outline lifts onto the table, leaving the
+        scribbles alone), with a warning, and the selection starts near the strokes and grows inside the
+        outline (:func:`_find_silhouette`).
     """
     sc = st.cfg.selection
     geo_pts = hull_pts = st.geometric_pts
@@ -292,7 +295,9 @@ def _build_hull(st: _State) -> None:
         st.hull = selection.convex_hull(hull_pts, sc.min_hull_thickness_m)
     except selection.DegenerateHullError as e:
         oc = st.cfg.outline
-        if not (oc.enabled and oc.inside_drawn and drawn_outlines([uv for k, uv in st.kept if k == GEOMETRIC])):
+        if not (
+            oc.enabled and oc.inside_drawn and selection.drawn_outlines([uv for k, uv in st.kept if k == GEOMETRIC])
+        ):
             raise ExtractionError("degenerate_hull", str(e)) from e
         st.hull = None  # the selection starts near the strokes and grows inside the drawn outline
         st.warnings.append(f"{e}: the selection grows from the strokes over the object inside the drawn outline")
@@ -340,43 +345,12 @@ def _select_segment(st: _State) -> None:
     st.segment = seg
 
 
-def drawn_outlines(geometric_uv: list) -> list:
-    """The closed outlines among a person's geometric strokes ((k, 2) float64 px each, in drawing order).
-
-    A stroke that closes on itself (:func:`plausible.pipeline.catalogue.selection.closed_outline`) and encloses
-    an area (not a scribble drawn back and forth: 4 pi area / perimeter^2 of 0.2 or more) is one; so are two
-    consecutive strokes that do so together, neither alone (an outline drawn with the pen lifted once).
-
-    Returns
-    -------
-    list of (m, 2) float64, px
-    """
-
-    def loop(uv: np.ndarray) -> bool:
-        if not selection.closed_outline(uv):
-            return False
-        x, y = uv[:, 0], uv[:, 1]
-        area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
-        perimeter = float(np.linalg.norm(np.diff(np.vstack([uv, uv[:1]]), axis=0), axis=1).sum())
-        return perimeter > 0 and 4 * np.pi * area / perimeter**2 >= 0.2
-
-    closed = [loop(np.asarray(uv, np.float64)) for uv in geometric_uv]
-    out = [uv for uv, c in zip(geometric_uv, closed) if c]
-    i = 0
-    while i < len(geometric_uv) - 1:
-        pair = np.concatenate([geometric_uv[i], geometric_uv[i + 1]])
-        if not (closed[i] or closed[i + 1]) and loop(pair):
-            out.append(pair)
-            i += 1  # each stroke in one pair at most
-        i += 1
-    return out
-
-
 def _drawn_mask(st: _State) -> np.ndarray:
-    """(h, w) bool: the pixels inside the closed outlines the person drew (:func:`drawn_outlines`)."""
+    """(h, w) bool: the pixels inside the closed outlines the person drew
+    (:func:`plausible.pipeline.catalogue.selection.drawn_outlines`)."""
     h, w = st.depth_m.shape
     mask = np.zeros((h, w), bool)
-    for poly in drawn_outlines([uv for kind, uv in st.kept if kind == GEOMETRIC]):
+    for poly in selection.drawn_outlines([uv for kind, uv in st.kept if kind == GEOMETRIC]):
         u0, v0 = np.maximum(np.floor(poly.min(axis=0)).astype(int), 0)
         u1, v1 = np.minimum(np.ceil(poly.max(axis=0)).astype(int) + 1, [w, h])
         if u1 <= u0 or v1 <= v0:
@@ -482,7 +456,7 @@ def _large_components(seg: np.ndarray, geometric: list, intr: camera.Intrinsics,
     of the largest are dropped, except points that project inside a closed outline among ``geometric``; and
     every component farther than ``sc.max_gap_m`` from the largest.
     """
-    outlines = drawn_outlines([s.uv for s in geometric])
+    outlines = selection.drawn_outlines([s.uv for s in geometric])
     protected = None
     if outlines:
         seg_uv = camera.project(seg, intr)

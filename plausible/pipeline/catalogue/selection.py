@@ -256,6 +256,38 @@ def closed_outline(uv: np.ndarray, max_gap: float = 0.15) -> bool:
     return length > 0 and gap <= max_gap * length
 
 
+def drawn_outlines(geometric_uv: list) -> list:
+    """The closed outlines among a person's geometric strokes ((k, 2) float64 px each, in drawing order).
+
+    A stroke that closes on itself (:func:`closed_outline`) and encloses
+    an area (not a scribble drawn back and forth: 4 pi area / perimeter^2 of 0.2 or more) is one; so are two
+    consecutive strokes that do so together, neither alone (an outline drawn with the pen lifted once).
+
+    Returns
+    -------
+    list of (m, 2) float64, px
+    """
+
+    def loop(uv: np.ndarray) -> bool:
+        if not closed_outline(uv):
+            return False
+        x, y = uv[:, 0], uv[:, 1]
+        area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+        perimeter = float(np.linalg.norm(np.diff(np.vstack([uv, uv[:1]]), axis=0), axis=1).sum())
+        return perimeter > 0 and 4 * np.pi * area / perimeter**2 >= 0.2
+
+    closed = [loop(np.asarray(uv, np.float64)) for uv in geometric_uv]
+    out = [uv for uv, c in zip(geometric_uv, closed) if c]
+    i = 0
+    while i < len(geometric_uv) - 1:
+        pair = np.concatenate([geometric_uv[i], geometric_uv[i + 1]])
+        if not (closed[i] or closed[i + 1]) and loop(pair):
+            out.append(pair)
+            i += 1  # each stroke in one pair at most
+        i += 1
+    return out
+
+
 def inside_polygon(uv: np.ndarray, polygon: np.ndarray, chunk: int = 4096) -> np.ndarray:
     """(k,) bool: points inside a closed polygon (non-zero winding number, so an outline that
     overlaps its start counts once).

@@ -82,7 +82,7 @@ def test_inside_a_drawn_outline_the_silhouette_grows_past_its_limit_but_no_furth
 
 
 def test_drawn_outlines_are_closed_loops_one_stroke_or_two_in_a_row():
-    from plausible.pipeline.catalogue.extraction import drawn_outlines
+    from plausible.pipeline.catalogue.selection import drawn_outlines
 
     t = np.linspace(0, 2.1 * np.pi, 200)
     circle = np.c_[100 + 40 * np.cos(t), 100 + 40 * np.sin(t)]
