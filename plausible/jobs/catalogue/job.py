@@ -56,7 +56,8 @@ log = logging.getLogger(__name__)
 
 
 def paper_config() -> CatalogueConfig:
-    """The paper's Algorithm 1 only: the strokes' plain hull, stroke-fitted planes, no footprint, no closure."""
+    """The paper's Algorithm 1 only: the strokes' plain hull, stroke-fitted planes, no footprint, no closure, no
+    silhouette, and none of the shape priors (box, prism, body of revolution)."""
     c = CatalogueConfig()
     return dataclasses.replace(
         c,
@@ -65,6 +66,8 @@ def paper_config() -> CatalogueConfig:
         support=SupportConfig(enabled=False),
         closure=ClosureConfig(enabled=False),
         outline=OutlineConfig(enabled=False),
+        box=dataclasses.replace(c.box, enabled=False),
+        revolution=dataclasses.replace(c.revolution, enabled=False),
     )
 
 

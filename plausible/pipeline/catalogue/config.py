@@ -139,7 +139,9 @@ class MeshConfig:
     #                          or "hull" (the convex hull); both minus free space (pipeline/meshing.py)
     cavity_depth_m: float | None = 0.003  # a pit in the observed depth deeper than this is a cavity seen into
     #                                       (a cup's inside): inflated from its opening (pipeline/rim_prior.py);
-    #                                       None: off
+    #                                       None: off; the pits are of the height above the table
+    vessel_share: float | None = 0.25  # a cavity this large a share of the object's image makes it a vessel ...
+    vessel_wall_m: float = 0.008  # ... no thicker than this behind what the camera sees (None above: no vessels)
     density_kg_m3: float = 500.0  # mass estimate = volume * density (FORMATS.md default)
 
     def __post_init__(self):

@@ -9,9 +9,9 @@ closed mesh (inflated silhouette, rim prior, resting point) and its properties -
 :class:`ExtractionError` with a short code (``FAILURES``).
 
 The completed cloud keeps, per point, where it came from (``SOURCE_*``): observed, reflected
-through a symmetry plane, added on the support footprint, or closure. The paper's algorithm
-is observed + reflected (with ``support.enabled = closure.enabled = False``,
-``selection.hull_view_extension = selection.hull_back_extension_m = 0`` and
+through a symmetry plane, added on the support footprint, revolved, or closure. The paper's algorithm
+is observed + reflected (with ``support.enabled = closure.enabled = outline.enabled = box.enabled =
+revolution.enabled = False``, ``selection.hull_view_extension = selection.hull_back_extension_m = 0`` and
 ``reflection.refine = False``: ``plausible.jobs.catalogue.job.paper_config``).
 """
 
@@ -368,7 +368,8 @@ def _find_silhouette(st: _State) -> None:
     ``depth_m``, ``plane`` (``outline.enabled``). Sets ``silhouette``
     (:func:`plausible.pipeline.catalogue.outline.silhouette`) and, with ``outline.grow_segment``, adds the
     readings the silhouette grew over (an outline drawn inside the object) to ``segment`` and
-    ``view_segment`` ((s, 3) m, camera frame, voxel-downsampled to ``reflection.voxel_m``), with a warning.
+    ``view_segment`` ((s, 3) m, camera frame, voxel-downsampled to ``reflection.voxel_m``; pieces farther than
+    ``selection.max_gap_m`` from the largest dropped), with a warning.
     """
     oc, sc = st.cfg.outline, st.cfg.strokes
     if not oc.enabled:
@@ -392,10 +393,13 @@ def _find_silhouette(st: _State) -> None:
     added = added[np.isfinite(added).all(axis=1)]
     if not (oc.grow_segment and len(added)):
         return
-    voxel = st.cfg.reflection.voxel_m
+    voxel, sel = st.cfg.reflection.voxel_m, st.cfg.selection
     before = len(st.segment)
-    st.segment, _ = voxel_downsample(np.concatenate([st.segment, added]), voxel)
-    st.view_segment, _ = voxel_downsample(np.concatenate([st.view_segment, added]), voxel)
+    for name in ("segment", "view_segment"):
+        grown, _ = voxel_downsample(np.concatenate([getattr(st, name), added]), voxel)
+        # what the growth reached beyond ``selection.max_gap_m`` of the largest piece is something else
+        near = selection.keep_large_components(grown, sel.component_radius_m, 0.0, max_gap_m=sel.max_gap_m)
+        setattr(st, name, grown[near])
     if len(st.segment) > before:
         st.warnings.append(
             f"selection grown by {len(st.segment) - before} points over the object's readings beyond the strokes"
@@ -795,7 +799,11 @@ def _close_mesh(st: _State) -> None:
     guess = _back_guess(st)
     inflation = None
     if cfg.mesh.solid == "inflated" and st.fused_cam is None and st.revolution_fit is None:
-        maps = rim_prior.inflation_maps(st.segment, st.intr, cfg.reflection.voxel_m, cfg.mesh.cavity_depth_m)
+        mc = cfg.mesh
+        vessel = (mc.vessel_share, mc.vessel_wall_m) if mc.vessel_share is not None else None
+        maps = rim_prior.inflation_maps(
+            st.segment, st.intr, cfg.reflection.voxel_m, mc.cavity_depth_m, st.plane, vessel
+        )
         inflation = (maps, st.plane) if maps is not None else None
     try:
         verts, faces, method = meshing.closed_mesh(

@@ -61,7 +61,8 @@ def silhouette(
     heights_m : (h, w) float64, m
         Each pixel's height above the support plane (NaN without a reading).
     stable : (h, w) bool
-        Readings that are no flying pixels: the others connect the region but are not in ``grown``.
+        Readings that are no flying pixels: only those are grown over (flying pixels would bridge a depth
+        step to whatever lies behind).
     intr : Intrinsics
     grow_px : int
         The region grows over readings more than ``clearance_m`` above the table, connected to the selected
@@ -102,10 +103,10 @@ def silhouette(
         allowed |= drawn[win]
     dw = depth_m[win]
     with np.errstate(invalid="ignore"):
-        cand = allowed & (dw > 0) & (np.nan_to_num(heights_m[win], nan=-1.0) > clearance_m)
+        cand = allowed & (dw > 0) & stable[win] & (np.nan_to_num(heights_m[win], nan=-1.0) > clearance_m)
     mask = start | _connected(cand | start, np.where(dw > 0, dw, np.inf), step_m, start)
     grown = full.copy()
-    grown[win] = mask & ~start & cand & stable[win]  # flying pixels connect, but are no readings of the object
+    grown[win] = mask & ~start & cand
     if margin_px > 0:
         mask = ndimage.binary_dilation(mask, iterations=int(margin_px))
     full[win] = mask

@@ -28,6 +28,7 @@ from scipy.spatial import ConvexHull, QhullError, cKDTree
 from plausible.pipeline.catalogue.free_space import in_free_space
 from plausible.pipeline.catalogue.reflection import reflect
 from plausible.pipeline.geometry import camera, checks
+from plausible.pipeline.geometry.voxel_grid import voxel_downsample
 
 
 def rim_points(points_cam: np.ndarray, intr: camera.Intrinsics) -> np.ndarray:
@@ -194,7 +195,9 @@ def hull_entry_depth(points_cam: np.ndarray, uv: np.ndarray, intr: camera.Intrin
     """
     uv = np.asarray(uv, np.float64).reshape(-1, 2)
     try:
-        eq = ConvexHull(checks.points("points_cam", points_cam)).equations  # n . x + b <= 0 inside
+        # the hull of a 4 mm resampling: far fewer facets (the cost is pixels x facets), a few mm coarser
+        coarse, _ = voxel_downsample(checks.points("points_cam", points_cam), 0.004)
+        eq = ConvexHull(coarse).equations  # n . x + b <= 0 inside
     except (QhullError, ValueError):
         return np.full(len(uv), np.nan)
     ray = camera.backproject(uv, np.ones(len(uv)), intr)  # each pixel's ray, at unit depth
@@ -207,7 +210,12 @@ def hull_entry_depth(points_cam: np.ndarray, uv: np.ndarray, intr: camera.Intrin
 
 
 def inflation_maps(
-    segment_cam: np.ndarray, intr: camera.Intrinsics, spacing_m: float = 0.0, cavity_depth_m: float | None = None
+    segment_cam: np.ndarray,
+    intr: camera.Intrinsics,
+    spacing_m: float = 0.0,
+    cavity_depth_m: float | None = None,
+    support: tuple | None = None,
+    vessel: tuple | None = None,
 ) -> InflationMaps | None:
     """Inflate an object's silhouette into a thickness along each viewing ray (as sketch-based modelling does).
 
@@ -222,7 +230,13 @@ def inflation_maps(
     A pixel that looks into a cavity (:func:`depth_pits`) sees the cavity's floor or far wall,
     behind the opening its ray came through; there the thickness is counted from where the ray
     enters the segment's convex hull (the opening), so the back is not pushed a cavity's depth
-    too far (``thickness = max(entry + 2 sqrt(t (2 R - t)) - front, 0)``).
+    too far (``thickness = max(entry + 2 sqrt(t (2 R - t)) - front, 0)``). With the ``support`` plane, a cavity
+    is a pit of the height above the table rather than of the depth (a bowl seen at a slant: its far inner wall
+    is deeper than its rim, yet lower).
+
+    A vessel (``vessel = (share, wall_m)``: the cavity covers at least ``share`` of the region) is thin-walled:
+    every pixel's thickness is then at most ``wall_m``: a bowl's flared wall has air under it, a cup's
+    front wall air behind it.
 
     Parameters
     ----------
@@ -234,6 +248,10 @@ def inflation_maps(
         closed over gaps that wide in the image, wherever the object is.
     cavity_depth_m : float or None
         A pit in the observed depth deeper than this is a cavity; None: none is.
+    support : ((3,) float64, float), optional
+        The support plane ``n . x + d = 0`` (n up, m): pits are found in the height above it.
+    vessel : (float, float), optional
+        ``(share, wall_m)``, see above; None: no vessel.
 
     Returns
     -------
@@ -269,9 +287,17 @@ def inflation_maps(
         thick = np.where(region, 2.0 * np.sqrt(np.maximum(t_m * (2.0 * R_m - t_m), 0.0)), 0.0)
     cavity = np.zeros_like(region)
     if cavity_depth_m is not None:
-        cavity = depth_pits(front, region, cavity_depth_m)
+        landscape = front
+        if support is not None:  # minus the height above the table: a pit is lower than all round it
+            vv, uu = np.nonzero(np.isfinite(front))
+            pts = camera.backproject(np.c_[uu + lo[0], vv + lo[1]], front[vv, uu], intr)
+            landscape = np.full_like(front, np.inf)
+            landscape[vv, uu] = -(pts @ np.asarray(support[0], np.float64) + float(support[1]))
+        cavity = depth_pits(landscape, region, cavity_depth_m)
         vv, uu = np.nonzero(cavity)
         entry = hull_entry_depth(p, np.c_[uu + lo[0], vv + lo[1]], intr)
         entry = np.where(np.isfinite(entry), np.minimum(entry, front[vv, uu]), front[vv, uu])
         thick[vv, uu] = np.maximum(entry + thick[vv, uu] - front[vv, uu], 0.0)
+        if vessel is not None and cavity.sum() >= vessel[0] * region.sum():
+            thick = np.minimum(thick, vessel[1])
     return InflationMaps(int(lo[0]), int(lo[1]), region, front, thick, cavity)

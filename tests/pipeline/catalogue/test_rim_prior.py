@@ -135,3 +135,31 @@ def test_a_cups_inside_is_inflated_from_its_opening_not_its_floor():
 def test_a_ball_has_no_cavity():
     front, _ = _visible_ball()
     assert not rim_prior.inflation_maps(front, INTR, 0.0, 0.003).cavity.any()
+
+
+def _bowl_seen_at_a_slant(seed=0):
+    """A bowl's inside (a spherical cap, 8 cm across, 3 cm deep, on a table 0.6 m below the camera, z up the
+    table's normal toward the camera) seen from above at a slant: its far inner wall is deeper than its rim."""
+    rng = np.random.default_rng(seed)
+    a, rr = rng.uniform(0, 2 * np.pi, 40000), 0.04 * np.sqrt(rng.uniform(0, 1, 40000))
+    height = 0.005 + 0.025 * (rr / 0.04) ** 2  # the floor 5 mm above the table, the rim at 3 cm
+    rim_a = rng.uniform(0, 2 * np.pi, 8000)
+    local = np.r_[
+        np.c_[rr * np.cos(a), rr * np.sin(a), height],
+        np.c_[0.041 * np.cos(rim_a), 0.041 * np.sin(rim_a), np.full(8000, 0.03)],
+    ]
+    tilt = np.deg2rad(35.0)  # the camera looks down at 55 deg: turn the table about x
+    R = np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]])
+    up = R @ np.array([0.0, 0.0, -1.0])  # camera frame: the table's normal toward the camera
+    origin = np.array([0.0, 0.0, 0.6])
+    pts = origin + (local * [1, 1, -1]) @ R.T
+    return pts, (up, -float(up @ origin))
+
+
+def test_a_bowl_seen_at_a_slant_is_a_pit_of_the_height_and_a_thin_walled_vessel():
+    pts, support = _bowl_seen_at_a_slant()
+    by_depth = rim_prior.inflation_maps(pts, INTR, 0.0, 0.003)
+    by_height = rim_prior.inflation_maps(pts, INTR, 0.0, 0.003, support)
+    assert by_height.cavity.sum() > 0.5 * by_height.region.sum() > by_depth.cavity.sum()
+    vessel = rim_prior.inflation_maps(pts, INTR, 0.0, 0.003, support, vessel=(0.25, 0.008))
+    assert vessel.thickness_m.max() <= 0.008 < by_height.thickness_m.max()
