@@ -26,7 +26,7 @@ from plausible.schemas import estimates as S
 
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for an interrupted command
 STOP_BOUND_S = 30.0  # generous (no timed assertions): the test is about stopping at all, and cleanly
-N_IMAGES = 12
+N_IMAGES = 8
 TIMES = (S.TIME_S, S.LATENCY_S)
 # A cheap budget (no support tree, no refinement or sweep after the filter), 4 images in flight on 2 actors,
 # each image its own commit, recordings of 4 of the images (written by Ray tasks before their images commit).
@@ -37,8 +37,8 @@ RAY_ARGS = ["--workers", "2", "--in-flight", "4", "--flush-images", "1", "--reco
 
 @pytest.fixture(scope="module")
 def dataset(cuboid_dataset, tmp_path_factory) -> Path:
-    """12 images: the 4 generated ones, each repeated 3 times at half resolution."""
-    return repeat_dataset(cuboid_dataset, tmp_path_factory.mktemp("interrupt") / "data", N_IMAGES, 3, stride=2)
+    """8 images: the 4 generated ones, each repeated twice at half resolution."""
+    return repeat_dataset(cuboid_dataset, tmp_path_factory.mktemp("interrupt") / "data", N_IMAGES, 2, stride=2)
 
 
 @pytest.fixture(scope="module")

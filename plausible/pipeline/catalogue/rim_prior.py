@@ -278,22 +278,10 @@ def inflation_maps(
     ridge = region & (t_px >= ndimage.grey_dilation(t_px, size=(3, 3)))
     _, (ry, rx) = ndimage.distance_transform_edt(~ridge, return_indices=True)
     R_px = np.maximum(t_px[ry, rx], t_px)
-    # Pixels are measured in metres at the section's depth, half the thickness behind the front
-    # (a fixed point, reached in a few steps: a ball 10 cm wide at 0.5 m is 10 % wider there).
-    thick = np.zeros_like(front)
-    for _ in range(3):
-        px_m = (front + 0.5 * thick) / intr.fx
-        t_m, R_m = t_px * px_m, R_px * px_m
-        thick = np.where(region, 2.0 * np.sqrt(np.maximum(t_m * (2.0 * R_m - t_m), 0.0)), 0.0)
+    thick = _round_section_thickness(front, t_px, R_px, region, intr.fx)
     cavity = np.zeros_like(region)
     if cavity_depth_m is not None:
-        landscape = front
-        if support is not None:  # minus the height above the table: a pit is lower than all round it
-            vv, uu = np.nonzero(np.isfinite(front))
-            pts = camera.backproject(np.c_[uu + lo[0], vv + lo[1]], front[vv, uu], intr)
-            landscape = np.full_like(front, np.inf)
-            landscape[vv, uu] = -(pts @ np.asarray(support[0], np.float64) + float(support[1]))
-        cavity = depth_pits(landscape, region, cavity_depth_m)
+        cavity = depth_pits(_pit_landscape(front, lo, intr, support), region, cavity_depth_m)
         vv, uu = np.nonzero(cavity)
         entry = hull_entry_depth(p, np.c_[uu + lo[0], vv + lo[1]], intr)
         entry = np.where(np.isfinite(entry), np.minimum(entry, front[vv, uu]), front[vv, uu])
@@ -301,3 +289,29 @@ def inflation_maps(
         if vessel is not None and cavity.sum() >= vessel[0] * region.sum():
             thick = np.minimum(thick, vessel[1])
     return InflationMaps(int(lo[0]), int(lo[1]), region, front, thick, cavity)
+
+
+def _round_section_thickness(
+    front_m: np.ndarray, t_px: np.ndarray, R_px: np.ndarray, region: np.ndarray, fx: float
+) -> np.ndarray:
+    """(h, w) m: ``2 sqrt(t (2 R - t))`` over ``region``, 0 elsewhere, with the distance to the silhouette ``t_px``
+    and the local half-width ``R_px`` measured in metres at the section's depth, half the thickness behind the
+    front ``front_m`` (a fixed point, reached in a few steps: a ball 10 cm wide at 0.5 m is 10 % wider there)."""
+    thick = np.zeros_like(front_m)
+    for _ in range(3):
+        px_m = (front_m + 0.5 * thick) / fx
+        t_m, R_m = t_px * px_m, R_px * px_m
+        thick = np.where(region, 2.0 * np.sqrt(np.maximum(t_m * (2.0 * R_m - t_m), 0.0)), 0.0)
+    return thick
+
+
+def _pit_landscape(front_m: np.ndarray, lo: np.ndarray, intr: camera.Intrinsics, support: tuple | None) -> np.ndarray:
+    """(h, w) m: what :func:`depth_pits` looks for pits in: the front depth, or with the ``support`` plane minus
+    the height above it (a pit is lower than all round it). ``lo``: the maps' top-left pixel (u0, v0)."""
+    if support is None:
+        return front_m
+    vv, uu = np.nonzero(np.isfinite(front_m))
+    pts = camera.backproject(np.c_[uu + lo[0], vv + lo[1]], front_m[vv, uu], intr)
+    landscape = np.full_like(front_m, np.inf)
+    landscape[vv, uu] = -(pts @ np.asarray(support[0], np.float64) + float(support[1]))
+    return landscape
