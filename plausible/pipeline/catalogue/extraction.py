@@ -147,6 +147,7 @@ class _State:
     warnings: list[str] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
     kept: list = field(default_factory=list)  # (kind, (k, 2) float64 px) of each stroke, inside the image
+    outlines: list = field(default_factory=list)  # (m, 2) float64 px: the closed outlines among the geometric ones
     crop: np.ndarray | None = None  # (h', w', 3) m: the organised cloud of the region of interest
     roi_offset: np.ndarray | None = None  # (2,) float64 px: the region's top-left pixel (u0, v0)
     plane: tuple | None = None  # the refined support plane n . x + d = 0: ((3,) float64, float m)
@@ -187,7 +188,9 @@ def _keep_strokes_inside_image(st: _State) -> None:
     """Drop the stroke points that lie off the image.
 
     Reads ``stroke_list`` and the image size (``cloud_cam``). Sets ``kept``: (kind, (k, 2) float64 px)
-    per stroke, image pixel coordinates; appends a warning for each stroke that lost points.
+    per stroke, image pixel coordinates, and ``outlines``: the closed outlines drawn among the geometric ones
+    (:func:`plausible.pipeline.catalogue.selection.drawn_outlines`); appends a warning for each stroke that
+    lost points.
 
     Raises
     ------
@@ -209,6 +212,7 @@ def _keep_strokes_inside_image(st: _State) -> None:
         raise ExtractionError(
             "no_geometric_stroke", f"the annotation's {len(st.kept)} strokes include no geometric stroke"
         )
+    st.outlines = selection.drawn_outlines([uv for kind, uv in st.kept if kind == GEOMETRIC])
 
 
 def _prepare_region(st: _State) -> None:
@@ -281,10 +285,9 @@ def _build_hull(st: _State) -> None:
     ------
     ExtractionError
         ``degenerate_hull`` when the hull is thinner than ``selection.min_hull_thickness_m``, unless the person
-        drew a closed outline (:func:`plausible.pipeline.catalogue.selection.drawn_outlines`) and
-        ``outline.inside_drawn``: ``hull`` is then None (a loose outline lifts onto the table, leaving the
-        scribbles alone), with a warning, and the selection starts near the strokes and grows inside the
-        outline (:func:`_find_silhouette`).
+        drew a closed outline (``outlines``) and ``outline.inside_drawn``: ``hull`` is then None (a loose
+        outline lifts onto the table, leaving the scribbles alone), with a warning, and the selection starts
+        near the strokes and grows inside the outline (:func:`_find_silhouette`).
     """
     sc = st.cfg.selection
     geo_pts = hull_pts = st.geometric_pts
@@ -295,9 +298,7 @@ def _build_hull(st: _State) -> None:
         st.hull = selection.convex_hull(hull_pts, sc.min_hull_thickness_m)
     except selection.DegenerateHullError as e:
         oc = st.cfg.outline
-        if not (
-            oc.enabled and oc.inside_drawn and selection.drawn_outlines([uv for k, uv in st.kept if k == GEOMETRIC])
-        ):
+        if not (oc.enabled and oc.inside_drawn and st.outlines):
             raise ExtractionError("degenerate_hull", str(e)) from e
         st.hull = None  # the selection starts near the strokes and grows inside the drawn outline
         st.warnings.append(f"{e}: the selection grows from the strokes over the object inside the drawn outline")
@@ -327,7 +328,7 @@ def _select_segment(st: _State) -> None:
     seg = seg[selection.above_plane(seg, n_plane, d_plane, sc.plane_clearance_m)]
     seg, _ = voxel_downsample(seg, st.cfg.reflection.voxel_m)
     if len(seg):
-        seg = seg[_large_components(seg, st.geometric, st.intr, sc)]
+        seg = seg[_large_components(seg, st.outlines, st.intr, sc)]
     st.view_segment = seg
     if st.fused_cam is not None and len(seg):
         fc = st.cfg.fusion
@@ -346,11 +347,10 @@ def _select_segment(st: _State) -> None:
 
 
 def _drawn_mask(st: _State) -> np.ndarray:
-    """(h, w) bool: the pixels inside the closed outlines the person drew
-    (:func:`plausible.pipeline.catalogue.selection.drawn_outlines`)."""
+    """(h, w) bool: the pixels inside the closed outlines the person drew (``outlines``)."""
     h, w = st.depth_m.shape
     mask = np.zeros((h, w), bool)
-    for poly in selection.drawn_outlines([uv for kind, uv in st.kept if kind == GEOMETRIC]):
+    for poly in st.outlines:
         u0, v0 = np.maximum(np.floor(poly.min(axis=0)).astype(int), 0)
         u1, v1 = np.minimum(np.ceil(poly.max(axis=0)).astype(int) + 1, [w, h])
         if u1 <= u0 or v1 <= v0:
@@ -364,8 +364,8 @@ def _drawn_mask(st: _State) -> np.ndarray:
 def _find_silhouette(st: _State) -> None:
     """The object's silhouette in the annotated view; the selection grown over its unselected readings.
 
-    Reads ``view_segment``, ``kept`` (the drawn outlines, with ``outline.inside_drawn``), ``cloud_cam``,
-    ``depth_m``, ``plane`` (``outline.enabled``). Sets ``silhouette``
+    Reads ``view_segment``, ``outlines`` (with ``outline.inside_drawn``), ``cloud_cam``, ``plane``
+    (``outline.enabled``). Sets ``silhouette``
     (:func:`plausible.pipeline.catalogue.outline.silhouette`) and, with ``outline.grow_segment``, adds the
     readings the silhouette grew over (an outline drawn inside the object) to ``segment`` and
     ``view_segment`` ((s, 3) m, camera frame, voxel-downsampled to ``reflection.voxel_m``; pieces farther than
@@ -374,19 +374,16 @@ def _find_silhouette(st: _State) -> None:
     oc, sc = st.cfg.outline, st.cfg.strokes
     if not oc.enabled:
         return
-    n_plane, d_plane = st.plane
-    heights = strokes.support_heights(st.cloud_cam, n_plane, d_plane)
-    stable = strokes.stable_depth(st.depth_m, sc.depth_edge_m / sc.stable_step_divisor)
     st.silhouette = outline.silhouette(
         st.view_segment,
-        st.depth_m,
-        heights,
-        stable,
+        st.cloud_cam,
+        st.plane,
         st.intr,
         oc.grow_px,
         oc.step_m,
         st.cfg.selection.plane_clearance_m,
         oc.margin_px,
+        sc.depth_edge_m / sc.stable_step_divisor,
         _drawn_mask(st) if oc.inside_drawn else None,
     )
     added = st.cloud_cam[st.silhouette.grown]
@@ -418,10 +415,11 @@ def _outside(st: _State, points: np.ndarray) -> np.ndarray:
 def _trim_to_outline(st: _State) -> None:
     """Refuse or trim the completions that reach where the annotated view says the object is not.
 
-    Reads ``completed``, ``source``, ``fitted``, ``silhouette``. A plane's reflections or the revolved points
-    with more than ``outline.refuse_share`` of them outside (:func:`_outside`) are all dropped, the plane
-    taken out of ``accepted`` (the revolution: ``revolution_fit`` None), with a warning; with fewer, the points
-    outside are dropped. Sets ``completed``, ``source`` and ``reflected``.
+    Reads ``completed``, ``source``, ``fitted``, ``silhouette``. A plane's reflections with more than
+    ``outline.refuse_share`` of them outside (:func:`_outside`) are all dropped and the plane taken out of
+    ``accepted``, with a warning; with fewer, and for the revolved points (a body of revolution with more
+    outside was already refused: :func:`_usable_revolution`), the points outside are dropped, with a warning.
+    Sets ``completed``, ``source`` and ``reflected``.
     """
     if st.silhouette is None:
         return
@@ -430,37 +428,30 @@ def _trim_to_outline(st: _State) -> None:
     for code in np.unique(st.source[st.source > 0]):
         group = st.source == code
         share = float(out[group].mean())
-        if code == _REVOLVED_CODE:
-            what = "body of revolution"
-        else:
-            i, pl = st.fitted[int(code) - 1]
-            what = f"stroke {i} (symmetry): plane"
-        if share <= st.cfg.outline.refuse_share:
+        revolved = code == _REVOLVED_CODE
+        i, pl = (None, None) if revolved else st.fitted[int(code) - 1]
+        what = "body of revolution" if revolved else f"stroke {i} (symmetry): plane"
+        if revolved or share <= st.cfg.outline.refuse_share:
             if share > 0:
                 st.warnings.append(
                     f"{what}: {int((group & out).sum())} points ({share:.0%}) outside the object's outline trimmed"
                 )
             continue
         keep &= ~group
-        if code == _REVOLVED_CODE:
-            st.revolution_fit = None
-        else:
-            st.accepted = [p for p in st.accepted if p is not pl]
+        st.accepted = [p for p in st.accepted if p is not pl]
         st.warnings.append(f"{what} refused, {share:.0%} of its points lie outside the object's outline")
-    trimmed = keep & (st.source > 0) & out
-    keep &= ~trimmed
+    keep &= (st.source == 0) | ~out
     st.completed, st.source = st.completed[keep], st.source[keep]
     st.reflected = st.completed[(st.source > 0) & (st.source != _REVOLVED_CODE)]
 
 
-def _large_components(seg: np.ndarray, geometric: list, intr: camera.Intrinsics, sc) -> np.ndarray:
+def _large_components(seg: np.ndarray, outlines: list, intr: camera.Intrinsics, sc) -> np.ndarray:
     """(s,) bool: the points of ``seg`` ((s, 3) m, camera frame) in large enough connected components.
 
     Points closer than ``sc.component_radius_m`` connect; components smaller than ``sc.min_component_fraction``
-    of the largest are dropped, except points that project inside a closed outline among ``geometric``; and
-    every component farther than ``sc.max_gap_m`` from the largest.
+    of the largest are dropped, except points that project inside one of the drawn ``outlines`` ((m, 2) px
+    each); and every component farther than ``sc.max_gap_m`` from the largest.
     """
-    outlines = selection.drawn_outlines([s.uv for s in geometric])
     protected = None
     if outlines:
         seg_uv = camera.project(seg, intr)
@@ -482,9 +473,10 @@ def _fit_box(st: _State) -> None:
     bc = st.cfg.box
     if not bc.enabled:
         return
-    fits = [("box", box_prior.fit_box)] + ([("prism", box_prior.fit_prism)] if bc.prisms else [])
-    for name, fit in fits:
-        cover = bc.min_top_cover if name == "box" else bc.prism_top_cover
+    fits = [("box", box_prior.fit_box, bc.min_top_cover)]
+    if bc.prisms:
+        fits.append(("prism", box_prior.fit_prism, bc.prism_top_cover))
+    for name, fit, cover in fits:
         shape = fit(st.segment, st.plane, bc.top_band_m, cover, bc.tolerance_m, bc.min_inliers)
         if shape is None:
             continue

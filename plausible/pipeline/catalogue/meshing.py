@@ -102,9 +102,6 @@ def carve_free_space(
         The camera of ``depth_m`` is another view: this maps the grid's frame to that camera's (``table``, when
         given, is in that camera's frame).
     """
-    flat = solid.reshape(-1)
-    idx = np.flatnonzero(flat)
-    c = grid.origin + grid.voxel * np.stack(np.unravel_index(idx, grid.shape), axis=1)
 
     def free_at(q: np.ndarray) -> np.ndarray:  # q in the grid's frame (a mirror image too)
         if frame is not None:
@@ -114,10 +111,28 @@ def carve_free_space(
             free |= above_seen_table(q, depth_m, intr, table[0], table[1])
         return free
 
-    free = free_at(c)
-    for n, d in planes or ():
-        free |= free_at(reflect(c, np.asarray(n, np.float64), d))
-    flat[idx[free]] = False
+    def free_or_mirrored(c: np.ndarray) -> np.ndarray:
+        free = free_at(c)
+        for n, d in planes or ():
+            free |= free_at(reflect(c, np.asarray(n, np.float64), d))
+        return free
+
+    empty_where(solid, grid, free_or_mirrored)
+
+
+def empty_where(solid: np.ndarray, grid: Grid, where) -> None:
+    """Empty, in place, the solid voxels whose centres ``where(centres (k, 3) m) -> (k,) bool`` picks.
+
+    Parameters
+    ----------
+    solid : (nx, ny, nz) bool
+        Modified in place.
+    grid : Grid
+    where : callable
+    """
+    flat = solid.reshape(-1)
+    idx = np.flatnonzero(flat)
+    flat[idx[where(grid.origin + grid.voxel * np.stack(np.unravel_index(idx, grid.shape), axis=1))]] = False
 
 
 def inflated_back_points(maps, intr: camera.Intrinsics) -> np.ndarray:
@@ -245,9 +260,7 @@ def closed_mesh(
     hull = _volume_hull(pts)
     solid, grid, method = _solid(pts, hull, cfg, depth_m, intr, planes, inflation, views, solid_of)
     if outside is not None:
-        flat = solid.reshape(-1)
-        idx = np.flatnonzero(flat)
-        flat[idx[outside(grid.origin + grid.voxel * np.stack(np.unravel_index(idx, grid.shape), axis=1))]] = False
+        empty_where(solid, grid, outside)
     surface = _iso_surface(solid, grid, cfg.smooth_sigma_voxels)
     if surface is not None:
         return (*surface, method)

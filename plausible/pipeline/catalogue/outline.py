@@ -20,6 +20,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from plausible.pipeline.catalogue import strokes
 from plausible.pipeline.geometry import camera, checks
 
 
@@ -41,14 +42,14 @@ class Silhouette:
 
 def silhouette(
     segment_cam: np.ndarray,
-    depth_m: np.ndarray,
-    heights_m: np.ndarray,
-    stable: np.ndarray,
+    cloud_cam: np.ndarray,
+    support: tuple[np.ndarray, float],
     intr: camera.Intrinsics,
     grow_px: int,
     step_m: float,
     clearance_m: float,
     margin_px: int,
+    stable_step_m: float,
     drawn: np.ndarray | None = None,
 ) -> Silhouette:
     """The silhouette of the selected points in the annotated image.
@@ -57,12 +58,10 @@ def silhouette(
     ----------
     segment_cam : (s, 3) float64, m, camera frame
         The object's selected points (this view's).
-    depth_m : (h, w) float64, m, 0 = no reading
-    heights_m : (h, w) float64, m
-        Each pixel's height above the support plane (NaN without a reading).
-    stable : (h, w) bool
-        Readings that are no flying pixels: only those are grown over (flying pixels would bridge a depth
-        step to whatever lies behind).
+    cloud_cam : (h, w, 3) float64, m
+        The image's organised cloud (NaN = no reading).
+    support : ((3,) float64, float)
+        Support plane ``n . x + d = 0``, ``n`` toward the objects, d in m.
     intr : Intrinsics
     grow_px : int
         The region grows over readings more than ``clearance_m`` above the table, connected to the selected
@@ -71,6 +70,10 @@ def silhouette(
     step_m, clearance_m : float, m
     margin_px : int
         Then dilated by this many pixels (depth noise at the rim, the mesh's voxels).
+    stable_step_m : float, m
+        Only readings within this of their 3x3 median are grown over
+        (:func:`plausible.pipeline.catalogue.strokes.stable_depth`): a flying pixel would bridge a depth step to
+        whatever lies behind.
     drawn : (h, w) bool, optional
         ... or anywhere inside the outline the person drew (a loose outline: the strokes' hull caught only
         part of the object).
@@ -80,7 +83,7 @@ def silhouette(
     Silhouette
     """
     seg = checks.points("segment_cam", segment_cam)
-    h, w = depth_m.shape
+    h, w = cloud_cam.shape[:2]
     full = np.zeros((h, w), bool)
     uv = np.round(camera.project(seg[seg[:, 2] > 1e-6], intr)).astype(np.int64)
     uv = uv[(uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)]
@@ -101,9 +104,12 @@ def silhouette(
     allowed = ndimage.distance_transform_edt(~start) <= grow_px
     if drawn is not None:
         allowed |= drawn[win]
-    dw = depth_m[win]
+    # depth, heights and flying pixels over the window alone (its margin keeps every 3x3 median whole)
+    cw = cloud_cam[win]
+    dw = np.nan_to_num(cw[..., 2], nan=0.0)
+    heights = strokes.support_heights(cw, np.asarray(support[0], np.float64), float(support[1]))
     with np.errstate(invalid="ignore"):
-        cand = allowed & (dw > 0) & stable[win] & (np.nan_to_num(heights_m[win], nan=-1.0) > clearance_m)
+        cand = allowed & strokes.stable_depth(dw, stable_step_m) & (np.nan_to_num(heights, nan=-1.0) > clearance_m)
     mask = start | _connected(cand | start, np.where(dw > 0, dw, np.inf), step_m, start)
     grown = full.copy()
     grown[win] = mask & ~start & cand

@@ -308,9 +308,3 @@ def accepted_fits(
     z = float(np.mean(np.asarray(points_cam)[:, 2]))
     accept_kw = {**accept_kw, "noise_m": noise_m * z**2}
     return sorted([f for f in fits if accept(f, **accept_kw)], key=lambda f: f.rms_m / f.mean_radius_m)
-
-
-def best_fit(points_cam: np.ndarray, up: np.ndarray, bin_m: float, noise_m: float, accept_kw: dict, normals_cam=None):
-    """The first of :func:`accepted_fits`, or None."""
-    ok = accepted_fits(points_cam, up, bin_m, noise_m, accept_kw, normals_cam)
-    return ok[0] if ok else None

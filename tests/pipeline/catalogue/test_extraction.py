@@ -80,8 +80,7 @@ def _state_with_completions():
     st.plane = (n, d)
     top = cloud[np.abs(cloud[..., 2] - 0.54) < 0.01]
     st.view_segment = st.segment = top
-    heights = cloud @ n + d
-    st.silhouette = outline.silhouette(top, st.depth_m, heights, np.ones((200, 200), bool), INTR, 5, 0.01, 0.006, 2)
+    st.silhouette = outline.silhouette(top, cloud, (n, d), INTR, 5, 0.01, 0.006, 2, np.inf)
     under = top + [0.0, 0.0, 0.05]  # the box's bottom, behind its top
     beside = top + [0.08, 0.0, 0.0]  # 2 cm beyond the box's side, over the table
     stray = np.array([[0.0, 0.0, 0.62]])  # one point of the first plane's below the table

@@ -30,7 +30,7 @@ def _scene():
 def _silhouette(segment_px, grow_px=15, margin_px=2):
     depth, cloud, heights, _, _ = _scene()
     seg = cloud[segment_px]
-    return outline.silhouette(seg, depth, heights, np.ones_like(depth, bool), INTR, grow_px, 0.01, 0.006, margin_px)
+    return outline.silhouette(seg, cloud, SUPPORT, INTR, grow_px, 0.01, 0.006, margin_px, np.inf)
 
 
 def test_the_silhouette_grows_over_the_object_but_not_onto_the_table_or_a_neighbour():
@@ -65,7 +65,7 @@ def test_points_off_the_image_or_behind_the_camera_are_outside():
 
 def test_an_empty_segment_gives_an_empty_silhouette():
     depth, cloud, heights, _, _ = _scene()
-    sil = outline.silhouette(np.zeros((0, 3)), depth, heights, np.ones_like(depth, bool), INTR, 5, 0.01, 0.006, 2)
+    sil = outline.silhouette(np.zeros((0, 3)), cloud, SUPPORT, INTR, 5, 0.01, 0.006, 2, np.inf)
     assert not sil.mask.any() and not sil.grown.any()
 
 
@@ -75,7 +75,7 @@ def test_inside_a_drawn_outline_the_silhouette_grows_past_its_limit_but_no_furth
     core = obj & (np.hypot(uu - 99.5, vv - 99.5) < 8)  # a strokes' hull that caught only the middle
     seg = cloud[core]
     drawn = np.hypot(uu - 99.5, vv - 99.5) < 40  # a loose outline around the whole object
-    args = (depth, heights, np.ones_like(depth, bool), INTR, 3, 0.01, 0.006, 0)
+    args = (cloud, SUPPORT, INTR, 3, 0.01, 0.006, 0, np.inf)  # no flying pixels in this depth
     assert outline.silhouette(seg, *args).mask[obj].mean() < 0.5  # 3 px of growth alone
     sil = outline.silhouette(seg, *args, drawn=drawn)
     assert sil.mask[obj].mean() > 0.99 and not sil.mask[~obj].any()

@@ -54,8 +54,9 @@ def test_a_standing_cylinder_is_found_and_its_hidden_side_revolved():
     pts = pts + np.array([0.0, 0.05, 0.9])
     seen, seen_n = _visible(pts, nrm, 0.0008, rng)
     up = R @ UP
-    fit = revolution.best_fit(seen, up, 0.004, 0.0015, KW, seen_n)
-    assert fit is not None
+    fits = revolution.accepted_fits(seen, up, 0.004, 0.0015, KW, seen_n)
+    assert fits  # the best first
+    fit = fits[0]
     assert abs(abs(fit.axis @ up) - 1.0) < 0.01  # standing
     assert fit.mean_radius_m == pytest.approx(0.05, abs=0.002)
     ring = revolution.revolve(fit, 0.002)
@@ -91,7 +92,7 @@ def test_boxes_are_not_bodies_of_revolution():
     pts, nrm = _box(np.zeros(3), (0.12, 0.06, 0.09), rng)
     pts, nrm, R = _tilted_view(pts, nrm, 40.0)
     seen, seen_n = _visible(pts + np.array([0.02, 0.0, 0.9]), nrm, 0.0008, rng)
-    assert revolution.best_fit(seen, R @ UP, 0.004, 0.0015, KW, seen_n) is None
+    assert revolution.accepted_fits(seen, R @ UP, 0.004, 0.0015, KW, seen_n) == []
 
 
 def test_a_cups_handle_and_inner_wall_are_outliers_of_its_body():
@@ -105,8 +106,9 @@ def test_a_cups_handle_and_inner_wall_are_outliers_of_its_body():
     nrm = np.concatenate([body_n, inner_n, np.tile([1.0, 0, 0], (800, 1))])
     pts, nrm, R = _tilted_view(pts, nrm, 55.0)
     seen, seen_n = _visible(pts + np.array([0.0, 0.03, 0.8]), nrm, 0.0006, rng)
-    fit = revolution.best_fit(seen, R @ UP, 0.004, 0.0015, KW, seen_n)
-    assert fit is not None
+    fits = revolution.accepted_fits(seen, R @ UP, 0.004, 0.0015, KW, seen_n)
+    assert fits  # the best first
+    fit = fits[0]
     assert fit.mean_radius_m == pytest.approx(0.04, abs=0.003)  # the outer wall's radius, not the inner one's
 
 
